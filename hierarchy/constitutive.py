@@ -1,0 +1,192 @@
+"""The one constitutive truth of dropswell (DESIGN.md section 2).
+
+Theory of Hong, Zhao, Zhou & Suo (2008): neo-Hookean network plus Flory–Huggins
+mixing, molecular incompressibility ``J = 1 + Omega c``. All quantities refer to
+the *dry* polymer; ``J`` is the dry-referenced volume ratio.
+
+Every function here is plain arithmetic on numpy arrays or floats with explicit
+scalar parameters, so that
+
+* the level-0 code calls it vectorised over arrays, and
+* the numba kernels of ``reduced/`` compile *these same functions*
+  (``numba.njit(constitutive.lateral_chemical_potential)``) instead of
+  re-deriving them.
+
+Keep them free of Python objects, branches on arrays and optional arguments.
+
+Notation (SI): ``J`` volume ratio, ``chi`` Flory parameter, ``RT`` in J/mol,
+``omega`` solvent molar volume (m^3/mol), ``G`` dry shear modulus (Pa), ``l0`` the
+isotropic stretch of the stress-free reference state (``l0 = J0**(1/3)``),
+``D`` the solvent diffusivity in the dry polymer (m^2/s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+GAS_CONSTANT = 8.314462618  # J/(mol K), CODATA 2018 exact
+
+
+# --------------------------------------------------------------------------
+# chemical potential
+# --------------------------------------------------------------------------
+def mixing_potential(J, chi):
+    """Flory–Huggins part of ``mu/RT``: ``ln(1 - 1/J) + 1/J + chi/J^2``."""
+    return np.log(1.0 - 1.0 / J) + 1.0 / J + chi / (J * J)
+
+
+def mixing_potential_dJ(J, chi):
+    """``d/dJ`` of :func:`mixing_potential`: ``1/(J^2 (J-1)) - 2 chi/J^3``."""
+    return 1.0 / (J * J * (J - 1.0)) - 2.0 * chi / (J * J * J)
+
+
+def chemical_potential(J, pressure, chi, RT, omega):
+    """``mu = RT [ln(1-1/J) + 1/J + chi/J^2] + Omega p`` (J/mol)."""
+    return RT * mixing_potential(J, chi) + omega * pressure
+
+
+def free_swelling_pressure(J, G):
+    """Pressure of a stress-free, isotropically swollen network: ``G (J^-1/3 - 1/J)``."""
+    return G * (J ** (-1.0 / 3.0) - 1.0 / J)
+
+
+def lateral_stretch(J, l0):
+    """Thickness stretch (dry-referenced) of a layer held at lateral stretch ``l0``."""
+    return J / (l0 * l0)
+
+
+def lateral_pressure(J, G, l0):
+    """Pressure that makes ``P_zz = 0`` in a layer with ``F = diag(l0, l0, lam)``:
+    ``p = G (lam - 1/lam) / l0^2``, ``lam = J / l0^2``."""
+    lam = J / (l0 * l0)
+    return G * (lam - 1.0 / lam) / (l0 * l0)
+
+
+def free_chemical_potential(J, chi, G, RT, omega):
+    """Chemical potential of a stress-free, freely swollen element."""
+    return chemical_potential(J, free_swelling_pressure(J, G), chi, RT, omega)
+
+
+def lateral_chemical_potential(J, chi, G, RT, omega, l0):
+    """Chemical potential in the laterally constrained (bonded) layer: a local
+    function of ``J`` alone, which is why that layer obeys 1-D diffusion."""
+    return chemical_potential(J, lateral_pressure(J, G, l0), chi, RT, omega)
+
+
+def lateral_chemical_potential_dJ(J, chi, G, RT, omega, l0):
+    """``d mu / d J`` in the laterally constrained layer (J/mol)."""
+    l04 = l0 ** 4
+    return RT * mixing_potential_dJ(J, chi) + omega * G * (1.0 + l04 / (J * J)) / l04
+
+
+# --------------------------------------------------------------------------
+# reference state
+# --------------------------------------------------------------------------
+def reference_stretch(J0):
+    """Isotropic stretch of the stress-free pre-swollen reference state."""
+    return J0 ** (1.0 / 3.0)
+
+
+def reference_chemical_potential(J0, chi, G, RT, omega):
+    """``mu0`` of the stress-free reference state ``J0`` (DESIGN.md section 2)."""
+    l0 = reference_stretch(J0)
+    return RT * mixing_potential(J0, chi) + omega * G * (1.0 / l0 - 1.0 / l0 ** 3)
+
+
+def reference_concentration(J0, omega):
+    """Solvent per unit dry volume in the reference state (mol/m^3)."""
+    return (J0 - 1.0) / omega
+
+
+# --------------------------------------------------------------------------
+# transport in the laterally constrained layer
+# --------------------------------------------------------------------------
+def lateral_effective_diffusivity(J, chi, G, RT, omega, l0, D):
+    """Effective diffusivity of the constrained layer in the *dry* frame:
+    ``D_eff = (c D / RT) (1/lam^2) d mu/d c`` with ``c = (J-1)/Omega``.
+
+    Tends to ``D l0^4 / J^2 -> D`` near the dry state: the mobility does not
+    degenerate although ``c -> 0``.
+    """
+    lam = J / (l0 * l0)
+    return D * (J - 1.0) / (RT * lam * lam) * lateral_chemical_potential_dJ(J, chi, G, RT, omega, l0)
+
+
+def _lateral_kirchhoff_antiderivative(J, chi, G, RT, omega, l0):
+    """Antiderivative in J of ``D_eff / D`` (dry frame), closed form.
+
+    ``D_eff/D = l0^4 [J^-4 - 2 chi (J^-4 - J^-5)]
+                + g [J^-1 - J^-2] + g l0^4 [J^-3 - J^-4]``, ``g = Omega G / RT``.
+    """
+    g = omega * G / RT
+    l04 = l0 ** 4
+    mixing = -1.0 / (3.0 * J ** 3) - 2.0 * chi * (-1.0 / (3.0 * J ** 3) + 1.0 / (4.0 * J ** 4))
+    elastic = g * (np.log(J) + 1.0 / J) / l04 + g * (-1.0 / (2.0 * J * J) + 1.0 / (3.0 * J ** 3))
+    return l04 * mixing + l04 * elastic
+
+
+def lateral_kirchhoff_potential(J, chi, G, RT, omega, l0, D):
+    """Kirchhoff potential ``Phi(J) = int_{l0^3}^{J} D_eff(J') dJ'`` (dry frame, m^2/s).
+
+    The constrained-layer flux is exactly ``-dPhi/dX``; finite volumes that
+    difference ``Phi`` are conservative and exact for steady states.
+    """
+    J0 = l0 ** 3
+    return D * (
+        _lateral_kirchhoff_antiderivative(J, chi, G, RT, omega, l0)
+        - _lateral_kirchhoff_antiderivative(J0, chi, G, RT, omega, l0)
+    )
+
+
+def free_chemical_potential_dJ(J, chi, G, RT, omega):
+    """``d mu / d J`` along free (isotropic, stress-free) swelling (J/mol)."""
+    return RT * mixing_potential_dJ(J, chi) + omega * G * (-J ** (-4.0 / 3.0) / 3.0 + 1.0 / (J * J))
+
+
+# --------------------------------------------------------------------------
+# large-deformation mechanics (for the FE level)
+# --------------------------------------------------------------------------
+def volumetric_energy_dJ(J, mu, chi, RT, omega):
+    """``d/dJ`` of the u–mu volumetric energy density (Pa)
+
+    ``W_vol(J, mu) = (RT/Omega)[(J-1) ln(1-1/J) + chi (1 - 1/J)] - mu (J-1)/Omega``:
+    ``(RT/Omega)[ln(1-1/J) + 1/J + chi/J^2] - mu/Omega = -p``.
+    """
+    return (RT * mixing_potential(J, chi) - mu) / omega
+
+
+def volumetric_energy_dJ2(J, chi, RT, omega):
+    """``d^2 W_vol / d J^2`` (Pa), independent of ``mu``."""
+    return RT * mixing_potential_dJ(J, chi) / omega
+
+
+def volumetric_energy(J, mu, chi, RT, omega):
+    """u–mu volumetric energy density (Pa), see :func:`volumetric_energy_dJ`."""
+    return (RT / omega) * ((J - 1.0) * np.log(1.0 - 1.0 / J) + chi * (1.0 - 1.0 / J)) - mu * (J - 1.0) / omega
+
+
+def u_mu_free_energy(F, mu, chi, G, RT, omega):
+    """Bouklas (2015) ``What(F, mu)`` per dry volume; ``F`` has shape ``(..., 3, 3)``."""
+    J = np.linalg.det(F)
+    I1 = np.einsum("...ij,...ij->...", F, F)
+    return 0.5 * G * (I1 - 3.0 - 2.0 * np.log(J)) + volumetric_energy(J, mu, chi, RT, omega)
+
+
+def nominal_stress(F, pressure, G):
+    """``P = G (F - F^-T) - p J F^-T`` for ``F`` of shape ``(..., 3, 3)``."""
+    J = np.linalg.det(F)
+    FinvT = np.swapaxes(np.linalg.inv(F), -1, -2)
+    return G * (F - FinvT) - (pressure * J)[..., None, None] * FinvT
+
+
+def u_mu_nominal_stress(F, mu, chi, G, RT, omega):
+    """``dWhat/dF``: the nominal stress at given ``mu``; the pressure is
+    ``p = (mu - RT[ln(1-1/J) + 1/J + chi/J^2]) / Omega``."""
+    J = np.linalg.det(F)
+    pressure = -volumetric_energy_dJ(J, mu, chi, RT, omega)
+    return nominal_stress(F, pressure, G)
+
+
+def pressure_from_chemical_potential(J, mu, chi, RT, omega):
+    """Invert ``mu = RT[...] + Omega p`` for the pressure (Pa)."""
+    return (mu - RT * mixing_potential(J, chi)) / omega

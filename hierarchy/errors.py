@@ -1,0 +1,33 @@
+"""Exceptions that carry what the user must fix (bad input) or what failed (solver)."""
+
+from __future__ import annotations
+
+
+class InputError(ValueError):
+    """Bad input: names the field, the value received and what was expected.
+
+    The command-line layer prints ``str(error)`` as one line and exits with
+    status 2; library users catch it like any ``ValueError``.
+    """
+
+    def __init__(self, field: str, value, expected: str):
+        self.field = field
+        self.value = value
+        self.expected = expected
+        shown = value if isinstance(value, str) else repr(value)
+        if len(shown) > 80:
+            shown = shown[:77] + "..."
+        super().__init__(f"{field}: got {shown}; expected {expected}")
+
+
+class SolverError(RuntimeError):
+    """A solver gave up after its documented retries (exit status 3).
+
+    ``time_reached`` is the last time with a converged state; ``state`` holds
+    whatever the solver could keep of it (written out by the runner).
+    """
+
+    def __init__(self, message: str, time_reached: float | None = None, state=None):
+        self.time_reached = time_reached
+        self.state = state
+        super().__init__(message)

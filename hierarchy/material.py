@@ -1,0 +1,127 @@
+"""Material description: polymer network + solvent, in SI, validated.
+
+A :class:`Material` holds numbers only; the physics is in
+:mod:`hierarchy.constitutive`, and the methods below merely bind the material's
+numbers to those functions so callers need not pass six scalars around.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from . import constitutive as law
+from .errors import InputError
+
+# Documented admissible range of the Flory parameter. Outside it the
+# Flory–Huggins form is used far from where it was fitted; chi > 1.5 is a
+# non-solvent. Spinodal (D_eff <= 0) states are checked by the models.
+CHI_RANGE = (-1.0, 1.5)
+# J0 must exceed 1 (the dry state is a log singularity) and stay "nearly dry".
+REFERENCE_SWELLING_RANGE = (1.0, 1.5)
+
+
+@dataclass(frozen=True)
+class Material:
+    """Elastomer + solvent. All fields SI."""
+
+    shear_modulus: float  # G of the dry network, Pa
+    chi: float  # Flory–Huggins interaction parameter
+    diffusivity: float  # D of solvent in the dry polymer, m^2/s
+    molar_volume: float  # Omega, m^3/mol
+    molar_mass: float  # solvent, kg/mol (turns masses into volumes)
+    temperature: float  # K
+    reference_swelling: float  # J0 of the stress-free pre-swollen state
+    surface_tension: float = 0.0179  # solvent, N/m (spreading-time estimate only)
+    name: str = "custom"
+    description: str = field(default="", compare=False)
+
+    def __post_init__(self):
+        checks = {
+            "material.shear_modulus": self.shear_modulus,
+            "material.diffusivity": self.diffusivity,
+            "material.molar_volume": self.molar_volume,
+            "material.molar_mass": self.molar_mass,
+            "material.temperature": self.temperature,
+            "material.surface_tension": self.surface_tension,
+        }
+        for name, value in checks.items():
+            if not (np.isfinite(value) and value > 0):
+                raise InputError(name, value, "a positive value")
+        lo, hi = CHI_RANGE
+        if not (np.isfinite(self.chi) and lo <= self.chi <= hi):
+            raise InputError("material.chi", self.chi, f"a number in [{lo}, {hi}]")
+        lo, hi = REFERENCE_SWELLING_RANGE
+        if not (np.isfinite(self.reference_swelling) and lo < self.reference_swelling <= hi):
+            raise InputError(
+                "material.reference_swelling", self.reference_swelling,
+                f"J0 with {lo} < J0 <= {hi} (the dry state J = 1 is singular)",
+            )
+
+    # ---- derived constants -------------------------------------------------
+    @property
+    def RT(self) -> float:
+        return law.GAS_CONSTANT * self.temperature
+
+    @property
+    def reference_stretch(self) -> float:
+        """``l0 = J0^(1/3)``."""
+        return law.reference_stretch(self.reference_swelling)
+
+    @property
+    def solvent_density(self) -> float:
+        """kg/m^3, from molar mass and molar volume."""
+        return self.molar_mass / self.molar_volume
+
+    @property
+    def reference_chemical_potential(self) -> float:
+        """``mu0`` (J/mol) of the stress-free reference state."""
+        return law.reference_chemical_potential(
+            self.reference_swelling, self.chi, self.shear_modulus, self.RT, self.molar_volume
+        )
+
+    @property
+    def reference_concentration(self) -> float:
+        """``c0`` (mol per m^3 of dry polymer)."""
+        return law.reference_concentration(self.reference_swelling, self.molar_volume)
+
+    @property
+    def elastic_number(self) -> float:
+        """``Omega G / RT``: network stiffness against mixing."""
+        return self.molar_volume * self.shear_modulus / self.RT
+
+    def constants(self) -> np.ndarray:
+        """``[chi, G, RT, Omega, l0, D]`` as a float64 array, the argument order
+        of the constrained-layer functions (what compiled kernels receive)."""
+        return np.array(
+            [self.chi, self.shear_modulus, self.RT, self.molar_volume, self.reference_stretch, self.diffusivity],
+            dtype=np.float64,
+        )
+
+    # ---- bound constitutive functions ---------------------------------------
+    def free_chemical_potential(self, J):
+        return law.free_chemical_potential(J, self.chi, self.shear_modulus, self.RT, self.molar_volume)
+
+    def lateral_chemical_potential(self, J):
+        return law.lateral_chemical_potential(
+            J, self.chi, self.shear_modulus, self.RT, self.molar_volume, self.reference_stretch
+        )
+
+    def lateral_effective_diffusivity(self, J):
+        """Dry-frame ``D_eff(J)`` of the laterally constrained layer (m^2/s)."""
+        return law.lateral_effective_diffusivity(J, *self.constants())
+
+    def lateral_kirchhoff_potential(self, J):
+        return law.lateral_kirchhoff_potential(J, *self.constants())
+
+    def with_changes(self, **changes) -> "Material":
+        values = asdict(self)
+        values.update(changes)
+        return Material(**values)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["solvent_density"] = self.solvent_density
+        d["reference_chemical_potential"] = self.reference_chemical_potential
+        return d

@@ -1,0 +1,127 @@
+"""Built-in material and case presets, as raw tables (strings with units).
+
+Raw tables go through the same parser as a user's TOML file, so a preset can
+never hold a value that a file could not.
+
+Geometric cases (paper, Fig. 1b) with the thresholds of
+:mod:`hierarchy.classify` (``R_d`` = radius of the 10 uL droplet before impact,
+1.34 mm; thickness "thin" below ``R_d/5``, "thick" above ``5 R_d``; width
+"comparable" for ``L = 2 R_s < 10 R_d`` = 13.4 mm, "wide" above):
+
+=============  ========  =========  ==========  ==========  =====
+preset         R_s (mm)  delta(mm)  delta/R_d   L/R_d       case
+=============  ========  =========  ==========  ==========  =====
+case-ii        5         4          3.0 (~)     7.5 (~)     ii
+case-iii       5         12.5       9.4 (>>)    7.5 (~)     iii
+case-iv        12.5      0.1        0.075 (<<)  18.7 (>>)   iv
+case-v         12.5      1          0.75 (~)    18.7 (>>)   v
+case-vi        12.5      12.5       9.4 (>>)    18.7 (>>)   vi
+seed-cylinder  5         12.5       9.4         7.5         iii
+seed-disc      12.5      1          0.75        18.7        v
+=============  ========  =========  ==========  ==========  =====
+
+Case (i) (``R_d >> delta``, ``R_d ~ L``) is a thin film on a narrow sample; the
+paper did not simulate it and neither preset list does (it floods at once).
+Case ii uses delta = 4 mm as the paper did (delta/R_d about 3-4, "comparable").
+The case presets use ``contact = "continuous"`` like the paper's FE model,
+30 droplets of 10 uL every 15 s on a 5 mm footprint, and run for 20 min so the
+post-train relaxation is visible.
+"""
+
+from __future__ import annotations
+
+import copy
+
+MATERIAL_PRESETS: dict[str, dict] = {
+    "pdms33-hexane": {
+        "description": (
+            "PDMS 33:1 base:crosslinker with n-hexane, parameters as published "
+            "(Phadnis et al., Soft Matter 2018): G = 75 kPa, chi = 0.4, D = 6.1e-9 m^2/s; "
+            "Omega = M/rho with M = 86.18 g/mol, rho = 0.655 g/cm^3. Note: with these "
+            "numbers the theory's free-swelling equilibrium is J = 9.71, not the measured 2.71."
+        ),
+        "shear_modulus": "75 kPa",
+        "chi": 0.4,
+        "diffusivity": "6.1e-9 m^2/s",
+        "molar_mass": "86.18 g/mol",
+        "solvent_density": "0.655 g/cm^3",
+        "temperature": "298.15 K",
+        "reference_swelling": 1.003,
+        "surface_tension": "17.9 mN/m",
+    },
+    "pdms33-hexane-calibrated": {
+        "description": (
+            "As pdms33-hexane, but chi calibrated so that the free-swelling equilibrium "
+            "in pure hexane is the measured J_eq = 2.71 (lambda_eq = 1.39): "
+            "chi = hierarchy.equilibrium.fit_chi(material, 2.71, 'free') = 0.6614, "
+            "computed when the preset is loaded, with G, Omega, T and J0 of the published set."
+        ),
+        "preset": "pdms33-hexane",
+        # the key below is resolved by hierarchy.case: chi fitted to this J_eq
+        "calibrate_chi_to_free_swelling": 2.71,
+    },
+}
+
+_CONTINUOUS_CASE_TRAIN = {
+    "droplet_volume": "10 uL",
+    "period": "15 s",
+    "count": 30,
+    "footprint_radius": "5 mm",
+    "contact": "continuous",
+}
+_CASE_RUN = {"duration": "20 min", "output_times": ["2.5 min", "5 min", "7.5 min", "20 min"]}
+
+
+def _case(description, radius, thickness):
+    return {
+        "description": description,
+        "material": {"preset": "pdms33-hexane"},
+        "sample": {"radius": radius, "thickness": thickness, "bottom": "roller", "side": "free"},
+        "train": dict(_CONTINUOUS_CASE_TRAIN),
+        "run": copy.deepcopy(_CASE_RUN),
+    }
+
+
+CASE_PRESETS: dict[str, dict] = {
+    "seed-cylinder": {
+        "description": (
+            "Paper's case iii experiment: PDMS cylinder R_s = 5 mm, delta = 12.5 mm; 34 droplets "
+            "of 10 uL in 10 min; the puddle wets the whole top; constant contact as in the paper's FE model."
+        ),
+        "material": {"preset": "pdms33-hexane"},
+        "sample": {"radius": "5 mm", "thickness": "12.5 mm", "bottom": "roller", "side": "free"},
+        "train": {
+            "droplet_volume": "10 uL", "period": "17.6 s", "count": 34,
+            "footprint_radius": "5 mm", "contact": "continuous",
+        },
+        "run": {"duration": "10 min", "output_times": ["2 min", "5 min", "7 min", "10 min"]},
+    },
+    "seed-disc": {
+        "description": (
+            "Paper's case v experiment: PDMS disc R_s = 12.5 mm, delta = 1 mm on glass; 28 droplets "
+            "of 10 uL in 7 min on a 5 mm footprint; constant contact as in the paper's FE model."
+        ),
+        "material": {"preset": "pdms33-hexane"},
+        "sample": {"radius": "12.5 mm", "thickness": "1 mm", "bottom": "roller", "side": "free"},
+        "train": {
+            "droplet_volume": "10 uL", "period": "15 s", "count": 28,
+            "footprint_radius": "5 mm", "contact": "continuous",
+        },
+        "run": {"duration": "7 min", "output_times": ["1 min", "3 min", "5 min", "7 min"]},
+    },
+    "case-ii": _case("Case ii: R_d ~ delta, R_d ~ L (R_s = 5 mm, delta = 4 mm as in the paper).", "5 mm", "4 mm"),
+    "case-iii": _case("Case iii: R_d << delta, R_d ~ L (R_s = 5 mm, delta = 12.5 mm).", "5 mm", "12.5 mm"),
+    "case-iv": _case("Case iv: R_d >> delta, R_d << L (R_s = 12.5 mm, delta = 0.1 mm film).", "12.5 mm", "0.1 mm"),
+    "case-v": _case("Case v: R_d ~ delta, R_d << L (R_s = 12.5 mm, delta = 1 mm).", "12.5 mm", "1 mm"),
+    "case-vi": _case("Case vi: R_d << delta, R_d << L (R_s = 12.5 mm, delta = 12.5 mm).", "12.5 mm", "12.5 mm"),
+}
+
+DEFAULT_CASE = "seed-disc"
+
+
+def material_preset(name: str) -> dict:
+    return copy.deepcopy(MATERIAL_PRESETS[name])
+
+
+def case_preset(name: str) -> dict:
+    return copy.deepcopy(CASE_PRESETS[name])

@@ -1,0 +1,121 @@
+"""Sorptivity of the laterally constrained layer (Boltzmann similarity solution).
+
+A fresh layer (``J = J0``) whose surface jumps to ``mu = mu_s`` at ``t = 0``
+takes up solvent as ``v(t) = S sqrt(D t)`` (volume per unit reference area)
+while the front is far from the bottom. In the reference thickness coordinate
+``Z`` the layer obeys (``X = Z / l0`` is the dry coordinate)
+
+    dJ/dt = d/dZ ( l0^2 D_eff(J) dJ/dZ ),
+
+and with ``eta = Z / sqrt(D t)``, ``J = f(eta)``, ``d(f) = l0^2 D_eff(f)/D``:
+
+    -(eta/2) f' = (d(f) f')',   f(0) = J_s,   f(inf) = J0.
+
+We shoot from the surface on the flux ``w = d(f) f'`` (``f' = w/d``,
+``w' = -eta w / (2 d)``), choosing ``w(0)`` so that the far-field value is
+``J0``. Then ``int (f - J0) d eta = -2 w(0)`` and the absorbed volume per
+reference area is ``v = (1/J0) int (J - J0) dZ``, so ``S = -2 w(0) / J0``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from .equilibrium import equilibrium_swelling
+from .errors import InputError
+from .material import Material
+
+
+@dataclass(frozen=True)
+class SimilaritySolution:
+    sorptivity: float  # S, absorbed volume per reference area = S sqrt(D t)
+    surface_swelling: float  # J_s
+    eta: np.ndarray  # similarity coordinate Z / sqrt(D t)
+    swelling: np.ndarray  # f(eta)
+
+    def profile(self, depth, time, diffusivity):
+        """``J`` at reference depth ``Z`` and time ``t``."""
+        eta = np.asarray(depth) / np.sqrt(diffusivity * time)
+        return np.interp(eta, self.eta, self.swelling, right=self.swelling[-1])
+
+
+def _reduced_diffusivity(material: Material):
+    l0sq = material.reference_stretch ** 2
+    D = material.diffusivity
+
+    def d(J):
+        return l0sq * material.lateral_effective_diffusivity(J) / D
+
+    return d
+
+
+def check_positive_diffusivity(material: Material, J_low: float, J_high: float, field: str = "material") -> None:
+    """Raise :class:`InputError` if ``D_eff <= 0`` somewhere in ``[J_low, J_high]``
+    (a spinodal: the diffusion problem is ill-posed there)."""
+    J = np.linspace(J_low, J_high, 2001)
+    deff = material.lateral_effective_diffusivity(J)
+    bad = np.nonzero(~(deff > 0))[0]
+    if bad.size:
+        raise InputError(
+            field, material.name,
+            f"a material with D_eff > 0 on the swelling range J = {J_low:.4g} .. {J_high:.4g} "
+            f"(D_eff <= 0 at J = {J[bad[0]]:.4g}: spinodal, chi = {material.chi:g} too large)",
+        )
+
+
+def similarity_solution(material: Material, surface_potential: float = 0.0, eta_max: float | None = None) -> SimilaritySolution:
+    """Solve the similarity problem for a surface held at ``surface_potential`` (J/mol)."""
+    J0 = material.reference_swelling
+    Js = equilibrium_swelling(material, "lateral", surface_potential)
+    if not Js > J0:
+        raise InputError("material", material.name, "a solvent that swells the reference state (J_s > J0)")
+    check_positive_diffusivity(material, J0, Js)
+    d = _reduced_diffusivity(material)
+    d_far = float(d(J0))
+    if eta_max is None:
+        eta_max = 14.0 * np.sqrt(max(d_far, 1e-3))
+
+    def rhs(eta, y):
+        f, w = y
+        dd = d(f) if f > 1.0 + 1e-12 else d(1.0 + 1e-12)
+        return [w / dd, -eta * w / (2.0 * dd)]
+
+    def below_dry(eta, y):
+        return y[0] - (1.0 + 1e-9)
+
+    below_dry.terminal = True
+
+    def far_value(log_flux):
+        sol = solve_ivp(rhs, (0.0, eta_max), [Js, -np.exp(log_flux)], method="LSODA",
+                        rtol=1e-11, atol=1e-13, events=below_dry)
+        if sol.status == 1:  # reached the dry singularity: far too steep
+            return -1.0
+        return sol.y[0, -1] - J0
+
+    # bracket: a gentle slope leaves f above J0, a steep one drives it below
+    lo, hi = np.log(1e-8), np.log(1e3)
+    if not (far_value(lo) > 0 > far_value(hi)):
+        raise InputError("material", material.name, "a material whose sorption similarity problem has a solution")
+    log_flux = brentq(far_value, lo, hi, xtol=1e-14, rtol=1e-14, maxiter=300)
+    flux = -np.exp(log_flux)
+    sol = solve_ivp(rhs, (0.0, eta_max), [Js, flux], method="LSODA", rtol=1e-11, atol=1e-13, dense_output=True)
+    eta = np.concatenate([np.linspace(0.0, 0.05 * eta_max, 2000), np.linspace(0.05 * eta_max, eta_max, 2000)[1:]])
+    f = sol.sol(eta)[0]
+    return SimilaritySolution(sorptivity=-2.0 * flux / J0, surface_swelling=Js, eta=eta, swelling=f)
+
+
+def sorptivity(material: Material, surface_potential: float = 0.0) -> float:
+    """``S``: absorbed volume per reference area is ``S sqrt(D t)`` (dimensionless)."""
+    return similarity_solution(material, surface_potential).sorptivity
+
+
+def absorption_time(material: Material, volume_per_area: float, S: float | None = None) -> float:
+    """Time for a fresh semi-infinite layer to take up ``volume_per_area`` (m)
+    through a surface at ``mu = 0``: ``(v / (S sqrt(D)))^2``."""
+    if S is None:
+        S = sorptivity(material)
+    return (volume_per_area / (S * np.sqrt(material.diffusivity))) ** 2

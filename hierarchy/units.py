@@ -1,0 +1,116 @@
+"""Quantities with units: strings such as ``"12.5 mm"`` or bare SI numbers.
+
+One pint registry for the whole program, created on first use (no import-time
+global state). Everything past this module works in plain SI floats.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import re
+
+from .errors import InputError
+
+# dimension name -> (pint dimensionality string, SI unit used for magnitudes)
+DIMENSIONS = {
+    "length": ("[length]", "m"),
+    "volume": ("[length] ** 3", "m ** 3"),
+    "time": ("[time]", "s"),
+    "pressure": ("[mass] / [length] / [time] ** 2", "Pa"),
+    "diffusivity": ("[length] ** 2 / [time]", "m ** 2 / s"),
+    "molar_volume": ("[length] ** 3 / [substance]", "m ** 3 / mol"),
+    "molar_mass": ("[mass] / [substance]", "kg / mol"),
+    "temperature": ("[temperature]", "K"),
+    "surface_tension": ("[mass] / [time] ** 2", "N / m"),
+    "density": ("[mass] / [length] ** 3", "kg / m ** 3"),
+    "mass": ("[mass]", "kg"),
+    "dimensionless": ("", ""),
+}
+
+
+@functools.lru_cache(maxsize=1)
+def registry():
+    """The program's pint UnitRegistry (built once, on first use)."""
+    import pint
+
+    return pint.UnitRegistry()
+
+
+def parse_quantity(value, dimension: str, field: str) -> float:
+    """Return the SI magnitude of ``value`` (a unit string or a bare SI number).
+
+    Raises :class:`InputError` naming ``field`` when the value is not a number,
+    has no valid unit, or has the wrong dimension.
+    """
+    if dimension not in DIMENSIONS:
+        raise KeyError(dimension)
+    dims, si_unit = DIMENSIONS[dimension]
+    if isinstance(value, bool):
+        raise InputError(field, value, _expectation(dimension))
+    if isinstance(value, (int, float)):
+        magnitude = float(value)
+    elif isinstance(value, str):
+        magnitude = _parse_string(value, dimension, field)
+    else:
+        raise InputError(field, value, _expectation(dimension))
+    if not math.isfinite(magnitude):
+        raise InputError(field, value, "a finite value: " + _expectation(dimension))
+    return magnitude
+
+
+def _expectation(dimension: str) -> str:
+    dims, si_unit = DIMENSIONS[dimension]
+    if dimension == "dimensionless":
+        return "a number"
+    return f"a {dimension.replace('_', ' ')} such as '1.5 {_example_unit(dimension)}' or a bare number in {si_unit.replace(' ** ', '^').replace(' ', '')}"
+
+
+def _example_unit(dimension: str) -> str:
+    return {
+        "length": "mm", "volume": "uL", "time": "s", "pressure": "kPa",
+        "diffusivity": "m^2/s", "molar_volume": "cm^3/mol", "molar_mass": "g/mol",
+        "temperature": "K", "surface_tension": "mN/m", "density": "g/cm^3", "mass": "g",
+    }[dimension]
+
+
+_NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
+
+
+def _parse_string(text: str, dimension: str, field: str) -> float:
+    """``"<number> <unit>"`` -> SI magnitude; ``"<number>"`` is already SI."""
+    import pint
+
+    dims, si_unit = DIMENSIONS[dimension]
+    match = _NUMBER.match(text)
+    if match is None:
+        raise InputError(field, text, _expectation(dimension))
+    magnitude = float(match.group(1))
+    unit_text = match.group(2)
+    if not unit_text:
+        return magnitude
+    ureg = registry()
+    try:
+        unit = ureg.Unit(unit_text)
+        quantity = ureg.Quantity(magnitude, unit)
+        if dimension == "dimensionless":
+            if not quantity.dimensionless:
+                raise InputError(field, text, "a dimensionless number")
+            return float(quantity.to("").magnitude)
+        if quantity.dimensionality != ureg.get_dimensionality(dims):
+            raise InputError(field, text, _expectation(dimension) + f" (the unit given has dimension {quantity.dimensionality})")
+        return float(quantity.to(si_unit).magnitude)
+    except InputError:
+        raise
+    except Exception:  # pint's parser raises many kinds (tokenize, attribute, key, ...)
+        raise InputError(field, text, _expectation(dimension)) from None
+
+
+def format_quantity(value: float, unit: str) -> str:
+    """``value`` in SI shown in ``unit`` (for messages and tables)."""
+    return f"{registry().Quantity(value, _si_of(unit)).to(unit).magnitude:.4g} {unit}"
+
+
+def _si_of(unit: str) -> str:
+    q = registry().Quantity(1.0, unit)
+    return str(q.to_base_units().units)
