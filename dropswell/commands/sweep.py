@@ -1,0 +1,47 @@
+"""``dropswell sweep SWEEP.toml --out DIR``: a grid of cases on local processes or Dask."""
+
+HELP = "run a grid of cases (any case field over lists or ranges, any model) into one xarray Dataset; resumable"
+DESCRIPTION = (
+    "Run every point of SWEEP.toml (base case + one --set override per swept field; the grid is the product "
+    "of the axes) and collect the summaries, time series and profiles into DIR/sweep.nc. Finished points are "
+    "kept in DIR/points/ the moment they finish, so a re-run with the same --out computes only what is missing. "
+    "With --plot, band plots over the (single) swept field: DIR/bands_displacement.png and DIR/bands_profiles.png."
+)
+
+
+def add_arguments(parser):
+    parser.add_argument("sweep_file", metavar="SWEEP.toml", help="sweep description (see docs: base, model, [sweep])")
+    parser.add_argument("--out", required=True, metavar="DIR", help="results store and output directory")
+    parser.add_argument("--executor", choices=("local", "dask"), default="local",
+                        help="local: a pool of worker processes (default); dask: Dask distributed "
+                             "(a LocalCluster sized to the machine, or --scheduler)")
+    parser.add_argument("--scheduler", metavar="ADDR", default=None,
+                        help="address of a running Dask scheduler (e.g. tcp://10.0.0.1:8786); implies --executor dask")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="worker processes (default: all cores available to this process)")
+    parser.add_argument("--retry-failed", action="store_true",
+                        help="recompute points whose stored status is a solver or input error")
+    parser.add_argument("--plot", action="store_true", help="write band plots over the swept field")
+    parser.add_argument("--band-axis", default=None, metavar="KEY",
+                        help="the swept key to draw bands over when the sweep has several axes")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def execute(args):
+    from pathlib import Path
+
+    from dropswell.sweep import DATASET_NAME, load_sweep, plot_bands, run_sweep
+
+    sweep = load_sweep(args.sweep_file)
+    dataset, stats = run_sweep(sweep, args.out, executor=args.executor, workers=args.workers,
+                               scheduler=args.scheduler, progress=False if args.quiet else None,
+                               retry_failed=args.retry_failed)
+    result = {
+        "dataset": str(Path(args.out) / DATASET_NAME),
+        "points": stats.points, "computed": stats.computed, "reused": stats.reused, "failed": stats.failed,
+        "executor": stats.executor, "workers": stats.workers, "wall_time_s": stats.wall_time_s,
+        "dimensions": {axis.key: len(axis.values) for axis in sweep.axes},
+    }
+    if args.plot:
+        result["figures"] = [str(p) for p in plot_bands(dataset, args.out, args.band_axis)]
+    return result
