@@ -188,13 +188,15 @@ def _expand_material(raw: dict, seen=()) -> dict:
     if name in seen:
         raise InputError("material.preset", name, "a preset chain without cycles")
     base = _expand_material(presets.material_preset(name), seen + (name,))
-    base.setdefault("name", name)
+    base["name"] = name
     if "molar_volume" in raw and "solvent_density" not in raw:
         base.pop("solvent_density", None)
     if "solvent_density" in raw and "molar_volume" not in raw:
         base.pop("molar_volume", None)
     if "chi" in raw:
         base.pop("calibrate_chi_to_free_swelling", None)
+    if "calibrate_chi_to_free_swelling" in raw:
+        base.pop("chi", None)
     base.pop("description", None) if "description" in raw else None
     if set(raw) - {"description", "name"}:
         base["name"] = raw.get("name", f"{name} (modified)")
@@ -234,6 +236,7 @@ def build_material(raw: dict) -> Material:
     if target is not None:
         from .equilibrium import fit_chi  # noqa: PLC0415 (avoid an import cycle)
 
+        values.pop("chi", None)
         provisional = Material(chi=0.0, name=name, **values)
         values["chi"] = fit_chi(provisional, target, "free")
     if "chi" not in values:

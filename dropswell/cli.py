@@ -1,0 +1,157 @@
+"""The ``dropswell`` command line.
+
+Each command lives in ``dropswell/commands/<name>.py`` and defines ``HELP``,
+``add_arguments(parser)`` and ``execute(args) -> dict | None`` (optionally
+``render(result) -> str`` for text output and ``TAKES_CASE = True`` for the
+optional CASE argument with ``--set``). This module only wires them up and
+turns errors into exit statuses:
+
+* 0 success;
+* 2 bad input: one line on stderr naming the field, the value and what was
+  expected, no traceback;
+* 3 solver failure: what failed and at what time (the runner has already kept
+  the last good state).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import sys
+
+COMMANDS = (
+    "equilibrium",
+    "fit-chi",
+    "classify",
+    "presets",
+    "run",
+    "regime-map",
+    "sweep",
+    "report",
+    "fit-diffusivity",
+    "profile",
+    "compare",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error as one line with exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _command_module(name: str):
+    module_name = "dropswell.commands." + name.replace("-", "_")
+    try:
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        if error.name == module_name:
+            return None
+        raise
+
+
+def _add_case_arguments(parser) -> None:
+    parser.add_argument(
+        "case", nargs="?", default=None, metavar="CASE",
+        help="case preset name or TOML file (default: seed-disc, which carries the published material)",
+    )
+    parser.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+        help='override a case field after loading, e.g. --set "sample.thickness=2 mm" (repeatable)',
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = _Parser(
+        prog="dropswell",
+        description=(
+            "Droplet-train induced swelling of elastomers: regimes, shapes, sizes and rates "
+            "from a model hierarchy (closed forms, 1-D and 2-D finite volumes, axisymmetric FE)."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"dropswell {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS:
+        module = _command_module(name)
+        if module is None:
+            continue
+        command = sub.add_parser(name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP))
+        if getattr(module, "TAKES_CASE", False):
+            _add_case_arguments(command)
+        module.add_arguments(command)
+        if getattr(module, "PRINTS_RESULT", True):
+            command.add_argument("--json", action="store_true", help="print one JSON object on stdout, nothing else")
+        command.set_defaults(_module=module)
+    return parser
+
+
+def _jsonable(value):
+    """numpy scalars/arrays and non-finite floats -> plain JSON values."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if hasattr(value, "tolist"):
+        return _jsonable(value.tolist())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _render(result: dict, indent: str = "") -> str:
+    lines = []
+    for key, value in result.items():
+        if isinstance(value, dict):
+            lines.append(f"{indent}{key}:")
+            lines.append(_render(value, indent + "  "))
+        elif isinstance(value, float):
+            lines.append(f"{indent}{key}: {value:.6g}")
+        else:
+            lines.append(f"{indent}{key}: {value}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    from hierarchy.errors import InputError, SolverError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    module = args._module
+    try:
+        if getattr(module, "TAKES_CASE", False):
+            from hierarchy.case import load_case
+            from hierarchy.presets import DEFAULT_CASE
+
+            args.case_source = args.case or DEFAULT_CASE
+            args.case = load_case(args.case_source, args.overrides)
+        result = module.execute(args)
+    except InputError as error:
+        print(f"dropswell {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except SolverError as error:
+        where = f" (last converged time {error.time_reached:.6g} s)" if error.time_reached is not None else ""
+        print(f"dropswell {args.command}: solver failure: {error}{where}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print(f"dropswell {args.command}: interrupted", file=sys.stderr)
+        return 130
+    if result is not None:
+        result = _jsonable(result)
+        if getattr(args, "json", False):
+            print(json.dumps(result))
+        else:
+            render = getattr(module, "render", _render)
+            print(render(result))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
