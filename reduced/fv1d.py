@@ -1,0 +1,461 @@
+"""Level 1: the laterally constrained column under the footprint (``--model fv1d``).
+
+What the model is
+-----------------
+A laterally constrained layer (lateral stretch held at the reference ``l0``)
+of reference thickness ``H = sample.thickness`` and reference area ``A``,
+wetted on its top face ``Z = 0``, insulated at the bottom. In the reference
+thickness coordinate ``Z`` (0 = wetted top, ``H`` = bottom)
+
+    dJ/dt = d/dZ ( l0^2 D_eff(J) dJ/dZ ) = d^2/dZ^2 ( l0^2 Phi(J) ),
+
+``Phi`` the closed-form Kirchhoff potential of :mod:`hierarchy.constitutive`.
+While wet, ``J(0, t) = J_s`` = the lateral equilibrium at ``mu = 0``. The top
+displacement is ``u = (1/J0) int (J - J0) dZ`` = absorbed volume per area.
+
+For a general case this is the column of sample under the footprint
+(``A = pi a^2``), with the polymer beyond the footprint ignored; with
+``side = "roller"`` and ``a = R_s`` it is the exact solution of the full
+problem. For ``contact = "bath"`` the column is the whole sample top
+(``A = pi R_s^2``) wetted on its top face only: the bottom sits on the
+substrate, and the free side wall is outside a 1-D model (the free-swelling
+bath limit is the free-sheet geometry of the diffusivity fit, not this one).
+
+Numerics: see :mod:`reduced.fv1d_kernels` and docs/parts/fv1d.md.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hierarchy.case import Case
+from hierarchy.errors import InputError, SolverError
+from hierarchy.results import RunOptions, RunResult
+from hierarchy.shape import classify_shape
+
+from . import fv1d_kernels as kernels
+
+MODEL = "fv1d"
+# mesh at resolution 1: BASE_CELLS cells, widths growing geometrically by
+# BASE_RATIO from the wetted top (nested refinement: resolution k gives
+# k * BASE_CELLS cells with ratio BASE_RATIO**(1/k), each cell split in k)
+BASE_CELLS = 40
+BASE_RATIO = 1.12
+# local error tolerance: max-norm of the TR-BDF2 estimate per step, in units
+# of the swelling range (J_s - J0)
+DEFAULT_TOLERANCE = 2e-4
+# first step after every change of the top boundary condition, in units of the
+# diffusion time of the first cell h0^2 / D
+FIRST_STEP_FRACTION = 1e-3
+GROWTH_MAX = 4.0
+MAX_STEPS = 400_000
+# simulated regime: the layer counts as "nearly uniform" before the next
+# droplet when max J - min J is below this fraction of one droplet's quantum
+UNIFORM_FRACTION = 0.1
+
+MODES = {"puddle": kernels.PUDDLE, "continuous": kernels.CONTINUOUS, "bath": kernels.BATH, "insulated": kernels.INSULATED}
+
+
+# ---------------------------------------------------------------------------
+# mesh
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ColumnMesh:
+    widths: np.ndarray  # h_i, reference thickness of cell i (top first)
+    centres: np.ndarray  # Z of cell centres
+    distances: np.ndarray  # centre-to-centre distances (n - 1)
+
+
+def graded_mesh(thickness: float, resolution: float = 1.0, base_cells: int = BASE_CELLS,
+                base_ratio: float = BASE_RATIO) -> ColumnMesh:
+    """Cells graded geometrically towards the wetted top ``Z = 0``."""
+    if not (np.isfinite(resolution) and resolution > 0):
+        raise InputError("numerics.resolution", resolution, "a positive refinement factor")
+    cells = max(4, int(round(base_cells * resolution)))
+    ratio = base_ratio ** (base_cells / cells)
+    widths = ratio ** np.arange(cells, dtype=np.float64)
+    widths *= thickness / widths.sum()
+    faces = np.concatenate([[0.0], np.cumsum(widths)])
+    faces[-1] = thickness
+    centres = 0.5 * (faces[:-1] + faces[1:])
+    return ColumnMesh(widths=widths, centres=centres, distances=np.diff(centres))
+
+
+# ---------------------------------------------------------------------------
+# the column problem (what the kernel needs), independent of Case
+# ---------------------------------------------------------------------------
+@dataclass
+class ColumnProblem:
+    constants: np.ndarray  # [chi, G, RT, omega, l0, D]
+    J0: float
+    J_wet: float  # surface value while wet
+    thickness: float
+    mode: str  # puddle | continuous | bath | insulated
+    t_end: float
+    arrivals: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    droplet_height: float = 0.0  # V_d / A
+    contact_end: float = math.inf
+    output_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    resolution: float = 1.0
+    base_cells: int = BASE_CELLS
+    base_ratio: float = BASE_RATIO
+    tolerance: float = DEFAULT_TOLERANCE
+    ramp_time: float = 0.0
+    first_step: float | None = None  # s; default FIRST_STEP_FRACTION h0^2 / D
+    max_step: float = math.inf
+    fixed_step: float = 0.0  # > 0: constant steps, no error control
+    max_steps: int = MAX_STEPS
+    initial: np.ndarray | None = None  # J per cell at t = 0 (default J0)
+
+
+@dataclass
+class ColumnSolution:
+    problem: ColumnProblem
+    mesh: ColumnMesh
+    J: np.ndarray  # final (or last good) state
+    history: np.ndarray  # rows of the kernel history (columns in fv1d_kernels)
+    profiles: np.ndarray  # J at problem.output_times
+    counters: np.ndarray
+    state: np.ndarray
+    status: int
+    wall_time_s: float
+
+    @property
+    def times(self):
+        return self.history[:, kernels.COL_T]
+
+    @property
+    def displacement(self):
+        """Top displacement (m) = absorbed volume per reference area."""
+        return self.history[:, kernels.COL_V]
+
+    @property
+    def flags(self):
+        return self.history[:, kernels.COL_FLAG].astype(np.int64)
+
+    def at_outputs(self, column=kernels.COL_V):
+        """Values of a history column at the output times (one per output)."""
+        rows = self.history[(self.flags & kernels.FLAG_OUTPUT) != 0]
+        return rows[:, column]
+
+
+_COMPILE_TIME: float | None = None
+
+
+def compile_kernels() -> float:
+    """Compile (or load from numba's on-disk cache) the kernels by running a tiny
+    problem once per process; returns the time it took (s)."""
+    global _COMPILE_TIME
+    if _COMPILE_TIME is None:
+        start = time.perf_counter()
+        problem = ColumnProblem(
+            constants=np.array([0.4, 75e3, 2478.957, 1.3157e-4, 1.003 ** (1 / 3), 6.1e-9]),
+            J0=1.003, J_wet=3.8354782656614637, thickness=1e-3, mode="puddle", t_end=2.0,
+            arrivals=np.array([0.0, 1.0]), droplet_height=1e-6, output_times=np.array([0.5]),
+            base_cells=5, base_ratio=1.2, resolution=1.0,
+        )
+        _solve(problem)
+        _COMPILE_TIME = time.perf_counter() - start
+    return _COMPILE_TIME
+
+
+def _solve(problem: ColumnProblem) -> ColumnSolution:
+    mesh = graded_mesh(problem.thickness, problem.resolution, problem.base_cells, problem.base_ratio)
+    n = mesh.widths.size
+    D = float(problem.constants[5])
+    if problem.initial is None:
+        J = np.full(n, float(problem.J0))
+    else:
+        J = np.array(problem.initial, dtype=np.float64)
+        if J.shape != (n,):
+            raise InputError("initial", J.shape, f"one value per cell ({n})")
+    first = problem.first_step
+    if first is None:
+        first = FIRST_STEP_FRACTION * mesh.widths[0] ** 2 / D
+    outputs = np.ascontiguousarray(np.sort(np.asarray(problem.output_times, dtype=np.float64)))
+    arrivals = np.ascontiguousarray(np.sort(np.asarray(problem.arrivals, dtype=np.float64)))
+    arrivals = arrivals[arrivals <= problem.t_end]
+    fixed = float(problem.fixed_step)
+    capacity = (problem.max_steps if fixed <= 0 else int(problem.t_end / fixed) + 10) + 3 * (arrivals.size + outputs.size) + 16
+    capacity = min(capacity, problem.max_steps + 3 * (arrivals.size + outputs.size) + 16)
+    history = np.empty((capacity, kernels.N_COLUMNS))
+    profiles = np.zeros((outputs.size, n))
+    counters = np.zeros(kernels.N_COUNTERS, dtype=np.int64)
+    state = np.zeros(5)
+    tol_abs = float(problem.tolerance) * (float(problem.J_wet) - float(problem.J0))
+    start = time.perf_counter()
+    status = kernels.run_column(
+        J, mesh.widths, mesh.distances, np.ascontiguousarray(problem.constants, dtype=np.float64),
+        float(problem.J0), float(problem.J_wet), int(MODES[problem.mode]), arrivals,
+        float(problem.droplet_height), float(problem.contact_end), outputs, float(problem.t_end),
+        float(problem.ramp_time), tol_abs, float(first), float(problem.max_step), fixed,
+        int(problem.max_steps), float(GROWTH_MAX), history, profiles, counters, state,
+    )
+    wall = time.perf_counter() - start
+    rows = int(counters[kernels.CNT_ROWS])
+    return ColumnSolution(problem, mesh, J, history[:rows].copy(), profiles, counters, state, int(status), wall)
+
+
+def solve_column(problem: ColumnProblem) -> ColumnSolution:
+    """Run a column problem (compiles on first use); raises SolverError on failure."""
+    compile_kernels()
+    solution = _solve(problem)
+    if solution.status != kernels.OK:
+        raise SolverError(_failure_message(solution), time_reached=float(solution.state[0]), state=solution)
+    return solution
+
+
+def _failure_message(solution: ColumnSolution) -> str:
+    reasons = {
+        kernels.FAIL_NEWTON: "Newton did not converge even with the smallest time step",
+        kernels.FAIL_STEPS: f"more than {solution.problem.max_steps} time steps",
+        kernels.FAIL_ROWS: "history buffer full",
+    }
+    return f"fv1d: {reasons.get(solution.status, 'unknown failure')} at t = {solution.state[0]:.6g} s"
+
+
+# ---------------------------------------------------------------------------
+# Case -> column problem -> RunResult
+# ---------------------------------------------------------------------------
+def column_area(case: Case) -> float:
+    """Reference area of the column: the footprint, or the whole top for a bath."""
+    if case.train.contact == "bath":
+        return math.pi * case.sample.radius ** 2
+    return case.train.footprint_area
+
+
+def column_quantized_swelling(case: Case, n) -> np.ndarray:
+    """``J_n`` of the column: ``J0 + n V_d / (A H / J0)`` (equals
+    :func:`hierarchy.classify.quantized_swelling` when the column is the whole sample)."""
+    J0 = case.material.reference_swelling
+    return J0 + np.asarray(n) * case.train.droplet_volume * J0 / (column_area(case) * case.sample.thickness)
+
+
+def model_note(case: Case) -> str:
+    a, R = case.train.footprint_radius, case.sample.radius
+    if case.train.contact == "bath":
+        return ("fv1d: laterally constrained layer of the whole sample top (area pi R_s^2) wetted on its top "
+                "face for the whole run; side walls are not modelled (bath limit of a layer on a substrate).")
+    exact = case.sample.side == "roller" and abs(a - R) <= 1e-12 * R
+    note = ("fv1d: laterally constrained column under the footprint (area pi a^2, a = "
+            f"{a * 1e3:g} mm), 1-D large-strain diffusion in the thickness; ")
+    if exact:
+        return note + "side = roller and a = R_s: this is the exact solution of the full problem."
+    return note + ("the polymer beyond the footprint and the lateral swelling are ignored "
+                   "(exact only for side = roller with a = R_s).")
+
+
+def problem_from_case(case: Case) -> ColumnProblem:
+    from hierarchy.equilibrium import equilibrium_swelling  # noqa: PLC0415 (scipy; keep module import light)
+    from hierarchy.sorption import check_positive_diffusivity  # noqa: PLC0415
+
+    m, train, run, numerics = case.material, case.train, case.run, case.numerics
+    J0 = m.reference_swelling
+    J_wet = equilibrium_swelling(m, "lateral")
+    check_positive_diffusivity(m, J0, J_wet)
+    area = column_area(case)
+    t_end = run.duration
+    arrivals = np.array(train.arrival_times, dtype=np.float64)
+    train_end = train.end_time
+    outputs = set(float(t) for t in run.output_times)
+    outputs.add(float(t_end))
+    if train_end <= t_end:
+        outputs.add(float(train_end))
+    mode = train.contact
+    contact_end = train_end if mode == "continuous" else math.inf
+    return ColumnProblem(
+        constants=m.constants(), J0=J0, J_wet=J_wet, thickness=case.sample.thickness, mode=mode, t_end=t_end,
+        arrivals=arrivals, droplet_height=train.droplet_volume / area, contact_end=contact_end,
+        output_times=np.array(sorted(outputs)), resolution=float(numerics.resolution),
+        tolerance=float(numerics.time_tolerance or DEFAULT_TOLERANCE),
+        ramp_time=float(numerics.wet_ramp_time or 0.0),
+        max_step=float(numerics.max_time_step or math.inf),
+    )
+
+
+def simulated_regime(case: Case, solution: ColumnSolution) -> tuple[str, dict]:
+    """Temporal regime from the simulation (rule in docs/parts/fv1d.md):
+
+    * ``flooding``: the puddle never empties during the train
+      ``[0, count * period)``;
+    * ``quantized``: every droplet is absorbed before the next lands (the last
+      before ``count * period``) and, at each of those instants, the column is
+      nearly uniform: ``max J - min J <= UNIFORM_FRACTION * dJ`` with ``dJ`` one
+      droplet's quantum ``V_d J0 / (A H)``;
+    * ``matched`` otherwise.
+
+    For ``continuous`` and ``bath`` contact the reported puddle
+    ``dispensed - absorbed`` plays the role of ``q``.
+    """
+    train = case.train
+    times = solution.times
+    flags = solution.flags
+    area = column_area(case)
+    J0 = case.material.reference_swelling
+    quantum = train.droplet_volume * J0 / (area * case.sample.thickness)
+    train_end = min(train.end_time, case.run.duration)
+    arrivals = [t for t in train.arrival_times if t <= case.run.duration]
+    bounds = arrivals[1:] + [train_end]
+    if train.contact == "puddle":
+        empty_times = times[(flags & kernels.FLAG_EMPTIED) != 0]
+    else:
+        dispensed = train.droplet_volume * np.searchsorted(np.asarray(arrivals), times, side="right")
+        reported = dispensed - area * solution.displacement
+        empty_times = times[reported <= 0.0]
+    absorbed_in_period = []
+    spreads = []
+    for t_k, t_next in zip(arrivals, bounds):
+        absorbed_in_period.append(bool(np.any((empty_times > t_k) & (empty_times <= t_next))))
+        before = np.nonzero(np.isclose(times, t_next, rtol=0, atol=1e-12 * max(t_next, 1.0))
+                            & ((flags & (kernels.FLAG_BEFORE_ARRIVAL | kernels.FLAG_OUTPUT | kernels.FLAG_STEP
+                                         | kernels.FLAG_EMPTIED)) != 0))[0]
+        if before.size:
+            row = solution.history[before[0]]
+            spreads.append(float(row[kernels.COL_JMAX] - row[kernels.COL_JMIN]) / quantum)
+        else:
+            spreads.append(float("nan"))
+    emptied_any = bool(np.any(empty_times < train_end))
+    if not emptied_any:
+        regime = "flooding"
+    elif all(absorbed_in_period) and all(s <= UNIFORM_FRACTION for s in spreads):
+        regime = "quantized"
+    else:
+        regime = "matched"
+    details = {
+        "droplets_absorbed_before_next": int(sum(absorbed_in_period)),
+        "droplets": len(arrivals),
+        "max_spread_before_next_over_quantum": float(np.nanmax(spreads)) if spreads else float("nan"),
+        "uniform_fraction": UNIFORM_FRACTION,
+        "quantum_J": quantum,
+    }
+    return regime, details
+
+
+def _surface_parts(case: Case, u: float):
+    """Top surface (axis to edge) and side wall (top to bottom) in current
+    coordinates: the column ``r <= a`` at ``z = H + u``, the unswollen top
+    beyond ``a`` at ``z = H``, the side wall at ``r = R_s``."""
+    a, R, H = case.train.footprint_radius, case.sample.radius, case.sample.thickness
+    if case.train.contact == "bath":
+        a = R
+    r_col = np.linspace(0.0, a, 21)
+    z_col = np.full_like(r_col, H + u)
+    if a < R * (1.0 - 1e-12):
+        r_dry = np.linspace(a, R, 21)
+        top_r, top_z = np.concatenate([r_col, r_dry]), np.concatenate([z_col, np.full_like(r_dry, H)])
+    else:
+        top_r, top_z = r_col, z_col
+    side_z = np.linspace(top_z[-1], 0.0, 11)
+    return top_r, top_z, np.full_like(side_z, R), side_z
+
+
+def _surface_profile(case: Case, u: float) -> tuple[np.ndarray, np.ndarray]:
+    top_r, top_z, side_r, side_z = _surface_parts(case, u)
+    return np.concatenate([top_r, side_r[1:]]), np.concatenate([top_z, side_z[1:]])
+
+
+def _result(case: Case, solution: ColumnSolution, compile_time: float, completed: bool) -> RunResult:
+    problem = solution.problem
+    train = case.train
+    area = column_area(case)
+    hist = solution.history
+    times = hist[:, kernels.COL_T].copy()
+    u = hist[:, kernels.COL_V].copy()
+    absorbed = area * u
+    wet = hist[:, kernels.COL_WET] > 0.5
+    if train.contact == "puddle":
+        puddle = area * hist[:, kernels.COL_Q]
+    else:
+        arrivals = np.asarray(train.arrival_times)
+        puddle = train.droplet_volume * np.searchsorted(arrivals, times, side="right") - absorbed
+    mesh = solution.mesh
+    H = case.sample.thickness
+    profiles, thickness_profiles = {}, {}
+    user_outputs = set(float(t) for t in case.run.output_times) | {float(case.run.duration)}
+    flags = solution.flags
+    output_rows = hist[(flags & kernels.FLAG_OUTPUT) != 0]
+    for k, t_out in enumerate(problem.output_times[: len(output_rows)]):
+        if float(t_out) not in user_outputs:
+            continue
+        profiles[float(t_out)] = _surface_profile(case, float(output_rows[k, kernels.COL_V]))
+        thickness_profiles[float(t_out)] = (mesh.centres.copy(), solution.profiles[k].copy())
+    J = solution.J
+    final_u = float(u[-1])
+    shape = classify_shape(*_surface_parts(case, final_u), case.sample.radius, H)
+    train_end = min(train.end_time, case.run.duration)
+    at_train_end = np.nonzero(np.isclose(times, train_end, rtol=0, atol=1e-12 * max(train_end, 1.0)))[0]
+    train_end_u = float(u[at_train_end[-1]]) if at_train_end.size else float(np.interp(train_end, times, u))
+    regime, regime_details = simulated_regime(case, solution)
+    counters = solution.counters
+    inflow = float(hist[-1, kernels.COL_INFLOW]) * area
+    emptied = times[(flags & kernels.FLAG_EMPTIED) != 0]
+    diagnostics = {
+        "cells": int(mesh.widths.size),
+        "grading_ratio": float(mesh.widths[1] / mesh.widths[0]) if mesh.widths.size > 1 else 1.0,
+        "top_cell_m": float(mesh.widths[0]),
+        "time_tolerance": float(problem.tolerance),
+        "wet_ramp_time_s": float(problem.ramp_time),
+        "column_area_m2": area,
+        "surface_swelling_J": float(problem.J_wet),
+        "quantized_final_J_column": float(column_quantized_swelling(case, len([t for t in train.arrival_times if t <= case.run.duration]))),
+        "newton_iterations": int(counters[kernels.CNT_NEWTON]),
+        "newton_failures": int(counters[kernels.CNT_NEWTON_FAIL]),
+        "rejected_steps": int(counters[kernels.CNT_REJECTED]),
+        "line_search_halvings": int(counters[kernels.CNT_LINESEARCH]),
+        "root_iterations": int(counters[kernels.CNT_ROOT]),
+        "puddle_emptied_times_s": [float(t) for t in emptied],
+        "inflow_volume_m3": inflow,
+        "regime": regime_details,
+        "time_scheme": "TR-BDF2 (order 2, L-stable), embedded error estimate",
+        "space_scheme": "cell-centred FV on a geometrically graded mesh, Kirchhoff-potential fluxes (order 2)",
+    }
+    return RunResult(
+        model=MODEL, model_note=model_note(case), case=case,
+        times=times, center_displacement=u.copy(), max_displacement=np.maximum(u, 0.0),
+        absorbed_volume=absorbed, puddle_volume=puddle, wet=wet,
+        profiles=profiles,
+        final_mean_J=float(np.sum(mesh.widths * J) / H), final_min_J=float(J.min()), final_max_J=float(J.max()),
+        train_end_max_displacement=max(train_end_u, 0.0),
+        temporal_regime=regime, shape=shape,
+        wall_time_s=solution.wall_time_s, compile_time_s=compile_time,
+        steps=int(counters[kernels.CNT_STEPS]),
+        thickness_profiles=thickness_profiles, diagnostics=diagnostics, completed=completed,
+    )
+
+
+def simulate(case: Case, options: RunOptions = RunOptions()) -> RunResult:
+    """Run the column model for ``case`` (see the module docstring).
+
+    Retries once with a ten times tighter tolerance and a hundred times smaller
+    first step before raising :class:`SolverError` (whose ``state`` is the
+    partial :class:`RunResult`). ``options.resume``: a finished result stored
+    by an earlier call (the whole run takes milliseconds, so the model
+    checkpoints once, at the end) is returned when it belongs to the same case.
+    """
+    if options.resume and options.load_checkpoint is not None:
+        stored = options.load_checkpoint()
+        if isinstance(stored, RunResult) and stored.model == MODEL and stored.case == case and stored.completed:
+            return stored
+    compile_time = compile_kernels()
+    problem = problem_from_case(case)
+    solution = _solve(problem)
+    if solution.status != kernels.OK:
+        problem.tolerance /= 10.0
+        problem.first_step = FIRST_STEP_FRACTION * 1e-2 * graded_mesh(
+            problem.thickness, problem.resolution).widths[0] ** 2 / float(problem.constants[5])
+        problem.max_steps *= 4
+        retry = _solve(problem)
+        if retry.status != kernels.OK:
+            partial = _result(case, retry, compile_time, completed=False)
+            raise SolverError(_failure_message(retry), time_reached=float(retry.state[0]), state=partial)
+        solution = retry
+    result = _result(case, solution, compile_time, completed=True)
+    if options.progress is not None:
+        options.progress(case.run.duration, case.run.duration)
+    if options.save_checkpoint is not None:
+        options.save_checkpoint(result)
+    return result

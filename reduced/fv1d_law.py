@@ -1,0 +1,58 @@
+"""The constitutive functions of :mod:`hierarchy.constitutive`, compiled by numba.
+
+No physics is re-derived here. The functions of ``hierarchy.constitutive``
+call each other (``lateral_effective_diffusivity`` calls
+``lateral_chemical_potential_dJ``, which calls ``mixing_potential_dJ``...), and
+numba can only call compiled functions from compiled code. So each function is
+re-bound to a namespace whose names point at the *compiled* versions of its
+callees, and then compiled with ``numba.njit(cache=True)``: the bytecode
+compiled is exactly that of ``hierarchy/constitutive.py`` (``__code__`` is
+shared, not copied from source).
+
+Compilation is lazy (on first call) and cached on disk next to
+``hierarchy/constitutive.py`` (numba's ``__pycache__``), so a second process
+does not recompile.
+"""
+
+from __future__ import annotations
+
+import types
+
+import numba
+import numpy as np
+
+from hierarchy import constitutive as _law
+
+# callees before callers
+_ORDER = (
+    "mixing_potential",
+    "mixing_potential_dJ",
+    "chemical_potential",
+    "lateral_pressure",
+    "lateral_chemical_potential",
+    "lateral_chemical_potential_dJ",
+    "lateral_effective_diffusivity",
+    "_lateral_kirchhoff_antiderivative",
+    "lateral_kirchhoff_potential",
+)
+
+
+def _compile_law():
+    namespace = {"np": np, "__name__": _law.__name__}
+    compiled = {}
+    for name in _ORDER:
+        original = getattr(_law, name)
+        rebound = types.FunctionType(original.__code__, namespace, name, original.__defaults__, original.__closure__)
+        rebound.__qualname__ = original.__qualname__
+        rebound.__doc__ = original.__doc__
+        jitted = numba.njit(cache=True, fastmath=False)(rebound)
+        namespace[name] = jitted
+        compiled[name] = jitted
+    return compiled
+
+
+_COMPILED = _compile_law()
+
+lateral_chemical_potential = _COMPILED["lateral_chemical_potential"]
+lateral_effective_diffusivity = _COMPILED["lateral_effective_diffusivity"]
+lateral_kirchhoff_potential = _COMPILED["lateral_kirchhoff_potential"]
