@@ -32,7 +32,8 @@ def plot_run(result: RunResult, out_dir: Path) -> list[Path]:
     ax_u.plot(t_min, 1e3 * np.asarray(result.center_displacement), "--", label="axial displacement on the axis")
     ax_u.set_ylabel("displacement (mm)")
     ax_u.legend(loc="best", fontsize=8)
-    ax_q.plot(t_min, 1e9 * np.asarray(result.puddle_volume), color="tab:blue", label="puddle volume")
+    puddle_label = "puddle volume" if case.train.contact == "puddle" else "dispensed - absorbed (unlimited reservoir)"
+    ax_q.plot(t_min, 1e9 * np.asarray(result.puddle_volume), color="tab:blue", label=puddle_label)
     ax_q.plot(t_min, 1e9 * np.asarray(result.absorbed_volume), color="tab:green", label="absorbed volume")
     ax_q.set_ylabel("volume (uL)")
     ax_q.set_xlabel("time (min)")
@@ -51,7 +52,7 @@ def plot_run(result: RunResult, out_dir: Path) -> list[Path]:
     if result.profiles:
         fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
         R, H = case.sample.radius, case.sample.thickness
-        ax.plot([0, R, R], [H * 1e3, H * 1e3, 0], color="0.6", lw=1, ls=":", label="reference state")
+        ax.plot([0, R * 1e3, R * 1e3], [H * 1e3, H * 1e3, 0], color="0.6", lw=1, ls=":", label="reference state")
         for time in sorted(result.profiles):
             r, z = result.profiles[time]
             ax.plot(np.asarray(r) * 1e3, np.asarray(z) * 1e3, label=f"t = {time / 60:.3g} min")
