@@ -39,6 +39,7 @@ point in flight when the sweep dies is recomputed from its start.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import importlib
 import itertools
@@ -256,12 +257,16 @@ def parse_sweep(raw: dict, base_dir: Path | str = ".") -> Sweep:
         bad = sorted(unknown)[0]
         raise InputError(bad, raw[bad], "a sweep-file key among: " + ", ".join(SWEEP_KEYS))
     base = raw.get("base")
-    if not isinstance(base, str) or not base:
+    if isinstance(base, dict):  # an inline case table (programmatic sweeps, e.g. the regime map)
+        base_raw = copy.deepcopy(base)
+        base_source = base = str(base_raw.pop("name", "custom"))
+    elif not isinstance(base, str) or not base:
         raise InputError("base", base if base is not None else "(missing)", "a case preset name or a case TOML path")
-    base_source = base
-    if base.endswith(".toml") and not Path(base).is_absolute():
-        base_source = str(Path(base_dir) / base)
-    base_raw, _ = raw_case(base_source)
+    else:
+        base_source = base
+        if base.endswith(".toml") and not Path(base).is_absolute():
+            base_source = str(Path(base_dir) / base)
+        base_raw, _ = raw_case(base_source)
     model = raw.get("model", "fv1d")
     if not isinstance(model, str) or (model not in MODELS and ":" not in model):
         raise InputError("model", model, "one of: " + ", ".join(MODELS) + " (or 'package.module:function')")
@@ -312,8 +317,9 @@ def load_sweep(path: Path | str) -> Sweep:
     return parse_sweep(raw, base_dir=path.parent)
 
 
-def make_sweep(base: str, model: str, axes: dict, base_overrides=(), description: str = "") -> Sweep:
-    """Programmatic sweeps (the regime map): ``axes`` as in a file's [sweep] table."""
+def make_sweep(base, model: str, axes: dict, base_overrides=(), description: str = "") -> Sweep:
+    """Programmatic sweeps (the regime map): ``axes`` as in a file's [sweep] table; ``base`` a
+    preset name, a case TOML path or a raw case table (whose ``name`` key names the case)."""
     raw = {"base": base, "model": model, "set": list(base_overrides), "sweep": axes}
     if description:
         raw["description"] = description
@@ -493,9 +499,10 @@ def _progress(total: int, show: bool | None, desc: str):
     return tqdm(total=total, desc=desc, unit="point", file=sys.stderr, leave=False)
 
 
-def _run_local(pending, model, workers, on_done):
-    if workers <= 1 or len(pending) <= 1:
-        for point in pending:
+def _run_local(tasks, workers, on_done):
+    """``tasks``: list of (point, model)."""
+    if workers <= 1 or len(tasks) <= 1:
+        for point, model in tasks:
             on_done(point, evaluate_point(point.case, model))
         return
     import concurrent.futures
@@ -505,8 +512,8 @@ def _run_local(pending, model, workers, on_done):
     # elsewhere the platform's default (spawn) re-imports the model once per worker.
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods and sys.platform.startswith("linux") else None)
-    with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=context) as pool:
-        futures = {pool.submit(evaluate_point, point.case, model): point for point in pending}
+    with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context) as pool:
+        futures = {pool.submit(evaluate_point, point.case, model): point for point, model in tasks}
         try:
             for future in concurrent.futures.as_completed(futures):
                 on_done(futures[future], future.result())
@@ -516,7 +523,7 @@ def _run_local(pending, model, workers, on_done):
             raise
 
 
-def _run_dask(pending, model, workers, scheduler, on_done, processes=True):
+def _run_dask(tasks, workers, scheduler, on_done, processes=True):
     import logging
 
     from distributed import Client, LocalCluster, as_completed
@@ -533,7 +540,7 @@ def _run_dask(pending, model, workers, scheduler, on_done, processes=True):
         client = Client(cluster)
     try:
         futures = {client.submit(evaluate_point, point.case, model, key=f"dropswell-point-{point.key}", pure=False): point
-                   for point in pending}
+                   for point, model in tasks}
         for future in as_completed(list(futures)):
             on_done(futures[future], future.result())
     finally:
@@ -553,31 +560,35 @@ class SweepStats:
     workers: int
 
 
-def run_sweep(sweep: Sweep, out_dir: Path | str, executor: str = "local", workers: int | None = None,
-              scheduler: str | None = None, progress: bool | None = None, retry_failed: bool = False,
-              dask_processes: bool = True, write_dataset: bool = True):
-    """Compute every unfinished point of ``sweep`` into the store in ``out_dir``;
-    return ``(dataset, stats)`` (the dataset is also written to ``DIR/sweep.nc``)."""
+def _check_executor(executor, workers, scheduler):
+    if scheduler:
+        executor = "dask"
     if executor not in EXECUTORS:
         raise InputError("--executor", executor, "one of: " + ", ".join(EXECUTORS))
-    if scheduler and executor != "dask":
-        executor = "dask"
     workers = default_workers() if workers is None else workers
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InputError("--workers", workers, "a positive whole number")
-    started = time.perf_counter()
-    store = Store(out_dir)
-    points = sweep.points()
-    store.write_json("sweep.json", sweep.to_dict() | {"points": [
-        {"index": list(p.index), "key": p.key, "overrides": list(p.overrides)} for p in points]})
-    pending, seen = [], set()
-    for point in points:
-        if point.key in seen or store.finished(point.key, retry_failed):
-            continue
-        seen.add(point.key)
-        pending.append(point)
-    bar = _progress(len(pending), progress, "sweep")
-    counts = {"computed": 0, "failed": 0}
+    return executor, workers
+
+
+def compute(jobs, store: Store, executor: str = "local", workers: int | None = None, scheduler: str | None = None,
+            progress: bool | None = None, retry_failed: bool = False, dask_processes: bool = True,
+            desc: str = "sweep") -> dict:
+    """Compute the unfinished points of several sweeps in one pool (so every core stays busy).
+
+    ``jobs``: list of (sweep, points). Each finished point is saved in ``store`` at once.
+    Returns counts ``{"computed", "failed", "executor", "workers"}``.
+    """
+    executor, workers = _check_executor(executor, workers, scheduler)
+    tasks, seen = [], set()
+    for sweep, points in jobs:
+        for point in points:
+            if point.key in seen or store.finished(point.key, retry_failed):
+                continue
+            seen.add(point.key)
+            tasks.append((point, sweep.model))
+    bar = _progress(len(tasks), progress, desc)
+    counts = {"computed": 0, "failed": 0, "executor": executor, "workers": workers}
 
     def on_done(point, record):
         record = record | {"key": point.key, "overrides": list(point.overrides), "case": point.case.to_dict()}
@@ -588,14 +599,35 @@ def run_sweep(sweep: Sweep, out_dir: Path | str, executor: str = "local", worker
             bar.update(1)
 
     try:
-        if pending:
+        if tasks:
             if executor == "dask":
-                _run_dask(pending, sweep.model, workers, scheduler, on_done, processes=dask_processes)
+                _run_dask(tasks, workers, scheduler, on_done, processes=dask_processes)
             else:
-                _run_local(pending, sweep.model, workers, on_done)
+                _run_local(tasks, workers, on_done)
     finally:
         if bar is not None:
             bar.close()
+    return counts
+
+
+def run_sweep(sweep: Sweep, out_dir: Path | str, executor: str = "local", workers: int | None = None,
+              scheduler: str | None = None, progress: bool | None = None, retry_failed: bool = False,
+              dask_processes: bool = True, write_dataset: bool = True):
+    """Compute every unfinished point of ``sweep`` into the store in ``out_dir``;
+    return ``(dataset, stats)`` (the dataset is also written to ``DIR/sweep.nc``).
+
+    ``workers``: processes (default: the cores available); 1 runs in this process.
+    ``executor="dask"`` starts a LocalCluster of ``workers`` single-threaded worker
+    processes (threads with ``dask_processes=False``) unless ``scheduler`` names a
+    running scheduler, whose workers are then used as they are.
+    """
+    started = time.perf_counter()
+    executor, workers = _check_executor(executor, workers, scheduler)
+    store = Store(out_dir)
+    points = sweep.points()
+    store.write_json("sweep.json", sweep.to_dict() | {"points": [
+        {"index": list(p.index), "key": p.key, "overrides": list(p.overrides)} for p in points]})
+    counts = compute([(sweep, points)], store, executor, workers, scheduler, progress, retry_failed, dask_processes)
     dataset = collect(sweep, store, points)
     if write_dataset:
         write_netcdf(dataset, Path(out_dir) / DATASET_NAME)
