@@ -145,11 +145,11 @@ def main(argv=None) -> int:
         return 130
     if result is not None:
         result = _jsonable(result)
-        if getattr(args, "json", False):
-            print(json.dumps(result))
-        else:
-            render = getattr(module, "render", _render)
-            print(render(result))
+        text = json.dumps(result) if getattr(args, "json", False) else getattr(module, "render", _render)(result)
+        try:
+            print(text)
+        except BrokenPipeError:  # e.g. piped into head: not an error of ours
+            sys.stderr.close()
     return 0
 
 

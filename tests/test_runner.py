@@ -1,0 +1,110 @@
+"""`dropswell run`: files, columns, rows, exit statuses, checkpoints."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dropswell import runner
+from dropswell.cli import main
+from hierarchy.case import load_case
+from hierarchy.errors import SolverError
+
+SUMMARY_KEYS = {
+    "model", "model_note", "case", "temporal_regime", "geometric_case", "timescales", "shape",
+    "center_displacement_m", "max_displacement_m", "dispensed_volume_m3", "absorbed_volume_m3",
+    "puddle_volume_m3", "mass_balance_error", "final_mean_J", "final_min_J", "final_max_J",
+    "train_end_max_displacement_m", "wall_time_s", "compile_time_s", "steps",
+}
+
+
+@pytest.fixture(scope="module")
+def puddle_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    proc = subprocess.run(
+        [sys.executable, "-m", "dropswell.cli", "run", "seed-disc", "--model", "fv1d", "--out", str(out),
+         "--set", "train.contact=puddle", "--set", "train.count=6", "--set", "run.duration=3 min",
+         "--set", 'run.output_times=["30 s", "1 min", "3 min"]', "--json"],
+        capture_output=True, text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return out, json.loads(proc.stdout)
+
+
+def test_run_writes_the_contract_files(puddle_run):
+    out, printed = puddle_run
+    for name in ("summary.json", "timeseries.csv", "profiles.csv", "timeseries.png", "profiles.png"):
+        assert (out / name).exists(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(summary)
+    assert summary["case"]["sample"]["thickness"] == pytest.approx(1e-3)  # inputs in SI
+    assert summary["dispensed_volume_m3"] == pytest.approx(6e-8)
+    assert summary["mass_balance_error"] < 1e-9
+    assert summary["absorbed_volume_m3"] + summary["puddle_volume_m3"] == pytest.approx(6e-8, rel=1e-9)
+    assert printed["out"] == str(out)
+
+
+def test_timeseries_has_a_row_at_every_arrival_and_output_time(puddle_run):
+    out, _ = puddle_run
+    with open(out / "timeseries.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert list(rows[0]) == ["time_s", "center_displacement_m", "max_displacement_m", "absorbed_volume_m3",
+                             "puddle_volume_m3", "wet"]
+    times = np.array([float(r["time_s"]) for r in rows])
+    for t in [15.0 * k for k in range(6)] + [30.0, 60.0, 180.0]:
+        assert np.min(np.abs(times - t)) < 1e-9, t
+    assert np.all(np.diff(times) >= 0)
+    with open(out / "profiles.csv") as handle:
+        profile_rows = list(csv.DictReader(handle))
+    assert list(profile_rows[0]) == ["time_s", "r_m", "z_m"]
+    assert {float(r["time_s"]) for r in profile_rows} == {30.0, 60.0, 180.0}
+
+
+def _failing_model(case, options):
+    from reduced import fv1d
+
+    partial = fv1d.simulate(case)
+    partial.completed = False
+    raise SolverError("Newton did not converge after 8 step cuts", time_reached=42.0, state=partial)
+
+
+def test_solver_failure_exits_3_and_keeps_the_last_state(tmp_path, monkeypatch, capsys):
+    import types
+
+    fake = types.ModuleType("fake_model")
+    fake.simulate = _failing_model
+    monkeypatch.setitem(sys.modules, "fake_model", fake)
+    monkeypatch.setitem(runner.MODELS, "fv1d", "fake_model")
+    code = main(["run", "seed-disc", "--set", "run.duration=1 min", "--set", 'run.output_times=["1 min"]',
+                 "--out", str(tmp_path), "--quiet"])
+    assert code == 3
+    err = capsys.readouterr().err
+    assert "Newton did not converge" in err and "42" in err
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["completed"] is False and "failure" in summary
+
+
+def test_resume_refuses_a_checkpoint_of_another_case(tmp_path, capsys):
+    import pickle
+
+    (tmp_path / runner.CHECKPOINT).write_bytes(pickle.dumps({"key": "not-this-case", "state": None}))
+    code = main(["run", "seed-disc", "--out", str(tmp_path), "--resume", "--quiet"])
+    assert code == 2
+    assert "--resume" in capsys.readouterr().err
+
+
+def test_case_hash_changes_with_any_input():
+    a = load_case("seed-disc")
+    b = load_case("seed-disc", ["material.diffusivity=6.2e-9"])
+    assert runner.case_hash(a, "fv1d") != runner.case_hash(b, "fv1d")
+    assert runner.case_hash(a, "fv1d") != runner.case_hash(a, "fe")
+    assert runner.case_hash(a, "fv1d") == runner.case_hash(load_case("seed-disc"), "fv1d")
+
+
+def test_unknown_model_is_bad_input(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "seed-disc", "--model", "magic"])
+    assert exit_info.value.code == 2
