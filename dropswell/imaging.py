@@ -461,6 +461,11 @@ def profiles_from_images(
         raise InputError("IMAGE", "(none)", "at least one image")
     if (pixel_size is None) == (reference_width is None):
         raise InputError("--pixel-size", pixel_size, "exactly one of --pixel-size or --reference-width")
+    # cheap checks of the arguments first, then the images
+    if pixel_size is not None:
+        parse_pixel_size(pixel_size)
+    else:
+        parse_pixel_size(reference_width, "--reference-width")
     times = times_from_csv(times_csv, images) if times_csv else [time_from_name(p) for p in images]
     if any(t < 0 for t in times):
         raise InputError("times", min(times), "non-negative image times")
