@@ -52,6 +52,7 @@ DEFAULT_TOLERANCE = 2e-4
 # diffusion time of the first cell h0^2 / D
 FIRST_STEP_FRACTION = 1e-3
 GROWTH_MAX = 4.0
+TOP_CELLS_PER_DROPLET_LAYER = 20.0
 MAX_STEPS = 400_000
 # simulated regime: the layer counts as "nearly uniform" before the next
 # droplet when max J - min J is below this fraction of one droplet's quantum
@@ -71,18 +72,37 @@ class ColumnMesh:
 
 
 def graded_mesh(thickness: float, resolution: float = 1.0, base_cells: int = BASE_CELLS,
-                base_ratio: float = BASE_RATIO) -> ColumnMesh:
-    """Cells graded geometrically towards the wetted top ``Z = 0``."""
+                base_ratio: float = BASE_RATIO, top_cell: float | None = None) -> ColumnMesh:
+    """Cells graded geometrically towards the wetted top ``Z = 0``.
+
+    At resolution 1: ``base_cells`` cells growing by ``base_ratio``, or more
+    cells (same ratio) if needed to make the top cell no thicker than
+    ``top_cell``. Resolution ``k`` multiplies the cell count by ``k`` and takes
+    the ``k``-th root of the ratio, which splits every cell into ``k``
+    (nested meshes for the convergence tests).
+    """
     if not (np.isfinite(resolution) and resolution > 0):
         raise InputError("numerics.resolution", resolution, "a positive refinement factor")
-    cells = max(4, int(round(base_cells * resolution)))
-    ratio = base_ratio ** (base_cells / cells)
+    cells_1 = base_cells
+    if top_cell is not None and top_cell > 0:
+        needed = math.log1p(thickness * (base_ratio - 1.0) / top_cell) / math.log(base_ratio)
+        cells_1 = max(base_cells, int(math.ceil(needed - 1e-9)))
+    cells = max(4, int(round(cells_1 * resolution)))
+    ratio = base_ratio ** (cells_1 / cells)
     widths = ratio ** np.arange(cells, dtype=np.float64)
     widths *= thickness / widths.sum()
     faces = np.concatenate([[0.0], np.cumsum(widths)])
     faces[-1] = thickness
     centres = 0.5 * (faces[:-1] + faces[1:])
     return ColumnMesh(widths=widths, centres=centres, distances=np.diff(centres))
+
+
+def droplet_top_cell(droplet_height: float, J0: float, J_wet: float) -> float:
+    """Top cell at resolution 1 for droplet contact: a twentieth of the reference
+    thickness that holds one droplet at the surface swelling,
+    ``(V_d / A) J0 / (J_s - J0) / TOP_CELLS_PER_DROPLET_LAYER`` (2.2 um for 10 uL on a
+    5 mm footprint). Scales like a length, so the invariances stay exact."""
+    return droplet_height * J0 / (J_wet - J0) / TOP_CELLS_PER_DROPLET_LAYER
 
 
 # ---------------------------------------------------------------------------
@@ -110,6 +130,7 @@ class ColumnProblem:
     fixed_step: float = 0.0  # > 0: constant steps, no error control
     max_steps: int = MAX_STEPS
     initial: np.ndarray | None = None  # J per cell at t = 0 (default J0)
+    top_cell: float | None = None  # largest top cell at resolution 1 (m), see graded_mesh
 
 
 @dataclass
@@ -163,8 +184,13 @@ def compile_kernels() -> float:
     return _COMPILE_TIME
 
 
+def problem_mesh(problem: ColumnProblem) -> ColumnMesh:
+    return graded_mesh(problem.thickness, problem.resolution, problem.base_cells, problem.base_ratio,
+                       problem.top_cell)
+
+
 def _solve(problem: ColumnProblem) -> ColumnSolution:
-    mesh = graded_mesh(problem.thickness, problem.resolution, problem.base_cells, problem.base_ratio)
+    mesh = problem_mesh(problem)
     n = mesh.widths.size
     D = float(problem.constants[5])
     if problem.initial is None:
@@ -200,8 +226,36 @@ def _solve(problem: ColumnProblem) -> ColumnSolution:
     return ColumnSolution(problem, mesh, J, history[:rows].copy(), profiles, counters, state, int(status), wall)
 
 
+def check_diffusivity(problem: ColumnProblem) -> None:
+    """:class:`InputError` unless ``D_eff > 0`` on the whole range of ``J`` the
+    column can reach (initial values .. surface value): a spinodal there makes
+    the diffusion problem ill-posed (the solver would return noise, not a result).
+
+    With the Flory–Huggins law of :mod:`hierarchy.constitutive` a case file
+    cannot produce this (the lateral equilibrium at ``mu = 0`` lies below the
+    spinodal); a prescribed surface value or initial state can.
+    """
+    from hierarchy import constitutive as law  # noqa: PLC0415
+
+    values = [float(problem.J0), float(problem.J_wet)]
+    if problem.initial is not None:
+        values += [float(np.min(problem.initial)), float(np.max(problem.initial))]
+    lo, hi = min(values), max(values)
+    J = np.linspace(lo, hi, 4001)
+    deff = law.lateral_effective_diffusivity(J, *[float(x) for x in problem.constants])
+    bad = np.nonzero(~(deff > 0))[0]
+    if bad.size:
+        raise InputError(
+            "material", f"chi = {problem.constants[0]:g}, G = {problem.constants[1]:g} Pa",
+            f"D_eff > 0 on the swelling range J = {lo:.4g} .. {hi:.4g} reached by the model "
+            f"(D_eff <= 0 at J = {J[bad[0]]:.4g}: spinodal)",
+        )
+
+
 def solve_column(problem: ColumnProblem) -> ColumnSolution:
-    """Run a column problem (compiles on first use); raises SolverError on failure."""
+    """Run a column problem (compiles on first use); raises InputError for a
+    spinodal in the range reached and SolverError on failure."""
+    check_diffusivity(problem)
     compile_kernels()
     solution = _solve(problem)
     if solution.status != kernels.OK:
@@ -267,9 +321,11 @@ def problem_from_case(case: Case) -> ColumnProblem:
         outputs.add(float(train_end))
     mode = train.contact
     contact_end = train_end if mode == "continuous" else math.inf
+    droplet_height = train.droplet_volume / area
+    top_cell = None if mode == "bath" else droplet_top_cell(droplet_height, J0, J_wet)
     return ColumnProblem(
         constants=m.constants(), J0=J0, J_wet=J_wet, thickness=case.sample.thickness, mode=mode, t_end=t_end,
-        arrivals=arrivals, droplet_height=train.droplet_volume / area, contact_end=contact_end,
+        arrivals=arrivals, droplet_height=droplet_height, contact_end=contact_end, top_cell=top_cell,
         output_times=np.array(sorted(outputs)), resolution=float(numerics.resolution),
         tolerance=float(numerics.time_tolerance or DEFAULT_TOLERANCE),
         ramp_time=float(numerics.wet_ramp_time or 0.0),
@@ -440,13 +496,14 @@ def simulate(case: Case, options: RunOptions = RunOptions()) -> RunResult:
         stored = options.load_checkpoint()
         if isinstance(stored, RunResult) and stored.model == MODEL and stored.case == case and stored.completed:
             return stored
-    compile_time = compile_kernels()
     problem = problem_from_case(case)
+    check_diffusivity(problem)
+    compile_time = compile_kernels()
     solution = _solve(problem)
     if solution.status != kernels.OK:
         problem.tolerance /= 10.0
-        problem.first_step = FIRST_STEP_FRACTION * 1e-2 * graded_mesh(
-            problem.thickness, problem.resolution).widths[0] ** 2 / float(problem.constants[5])
+        problem.first_step = FIRST_STEP_FRACTION * 1e-2 * problem_mesh(problem).widths[0] ** 2 / float(
+            problem.constants[5])
         problem.max_steps *= 4
         retry = _solve(problem)
         if retry.status != kernels.OK:
