@@ -1,0 +1,524 @@
+"""Level 2: axisymmetric large-strain diffusion with a local kinematic closure (``--model fv2d``).
+
+What the model is
+-----------------
+Solvent transport on the reference (r, z) section of the sample, conservative
+finite volumes, mass balance ``dJ/dt = l0^2 Div_ref((J - 1) D/RT C^-1 Grad_ref mu)``
+(DESIGN.md section 2 rewritten in the reference coordinates). Instead of the
+full mechanics, every cell's deformation is *closed* locally:
+``F = diag(a_r, a_theta, lam)`` with ``lam = J/(a_r a_theta)`` and ``P_zz = 0``,
+so that ``mu`` is a local function of ``J`` and of the cell's area stretch
+``A = a_r a_theta``; the lateral stretches come from an axisymmetric
+plane-stress (incompressible) eigenstrain solution driven by the
+depth-averaged free swelling strain (docs/parts/fv2d.md has the derivation,
+the limits it reproduces and its domain of validity):
+
+* the laterally constrained column (side = roller, footprint = whole top):
+  ``a_r = a_theta = l0`` identically, and the model *is* level 1;
+* a uniformly swollen sample with a free side: free isotropic swelling;
+* a swollen skin on dry material: laterally constrained;
+* a swollen disc inside a dry annulus: the plane-stress inclusion.
+
+The top surface is the integral of the axial stretch up each column, the side
+wall the hoop stretch at ``r = R_s``.
+
+Numerics: :mod:`reduced.fv2d_kernels` (TR-BDF2, Kirchhoff face fluxes, banded
+Newton solves, the whole time loop compiled) and :mod:`reduced.fv2d_grid`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hierarchy import constitutive as law
+from hierarchy.case import Case
+from hierarchy.errors import InputError, SolverError
+from hierarchy.results import Field2D, RunOptions, RunResult
+from hierarchy.shape import classify_shape
+
+from . import fv2d_kernels as kernels
+from .fv2d_grid import Grid, build_grid
+
+MODEL = "fv2d"
+# grid at resolution 1 (nested refinement like level 1)
+BASE_AXIAL = 20
+AXIAL_RATIO = 1.2
+BASE_INNER = 16  # radial cells on [0, a]
+BASE_OUTER = 16  # radial cells on [a, R_s]
+RADIAL_RATIO = 1.15
+# time integration: the level-1 defaults (same meaning)
+DEFAULT_TOLERANCE = 2e-4
+FIRST_STEP_FRACTION = 1e-3
+GROWTH_MAX = 4.0
+MAX_STEPS = 200_000
+UNIFORM_FRACTION = 0.1  # simulated regime, as level 1
+MAX_HISTORY_ROWS = 4000  # time-series rows kept in the RunResult (events always kept)
+
+MODES = {"puddle": kernels.PUDDLE, "continuous": kernels.CONTINUOUS, "bath": kernels.BATH}
+
+
+# ---------------------------------------------------------------------------
+# problem set-up (independent of Case so tests can drive it directly)
+# ---------------------------------------------------------------------------
+@dataclass
+class Problem:
+    constants: np.ndarray  # [chi, G, RT, omega, l0, D]
+    J0: float
+    radius: float
+    thickness: float
+    footprint: float
+    side: str  # free | roller
+    bottom: str  # roller | bonded
+    mode: str
+    t_end: float
+    arrivals: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    droplet_volume: float = 0.0
+    contact_end: float = math.inf
+    output_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    resolution: float = 1.0
+    base_axial: int = BASE_AXIAL
+    axial_ratio: float = AXIAL_RATIO
+    base_inner: int = BASE_INNER
+    base_outer: int = BASE_OUTER
+    radial_ratio: float = RADIAL_RATIO
+    tolerance: float = DEFAULT_TOLERANCE
+    ramp_time: float = 0.0
+    first_step: float | None = None
+    max_step: float = math.inf
+    fixed_step: float = 0.0
+    max_steps: int = MAX_STEPS
+    J_scale: float | None = None  # error-tolerance unit (default: lateral J_s - J0)
+    window_length: float | None = None  # closure depth window (default: footprint radius)
+    top_cell: float | None = None  # largest top cell at resolution 1 (m)
+    axial_widths: np.ndarray | None = None  # explicit axial cell heights, top first (overrides the above)
+
+    def wet_parts(self) -> str:
+        if self.mode == "bath":
+            return "top+side" if self.side == "free" else "top"
+        return "footprint"
+
+
+@dataclass
+class Solution:
+    problem: Problem
+    grid: Grid
+    J: np.ndarray
+    snapshots: dict  # output time -> J
+    history: np.ndarray
+    counters: np.ndarray
+    state: np.ndarray
+    status: int
+    wall_time_s: float
+    Jwet: np.ndarray
+
+    @property
+    def times(self):
+        return self.history[:, kernels.COL_T]
+
+    @property
+    def flags(self):
+        return self.history[:, kernels.COL_FLAG].astype(np.int64)
+
+
+def make_grid(problem: Problem) -> Grid:
+    return build_grid(
+        problem.radius, problem.thickness, problem.footprint, float(problem.constants[4]), problem.wet_parts(),
+        resolution=problem.resolution, base_axial=problem.base_axial, axial_ratio=problem.axial_ratio,
+        base_inner=problem.base_inner, base_outer=problem.base_outer, radial_ratio=problem.radial_ratio,
+        window_length=problem.window_length, bonded=problem.bottom == "bonded", top_cell=problem.top_cell,
+        axial_widths=problem.axial_widths,
+    )
+
+
+class _Run:
+    """Kernel arguments and persistent state of one run (picklable for checkpoints)."""
+
+    def __init__(self, problem: Problem):
+        self.problem = problem
+        self.grid = make_grid(problem)
+        n = self.grid.cells
+        self.J = np.full(n, float(problem.J0))
+        self.closure = np.zeros((9, n))
+        nb = self.grid.bc.size
+        J_lat = _lateral_wet_value(problem)
+        self.Jwet = np.full(nb, J_lat)
+        self.Jstart = np.full(nb, float(problem.J0))
+        arrivals = np.sort(np.asarray(problem.arrivals, dtype=np.float64))
+        self.arrivals = np.ascontiguousarray(arrivals[arrivals <= problem.t_end])
+        stops = set(float(t) for t in problem.output_times if 0 < t <= problem.t_end)
+        stops.add(float(problem.t_end))
+        self.stops = sorted(stops)
+        self.next_stop = 0
+        capacity = problem.max_steps + 3 * (self.arrivals.size + len(self.stops)) + 16
+        self.hist = np.zeros((capacity, kernels.N_COLUMNS))
+        self.counters = np.zeros(kernels.N_COUNTERS, dtype=np.int64)
+        self.state = np.zeros(kernels.N_STATE)
+        D = float(problem.constants[5])
+        first = problem.first_step
+        if first is None:
+            first = FIRST_STEP_FRACTION * min(self.grid.dz[0], np.min(np.diff(self.grid.rf))) ** 2 / D
+        self.first = float(first)
+        self.state[kernels.ST_DT] = self.first
+        wet0 = problem.mode in ("continuous", "bath")
+        self.state[kernels.ST_WET] = 1.0 if wet0 else 0.0
+        self.state[kernels.ST_CONTACT_OPEN] = 1.0 if problem.mode == "continuous" else 0.0
+        scale = problem.J_scale if problem.J_scale is not None else J_lat - problem.J0
+        self.tol_abs = float(problem.tolerance) * float(scale)
+        self.snapshots: dict[float, np.ndarray] = {}
+        self.wall = 0.0
+        self.status = kernels.OK
+
+    def advance(self, t_stop: float) -> int:
+        p, g = self.problem, self.grid
+        start = time.perf_counter()
+        status = kernels.run_segment(
+            self.J, float(t_stop), g.V, np.ascontiguousarray(p.constants, dtype=np.float64), float(p.J0), g.kmap,
+            g.rc, g.rf, g.W, p.side == "free", g.dz, g.fp, g.fq, g.ftr, g.fdir, g.bc, g.btr, g.bdir,
+            int(g.bandwidth), int(MODES[p.mode]), self.arrivals, float(p.droplet_volume), float(p.contact_end),
+            float(p.t_end), float(p.ramp_time), self.tol_abs, self.first, float(p.max_step), float(p.fixed_step),
+            int(p.max_steps), float(GROWTH_MAX), self.closure, self.Jwet, self.Jstart, self.hist,
+            self.counters, self.state,
+        )
+        self.wall += time.perf_counter() - start
+        self.status = int(status)
+        return self.status
+
+    def solution(self) -> Solution:
+        rows = int(self.counters[kernels.CNT_ROWS])
+        return Solution(self.problem, self.grid, self.J.copy(), dict(self.snapshots), self.hist[:rows].copy(),
+                        self.counters.copy(), self.state.copy(), self.status, self.wall, self.Jwet.copy())
+
+
+def _lateral_wet_value(problem: Problem) -> float:
+    chi, G, RT, omega, l0, _ = (float(x) for x in problem.constants)
+    return float(kernels.wet_value(l0, np.ascontiguousarray(problem.constants, dtype=np.float64), 3.0))
+
+
+def run_problem(problem: Problem, options: RunOptions | None = None, run: _Run | None = None) -> Solution:
+    """March a problem through all its stops; raises SolverError / InputError."""
+    compile_kernels()
+    run = run or _Run(problem)
+    last_save = time.perf_counter()
+    while run.next_stop < len(run.stops):
+        t_stop = run.stops[run.next_stop]
+        status = run.advance(t_stop)
+        if status != kernels.OK:
+            solution = run.solution()
+            if status == kernels.FAIL_MOBILITY:
+                raise InputError("material", "D_eff <= 0 reached",
+                                 "a material with D_eff > 0 on the swelling range visited (spinodal)")
+            raise SolverError(_failure_message(solution), time_reached=float(run.state[kernels.ST_T]),
+                              state=solution)
+        run.snapshots[t_stop] = run.J.copy()
+        run.next_stop += 1
+        if options is not None:
+            if options.progress is not None:
+                options.progress(t_stop, problem.t_end)
+            if options.save_checkpoint is not None:
+                options.save_checkpoint(run)
+                last_save = time.perf_counter()
+    del last_save
+    return run.solution()
+
+
+def _failure_message(solution: Solution) -> str:
+    reasons = {
+        kernels.FAIL_NEWTON: "Newton did not converge even with the smallest time step",
+        kernels.FAIL_STEPS: f"more than {solution.problem.max_steps} time steps",
+        kernels.FAIL_ROWS: "history buffer full",
+    }
+    return f"fv2d: {reasons.get(solution.status, 'unknown failure')} at t = {solution.state[kernels.ST_T]:.6g} s"
+
+
+_COMPILE_TIME: float | None = None
+
+
+def compile_kernels() -> float:
+    """Compile (or load from numba's cache) by running a tiny problem once per process."""
+    global _COMPILE_TIME
+    if _COMPILE_TIME is None:
+        start = time.perf_counter()
+        tiny = Problem(
+            constants=np.array([0.4, 75e3, 2478.957, 1.3157e-4, 1.003 ** (1 / 3), 6.1e-9]), J0=1.003,
+            radius=2e-3, thickness=1e-3, footprint=1e-3, side="free", bottom="roller", mode="puddle", t_end=2.0,
+            arrivals=np.array([0.0, 1.0]), droplet_volume=1e-12, output_times=np.array([0.5]),
+            base_axial=3, base_inner=2, base_outer=2,
+        )
+        _COMPILE_TIME = 0.0  # guard against recursion
+        _Run(tiny).advance(2.0)
+        _COMPILE_TIME = time.perf_counter() - start
+    return _COMPILE_TIME
+
+
+# ---------------------------------------------------------------------------
+# reconstruction: closure, kinematics, fields
+# ---------------------------------------------------------------------------
+@dataclass
+class Kinematics:
+    a_r: np.ndarray  # (nr, nz) radial stretch (dry-referenced)
+    a_theta: np.ndarray
+    area: np.ndarray  # A = a_r a_theta
+    wall_hoop: np.ndarray  # (nz,) log hoop strain at r = R_s, relative to l0
+    mu: np.ndarray  # (nr, nz)
+    top_u: np.ndarray  # (nr,) axial displacement of the top of each column
+    u_faces: np.ndarray  # (nr, nz + 1) axial displacement at the axial faces (Z order), relative to the reference
+
+
+def kinematics(problem: Problem, grid: Grid, J: np.ndarray) -> Kinematics:
+    n = grid.cells
+    nr, nz = grid.shape
+    closure = np.zeros((9, n))
+    wall = np.zeros(nz)
+    J = np.ascontiguousarray(J, dtype=np.float64)
+    l0 = float(problem.constants[4])
+    kernels.update_closure(J, grid.kmap, grid.rc, grid.rf, grid.W, problem.side == "free", float(problem.J0), l0,
+                           closure[0], closure[1], closure[2], closure[3], closure[4], wall)
+    a_r = closure[2][grid.kmap]
+    a_t = closure[3][grid.kmap]
+    A = closure[4][grid.kmap]
+    Jc = J[grid.kmap]
+    chi, G, RT, omega, _, _ = (float(x) for x in problem.constants)
+    mu = law.lateral_chemical_potential(Jc, chi, G, RT, omega, np.sqrt(A))
+    stretch_excess = Jc / (A * l0) - 1.0  # axial stretch relative to the reference, minus one
+    # integrate from the bottom (Z = H) upwards; faces in Z order (top first)
+    u_faces = np.zeros((nr, nz + 1))
+    u_faces[:, :nz] = np.cumsum((stretch_excess * grid.dz[None, :])[:, ::-1], axis=1)[:, ::-1]
+    return Kinematics(a_r=a_r, a_theta=a_t, area=A, wall_hoop=wall, mu=mu, top_u=u_faces[:, 0], u_faces=u_faces)
+
+
+def surface_profile(problem: Problem, grid: Grid, kin: Kinematics):
+    """Top surface (axis to edge) and side wall (top to bottom), current coordinates,
+    ``z`` from the bottom. Returns ``(top_r, top_z, side_r, side_z)``."""
+    l0 = float(problem.constants[4])
+    H, R = problem.thickness, problem.radius
+    top_r = np.concatenate([[0.0], grid.rc * kin.a_theta[:, 0] / l0, [R * math.exp(kin.wall_hoop[0])]])
+    u = kin.top_u
+    u_edge = u[-1] + (u[-1] - u[-2]) * (R - grid.rc[-1]) / (grid.rc[-1] - grid.rc[-2]) if u.size > 1 else u[-1]
+    top_z = np.concatenate([[u[0]], u, [u_edge]]) + H
+    # side wall: cell-centre rows of the last column, then the bottom corner
+    z_ref = H - grid.Zc
+    u_side_faces = kin.u_faces[-1]
+    u_side = 0.5 * (u_side_faces[:-1] + u_side_faces[1:])
+    side_r = np.concatenate([R * np.exp(kin.wall_hoop), [R * math.exp(kin.wall_hoop[-1])]])
+    side_z = np.concatenate([z_ref + u_side, [0.0]])
+    return top_r, top_z, side_r, side_z
+
+
+def field_snapshot(problem: Problem, grid: Grid, J: np.ndarray, t: float, kin: Kinematics | None = None) -> Field2D:
+    """Reference-mesh field for ParaView: vertices, quads, point and cell data."""
+    kin = kin or kinematics(problem, grid, J)
+    nr, nz = grid.shape
+    l0 = float(problem.constants[4])
+    H = problem.thickness
+    rv = grid.rf
+    zv = H - grid.Zf  # vertex heights, top first
+    R, Z = np.meshgrid(rv, zv, indexing="ij")
+    points = np.column_stack([R.ravel(), Z.ravel()])
+    vid = np.arange((nr + 1) * (nz + 1)).reshape(nr + 1, nz + 1)
+    quads = np.column_stack([vid[:-1, 1:].ravel(), vid[1:, 1:].ravel(), vid[1:, :-1].ravel(), vid[:-1, :-1].ravel()])
+
+    def to_vertices(cell_values):
+        padded = np.pad(cell_values, 1, mode="edge")
+        return 0.25 * (padded[:-1, :-1] + padded[1:, :-1] + padded[:-1, 1:] + padded[1:, 1:])
+
+    Jc = J[grid.kmap]
+    hoop = np.log(kin.a_theta / l0)
+    hoop_v = to_vertices(hoop)
+    hoop_v[-1, :] = np.pad(kin.wall_hoop, 1, mode="edge")[:-1] * 0.5 + np.pad(kin.wall_hoop, 1, mode="edge")[1:] * 0.5
+    ur = R * (np.exp(hoop_v) - 1.0)
+    uf = np.pad(kin.u_faces, ((1, 1), (0, 0)), mode="edge")
+    uz = 0.5 * (uf[:-1, :] + uf[1:, :])
+    displacement = np.column_stack([ur.ravel(), uz.ravel()])
+    Jv = to_vertices(Jc)
+    return Field2D(
+        time=float(t), points=points, cells={"quad": quads},
+        point_data={
+            "displacement": displacement,
+            "J": Jv.ravel(),
+            "mu": to_vertices(kin.mu).ravel(),
+            "solvent_fraction": ((Jv - 1.0) / Jv).ravel(),
+        },
+        cell_data={"J": [Jc.ravel()], "mu": [kin.mu.ravel()], "area_stretch": [kin.area.ravel()]},
+    )
+
+
+# ---------------------------------------------------------------------------
+# Case -> Problem -> RunResult
+# ---------------------------------------------------------------------------
+def problem_from_case(case: Case) -> Problem:
+    from hierarchy.equilibrium import equilibrium_swelling  # noqa: PLC0415
+    from hierarchy.sorption import check_positive_diffusivity  # noqa: PLC0415
+
+    m, s, train, run, numerics = case.material, case.sample, case.train, case.run, case.numerics
+    J0 = m.reference_swelling
+    J_lat = equilibrium_swelling(m, "lateral")
+    check_positive_diffusivity(m, J0, J_lat)
+    train_end = train.end_time
+    outputs = set(float(t) for t in run.output_times)
+    if train_end <= run.duration:
+        outputs.add(float(train_end))
+    return Problem(
+        constants=m.constants(), J0=J0, radius=s.radius, thickness=s.thickness,
+        footprint=min(train.footprint_radius, s.radius), side=s.side, bottom=s.bottom, mode=train.contact,
+        t_end=run.duration, arrivals=np.array(train.arrival_times, dtype=np.float64),
+        droplet_volume=train.droplet_volume,
+        contact_end=train_end if train.contact == "continuous" else math.inf,
+        output_times=np.array(sorted(outputs)), resolution=float(numerics.resolution),
+        tolerance=float(numerics.time_tolerance or DEFAULT_TOLERANCE),
+        ramp_time=float(numerics.wet_ramp_time or 0.0),
+        max_step=float(numerics.max_time_step or math.inf),
+    )
+
+
+def model_note(case: Case) -> str:
+    note = ("fv2d: axisymmetric finite-volume large-strain diffusion on the reference (r, z) section with a local "
+            "kinematic closure (lateral stretches from a plane-stress eigenstrain solution of the depth-averaged "
+            "free swelling strain; P_zz = 0 in every cell); ")
+    if case.sample.side == "roller" and abs(case.train.footprint_radius - case.sample.radius) <= 1e-12 * case.sample.radius:
+        return note + "side = roller and a = R_s: the closure is exact (a laterally constrained column = level 1)."
+    return note + "shapes from the closure, not from full mechanics (see docs: domain of validity)."
+
+
+def simulated_regime(case: Case, solution: Solution) -> tuple[str, dict]:
+    """The level-1 rule on the whole sample (docs/parts/fv2d.md): flooding when
+    the puddle never empties during ``[0, count * period)``; quantized when
+    every droplet is absorbed before the next and then ``max J - min J <=
+    UNIFORM_FRACTION * V_d J0 / V_ref``; matched otherwise. For continuous and
+    bath contact the reported puddle ``dispensed - absorbed`` plays ``q``."""
+    train = case.train
+    times = solution.times
+    flags = solution.flags
+    hist = solution.history
+    J0 = case.material.reference_swelling
+    quantum = train.droplet_volume * J0 / case.sample.reference_volume
+    train_end = min(train.end_time, case.run.duration)
+    arrivals = [t for t in train.arrival_times if t <= case.run.duration]
+    bounds = arrivals[1:] + [train_end]
+    if train.contact == "puddle":
+        empty_times = times[(flags & kernels.FLAG_EMPTIED) != 0]
+    else:
+        dispensed = train.droplet_volume * np.searchsorted(np.asarray(arrivals), times, side="right")
+        empty_times = times[(dispensed - hist[:, kernels.COL_V]) <= 0.0]
+    absorbed = []
+    spreads = []
+    for t_k, t_next in zip(arrivals, bounds):
+        absorbed.append(bool(np.any((empty_times > t_k) & (empty_times <= t_next))))
+        at = np.nonzero(np.isclose(times, t_next, rtol=0, atol=1e-12 * max(t_next, 1.0)))[0]
+        if at.size:
+            row = hist[at[0]]
+            spreads.append(float(row[kernels.COL_JMAX] - row[kernels.COL_JMIN]) / quantum)
+        else:
+            spreads.append(float("nan"))
+    if not np.any(empty_times < train_end):
+        regime = "flooding"
+    elif all(absorbed) and all(s <= UNIFORM_FRACTION for s in spreads):
+        regime = "quantized"
+    else:
+        regime = "matched"
+    return regime, {
+        "droplets_absorbed_before_next": int(sum(absorbed)),
+        "droplets": len(arrivals),
+        "max_spread_before_next_over_quantum": float(np.nanmax(spreads)) if spreads else float("nan"),
+        "uniform_fraction": UNIFORM_FRACTION,
+        "quantum_J": quantum,
+    }
+
+
+def _timeseries_rows(solution: Solution) -> np.ndarray:
+    """Indices of the rows reported: every event row, thinned step rows, one row per time."""
+    flags = solution.flags
+    times = solution.times
+    keep_flags = kernels.FLAG_ARRIVAL | kernels.FLAG_OUTPUT | kernels.FLAG_EMPTIED | kernels.FLAG_CONTACT_END \
+        | kernels.FLAG_START | kernels.FLAG_END
+    events = (flags & keep_flags) != 0
+    steps = np.nonzero(~events & ((flags & kernels.FLAG_BEFORE_ARRIVAL) == 0))[0]
+    stride = max(1, int(math.ceil(steps.size / MAX_HISTORY_ROWS)))
+    chosen = np.zeros(times.size, dtype=bool)
+    chosen[events] = True
+    chosen[steps[::stride]] = True
+    idx = np.nonzero(chosen)[0]
+    # one row per time: the last one (e.g. after a droplet has been added)
+    last = np.ones(idx.size, dtype=bool)
+    last[:-1] = times[idx[1:]] > times[idx[:-1]]
+    return idx[last]
+
+
+def _result(case: Case, solution: Solution, compile_time: float, completed: bool) -> RunResult:
+    problem, grid = solution.problem, solution.grid
+    hist = solution.history
+    rows = _timeseries_rows(solution)
+    times = hist[rows, kernels.COL_T]
+    absorbed = hist[rows, kernels.COL_V]
+    if case.train.contact == "puddle":
+        puddle = hist[rows, kernels.COL_Q]
+    else:
+        arrivals = np.asarray([t for t in case.train.arrival_times], dtype=float)
+        puddle = case.train.droplet_volume * np.searchsorted(arrivals, times, side="right") - absorbed
+    profiles = {}
+    fields = []
+    for t, J in sorted(solution.snapshots.items()):
+        kin = kinematics(problem, grid, J)
+        top_r, top_z, side_r, side_z = surface_profile(problem, grid, kin)
+        profiles[float(t)] = (np.concatenate([top_r, side_r]), np.concatenate([top_z, side_z]))
+        fields.append(field_snapshot(problem, grid, J, t, kin))
+    kin = kinematics(problem, grid, solution.J)
+    top_r, top_z, side_r, side_z = surface_profile(problem, grid, kin)
+    shape = classify_shape(top_r, top_z, side_r, side_z, problem.radius, problem.thickness)
+    train_end = min(case.train.end_time, float(hist[-1, kernels.COL_T]))
+    at_end = np.nonzero(hist[:, kernels.COL_T] <= train_end * (1 + 1e-12))[0]
+    train_end_umax = float(hist[at_end[-1], kernels.COL_UMAX]) if at_end.size else float("nan")
+    V = grid.V
+    J = solution.J
+    regime, regime_details = simulated_regime(case, solution)
+    c = solution.counters
+    diagnostics = {
+        "inflow_volume_m3": float(solution.state[kernels.ST_INFLOW]),
+        "grid": {"nr": int(grid.shape[0]), "nz": int(grid.shape[1]), "cells": grid.cells,
+                 "bandwidth": int(grid.bandwidth), "resolution": problem.resolution},
+        "rejected_steps": int(c[kernels.CNT_REJECTED]),
+        "newton_iterations": int(c[kernels.CNT_NEWTON]),
+        "puddle_emptied": int(c[kernels.CNT_EMPTIED]),
+        "root_iterations": int(c[kernels.CNT_ROOT]),
+        "line_search_halvings": int(c[kernels.CNT_LINESEARCH]),
+        "time_tolerance": problem.tolerance,
+        "wet_ramp_time_s": problem.ramp_time,
+        "first_step_s": float(FIRST_STEP_FRACTION * min(grid.dz[0], np.min(np.diff(grid.rf))) ** 2
+                              / problem.constants[5]) if problem.first_step is None else problem.first_step,
+        "regime": regime_details,
+        "closure_window_m": float(problem.window_length or problem.footprint),
+        "final_wet_surface_J": [float(solution.Jwet.min()), float(solution.Jwet.max())] if solution.Jwet.size else [],
+        "final_side_hoop_strain_top": float(math.exp(kin.wall_hoop[0]) - 1.0),
+        "linear_solver": "banded LU without pivoting inside numba",
+    }
+    return RunResult(
+        model=MODEL, model_note=model_note(case), case=case,
+        times=times, center_displacement=hist[rows, kernels.COL_UC], max_displacement=hist[rows, kernels.COL_UMAX],
+        absorbed_volume=absorbed, puddle_volume=puddle, wet=hist[rows, kernels.COL_WET] > 0.5,
+        profiles=profiles,
+        final_mean_J=float(np.sum(V * J) / np.sum(V)), final_min_J=float(J.min()), final_max_J=float(J.max()),
+        train_end_max_displacement=train_end_umax, temporal_regime=regime, shape=shape,
+        wall_time_s=float(solution.wall_time_s), compile_time_s=float(compile_time),
+        steps=int(c[kernels.CNT_STEPS]), fields=fields, diagnostics=diagnostics, completed=completed,
+    )
+
+
+def simulate(case: Case, options: RunOptions = RunOptions()) -> RunResult:
+    """Run the level-2 model on a case (see the module docstring)."""
+    problem = problem_from_case(case)
+    compile_time = compile_kernels()
+    run = None
+    if options.resume and options.load_checkpoint is not None:
+        stored = options.load_checkpoint()
+        if isinstance(stored, _Run) and stored.problem.t_end == problem.t_end:
+            run = stored
+    try:
+        solution = run_problem(problem, options, run)
+    except SolverError as error:
+        if isinstance(error.state, Solution):
+            error.state = _result(case, error.state, compile_time, completed=False)
+        raise
+    return _result(case, solution, compile_time, completed=True)

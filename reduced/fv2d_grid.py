@@ -1,0 +1,169 @@
+"""Structured graded grid of the level-2 model and the geometry its kernels need.
+
+The reference (r, z) rectangle ``0 <= r <= R_s``, ``0 <= Z <= H`` (``Z`` the
+reference depth below the top face, ``Z = 0`` the wetted top, as in level 1;
+``z = H - Z`` is the height above the bottom used in the outputs).
+
+* axial cells: geometric widths from the top, the same construction as level 1
+  (``reduced.fv1d.graded_mesh``: nested refinement, resolution ``k`` gives ``k``
+  times the cells with ratio ``ratio**(1/k)``);
+* radial cells: a grid line exactly at the footprint edge ``r = a``, cells
+  graded geometrically towards it from both sides (towards ``r = R_s`` when
+  the footprint is the whole top: the wet-top / side-wall corner).
+
+Cells are numbered so that the shorter grid direction runs fastest: the
+half-bandwidth of the 5-point Jacobian is then ``min(nr, nz)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hierarchy.errors import InputError
+
+
+def graded_widths(length: float, cells: int, ratio: float) -> np.ndarray:
+    """``cells`` widths growing by ``ratio`` from the first, summing to ``length``."""
+    widths = ratio ** np.arange(cells, dtype=np.float64)
+    return widths * (length / widths.sum())
+
+
+def nested_count(base_cells: int, base_ratio: float, resolution: float) -> tuple[int, float]:
+    if not (np.isfinite(resolution) and resolution > 0):
+        raise InputError("numerics.resolution", resolution, "a positive refinement factor")
+    cells = max(2, int(round(base_cells * resolution)))
+    return cells, base_ratio ** (base_cells / cells)
+
+
+def axial_faces(thickness: float, resolution: float, base_cells: int, base_ratio: float,
+                top_cell: float | None = None) -> np.ndarray:
+    """Depths ``Z`` of the axial faces, top (0) first: the construction of level 1's
+    ``graded_mesh`` (more cells at the same ratio when the top cell at resolution 1
+    must be no thicker than ``top_cell``)."""
+    if top_cell is not None and top_cell > 0:
+        needed = math.log1p(thickness * (base_ratio - 1.0) / top_cell) / math.log(base_ratio)
+        base_cells = max(base_cells, int(math.ceil(needed - 1e-9)))
+    cells, ratio = nested_count(base_cells, base_ratio, resolution)
+    widths = graded_widths(thickness, cells, ratio)
+    faces = np.concatenate([[0.0], np.cumsum(widths)])
+    faces[-1] = thickness
+    return faces
+
+
+def radial_faces(radius: float, footprint: float, resolution: float, base_inner: int, base_outer: int,
+                 base_ratio: float) -> np.ndarray:
+    """Radii of the radial faces, axis (0) first, with a face at ``footprint``."""
+    inner_cells, inner_ratio = nested_count(base_inner, base_ratio, resolution)
+    inner = graded_widths(footprint, inner_cells, inner_ratio)[::-1]  # smallest at r = a
+    parts = [inner]
+    if radius - footprint > 1e-9 * radius:
+        outer_cells, outer_ratio = nested_count(base_outer, base_ratio, resolution)
+        parts.append(graded_widths(radius - footprint, outer_cells, outer_ratio))  # smallest at r = a
+    faces = np.concatenate([[0.0], np.cumsum(np.concatenate(parts))])
+    faces[inner_cells] = footprint
+    faces[-1] = radius
+    return faces
+
+
+@dataclass
+class Grid:
+    """Geometry of the finite-volume grid (all SI, reference configuration)."""
+
+    rf: np.ndarray  # radial faces (nr + 1)
+    Zf: np.ndarray  # axial faces as depths below the top (nz + 1)
+    rc: np.ndarray  # radial cell centres
+    Zc: np.ndarray  # axial cell centres (depths)
+    dz: np.ndarray  # axial cell heights, top first
+    kmap: np.ndarray  # (nr, nz) cell number of cell (i, j)
+    bandwidth: int
+    V: np.ndarray  # cell volumes (2 pi included)
+    # interior faces
+    fp: np.ndarray
+    fq: np.ndarray
+    ftr: np.ndarray  # l0^2 area / distance
+    fdir: np.ndarray  # 0 radial, 1 axial
+    # boundary faces that can be wet in this contact mode
+    bc: np.ndarray
+    btr: np.ndarray
+    bdir: np.ndarray
+    barea: np.ndarray
+    W: np.ndarray  # (nz, nz) closure window (rows: cells, weights sum to <= 1)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.kmap.shape
+
+    @property
+    def cells(self) -> int:
+        return int(self.V.size)
+
+
+def closure_window(Zc: np.ndarray, dz: np.ndarray, thickness: float, length: float, bonded: bool) -> np.ndarray:
+    """Weights of the depth average of the closure: ``exp(-|Z - Z'|/length)``
+    normalised over the column; a bonded bottom (no lateral motion at
+    ``Z = H``) scales row ``j`` by ``1 - exp(-(H - Z_j)/length)``."""
+    W = np.exp(-np.abs(Zc[:, None] - Zc[None, :]) / length) * dz[None, :]
+    W /= W.sum(axis=1, keepdims=True)
+    if bonded:
+        W *= (1.0 - np.exp(-(thickness - Zc) / length))[:, None]
+    return np.ascontiguousarray(W)
+
+
+def build_grid(radius: float, thickness: float, footprint: float, l0: float, wet_parts: str, *,
+               resolution: float = 1.0, base_axial: int = 20, axial_ratio: float = 1.2,
+               base_inner: int = 16, base_outer: int = 16, radial_ratio: float = 1.15,
+               window_length: float | None = None, bonded: bool = False, top_cell: float | None = None,
+               axial_widths: np.ndarray | None = None) -> Grid:
+    """Grid and face lists. ``wet_parts``: ``"footprint"`` (top faces with
+    ``r <= a``), ``"top+side"`` (bath with a free side), ``"top"`` (bath with a
+    roller side)."""
+    rf = radial_faces(radius, footprint, resolution, base_inner, base_outer, radial_ratio)
+    if axial_widths is not None:
+        Zf = np.concatenate([[0.0], np.cumsum(np.asarray(axial_widths, dtype=np.float64))])
+        Zf[-1] = thickness
+    else:
+        Zf = axial_faces(thickness, resolution, base_axial, axial_ratio, top_cell)
+    nr, nz = rf.size - 1, Zf.size - 1
+    rc = 0.5 * (rf[:-1] + rf[1:])
+    Zc = 0.5 * (Zf[:-1] + Zf[1:])
+    dz = np.diff(Zf)
+    ii, jj = np.meshgrid(np.arange(nr), np.arange(nz), indexing="ij")
+    kmap = (ii * nz + jj) if nz <= nr else (jj * nr + ii)
+    kmap = np.ascontiguousarray(kmap.astype(np.int64))
+    ring = math.pi * (rf[1:] ** 2 - rf[:-1] ** 2)
+    V = np.empty(nr * nz)
+    V[kmap] = ring[:, None] * dz[None, :]
+    l0sq = l0 * l0
+    fp, fq, ftr, fdir = [], [], [], []
+    for i in range(nr - 1):  # radial faces at rf[i + 1]
+        for j in range(nz):
+            fp.append(kmap[i, j]); fq.append(kmap[i + 1, j])
+            ftr.append(l0sq * 2.0 * math.pi * rf[i + 1] * dz[j] / (rc[i + 1] - rc[i]))
+            fdir.append(0)
+    for i in range(nr):  # axial faces at Zf[j + 1]
+        for j in range(nz - 1):
+            fp.append(kmap[i, j]); fq.append(kmap[i, j + 1])
+            ftr.append(l0sq * ring[i] / (Zc[j + 1] - Zc[j]))
+            fdir.append(1)
+    bc, btr, bdir, barea = [], [], [], []
+    for i in range(nr):
+        if wet_parts != "footprint" or rf[i + 1] <= footprint * (1.0 + 1e-12):
+            bc.append(kmap[i, 0]); btr.append(l0sq * ring[i] / (0.5 * dz[0])); bdir.append(1); barea.append(ring[i])
+    if wet_parts == "top+side":
+        for j in range(nz):
+            area = 2.0 * math.pi * radius * dz[j]
+            bc.append(kmap[nr - 1, j]); btr.append(l0sq * area / (radius - rc[-1])); bdir.append(0)
+            barea.append(area)
+    fp = np.array(fp, dtype=np.int64)
+    fq = np.array(fq, dtype=np.int64)
+    bandwidth = int(np.max(np.abs(fp - fq))) if fp.size else 0
+    length = window_length if window_length is not None else footprint
+    return Grid(
+        rf=rf, Zf=Zf, rc=rc, Zc=Zc, dz=dz, kmap=kmap, bandwidth=max(bandwidth, 1), V=V,
+        fp=fp, fq=fq, ftr=np.array(ftr), fdir=np.array(fdir, dtype=np.int64),
+        bc=np.array(bc, dtype=np.int64), btr=np.array(btr), bdir=np.array(bdir, dtype=np.int64),
+        barea=np.array(barea), W=closure_window(Zc, dz, thickness, length, bonded),
+    )

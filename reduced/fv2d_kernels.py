@@ -1,0 +1,632 @@
+"""Compiled kernels of the level-2 axisymmetric model (``reduced.fv2d``).
+
+Plain arrays only; the geometry (cell volumes, face lists with their
+transmissibilities, the closure's window matrix) is precomputed by
+:mod:`reduced.fv2d_grid`. The whole time loop between two output times —
+droplet arrivals, the puddle emptying, the end of continuous contact, the
+post-train phase — is :func:`run_segment`, one compiled call.
+
+Discretisation (docs/parts/fv2d.md):
+
+* cell-centred finite volumes on the reference (r, z) rectangle, unknown ``J``
+  per cell; ``V_k dJ_k/dt = R_k(J)`` with ``R_k`` the net inflow through the
+  cell's faces;
+* flux through an interior face from cell ``p`` to ``q``:
+  ``F = T (Phi_f(J_p) - Phi_f(J_q))``, ``T = l0^2 area / distance``, where
+  ``Phi_f`` is the closed-form Kirchhoff potential of the face's direction
+  (axial: ``lateral_kirchhoff_potential`` with the face's lateral stretch;
+  radial: ``radial_kirchhoff_potential``) evaluated with the closure frozen
+  on the face. Conservative, and exact for uniform states;
+* a wet boundary face: ``F_in = T_b (Phi(J_b) - Phi(J_c))``, ``T_b = l0^2 area
+  / half-cell``, ``J_b`` solving ``mu(J_b; closure) = 0``;
+* the closure (lateral stretches ``a_r, a_theta`` per cell) is updated after
+  every accepted step from the new ``J`` and held fixed during the next
+  ("lagged"): the mass balance stays exact, the lag is a first-order error in
+  the *kinematics* only, and it vanishes identically for the laterally
+  constrained column (``a_r = a_theta = l0``);
+* TR-BDF2 (gamma = 2 - sqrt 2) with the embedded error estimate, the same
+  integrator, constants, step control and event logic as level 1
+  (:mod:`reduced.fv1d_kernels`), so that the constrained column reproduces
+  level 1 step for step; each Newton system is banded (5-point stencil,
+  half-bandwidth = the shorter grid direction) and solved in place by banded
+  Gaussian elimination without pivoting (the Jacobian ``V - k dR/dJ`` is a
+  column-diagonally-dominant M-matrix since every ``dPhi/dJ > 0``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .fv2d_law import (
+    c_lateral_chemical_potential as lat_mu,
+    c_lateral_chemical_potential_dJ as lat_mu_dJ,
+    c_lateral_effective_diffusivity as axial_mobility,
+    c_lateral_kirchhoff_potential as axial_potential,
+    c_radial_kirchhoff_potential as radial_potential,
+    c_radial_mobility as radial_mobility,
+)
+
+GAMMA = 2.0 - math.sqrt(2.0)
+ERROR_CONSTANT = (-3.0 * GAMMA ** 2 + 4.0 * GAMMA - 2.0) / (12.0 * (2.0 - GAMMA))
+BDF_A = 1.0 / (GAMMA * (2.0 - GAMMA))
+BDF_B = -((1.0 - GAMMA) ** 2) / (GAMMA * (2.0 - GAMMA))
+BDF_C = (1.0 - GAMMA) / (2.0 - GAMMA)
+
+PUDDLE, CONTINUOUS, BATH = 0, 1, 2
+RADIAL, AXIAL = 0, 1
+# history columns
+(COL_T, COL_V, COL_Q, COL_WET, COL_INFLOW, COL_UC, COL_UMAX, COL_JMIN, COL_JMAX, COL_JMEAN, COL_FLAG) = range(11)
+N_COLUMNS = 11
+FLAG_STEP, FLAG_BEFORE_ARRIVAL, FLAG_ARRIVAL, FLAG_OUTPUT, FLAG_EMPTIED, FLAG_CONTACT_END, FLAG_START, FLAG_END = (
+    1, 2, 4, 8, 16, 32, 64, 128)
+(CNT_STEPS, CNT_REJECTED, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_ROOT, CNT_ROWS, CNT_EMPTIED, CNT_LINESEARCH,
+ CNT_ARRIVAL, CNT_OUTPUT, CNT_BADMOBILITY) = range(11)
+N_COUNTERS = 11
+# persistent state (float array)
+(ST_T, ST_Q, ST_INFLOW, ST_DT, ST_ERR, ST_WET, ST_WET_SINCE, ST_CONTACT_OPEN) = range(8)
+N_STATE = 8
+OK, FAIL_NEWTON, FAIL_STEPS, FAIL_ROWS, FAIL_MOBILITY = 0, 1, 2, 3, 4
+
+NEWTON_MAX_ITER = 30
+NEWTON_TOL = 1e-10  # max |delta J| at convergence, as level 1
+J_FLOOR = 1.0 + 1e-12
+POISSON = 0.5  # the network deforms isochorically at fixed J
+
+
+# ---------------------------------------------------------------------------
+# closure
+# ---------------------------------------------------------------------------
+@numba.njit(cache=True)
+def update_closure(J, kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop):
+    """Lateral stretches of every cell from the swelling field (docs/parts/fv2d.md).
+
+    ``eps = ln(J/J0)/3`` is the free (isotropic) swelling strain; ``epsbar`` its
+    average over each column with the window ``W`` (rows = cells, top first);
+    then the axisymmetric plane-stress (incompressible) Lame solution of a
+    layer with eigenstrain ``epsbar``: hoop ``(1+nu)/r^2 int_0^r epsbar s ds + C``,
+    radial ``(1+nu) epsbar - (1+nu)/r^2 int_0^r epsbar s ds + C``, with ``C``
+    from a traction-free (``side_free``) or a roller side wall.
+    """
+    nr, nz = kmap.shape
+    for k in range(J.size):
+        eps[k] = math.log(J[k] / J0) / 3.0
+    for i in range(nr):
+        for j in range(nz):
+            s = 0.0
+            for jj in range(nz):
+                s += W[j, jj] * eps[kmap[i, jj]]
+            epsbar[kmap[i, j]] = s
+    R2 = rf[nr] * rf[nr]
+    nu1 = 1.0 + POISSON
+    for j in range(nz):
+        integral = 0.0
+        for i in range(nr):
+            k = kmap[i, j]
+            e = epsbar[k]
+            inner = integral + 0.5 * e * (rc[i] * rc[i] - rf[i] * rf[i])
+            a_t[k] = inner  # temporarily: int_0^rc epsbar s ds
+            integral += 0.5 * e * (rf[i + 1] * rf[i + 1] - rf[i] * rf[i])
+        if side_free:
+            C = (1.0 - POISSON) * integral / R2
+        else:
+            C = -nu1 * integral / R2
+        wall_hoop[j] = nu1 * integral / R2 + C
+        for i in range(nr):
+            k = kmap[i, j]
+            mean_inner = a_t[k] / (rc[i] * rc[i])
+            hoop = nu1 * mean_inner + C
+            radial = nu1 * epsbar[k] - nu1 * mean_inner + C
+            a_t[k] = l0 * math.exp(hoop)
+            a_r[k] = l0 * math.exp(radial)
+            A[k] = a_r[k] * a_t[k]
+
+
+@numba.njit(cache=True)
+def face_closure(a_r, A, fp, fq, bc, fa_r, fa, ba_r, ba):
+    """Closure frozen on faces: arithmetic mean of ``a_r``, geometric mean of ``A``."""
+    for m in range(fp.size):
+        p, q = fp[m], fq[m]
+        fa_r[m] = 0.5 * (a_r[p] + a_r[q])
+        fa[m] = math.sqrt(math.sqrt(A[p] * A[q]))
+    for b in range(bc.size):
+        c = bc[b]
+        ba_r[b] = a_r[c]
+        ba[b] = math.sqrt(A[c])
+
+
+@numba.njit(cache=True)
+def wet_value(a, c, guess):
+    """``J`` with ``mu(J; a) = 0`` (the closure's surface equilibrium), by
+    safeguarded Newton; ``mu`` increases with ``J`` on the swelling branch."""
+    chi, G, RT, omega = c[0], c[1], c[2], c[3]
+    lo = J_FLOOR
+    hi = 1e8
+    J = guess
+    if not (J > lo and J < hi):
+        J = 2.0
+    for _ in range(200):
+        f = lat_mu(J, chi, G, RT, omega, a)
+        if f > 0.0:
+            hi = J
+        else:
+            lo = J
+        d = lat_mu_dJ(J, chi, G, RT, omega, a)
+        Jn = J - f / d if d > 0.0 else 0.5 * (lo + hi)
+        if not (Jn > lo and Jn < hi):
+            Jn = 0.5 * (lo + hi)
+        if abs(Jn - J) <= 1e-15 * J:
+            return Jn
+        J = Jn
+    return J
+
+
+@numba.njit(cache=True)
+def column_displacement(J, A, kmap, dz, l0, u):
+    """Axial displacement of the top of every column: ``int (J/(A l0) - 1) dz``."""
+    nr, nz = kmap.shape
+    for i in range(nr):
+        s = 0.0
+        for j in range(nz):
+            k = kmap[i, j]
+            s += dz[j] * (J[k] / (A[k] * l0) - 1.0)
+        u[i] = s
+
+
+# ---------------------------------------------------------------------------
+# fluxes, Jacobian, banded solve
+# ---------------------------------------------------------------------------
+@numba.njit(cache=True)
+def face_potential(J, direction, a_r, a, c):
+    chi, G, RT, omega, D = c[0], c[1], c[2], c[3], c[5]
+    if direction == RADIAL:
+        return (radial_potential(J, chi, G, RT, omega, a_r, a, D),
+                radial_mobility(J, chi, G, RT, omega, a_r, a, D))
+    return (axial_potential(J, chi, G, RT, omega, a, D),
+            axial_mobility(J, chi, G, RT, omega, a, D))
+
+
+@numba.njit(cache=True)
+def net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R):
+    """``R_k`` (net inflow into each cell, J m^3/s) and the boundary inflow total."""
+    for k in range(J.size):
+        R[k] = 0.0
+    for m in range(fp.size):
+        p, q = fp[m], fq[m]
+        php, _ = face_potential(J[p], fdir[m], fa_r[m], fa[m], c)
+        phq, _ = face_potential(J[q], fdir[m], fa_r[m], fa[m], c)
+        F = ftr[m] * (php - phq)
+        R[p] -= F
+        R[q] += F
+    total = 0.0
+    if wet:
+        for b in range(bc.size):
+            k = bc[b]
+            phb, _ = face_potential(Jb[b], bdir[b], ba_r[b], ba[b], c)
+            phk, _ = face_potential(J[k], bdir[b], ba_r[b], ba[b], c)
+            F = btr[b] * (phb - phk)
+            R[k] += F
+            total += F
+    return total
+
+
+@numba.njit(cache=True)
+def assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, rhs, bw):
+    """Newton system of ``G(J) = V J - k R(J) - B``: ``AB`` (banded ``dG/dJ``,
+    ``AB[row, bw + col - row]``) and ``rhs = -G``. Returns the smallest mobility."""
+    n = J.size
+    for k in range(n):
+        for d in range(2 * bw + 1):
+            AB[k, d] = 0.0
+        AB[k, bw] = V[k]
+        rhs[k] = -(V[k] * J[k] - B[k])
+    smallest = np.inf
+    for m in range(fp.size):
+        p, q = fp[m], fq[m]
+        php, mp = face_potential(J[p], fdir[m], fa_r[m], fa[m], c)
+        phq, mq = face_potential(J[q], fdir[m], fa_r[m], fa[m], c)
+        T = kstage * ftr[m]
+        F = T * (php - phq)
+        rhs[p] -= F
+        rhs[q] += F
+        AB[p, bw] += T * mp
+        AB[p, bw + q - p] -= T * mq
+        AB[q, bw] += T * mq
+        AB[q, bw + p - q] -= T * mp
+        smallest = min(smallest, mp, mq)
+    if wet:
+        for b in range(bc.size):
+            k = bc[b]
+            phb, mb = face_potential(Jb[b], bdir[b], ba_r[b], ba[b], c)
+            phk, mk = face_potential(J[k], bdir[b], ba_r[b], ba[b], c)
+            T = kstage * btr[b]
+            rhs[k] += T * (phb - phk)
+            AB[k, bw] += T * mk
+            smallest = min(smallest, mk, mb)
+    return smallest
+
+
+@numba.njit(cache=True)
+def band_solve(AB, rhs, bw, x):
+    """Solve the banded system in place (LU without pivoting; ``AB`` is overwritten)."""
+    n = rhs.size
+    for k in range(n):
+        x[k] = rhs[k]
+    for k in range(n):
+        piv = AB[k, bw]
+        last = min(n - 1, k + bw)
+        for r in range(k + 1, last + 1):
+            lik = AB[r, bw + k - r]
+            if lik != 0.0:
+                lik /= piv
+                AB[r, bw + k - r] = lik
+                off = bw - r
+                for col in range(k + 1, last + 1):
+                    AB[r, off + col] -= lik * AB[k, bw + col - k]
+                x[r] -= lik * x[k]
+    for k in range(n - 1, -1, -1):
+        s = x[k]
+        last = min(n - 1, k + bw)
+        for col in range(k + 1, last + 1):
+            s -= AB[k, bw + col - k] * x[col]
+        x[k] = s / AB[k, bw]
+
+
+@numba.njit(cache=True)
+def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
+                 rhs, dx, R, counters):
+    """Solve ``V J - k R(J) = B`` in place. Returns ``(converged, inflow)``."""
+    n = J.size
+    for it in range(NEWTON_MAX_ITER):
+        smallest = assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb,
+                            AB, rhs, bw)
+        if not (smallest > 0.0):
+            counters[CNT_BADMOBILITY] += 1
+            return False, 0.0
+        band_solve(AB, rhs, bw, dx)
+        counters[CNT_NEWTON] += 1
+        scale = 1.0
+        for _ in range(60):
+            ok = True
+            for i in range(n):
+                if not (J[i] + scale * dx[i] > J_FLOOR):
+                    ok = False
+                    break
+            if ok:
+                break
+            scale *= 0.5
+            counters[CNT_LINESEARCH] += 1
+        biggest = 0.0
+        for i in range(n):
+            step = scale * dx[i]
+            J[i] += step
+            if abs(step) > biggest:
+                biggest = abs(step)
+        if not (biggest == biggest):
+            return False, 0.0
+        if biggest <= NEWTON_TOL and scale == 1.0:
+            total = net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
+            return True, total
+    counters[CNT_NEWTON_FAIL] += 1
+    return False, 0.0
+
+
+@numba.njit(cache=True)
+def boundary_values(t, wet_since, Jstart, Jwet, ramp, out):
+    """Surface values while wet: ``Jwet``, or a linear ramp in ``J`` from the
+    cell values at wetting over ``ramp`` seconds (as level 1)."""
+    s = 1.0
+    if ramp > 0.0:
+        s = (t - wet_since) / ramp
+        if s > 1.0:
+            s = 1.0
+        if s < 0.0:
+            s = 0.0
+    for b in range(out.size):
+        out[b] = Jstart[b] + (Jwet[b] - Jstart[b]) * s
+
+
+@numba.njit(cache=True)
+def stage_combine(yn, dt, Fn, Fg, F1):
+    yg = yn + 0.5 * GAMMA * dt * (Fn + Fg)
+    return BDF_A * yg + BDF_B * yn + BDF_C * dt * F1
+
+
+@numba.njit(cache=True)
+def trbdf2_step(Jn, t, dt, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since,
+                Jstart, Jwet, ramp, Jb, AB, bw, Jg, J1, est, B, fn, R, rhs, dx, counters):
+    """One TR-BDF2 step (same stages and estimate as level 1). Returns
+    ``(converged, F_n, F_g, F_1)``, the boundary inflow at the stage points."""
+    n = Jn.size
+    boundary_values(t, wet_since, Jstart, Jwet, ramp, Jb)
+    Fn = net_inflow(Jn, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
+    for i in range(n):
+        fn[i] = R[i] / V[i]
+    k1 = 0.5 * GAMMA * dt
+    boundary_values(t + GAMMA * dt, wet_since, Jstart, Jwet, ramp, Jb)
+    for i in range(n):
+        B[i] = V[i] * Jn[i] + k1 * R[i]
+        Jg[i] = Jn[i]
+    ok, Fg = newton_stage(Jg, B, k1, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
+                          rhs, dx, R, counters)
+    if not ok:
+        return False, Fn, 0.0, 0.0
+    k2 = BDF_C * dt
+    boundary_values(t + dt, wet_since, Jstart, Jwet, ramp, Jb)
+    for i in range(n):
+        B[i] = V[i] * (BDF_A * Jg[i] + BDF_B * Jn[i])
+        J1[i] = Jn[i] + (Jg[i] - Jn[i]) / GAMMA
+        if not (J1[i] > J_FLOOR):
+            J1[i] = Jg[i]
+    ok, F1 = newton_stage(J1, B, k2, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
+                          rhs, dx, R, counters)
+    if not ok:
+        return False, Fn, Fg, 0.0
+    for i in range(n):
+        fg = 2.0 * (Jg[i] - Jn[i]) / (GAMMA * dt) - fn[i]
+        f1 = (J1[i] - BDF_A * Jg[i] - BDF_B * Jn[i]) / k2
+        est[i] = 2.0 * ERROR_CONSTANT * dt * (fn[i] / GAMMA - fg / (GAMMA * (1.0 - GAMMA)) + f1 / (1.0 - GAMMA))
+    return True, Fn, Fg, F1
+
+
+# ---------------------------------------------------------------------------
+# history and the time loop
+# ---------------------------------------------------------------------------
+@numba.njit(cache=True)
+def _record(hist, counters, t, q, wet, inflow, J, V, J0, u, flag):
+    row = counters[CNT_ROWS]
+    if row >= hist.shape[0]:
+        return False
+    jmin = J[0]
+    jmax = J[0]
+    content = 0.0
+    volume = 0.0
+    for i in range(J.size):
+        jmin = min(jmin, J[i])
+        jmax = max(jmax, J[i])
+        content += V[i] * J[i]
+        volume += V[i]
+    umax = u[0]
+    for i in range(u.size):
+        umax = max(umax, u[i])
+    hist[row, COL_T] = t
+    hist[row, COL_V] = (content - J0 * volume) / J0
+    hist[row, COL_Q] = q
+    hist[row, COL_WET] = 1.0 if wet else 0.0
+    hist[row, COL_INFLOW] = inflow
+    hist[row, COL_UC] = u[0]
+    hist[row, COL_UMAX] = umax
+    hist[row, COL_JMIN] = jmin
+    hist[row, COL_JMAX] = jmax
+    hist[row, COL_JMEAN] = content / volume
+    hist[row, COL_FLAG] = flag
+    counters[CNT_ROWS] = row + 1
+    return True
+
+
+@numba.njit(cache=True)
+def _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
+             fa_r, fa, ba_r, ba, Jwet, u):
+    """Update the closure, its face values, the wet surface values and the top displacement."""
+    update_closure(J, kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop)
+    face_closure(a_r, A, fp, fq, bc, fa_r, fa, ba_r, ba)
+    for b in range(bc.size):
+        Jwet[b] = wet_value(ba[b], c, Jwet[b])
+    column_displacement(J, A, kmap, dz, l0, u)
+
+
+@numba.njit(cache=True)
+def _error_norm(est, tol_abs):
+    e = 0.0
+    for i in range(est.size):
+        r = abs(est[i]) / tol_abs
+        if r > e:
+            e = r
+    return e
+
+
+@numba.njit(cache=True)
+def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw,
+                mode, arrivals, droplet_volume, contact_end, t_end, ramp, tol_abs, dt_first, dt_max, fixed_dt,
+                max_steps, growth_max, closure, Jwet, Jstart, hist, counters, state):
+    """March from ``state[ST_T]`` to ``t_stop``; ``J``, ``closure``, ``Jwet``,
+    ``Jstart``, ``hist``, ``counters`` and ``state`` are updated in place, so
+    consecutive calls continue the same run (the runner stops at output times).
+
+    ``closure`` is a (9, n) work/result array: rows eps, epsbar, a_r, a_theta,
+    A, R, and scratch. Returns the status code.
+    """
+    n = J.size
+    l0 = c[4]
+    nf = fp.size
+    nb = bc.size
+    nr = kmap.shape[0]
+    nz = kmap.shape[1]
+    eps, epsbar, a_r, a_t, A = closure[0], closure[1], closure[2], closure[3], closure[4]
+    R = closure[5]
+    wall_hoop = np.empty(nz)
+    fa_r = np.empty(nf)
+    fa = np.empty(nf)
+    ba_r = np.empty(nb)
+    ba = np.empty(nb)
+    Jb = np.empty(nb)
+    u = np.empty(nr)
+    AB = np.empty((n, 2 * bw + 1))
+    Jg = np.empty(n)
+    J1 = np.empty(n)
+    Jtry = np.empty(n)
+    est = np.empty(n)
+    B = np.empty(n)
+    fn = np.empty(n)
+    rhs = np.empty(n)
+    dx = np.empty(n)
+    qtol = 1e-10 * droplet_volume
+    t = state[ST_T]
+    q = state[ST_Q]
+    inflow = state[ST_INFLOW]
+    dt = state[ST_DT]
+    last_err = state[ST_ERR]
+    wet = state[ST_WET] > 0.5
+    wet_since = state[ST_WET_SINCE]
+    contact_open = state[ST_CONTACT_OPEN] > 0.5
+    ka = counters[CNT_ARRIVAL]
+    n_arr = arrivals.size
+    status = OK
+    _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
+             fa_r, fa, ba_r, ba, Jwet, u)
+    if counters[CNT_ROWS] == 0:
+        _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_START)
+    while True:
+        while ka < n_arr and arrivals[ka] <= t:
+            if mode == PUDDLE:
+                _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_BEFORE_ARRIVAL)
+                q += droplet_volume
+                if not wet:
+                    wet = True
+                    wet_since = t
+                    for b in range(nb):
+                        Jstart[b] = J[bc[b]]
+                    if fixed_dt <= 0.0:
+                        dt = dt_first
+            if not _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_ARRIVAL):
+                status = FAIL_ROWS
+                break
+            ka += 1
+        if status != OK:
+            break
+        if contact_open and contact_end <= t:
+            contact_open = False
+            wet = False
+            if fixed_dt <= 0.0:
+                dt = dt_first
+            if not _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_CONTACT_END):
+                status = FAIL_ROWS
+                break
+        if t >= t_stop:
+            break
+        t_next = t_stop
+        if ka < n_arr and arrivals[ka] < t_next:
+            t_next = arrivals[ka]
+        if contact_open and contact_end < t_next:
+            t_next = contact_end
+        while t < t_next:
+            if counters[CNT_STEPS] + counters[CNT_REJECTED] >= max_steps:
+                status = FAIL_STEPS
+                break
+            dt_try = min(dt, dt_max)
+            landing = False
+            if t + dt_try >= t_next * (1.0 - 1e-13) or t + 1.05 * dt_try >= t_next:
+                dt_try = t_next - t
+                landing = True
+            ok, Fn, Fg, F1 = trbdf2_step(J, t, dt_try, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba,
+                                         wet, wet_since, Jstart, Jwet, ramp, Jb, AB, bw, Jg, J1, est, B, fn, R,
+                                         rhs, dx, counters)
+            if not ok:
+                if counters[CNT_BADMOBILITY] > 0:
+                    status = FAIL_MOBILITY
+                    break
+                counters[CNT_REJECTED] += 1
+                dt = 0.25 * dt_try
+                if dt < 1e-14 * max(t, 1e-3) or dt < 1e-300:
+                    status = FAIL_NEWTON
+                    break
+                continue
+            err = 0.0
+            if fixed_dt <= 0.0:
+                err = _error_norm(est, tol_abs)
+                if err > 1.0:
+                    counters[CNT_REJECTED] += 1
+                    dt = dt_try * max(0.2, 0.9 * err ** (-1.0 / 3.0))
+                    continue
+            q1 = q
+            if mode == PUDDLE and wet:
+                q1 = q - stage_combine(0.0, dt_try, Fn, Fg, F1) / J0
+            emptied = False
+            if mode == PUDDLE and wet and q1 <= qtol:
+                emptied = True
+                if q1 < -qtol:
+                    # locate the instant the puddle empties (Illinois false position)
+                    s_lo, q_lo = 0.0, q
+                    s_hi, q_hi = dt_try, q1
+                    side = 0
+                    found = False
+                    for _ in range(100):
+                        counters[CNT_ROOT] += 1
+                        s = s_lo + (s_hi - s_lo) * q_lo / (q_lo - q_hi)
+                        if not (s > s_lo and s < s_hi):
+                            s = 0.5 * (s_lo + s_hi)
+                        ok, Fn, Fg, F1 = trbdf2_step(J, t, s, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
+                                                     ba_r, ba, wet, wet_since, Jstart, Jwet, ramp, Jb, AB, bw, Jg,
+                                                     Jtry, est, B, fn, R, rhs, dx, counters)
+                        if not ok:
+                            s_hi = s
+                            continue
+                        qs = q - stage_combine(0.0, s, Fn, Fg, F1) / J0
+                        if abs(qs) <= qtol or (s_hi - s_lo) <= 1e-12 * (t + s):
+                            for i in range(n):
+                                J1[i] = Jtry[i]
+                            dt_try = s
+                            q1 = qs
+                            found = True
+                            break
+                        if qs > 0.0:
+                            s_lo, q_lo = s, qs
+                            if side == 1:
+                                q_hi *= 0.5
+                            side = 1
+                        else:
+                            s_hi, q_hi = s, qs
+                            if side == -1:
+                                q_lo *= 0.5
+                            side = -1
+                    if not found:
+                        status = FAIL_NEWTON
+                        break
+                    landing = False
+            if wet:
+                inflow = stage_combine(inflow, dt_try, Fn / J0, Fg / J0, F1 / J0)
+            t_new = t + dt_try
+            if landing:
+                t_new = t_next
+            for i in range(n):
+                J[i] = J1[i]
+            q = q1
+            t = t_new
+            counters[CNT_STEPS] += 1
+            last_err = err
+            flag = FLAG_STEP
+            if emptied:
+                wet = False
+                counters[CNT_EMPTIED] += 1
+                flag = FLAG_EMPTIED
+            _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A,
+                     wall_hoop, fa_r, fa, ba_r, ba, Jwet, u)
+            if not _record(hist, counters, t, q, wet, inflow, J, V, J0, u, flag):
+                status = FAIL_ROWS
+                break
+            if fixed_dt > 0.0:
+                dt = fixed_dt
+            elif emptied:
+                dt = dt_first
+            else:
+                factor = growth_max if err <= 0.0 else min(growth_max, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
+                new_dt = dt_try * factor
+                if landing and new_dt < dt:
+                    new_dt = dt
+                dt = new_dt
+        if status != OK:
+            break
+    if status == OK and t >= t_stop:
+        _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_END if t >= t_end else FLAG_OUTPUT)
+    state[ST_T] = t
+    state[ST_Q] = q
+    state[ST_INFLOW] = inflow
+    state[ST_DT] = dt
+    state[ST_ERR] = last_err
+    state[ST_WET] = 1.0 if wet else 0.0
+    state[ST_WET_SINCE] = wet_since
+    state[ST_CONTACT_OPEN] = 1.0 if contact_open else 0.0
+    counters[CNT_ARRIVAL] = ka
+    return status
