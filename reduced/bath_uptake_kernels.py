@@ -1,0 +1,312 @@
+"""Compiled kernels of the level-1 bath-uptake geometries (:mod:`reduced.bath_uptake`).
+
+One implicit (variable-step BDF2, or backward Euler) time loop, compiled whole, for three 1-D
+problems in the *dry* radial / thickness coordinate ``X`` (cells numbered from
+the symmetry plane or centre, ``X = 0``, to the wetted surface ``X = Xs``):
+
+``SHEET_FREE``   free-standing sheet wetted on both faces (half of it),
+                 uniform lateral stretch ``lam`` with ``lam^6 = <J^2>``;
+``SHEET_BONDED`` the same with ``lam = l0`` held: a film bonded to an
+                 impermeable substrate at ``X = 0``, wetted on top;
+``SPHERE``       a sphere with radial equilibrium, ``mu = mu_lat(J; lam_t) - Omega sigma_rr``.
+
+Unknowns are the cell values ``J_i``; the residual of cell ``i`` is
+
+    v_i (J_i - J_i^old) / dt + A_{i+1/2} F_{i+1/2} - A_{i-1/2} F_{i-1/2} = 0,
+
+``v_i`` the dry cell volume (width for sheets, ``(X+^3 - X-^3)/3`` for the
+sphere), ``A`` the face area (1, or ``X^2``), ``F`` the outward dry-frame flux
+of ``J`` (``Omega`` times the nominal solvent flux). The flux is
+``F = -M_face (mu_b - mu_a) / dX`` with the *Kirchhoff mean mobility*
+
+    M_face = [Phi(J_b; l) - Phi(J_a; l)] / [mu_lat(J_b; l) - mu_lat(J_a; l)],
+
+``Phi`` and ``mu_lat`` the closed-form Kirchhoff potential and chemical
+potential of :mod:`hierarchy.constitutive` at lateral stretch ``l`` (the
+sheet's ``lam``, the sphere's hoop stretch at the face). For the sheets
+``mu = mu_lat`` exactly, so the flux is the exact Kirchhoff difference
+``-(Phi_b - Phi_a)/dX``; for the sphere the non-local part ``-Omega sigma_rr``
+rides on the same mobility. The wetted surface is a Dirichlet value
+``mu = mu_b`` at ``X = Xs``, with the surface ``J_s`` from
+``mu_lat(J_s; l_s) = mu_b`` (for the sphere: the surface is traction free,
+``sigma_rr = 0``, so ``mu = mu_lat`` there too).
+
+Newton's method with a finite-difference dense Jacobian (the residual is
+non-local through ``lam`` / ``r(X)`` / ``sigma_rr``; ``N <= ~200``), a damping
+that keeps every ``J > 1`` in every iterate, and step halving on failure.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .fv1d_law import _COMPILED as _LAW  # hierarchy.constitutive compiled by numba
+
+_mixing_potential = _LAW["mixing_potential"]
+_lat_mu = _LAW["lateral_chemical_potential"]
+_lat_mu_dJ = _LAW["lateral_chemical_potential_dJ"]
+_lat_phi = _LAW["lateral_kirchhoff_potential"]
+_lat_deff = _LAW["lateral_effective_diffusivity"]
+
+SHEET_FREE = 0
+SHEET_BONDED = 1
+SPHERE = 2
+
+OK = 0
+FAILED = 1
+
+# record columns
+REC_ABSORBED = 0  # int (J - J0) dV_dry (per dry area for sheets, per steradian for the sphere)
+REC_INFLOW = 1  # time integral of the surface inflow, same measure
+REC_SURFACE_J = 2
+REC_STRETCH = 3  # sheet: lateral stretch lam; sphere: hoop stretch at the surface
+REC_CENTRE_J = 4  # J at X = 0 (extrapolated with zero slope)
+REC_MIN_J = 5
+REC_MAX_J = 6
+REC_OUTER_RADIUS = 7  # sphere: current radius / sheet: current half thickness (dry-coordinate units)
+N_REC = 8
+
+# counters
+CNT_STEPS = 0
+CNT_NEWTON = 1
+CNT_REJECTED = 2
+N_CNT = 3
+
+
+@numba.njit(cache=True)
+def surface_swelling(mu_b, guess, chi, G, RT, omega, lam):
+    """``J`` with ``mu_lat(J; lam) = mu_b``: safeguarded Newton on a bracket."""
+    lo = 1.0 + 1e-13
+    hi = 1e7
+    J = guess if guess > lo else 1.5
+    for _ in range(200):
+        f = _lat_mu(J, chi, G, RT, omega, lam) - mu_b
+        if f > 0.0:
+            hi = min(hi, J)
+        else:
+            lo = max(lo, J)
+        df = _lat_mu_dJ(J, chi, G, RT, omega, lam)
+        step = f / df if df > 0.0 else 0.0
+        Jn = J - step
+        if df <= 0.0 or not (lo < Jn < hi):
+            Jn = 0.5 * (lo + hi) if hi < 1e7 else 1.0 + 2.0 * (J - 1.0)
+        if abs(Jn - J) <= 1e-14 * Jn:
+            return Jn
+        J = Jn
+    return J
+
+
+@numba.njit(cache=True)
+def _mean_mobility(Ja, Jb, l, chi, G, RT, omega, D):
+    """Kirchhoff mean mobility between states ``Ja`` and ``Jb`` at lateral stretch ``l``."""
+    dmu = _lat_mu(Jb, chi, G, RT, omega, l) - _lat_mu(Ja, chi, G, RT, omega, l)
+    if abs(Jb - Ja) < 1e-9 * (Ja - 1.0) or dmu == 0.0:
+        Jm = 0.5 * (Ja + Jb)
+        return _lat_deff(Jm, chi, G, RT, omega, l, D) / _lat_mu_dJ(Jm, chi, G, RT, omega, l)
+    return (_lat_phi(Jb, chi, G, RT, omega, l, D) - _lat_phi(Ja, chi, G, RT, omega, l, D)) / dmu
+
+
+@numba.njit(cache=True)
+def residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alpha=1.0):
+    """Fill ``R``; ``aux`` receives [J_s, stretch, surface inflow rate, outer size].
+
+    Storage term ``v (alpha J - Jold) / dt``: backward Euler with ``alpha = 1``
+    and ``Jold = J^n``; variable-step BDF2 with ``alpha = (1+2w)/(1+w)`` and
+    ``Jold = (1+w) J^n - w^2/(1+w) J^(n-1)``, ``w = dt_n / dt_(n-1)``."""
+    chi, G, RT, omega, l0, D = consts[0], consts[1], consts[2], consts[3], consts[4], consts[5]
+    n = J.size
+    Xs = xf[n]
+    mu = np.empty(n)
+    lface = np.empty(n + 1)  # lateral stretch at faces
+    if geometry == SPHERE:
+        # kinematics: r^3 = int 3 J X^2 dX; stretches at centres
+        r3f = np.empty(n + 1)
+        r3f[0] = 0.0
+        lr = np.empty(n)
+        rc = np.empty(n)
+        for i in range(n):
+            r3f[i + 1] = r3f[i] + J[i] * (xf[i + 1] ** 3 - xf[i] ** 3)
+            rc3 = r3f[i] + J[i] * (xc[i] ** 3 - xf[i] ** 3)
+            rc[i] = rc3 ** (1.0 / 3.0)
+            lt = rc[i] / xc[i]
+            lr[i] = J[i] / (lt * lt)
+        for i in range(1, n + 1):
+            lface[i] = r3f[i] ** (1.0 / 3.0) / xf[i]
+        lface[0] = lface[1]
+        # radial equilibrium: sigma_rr(X) = int_X^Xs 2G (lr^2 - lt^2) lr / (J r) dX'
+        tail = 0.0
+        for i in range(n - 1, -1, -1):
+            lt = rc[i] / xc[i]
+            g = 2.0 * G * (lr[i] * lr[i] - lt * lt) * lr[i] / (J[i] * rc[i])
+            sigma = tail + g * (xf[i + 1] - xc[i])
+            tail += g * (xf[i + 1] - xf[i])
+            pressure = G * (lr[i] * lr[i] - 1.0) / J[i] - sigma
+            mu[i] = RT * _mixing_potential(J[i], chi) + omega * pressure
+        lam_s = lface[n]
+        size = r3f[n] ** (1.0 / 3.0)
+    else:
+        if geometry == SHEET_FREE:
+            m2 = 0.0
+            for i in range(n):
+                m2 += (xf[i + 1] - xf[i]) * J[i] * J[i]
+            lam = (m2 / Xs) ** (1.0 / 6.0)
+        else:
+            lam = l0
+        for i in range(n):
+            mu[i] = _lat_mu(J[i], chi, G, RT, omega, lam)
+        for i in range(n + 1):
+            lface[i] = lam
+        lam_s = lam
+        size = 0.0
+        for i in range(n):
+            size += (xf[i + 1] - xf[i]) * J[i]
+        size /= lam * lam
+    Js = surface_swelling(mu_b, Js_guess, chi, G, RT, omega, lam_s)
+    # fluxes (outward) times face areas
+    flux = np.zeros(n + 1)
+    for i in range(n - 1):
+        l = lface[i + 1]
+        M = _mean_mobility(J[i], J[i + 1], l, chi, G, RT, omega, D)
+        area = xf[i + 1] * xf[i + 1] if geometry == SPHERE else 1.0
+        flux[i + 1] = -area * M * (mu[i + 1] - mu[i]) / (xc[i + 1] - xc[i])
+    M = _mean_mobility(J[n - 1], Js, lam_s, chi, G, RT, omega, D)
+    area = Xs * Xs if geometry == SPHERE else 1.0
+    flux[n] = -area * M * (mu_b - mu[n - 1]) / (Xs - xc[n - 1])
+    for i in range(n):
+        if geometry == SPHERE:
+            v = (xf[i + 1] ** 3 - xf[i] ** 3) / 3.0
+        else:
+            v = xf[i + 1] - xf[i]
+        R[i] = v * (alpha * J[i] - Jold[i]) / dt + flux[i + 1] - flux[i]
+    aux[0] = Js
+    aux[1] = lam_s
+    aux[2] = -flux[n]
+    aux[3] = size
+
+
+@numba.njit(cache=True)
+def newton_step(geometry, Jold, dt, xf, xc, consts, mu_b, Js_guess, J, aux, max_iter, tol, alpha):
+    """Backward-Euler step from ``Jold`` over ``dt``; ``J`` holds the initial
+    guess and receives the solution. Returns the iteration count or -1."""
+    n = J.size
+    R = np.empty(n)
+    Rp = np.empty(n)
+    Jac = np.empty((n, n))
+    auxp = np.empty(4)
+    Jp = np.empty(n)
+    for it in range(max_iter):
+        residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alpha)
+        for j in range(n):
+            for k in range(n):
+                Jp[k] = J[k]
+            eps = 1e-7 * (J[j] - 1.0) + 1e-12
+            Jp[j] = J[j] + eps
+            residual(geometry, Jp, Jold, dt, xf, xc, consts, mu_b, aux[0], Rp, auxp, alpha)
+            for k in range(n):
+                Jac[k, j] = (Rp[k] - R[k]) / eps
+        delta = np.linalg.solve(Jac, -R)
+        # damping: every J stays above the dry singularity (J > 1) in every iterate
+        scale = 1.0
+        for k in range(n):
+            if J[k] + scale * delta[k] <= 1.0 + 0.1 * (J[k] - 1.0):
+                scale = min(scale, 0.9 * (J[k] - 1.0) / (-delta[k]))
+        worst = 0.0
+        for k in range(n):
+            J[k] += scale * delta[k]
+            worst = max(worst, abs(scale * delta[k]))
+        if not np.isfinite(worst):
+            return -1
+        if worst < tol and scale == 1.0:
+            residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alpha)
+            return it + 1
+    return -1
+
+
+@numba.njit(cache=True)
+def run(geometry, J, times, xf, xc, consts, mu_b, J0, max_iter, tol, max_halvings, order, records, counters):
+    """March ``J`` through ``times`` (``times[0]`` = initial time); at every time
+    fill a row of ``records``. ``order`` 1: backward Euler; 2: variable-step
+    BDF2 (backward Euler for the first step). The inflow volume is integrated
+    with the same formula as the storage term, so absorbed = inflow to
+    round-off. Returns (status, index of the last time reached)."""
+    n = J.size
+    aux = np.zeros(4)
+    Jhist = J.copy()
+    Jprev = J.copy()
+    Jtrial = J.copy()
+    Js_guess = 1.5
+    residual(geometry, J, Jhist, 1.0, xf, xc, consts, mu_b, Js_guess, np.empty(n), aux, 1.0)
+    Js_guess = aux[0]
+    inflow = 0.0
+    inflow_prev = 0.0
+    h_prev = -1.0  # no previous step yet
+    _record(geometry, J, xf, xc, J0, aux, inflow, records, 0)
+    for k in range(times.size - 1):
+        t = times[k]
+        target = times[k + 1]
+        h = target - t
+        halvings = 0
+        while t < target * (1.0 - 1e-14):
+            h = min(h, target - t)
+            if order == 2 and h_prev > 0.0:
+                w = h / h_prev
+                alpha = (1.0 + 2.0 * w) / (1.0 + w)
+                b = 1.0 + w
+                c = w * w / (1.0 + w)
+            else:
+                alpha = 1.0
+                b = 1.0
+                c = 0.0
+            for m in range(n):
+                Jhist[m] = b * J[m] - c * Jprev[m]
+                Jtrial[m] = J[m]
+            its = newton_step(geometry, Jhist, h, xf, xc, consts, mu_b, Js_guess, Jtrial, aux, max_iter, tol, alpha)
+            if its < 0:
+                counters[CNT_REJECTED] += 1
+                halvings += 1
+                if halvings > max_halvings:
+                    return FAILED, k
+                h *= 0.5
+                continue
+            counters[CNT_STEPS] += 1
+            counters[CNT_NEWTON] += its
+            for m in range(n):
+                Jprev[m] = J[m]
+                J[m] = Jtrial[m]
+            Js_guess = aux[0]
+            new_inflow = (b * inflow - c * inflow_prev + h * aux[2]) / alpha
+            inflow_prev = inflow
+            inflow = new_inflow
+            t += h
+            h_prev = h
+            h = min(2.0 * h, target - t) if halvings > 0 else h
+        _record(geometry, J, xf, xc, J0, aux, inflow, records, k + 1)
+    return OK, times.size - 1
+
+
+@numba.njit(cache=True)
+def _record(geometry, J, xf, xc, J0, aux, inflow, records, k):
+    n = J.size
+    absorbed = 0.0
+    lo = J[0]
+    hi = J[0]
+    for i in range(n):
+        if geometry == SPHERE:
+            v = (xf[i + 1] ** 3 - xf[i] ** 3) / 3.0
+        else:
+            v = xf[i + 1] - xf[i]
+        absorbed += v * (J[i] - J0)
+        lo = min(lo, J[i])
+        hi = max(hi, J[i])
+    records[k, REC_ABSORBED] = absorbed
+    records[k, REC_INFLOW] = inflow
+    records[k, REC_SURFACE_J] = aux[0]
+    records[k, REC_STRETCH] = aux[1]
+    # zero-slope parabola through the first two centres: J(0) = J_0 - (J_1 - J_0) x0^2 / (x1^2 - x0^2)
+    x0 = xc[0]
+    x1 = xc[1]
+    records[k, REC_CENTRE_J] = J[0] - (J[1] - J[0]) * x0 * x0 / (x1 * x1 - x0 * x0)
+    records[k, REC_MIN_J] = min(lo, aux[0])
+    records[k, REC_MAX_J] = max(hi, aux[0])
+    records[k, REC_OUTER_RADIUS] = aux[3]
