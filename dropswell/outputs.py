@@ -4,6 +4,7 @@ and PNG figures. The only place that turns a RunResult into files."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -86,7 +87,9 @@ def write_fields(result: RunResult, out_dir: Path) -> None:
     if points.shape[1] == 2:  # ParaView wants 3-D points; (r, z) -> (x=r, y=z, 0)
         points = np.column_stack([points, np.zeros(len(points))])
     cells = [(kind, np.asarray(conn)) for kind, conn in first.cells.items()]
-    with meshio.xdmf.TimeSeriesWriter(str(out_dir / "fields.xdmf")) as writer:
+    # meshio writes the .h5 beside the current directory, not beside the .xdmf:
+    # write from inside out_dir so the pair stays together (and relative)
+    with contextlib.chdir(out_dir), meshio.xdmf.TimeSeriesWriter("fields.xdmf") as writer:
         writer.write_points_cells(points, cells)
         for snapshot in result.fields:
             point_data = {}
@@ -95,7 +98,11 @@ def write_fields(result: RunResult, out_dir: Path) -> None:
                 if values.ndim == 2 and values.shape[1] == 2:
                     values = np.column_stack([values, np.zeros(len(values))])
                 point_data[key] = values
-            cell_data = {k: [np.asarray(v, dtype=float)] for k, v in snapshot.cell_data.items()}
+            # meshio wants one array per cell block; accept a bare array for a single block
+            cell_data = {
+                k: [np.asarray(b, dtype=float) for b in v] if isinstance(v, (list, tuple)) else [np.asarray(v, dtype=float)]
+                for k, v in snapshot.cell_data.items()
+            }
             writer.write_data(float(snapshot.time), point_data=point_data, cell_data=cell_data or None)
 
 
