@@ -290,9 +290,9 @@ def regime_map(out_dir: Path | str, options: RegimeMapOptions = RegimeMapOptions
     csv_path = write_csv(dataset, out_dir / "regime_map.csv")
     figures = [plot_temporal(dataset, out_dir / "temporal_map.png", options, thresholds),
                plot_geometric(dataset, out_dir / "geometric_map.png", options, thresholds)]
-    regimes = sorted(set(dataset["temporal_regime"].values.ravel()) - {""})
-    cases = sorted(set(dataset["geometric_case"].values.ravel()) - {""})
-    shapes = sorted(set(dataset["shape"].values.ravel()) - {""}) if "shape" in dataset else []
+    regimes = sorted({str(v) for v in dataset["temporal_regime"].values.ravel()} - {""})
+    cases = sorted({str(v) for v in dataset["geometric_case"].values.ravel()} - {""})
+    shapes = sorted({str(v) for v in dataset["shape"].values.ravel()} - {""}) if "shape" in dataset else []
     return {
         "out": str(out_dir),
         "dataset": str(nc_path), "csv": str(csv_path), "figures": [str(p) for p in figures],

@@ -1,0 +1,82 @@
+"""``dropswell regime-map``: the temporal and geometric regime maps, simulated."""
+
+HELP = "compute and draw the temporal-regime map (level 1) and the geometric-case/shape map (level 2)"
+DESCRIPTION = (
+    "The main job. (a) Temporal map: level-1 (fv1d) runs with the puddle condition over a grid of train "
+    "periods and droplet volumes, drawn as absorption time t_a (level 0) against period t_dt and coloured by "
+    "the simulated regime (flooding / matched / quantized), with level 0's boundaries and the paper's two "
+    "experiments. (b) Geometric map: delta/R_d against L/R_d with the case (i)-(vi) regions of level 0 and, "
+    "in each cell, the shape class and max displacement from a level-2 (fv2d) run. Writes temporal_map.png, "
+    "geometric_map.png, regime_map.nc, regime_map.csv in --out (finished runs are kept in DIR/points and "
+    "reused by a re-run). Ranges are START STOP NUM, spaced logarithmically."
+)
+
+
+def add_arguments(parser):
+    from dropswell.regime_map import RegimeMapOptions
+
+    d = RegimeMapOptions()
+    parser.add_argument("--out", default="regime-map", metavar="DIR", help="output directory (default: %(default)s)")
+    parser.add_argument("--material", default=d.material,
+                        help="material preset: pdms33-hexane (as published) or pdms33-hexane-calibrated "
+                             "(default: %(default)s)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help='extra override for every run, e.g. --set "material.diffusivity=2.6e-9 m^2/s"')
+    parser.add_argument("--droplet-volume", default=d.droplet_volume,
+                        help="droplet of the geometric map (default: %(default)s)")
+    temporal = parser.add_argument_group("temporal map (a)")
+    temporal.add_argument("--periods", nargs=3, default=list(d.periods), metavar=("START", "STOP", "NUM"),
+                          help="train periods (default: %(default)s)")
+    temporal.add_argument("--volumes", nargs=3, default=list(d.volumes), metavar=("START", "STOP", "NUM"),
+                          help="droplet volumes (default: %(default)s)")
+    temporal.add_argument("--footprint", default=d.footprint, help="puddle footprint radius (default: %(default)s)")
+    temporal.add_argument("--layer-thickness", default=d.layer_thickness,
+                          help="thickness of the laterally constrained layer (default: %(default)s)")
+    temporal.add_argument("--count", type=int, default=d.temporal_count,
+                          help="droplets per train (default: %(default)s)")
+    temporal.add_argument("--temporal-model", default=d.temporal_model,
+                          help="model of the temporal map (default: %(default)s)")
+    temporal.add_argument("--temporal-resolution", type=float, default=d.temporal_resolution,
+                          help="numerics.resolution of its runs (default: the model's)")
+    geometric = parser.add_argument_group("geometric map (b)")
+    geometric.add_argument("--thickness-ratios", nargs=3, default=list(d.thickness_ratios),
+                           metavar=("START", "STOP", "NUM"), help="delta/R_d values (default: %(default)s)")
+    geometric.add_argument("--width-ratios", nargs=3, default=list(d.width_ratios),
+                           metavar=("START", "STOP", "NUM"), help="L/R_d values, L = 2 R_s (default: %(default)s)")
+    geometric.add_argument("--geometric-count", type=int, default=d.geometric_count,
+                           help="droplets per train (default: %(default)s)")
+    geometric.add_argument("--geometric-period", default=d.geometric_period, help="train period (default: %(default)s)")
+    geometric.add_argument("--contact", default=d.geometric_contact, choices=("continuous", "puddle", "bath"),
+                           help="contact mode of the geometric runs (default: %(default)s, as the paper's FE model)")
+    geometric.add_argument("--geometric-model", default=d.geometric_model,
+                           help="fv2d (default), fe (slow), or none (level-0 regions only)")
+    geometric.add_argument("--geometric-resolution", type=float, default=d.geometric_resolution,
+                           help="numerics.resolution of its runs (default: %(default)s; see docs)")
+    run = parser.add_argument_group("execution")
+    run.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes (default: all cores)")
+    run.add_argument("--executor", choices=("local", "dask"), default="local", help="local processes or Dask")
+    run.add_argument("--scheduler", default=None, metavar="ADDR", help="a running Dask scheduler (implies dask)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def execute(args):
+    from dropswell.regime_map import RegimeMapOptions, regime_map
+    from dropswell.runner import MODELS
+    from hierarchy.errors import InputError
+
+    if args.temporal_model not in MODELS:
+        raise InputError("--temporal-model", args.temporal_model, "one of: " + ", ".join(MODELS))
+    if args.geometric_model not in tuple(MODELS) + ("none",):
+        raise InputError("--geometric-model", args.geometric_model, "one of: " + ", ".join(MODELS) + ", none")
+    options = RegimeMapOptions(
+        material=args.material, overrides=tuple(args.overrides), droplet_volume=args.droplet_volume,
+        footprint=args.footprint, temporal_model=args.temporal_model, layer_thickness=args.layer_thickness,
+        temporal_count=args.count, periods=tuple(args.periods), volumes=tuple(args.volumes),
+        geometric_model=args.geometric_model, thickness_ratios=tuple(args.thickness_ratios),
+        width_ratios=tuple(args.width_ratios), geometric_count=args.geometric_count,
+        geometric_period=args.geometric_period, geometric_contact=args.contact,
+        temporal_resolution=args.temporal_resolution, geometric_resolution=args.geometric_resolution,
+        executor=args.executor, workers=args.workers, scheduler=args.scheduler,
+        progress=False if args.quiet else None,
+    )
+    return regime_map(args.out, options)
