@@ -56,6 +56,10 @@ FIRST_STEP_FRACTION = 1e-3
 GROWTH_MAX = 4.0
 MAX_STEPS = 200_000
 UNIFORM_FRACTION = 0.1  # simulated regime, as level 1
+# droplet contact: the top cell at resolution 1 is at most 1/TOP_CELLS_PER_DROPLET_LAYER
+# of the reference thickness that holds one droplet at the surface swelling
+# (level 1 uses 20; 10 keeps the 2-D Newton systems small, see docs/parts/fv2d.md)
+TOP_CELLS_PER_DROPLET_LAYER = 10.0
 MAX_HISTORY_ROWS = 4000  # time-series rows kept in the RunResult (events always kept)
 
 MODES = {"puddle": kernels.PUDDLE, "continuous": kernels.CONTINUOUS, "bath": kernels.BATH}
@@ -93,8 +97,17 @@ class Problem:
     max_steps: int = MAX_STEPS
     J_scale: float | None = None  # error-tolerance unit (default: lateral J_s - J0)
     window_length: float | None = None  # closure depth window (default: footprint radius)
+    closure: str = "plate"  # "plate" (the level-2 closure) | "constrained" (a_r = a_theta = l0 everywhere)
+    implicit_closure: bool = True  # closure re-evaluated in every Newton iterate (False: lagged by one step)
     top_cell: float | None = None  # largest top cell at resolution 1 (m)
     axial_widths: np.ndarray | None = None  # explicit axial cell heights, top first (overrides the above)
+
+    def closure_code(self) -> int:
+        if self.closure == "constrained":
+            return kernels.CONSTRAINED
+        if self.closure != "plate":
+            raise InputError("closure", self.closure, "plate | constrained")
+        return kernels.SIDE_FREE if self.side == "free" else kernels.SIDE_ROLLER
 
     def wet_parts(self) -> str:
         if self.mode == "bath":
@@ -177,11 +190,11 @@ class _Run:
         start = time.perf_counter()
         status = kernels.run_segment(
             self.J, float(t_stop), g.V, np.ascontiguousarray(p.constants, dtype=np.float64), float(p.J0), g.kmap,
-            g.rc, g.rf, g.W, p.side == "free", g.dz, g.fp, g.fq, g.ftr, g.fdir, g.bc, g.btr, g.bdir,
+            g.rc, g.rf, g.W, p.closure_code(), g.dz, g.fp, g.fq, g.ftr, g.fdir, g.bc, g.btr, g.bdir,
             int(g.bandwidth), int(MODES[p.mode]), self.arrivals, float(p.droplet_volume), float(p.contact_end),
             float(p.t_end), float(p.ramp_time), self.tol_abs, self.first, float(p.max_step), float(p.fixed_step),
             int(p.max_steps), float(GROWTH_MAX), self.closure, self.Jwet, self.Jstart, self.hist,
-            self.counters, self.state,
+            self.counters, self.state, bool(p.implicit_closure),
         )
         self.wall += time.perf_counter() - start
         self.status = int(status)
@@ -275,7 +288,7 @@ def kinematics(problem: Problem, grid: Grid, J: np.ndarray) -> Kinematics:
     wall = np.zeros(nz)
     J = np.ascontiguousarray(J, dtype=np.float64)
     l0 = float(problem.constants[4])
-    kernels.update_closure(J, grid.kmap, grid.rc, grid.rf, grid.W, problem.side == "free", float(problem.J0), l0,
+    kernels.update_closure(J, grid.kmap, grid.rc, grid.rf, grid.W, problem.closure_code(), float(problem.J0), l0,
                            closure[0], closure[1], closure[2], closure[3], closure[4], wall)
     a_r = closure[2][grid.kmap]
     a_t = closure[3][grid.kmap]
@@ -361,6 +374,10 @@ def problem_from_case(case: Case) -> Problem:
     outputs = set(float(t) for t in run.output_times)
     if train_end <= run.duration:
         outputs.add(float(train_end))
+    top_cell = None
+    if train.contact != "bath":
+        droplet_height = train.droplet_volume / train.footprint_area
+        top_cell = droplet_height * J0 / (J_lat - J0) / TOP_CELLS_PER_DROPLET_LAYER
     return Problem(
         constants=m.constants(), J0=J0, radius=s.radius, thickness=s.thickness,
         footprint=min(train.footprint_radius, s.radius), side=s.side, bottom=s.bottom, mode=train.contact,
@@ -370,7 +387,7 @@ def problem_from_case(case: Case) -> Problem:
         output_times=np.array(sorted(outputs)), resolution=float(numerics.resolution),
         tolerance=float(numerics.time_tolerance or DEFAULT_TOLERANCE),
         ramp_time=float(numerics.wet_ramp_time or 0.0),
-        max_step=float(numerics.max_time_step or math.inf),
+        max_step=float(numerics.max_time_step or math.inf), top_cell=top_cell,
     )
 
 

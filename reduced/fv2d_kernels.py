@@ -56,6 +56,8 @@ BDF_B = -((1.0 - GAMMA) ** 2) / (GAMMA * (2.0 - GAMMA))
 BDF_C = (1.0 - GAMMA) / (2.0 - GAMMA)
 
 PUDDLE, CONTINUOUS, BATH = 0, 1, 2
+# closure variants (argument ``side_free`` of update_closure)
+SIDE_ROLLER, SIDE_FREE, CONSTRAINED = 0, 1, 2
 RADIAL, AXIAL = 0, 1
 # history columns
 (COL_T, COL_V, COL_Q, COL_WET, COL_INFLOW, COL_UC, COL_UMAX, COL_JMIN, COL_JMAX, COL_JMEAN, COL_FLAG) = range(11)
@@ -91,6 +93,16 @@ def update_closure(J, kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t,
     from a traction-free (``side_free``) or a roller side wall.
     """
     nr, nz = kmap.shape
+    if side_free == CONSTRAINED:
+        for k in range(J.size):
+            eps[k] = 0.0
+            epsbar[k] = 0.0
+            a_r[k] = l0
+            a_t[k] = l0
+            A[k] = l0 * l0
+        for j in range(nz):
+            wall_hoop[j] = 0.0
+        return
     for k in range(J.size):
         eps[k] = math.log(J[k] / J0) / 3.0
     for i in range(nr):
@@ -109,7 +121,7 @@ def update_closure(J, kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t,
             inner = integral + 0.5 * e * (rc[i] * rc[i] - rf[i] * rf[i])
             a_t[k] = inner  # temporarily: int_0^rc epsbar s ds
             integral += 0.5 * e * (rf[i + 1] * rf[i + 1] - rf[i] * rf[i])
-        if side_free:
+        if side_free == SIDE_FREE:
             C = (1.0 - POISSON) * integral / R2
         else:
             C = -nu1 * integral / R2
@@ -275,11 +287,32 @@ def band_solve(AB, rhs, bw, x):
 
 
 @numba.njit(cache=True)
+def refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb):
+    """Closure of the iterate ``J`` frozen on the faces, and the wet surface
+    values that go with it (``cl`` is the closure context tuple of run_segment)."""
+    (kmap, rc, rf, W, code, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, fp, fq, bc, fa_r, fa, ba_r, ba,
+     Jwet) = cl
+    update_closure(J, kmap, rc, rf, W, code, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop)
+    face_closure(a_r, A, fp, fq, bc, fa_r, fa, ba_r, ba)
+    if wet:
+        for b in range(bc.size):
+            Jwet[b] = wet_value(ba[b], c, Jwet[b])
+            Jb[b] = Jstart[b] + (Jwet[b] - Jstart[b]) * s_ramp
+
+
+@numba.njit(cache=True)
 def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
-                 rhs, dx, R, counters):
-    """Solve ``V J - k R(J) = B`` in place. Returns ``(converged, inflow)``."""
+                 rhs, dx, R, counters, cl, implicit, s_ramp, Jstart):
+    """Solve ``V J - k R(J) = B`` in place. Returns ``(converged, inflow)``.
+
+    With ``implicit`` the closure (and the wet surface values) is re-evaluated
+    from every iterate and frozen for its linear solve (Picard in the closure,
+    Newton in ``J``): the step then sees the closure at its own end, which
+    removes the step-to-step jumps of a lagged closure."""
     n = J.size
     for it in range(NEWTON_MAX_ITER):
+        if implicit:
+            refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb)
         smallest = assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb,
                             AB, rhs, bw)
         if not (smallest > 0.0):
@@ -307,10 +340,20 @@ def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
         if not (biggest == biggest):
             return False, 0.0
         if biggest <= NEWTON_TOL and scale == 1.0:
+            # the inflow with the closure of the last solve: the discrete
+            # balance of this stage holds to the Newton tolerance
             total = net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
             return True, total
     counters[CNT_NEWTON_FAIL] += 1
     return False, 0.0
+
+
+@numba.njit(cache=True)
+def ramp_fraction(t, wet_since, ramp):
+    if ramp <= 0.0:
+        return 1.0
+    s = (t - wet_since) / ramp
+    return min(1.0, max(0.0, s))
 
 
 @numba.njit(cache=True)
@@ -336,9 +379,10 @@ def stage_combine(yn, dt, Fn, Fg, F1):
 
 @numba.njit(cache=True)
 def trbdf2_step(Jn, t, dt, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since,
-                Jstart, Jwet, ramp, Jb, AB, bw, Jg, J1, est, B, fn, R, rhs, dx, counters):
+                Jstart, Jwet, ramp, Jb, AB, bw, Jg, J1, est, B, fn, R, rhs, dx, counters, cl, implicit):
     """One TR-BDF2 step (same stages and estimate as level 1). Returns
-    ``(converged, F_n, F_g, F_1)``, the boundary inflow at the stage points."""
+    ``(converged, F_n, F_g, F_1)``, the boundary inflow at the stage points.
+    On entry the closure arrays hold the closure of ``Jn``."""
     n = Jn.size
     boundary_values(t, wet_since, Jstart, Jwet, ramp, Jb)
     Fn = net_inflow(Jn, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
@@ -350,7 +394,7 @@ def trbdf2_step(Jn, t, dt, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_
         B[i] = V[i] * Jn[i] + k1 * R[i]
         Jg[i] = Jn[i]
     ok, Fg = newton_stage(Jg, B, k1, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
-                          rhs, dx, R, counters)
+                          rhs, dx, R, counters, cl, implicit, ramp_fraction(t + GAMMA * dt, wet_since, ramp), Jstart)
     if not ok:
         return False, Fn, 0.0, 0.0
     k2 = BDF_C * dt
@@ -361,7 +405,7 @@ def trbdf2_step(Jn, t, dt, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_
         if not (J1[i] > J_FLOOR):
             J1[i] = Jg[i]
     ok, F1 = newton_stage(J1, B, k2, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
-                          rhs, dx, R, counters)
+                          rhs, dx, R, counters, cl, implicit, ramp_fraction(t + dt, wet_since, ramp), Jstart)
     if not ok:
         return False, Fn, Fg, 0.0
     for i in range(n):
@@ -430,7 +474,7 @@ def _error_norm(est, tol_abs):
 @numba.njit(cache=True)
 def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw,
                 mode, arrivals, droplet_volume, contact_end, t_end, ramp, tol_abs, dt_first, dt_max, fixed_dt,
-                max_steps, growth_max, closure, Jwet, Jstart, hist, counters, state):
+                max_steps, growth_max, closure, Jwet, Jstart, hist, counters, state, implicit):
     """March from ``state[ST_T]`` to ``t_stop``; ``J``, ``closure``, ``Jwet``,
     ``Jstart``, ``hist``, ``counters`` and ``state`` are updated in place, so
     consecutive calls continue the same run (the runner stops at output times).
@@ -474,6 +518,8 @@ def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr
     ka = counters[CNT_ARRIVAL]
     n_arr = arrivals.size
     status = OK
+    cl = (kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, fp, fq, bc, fa_r, fa, ba_r, ba,
+          Jwet)
     _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
              fa_r, fa, ba_r, ba, Jwet, u)
     if counters[CNT_ROWS] == 0:
@@ -522,8 +568,11 @@ def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr
                 landing = True
             ok, Fn, Fg, F1 = trbdf2_step(J, t, dt_try, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba,
                                          wet, wet_since, Jstart, Jwet, ramp, Jb, AB, bw, Jg, J1, est, B, fn, R,
-                                         rhs, dx, counters)
+                                         rhs, dx, counters, cl, implicit)
             if not ok:
+                if implicit:
+                    _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A,
+                             wall_hoop, fa_r, fa, ba_r, ba, Jwet, u)
                 if counters[CNT_BADMOBILITY] > 0:
                     status = FAIL_MOBILITY
                     break
@@ -539,6 +588,9 @@ def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr
                 if err > 1.0:
                     counters[CNT_REJECTED] += 1
                     dt = dt_try * max(0.2, 0.9 * err ** (-1.0 / 3.0))
+                    if implicit:
+                        _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A,
+                                 wall_hoop, fa_r, fa, ba_r, ba, Jwet, u)
                     continue
             q1 = q
             if mode == PUDDLE and wet:
@@ -557,9 +609,12 @@ def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr
                         s = s_lo + (s_hi - s_lo) * q_lo / (q_lo - q_hi)
                         if not (s > s_lo and s < s_hi):
                             s = 0.5 * (s_lo + s_hi)
+                        if implicit:
+                            _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r,
+                                     a_t, A, wall_hoop, fa_r, fa, ba_r, ba, Jwet, u)
                         ok, Fn, Fg, F1 = trbdf2_step(J, t, s, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
                                                      ba_r, ba, wet, wet_since, Jstart, Jwet, ramp, Jb, AB, bw, Jg,
-                                                     Jtry, est, B, fn, R, rhs, dx, counters)
+                                                     Jtry, est, B, fn, R, rhs, dx, counters, cl, implicit)
                         if not ok:
                             s_hi = s
                             continue

@@ -1,0 +1,83 @@
+"""Plain-numpy reference of the level-2 closure and finite-volume operator.
+
+Written independently of :mod:`reduced.fv2d_kernels` (vectorised, dense) so
+that tests can check the compiled kernels against it: the closure's lateral
+stretches, the net inflow ``R(J)`` and the Newton matrix ``V - k dR/dJ``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hierarchy import constitutive as law
+
+from .fv2d_grid import Grid
+from .fv2d_law import radial_kirchhoff_potential, radial_mobility
+
+POISSON = 0.5
+
+
+def closure(J: np.ndarray, grid: Grid, side_free: bool, J0: float, l0: float):
+    """``(a_r, a_theta, A)`` per cell (flat, cell numbering) and the wall hoop strain."""
+    Jc = J[grid.kmap]  # (nr, nz)
+    eps = np.log(Jc / J0) / 3.0
+    epsbar = eps @ grid.W.T  # depth average per column
+    rf, rc = grid.rf, grid.rc
+    ring = 0.5 * (rf[1:] ** 2 - rf[:-1] ** 2)  # int s ds over each cell
+    below = np.vstack([np.zeros((1, epsbar.shape[1])), np.cumsum(epsbar * ring[:, None], axis=0)[:-1]])
+    inner = below + 0.5 * epsbar * (rc ** 2 - rf[:-1] ** 2)[:, None]
+    total = np.sum(epsbar * ring[:, None], axis=0)
+    R2 = rf[-1] ** 2
+    C = (1.0 - POISSON) * total / R2 if side_free else -(1.0 + POISSON) * total / R2
+    mean_inner = inner / (rc ** 2)[:, None]
+    hoop = (1.0 + POISSON) * mean_inner + C[None, :]
+    radial = (1.0 + POISSON) * (epsbar - mean_inner) + C[None, :]
+    a_t = np.empty(J.size)
+    a_r = np.empty(J.size)
+    a_t[grid.kmap] = l0 * np.exp(hoop)
+    a_r[grid.kmap] = l0 * np.exp(radial)
+    wall = (1.0 + POISSON) * total / R2 + C
+    return a_r, a_t, a_r * a_t, wall
+
+
+def _potential(J, direction, a_r, a, c):
+    chi, G, RT, omega, _, D = c
+    if direction == 0:
+        return radial_kirchhoff_potential(J, chi, G, RT, omega, a_r, a, D), radial_mobility(J, chi, G, RT, omega, a_r, a, D)
+    return (law.lateral_kirchhoff_potential(J, chi, G, RT, omega, a, D),
+            law.lateral_effective_diffusivity(J, chi, G, RT, omega, a, D))
+
+
+def operator(J: np.ndarray, grid: Grid, a_r: np.ndarray, A: np.ndarray, c, wet: bool, Jb: np.ndarray):
+    """Net inflow ``R`` (per cell), its dense Jacobian ``dR/dJ`` and the boundary inflow."""
+    n = J.size
+    fa_r = 0.5 * (a_r[grid.fp] + a_r[grid.fq])
+    fa = (A[grid.fp] * A[grid.fq]) ** 0.25
+    # evaluate both directions' potentials and pick per face
+    php = np.where(grid.fdir == 0, *(_potential(J[grid.fp], 0, fa_r, fa, c)[0], _potential(J[grid.fp], 1, fa_r, fa, c)[0]))
+    phq = np.where(grid.fdir == 0, *(_potential(J[grid.fq], 0, fa_r, fa, c)[0], _potential(J[grid.fq], 1, fa_r, fa, c)[0]))
+    mp = np.where(grid.fdir == 0, *(_potential(J[grid.fp], 0, fa_r, fa, c)[1], _potential(J[grid.fp], 1, fa_r, fa, c)[1]))
+    mq = np.where(grid.fdir == 0, *(_potential(J[grid.fq], 0, fa_r, fa, c)[1], _potential(J[grid.fq], 1, fa_r, fa, c)[1]))
+    F = grid.ftr * (php - phq)
+    R = np.zeros(n)
+    np.add.at(R, grid.fp, -F)
+    np.add.at(R, grid.fq, F)
+    dR = np.zeros((n, n))
+    np.add.at(dR, (grid.fp, grid.fp), -grid.ftr * mp)
+    np.add.at(dR, (grid.fp, grid.fq), grid.ftr * mq)
+    np.add.at(dR, (grid.fq, grid.fq), -grid.ftr * mq)
+    np.add.at(dR, (grid.fq, grid.fp), grid.ftr * mp)
+    total = 0.0
+    if wet and grid.bc.size:
+        ba_r = a_r[grid.bc]
+        ba = np.sqrt(A[grid.bc])
+        ph_b = np.where(grid.bdir == 0, _potential(Jb, 0, ba_r, ba, c)[0], _potential(Jb, 1, ba_r, ba, c)[0])
+        ph_k = np.where(grid.bdir == 0, _potential(J[grid.bc], 0, ba_r, ba, c)[0],
+                        _potential(J[grid.bc], 1, ba_r, ba, c)[0])
+        m_k = np.where(grid.bdir == 0, _potential(J[grid.bc], 0, ba_r, ba, c)[1],
+                       _potential(J[grid.bc], 1, ba_r, ba, c)[1])
+        Fb = grid.btr * (ph_b - ph_k)
+        np.add.at(R, grid.bc, Fb)
+        np.add.at(dR, (grid.bc, grid.bc), -grid.btr * m_k)
+        total = float(Fb.sum())
+    return R, dR, total
