@@ -1,0 +1,140 @@
+"""The regime map: the default run's data, monotonic regimes, level-2 fallback, CLI.
+
+The default map (55 level-1 runs, 16 level-2 runs, the two experiments) is
+computed once for the module (about 15 s of CPU on 2 cores); everything is
+asserted on the Dataset and the CSV, not on pixels.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from dropswell.regime_map import RegimeMapOptions, regime_map
+from hierarchy.classify import GEOMETRIC_CASES, REGIMES, Thresholds, geometric_case
+from hierarchy.errors import InputError
+
+ORDER = {"flooding": 0, "matched": 1, "quantized": 2}
+
+
+@pytest.fixture(scope="module")
+def default_map(tmp_path_factory):
+    out = tmp_path_factory.mktemp("regime-map")
+    summary = regime_map(out, RegimeMapOptions(progress=False))
+    with xr.open_dataset(out / "regime_map.nc") as ds:
+        dataset = ds.load()
+    return out, summary, dataset
+
+
+def test_default_map_has_all_three_temporal_regimes(default_map):
+    _, summary, ds = default_map
+    assert np.all(ds["temporal_status"].values == "ok"), ds["temporal_error"].values
+    assert set(np.unique(ds["temporal_regime"].values)) == set(REGIMES)
+    assert summary["temporal_regimes_found"] == sorted(REGIMES)
+
+
+def test_simulated_regime_is_monotonic_in_the_period(default_map):
+    """Along each droplet volume, a longer period can only move flooding -> matched -> quantized,
+    and a larger droplet at fixed period only the other way."""
+    _, _, ds = default_map
+    codes = np.vectorize(ORDER.get)(ds["temporal_regime"].transpose("period_s", "droplet_volume_m3").values)
+    assert np.all(np.diff(codes, axis=0) >= 0), codes
+    assert np.all(np.diff(codes, axis=1) <= 0), codes
+    # the corners agree with level 0's estimate (far from its boundaries)
+    level0 = ds["temporal_regime_level0"].transpose("period_s", "droplet_volume_m3").values
+    assert level0[0, -1] == ds["temporal_regime"].transpose("period_s", "droplet_volume_m3").values[0, -1] == "flooding"
+    assert level0[-1, 0] == ds["temporal_regime"].transpose("period_s", "droplet_volume_m3").values[-1, 0] == "quantized"
+
+
+def test_absorption_time_grows_as_the_droplet_volume_squared(default_map):
+    """The y axis of the temporal map: level 0's t_a = (V_d / (pi a^2 S sqrt(D)))^2."""
+    _, _, ds = default_map
+    t_a = ds["absorption_s"].isel(period_s=0).values
+    volumes = ds["droplet_volume_m3"].values
+    np.testing.assert_allclose(t_a / volumes ** 2, t_a[0] / volumes[0] ** 2, rtol=1e-9)
+    assert float(ds["absorption_s"].std("period_s").max()) <= 1e-9 * float(t_a.max())
+
+
+def test_default_map_has_every_geometric_case_with_a_level2_shape(default_map):
+    _, summary, ds = default_map
+    assert ds.attrs["level2_available"] == 1
+    assert set(np.unique(ds["geometric_case"].values)) == set(GEOMETRIC_CASES)
+    assert np.all(ds["geometric_status"].values == "ok"), ds["geometric_error"].values
+    assert set(np.unique(ds["shape"].values)) <= {"mushroom", "mesa", "cap", "uniform"}
+    assert np.all(ds["train_end_max_displacement_m"].values > 0)
+    # each cell's case is level 0's classification of that cell's own geometry
+    r_d = ds.attrs["droplet_radius_m"]
+    for h in ds["thickness_m"].values:
+        for r in ds["radius_m"].values:
+            cell = ds["geometric_case"].sel(thickness_m=h, radius_m=r).item()
+            assert cell == geometric_case(r_d, h, 2 * r, Thresholds())
+    assert summary["geometric_cases_found"] == sorted(GEOMETRIC_CASES)
+
+
+def test_default_outputs_are_complete(default_map):
+    out, summary, ds = default_map
+    for name in ("temporal_map.png", "geometric_map.png", "regime_map.nc", "regime_map.csv",
+                 "temporal/sweep.nc", "geometric/sweep.nc"):
+        assert (out / name).stat().st_size > 1000, name
+    with open(out / "regime_map.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == ds.sizes["period_s"] * ds.sizes["droplet_volume_m3"] + ds.sizes["thickness_m"] * ds.sizes["radius_m"]
+    assert {r["temporal_regime"] for r in rows if r["map"] == "temporal"} == set(REGIMES)
+    options = json.loads(ds.attrs["options_json"])
+    assert options["temporal_model"] == "fv1d" and options["geometric_model"] == "fv2d"
+    assert ds.attrs["software_version"] and "pdms33-hexane" in ds.attrs["temporal_base_case_json"]
+    assert ds.attrs["experiment_seed-disc_temporal_regime"] in REGIMES
+    assert summary["workers"] >= 1 and summary["failed"] == 0
+
+
+def test_a_rerun_reuses_every_point(default_map):
+    out, _, ds = default_map
+    again = regime_map(out, RegimeMapOptions(progress=False))
+    assert again["computed"] == 0
+    with xr.open_dataset(out / "regime_map.nc") as reread:
+        xr.testing.assert_identical(reread.load()["temporal_regime"], ds["temporal_regime"])
+
+
+def small_options(**changes):
+    base = dict(periods=("1 s", "3000 s", 3), volumes=("1 uL", "30 uL", 2), geometric_model="none", progress=False)
+    base.update(changes)
+    return RegimeMapOptions(**base)
+
+
+def test_without_level2_the_map_says_so_and_has_no_shapes(tmp_path):
+    summary = regime_map(tmp_path, small_options())
+    with xr.open_dataset(tmp_path / "regime_map.nc") as ds:
+        assert ds.attrs["level2_available"] == 0
+        assert "shape" not in ds and "level 2 not available" in ds.attrs["level2_note"]
+        assert set(np.unique(ds["geometric_case"].values)) == set(GEOMETRIC_CASES)  # level-0 regions still there
+    assert summary["level2"].startswith("not available")
+    assert summary["geometric_points"] == 0 and summary["shapes_found"] == []
+
+
+@pytest.mark.parametrize("changes, field", [
+    ({"periods": ("60 s", "5 s", 3)}, "sweep.train.period"),
+    ({"volumes": ("1 uL", "3 s", 3)}, "sweep.train.droplet_volume.stop"),
+    ({"thickness_ratios": (0.1, 1.0, 0)}, "--thickness-ratios"),
+    ({"material": "pdms-unknown"}, "--material"),
+])
+def test_bad_options_raise_input_error(tmp_path, changes, field):
+    with pytest.raises(InputError) as error:
+        regime_map(tmp_path, small_options(**changes))
+    assert error.value.field == field
+
+
+def test_cli_runs_and_reports_json(tmp_path, capsys):
+    from dropswell.cli import main
+
+    argv = ["regime-map", "--out", str(tmp_path), "--periods", "1 s", "3000 s", "3", "--volumes", "1 uL", "30 uL", "2",
+            "--geometric-model", "none", "--workers", "1", "--json"]
+    assert main(argv) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["temporal_points"] == 6 and result["workers"] == 1
+    assert (tmp_path / "temporal_map.png").exists()
+    assert main(["regime-map", "--out", str(tmp_path), "--temporal-model", "fv9d"]) == 2
+    assert "--temporal-model" in capsys.readouterr().err
