@@ -108,3 +108,23 @@ def test_unknown_model_is_bad_input(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["run", "seed-disc", "--model", "magic"])
     assert exit_info.value.code == 2
+
+
+def test_fv2d_fields_open_as_an_xdmf_time_series(tmp_path, monkeypatch):
+    import meshio
+
+    work = tmp_path / "cwd"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    out = tmp_path / "out"
+    code = main(["run", "seed-disc", "--model", "fv2d", "--out", str(out), "--quiet",
+                 "--set", "run.duration=1 min", "--set", 'run.output_times=["30 s", "1 min"]', "--set", "train.count=4"])
+    assert code == 0
+    assert (out / "fields.h5").exists() and not list(work.iterdir())  # heavy data beside the .xdmf, CWD untouched
+    with meshio.xdmf.TimeSeriesReader(str(out / "fields.xdmf")) as reader:
+        points, cells = reader.read_points_cells()
+        times = [reader.read_data(k)[0] for k in range(reader.num_steps)]
+        _, point_data, _ = reader.read_data(reader.num_steps - 1)
+    assert times == pytest.approx([30.0, 60.0])
+    assert {"displacement", "J", "mu", "solvent_fraction"} <= set(point_data)
+    assert point_data["J"].min() >= 1.003 - 1e-9
