@@ -855,11 +855,15 @@ def plot_bands(dataset, out_dir: Path | str, axis: str | None = None) -> list[Pa
 
     fig, ax = plt.subplots(figsize=(7.5, 4.8), constrained_layout=True)
     t_min = ds["time"].values / 60.0
-    for name, colour, label in (("series_max_displacement_m", "tab:blue", "max displacement of the top"),
-                                ("series_center_displacement_m", "tab:orange", "displacement on the axis")):
+    curves = [("series_max_displacement_m", "tab:blue", "-", "max displacement of the top"),
+              ("series_center_displacement_m", "tab:orange", "--", "displacement on the axis")]
+    top, centre = (ds[c[0]].values for c in curves)
+    if np.allclose(top, centre, rtol=1e-9, atol=0, equal_nan=True):  # e.g. a flat top: one curve, say so
+        curves = [("series_max_displacement_m", "tab:blue", "-", "displacement of the top (max = on the axis)")]
+    for name, colour, style, label in curves:
         y = ds[name].transpose(axis, "time").values * 1e3
         ax.fill_between(t_min, np.nanmin(y, axis=0), np.nanmax(y, axis=0), color=colour, alpha=0.25, lw=0)
-        ax.plot(t_min, y[nominal], color=colour, lw=1.8, label=label)
+        ax.plot(t_min, y[nominal], color=colour, lw=1.8, ls=style, label=label)
     ax.set_xlabel("time (min)")
     ax.set_ylabel("axial displacement of the top surface (mm)")
     ax.set_title(title, fontsize=10)
