@@ -1,0 +1,35 @@
+"""``dropswell report``: regenerate the validation report (figures and tables)."""
+
+HELP = "regenerate the validation report: the paper's experiments, cases ii-vi, regime maps, statements table"
+DESCRIPTION = (
+    "Runs everything the validation report shows (both material presets, both contact models, the band over D) "
+    "through the sweep machinery (parallel, cached and resumable in DIR/report-runs) and writes DIR/validation.md "
+    "with its figures in DIR/figures. docs/validation.md is the output of `dropswell report --out docs`."
+)
+
+
+def add_arguments(parser):
+    from dropswell.runner import MODELS
+
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    parser.add_argument("--quick", action="store_true",
+                        help="coarse settings (half resolution, small regime maps): a smoke test in minutes")
+    parser.add_argument("--model", default="fe", choices=tuple(MODELS),
+                        help="model behind the profiles and shapes (default: %(default)s, the reference level)")
+    parser.add_argument("--resolution", type=float, default=None,
+                        help="numerics.resolution of those runs (default: the model's; --quick: 0.5)")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    parser.add_argument("--executor", choices=("local", "dask"), default="local", help="default: %(default)s")
+    parser.add_argument("--scheduler", default=None, metavar="ADDR", help="address of a running Dask scheduler")
+    parser.add_argument("--no-regime-map", action="store_true", help="skip the regime maps")
+
+
+def execute(args):
+    from dropswell.report import ReportOptions, build_report
+
+    options = ReportOptions(quick=args.quick, model=args.model, resolution=args.resolution, workers=args.workers,
+                            executor=args.executor, scheduler=args.scheduler, regime_map=not args.no_regime_map)
+    result = build_report(args.out, options)
+    return {"out": args.out, "validation": f"{args.out}/validation.md", "figures": list(result["figures"].values()),
+            "computed_runs": result["computed_runs"], "failed_runs": result["failed_runs"],
+            "wall_time_s": result["wall_time_s"]}

@@ -1,0 +1,583 @@
+"""``dropswell report``: reproduce the paper through the public machinery.
+
+Every number and figure of the validation report is computed here from runs
+(through :mod:`dropswell.sweep`, so the runs are parallel, cached in
+``DIR/points`` and resumable) and written as ``DIR/validation.md`` with its
+figures in ``DIR/figures``. ``docs/validation.md`` is the output of the full
+report (``dropswell report --out docs``).
+
+Contents (issue 7): timescales and regimes of both experiments (level 0 and
+simulated); seed-cylinder (case iii) and seed-disc (case v) profiles at the
+paper's times with the band for ``D`` in [2.6e-9, 7.0e-9] m^2/s and the line
+for 6.1e-9, and side views; cases ii–vi after 30 droplets (shapes and max
+displacement against t*); the regime maps; each for both material presets and
+both contact models; and the table of the paper's quantitative statements next
+to the product's numbers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hierarchy.case import load_case
+from hierarchy.classify import classify
+from hierarchy.equilibrium import equilibrium_stretch, equilibrium_swelling
+
+MATERIALS = {"published": "pdms33-hexane", "calibrated": "pdms33-hexane-calibrated"}
+CONTACTS = ("continuous", "puddle")
+DIFFUSIVITIES = ("2.6e-9 m^2/s", "6.1e-9 m^2/s", "7.0e-9 m^2/s")
+NOMINAL_D = 6.1e-9
+EXPERIMENTS = {"seed-cylinder": "iii", "seed-disc": "v"}
+CASES = ("case-ii", "case-iii", "case-iv", "case-v", "case-vi")
+PAPER_SHAPES = {"case-ii": "mushroom", "case-iii": "mushroom", "case-iv": "mesa", "case-v": "mesa", "case-vi": "cap"}
+# growth of the max displacement over the last quarter of the train, relative
+# to its train-end value, below which it counts as saturating (a sqrt(t) growth
+# gives 1 - sqrt(0.75) = 0.134)
+SATURATION_GROWTH = 0.05
+
+
+@dataclass
+class ReportOptions:
+    quick: bool = False
+    model: str = "fe"  # the model behind profiles and shapes (the reference level by default)
+    resolution: float | None = None  # numerics.resolution of those runs (quick: 0.5)
+    workers: int | None = None
+    executor: str = "local"
+    scheduler: str | None = None
+    progress: bool | None = None
+    regime_map: bool = True
+    materials: tuple = tuple(MATERIALS)
+    contacts: tuple = CONTACTS
+
+    def overrides(self) -> list[str]:
+        resolution = self.resolution if self.resolution is not None else (0.5 if self.quick else None)
+        return [f"numerics.resolution={resolution}"] if resolution is not None else []
+
+
+@dataclass
+class Runs:
+    """Records of finished points, looked up by (base, material, contact, D)."""
+
+    records: dict = field(default_factory=dict)
+
+    def get(self, base, material, contact, diffusivity=NOMINAL_D):
+        return self.records.get((base, material, contact, float(diffusivity)))
+
+
+def _combos(options):
+    return [(m, c) for m in options.materials for c in options.contacts]
+
+
+def _sweeps(options: ReportOptions):
+    """(label, sweep) for every run of the report."""
+    from .sweep import make_sweep
+
+    sweeps = []
+    for material, contact in _combos(options):
+        base_set = [f"material.preset={MATERIALS[material]}", f"train.contact={contact}", *options.overrides()]
+        for experiment in EXPERIMENTS:
+            sweeps.append(((experiment, material, contact), make_sweep(
+                experiment, options.model, {"material.diffusivity": list(DIFFUSIVITIES)}, base_set)))
+        for case in CASES:
+            sweeps.append(((case, material, contact), make_sweep(
+                case, options.model, {"material.diffusivity": [DIFFUSIVITIES[1]]}, base_set)))
+    # simulated regimes of the experiments with the supply-limited puddle (level 1) and the
+    # first droplet on a fresh sample
+    for material in options.materials:
+        for experiment in EXPERIMENTS:
+            base_set = [f"material.preset={MATERIALS[material]}", "train.contact=puddle"]
+            sweeps.append(((experiment, material, "puddle-fv1d"), make_sweep(
+                experiment, "fv1d", {"material.diffusivity": [DIFFUSIVITIES[1]]}, base_set)))
+        first = [f"material.preset={MATERIALS[material]}", "train.contact=puddle", "train.count=1",
+                 "run.duration=60 s", "run.output_times=[]", "numerics.resolution=4"]
+        sweeps.append((("first-droplet", material, "puddle-fv1d"), make_sweep(
+            "seed-disc", "fv1d", {"material.diffusivity": [DIFFUSIVITIES[1]]}, first)))
+    return sweeps
+
+
+def compute_runs(out_dir: Path, options: ReportOptions) -> tuple[Runs, dict]:
+    from .sweep import Store, compute
+
+    store = Store(out_dir)
+    labelled = [(label, sweep, sweep.points()) for label, sweep in _sweeps(options)]
+    # the heavy model first so no core idles at the end
+    labelled.sort(key=lambda item: item[1].model == "fv1d")
+    counts = compute([(sweep, points) for _, sweep, points in labelled], store, options.executor, options.workers,
+                     options.scheduler, options.progress, desc="report runs")
+    runs = Runs()
+    for (base, material, contact), sweep, points in labelled:
+        for point in points:
+            record = store.load(point.key)
+            runs.records[(base, material, contact, point.case.material.diffusivity)] = record
+    return runs, counts
+
+
+# ---------------------------------------------------------------------------
+# reading records
+# ---------------------------------------------------------------------------
+def _ok(record) -> bool:
+    return record is not None and record.get("status") == "ok"
+
+
+def _summary(record, key, default=float("nan")):
+    if record is None or "summary" not in record:
+        return default
+    return record["summary"].get(key, default)
+
+
+def _series(record):
+    series = record["series"]
+    return {k: np.asarray(v, dtype=float) for k, v in series.items()}
+
+
+def _profile(record, time_s):
+    """(r, z) of the stored profile nearest to ``time_s``."""
+    profiles = record.get("profiles") or []
+    if not profiles:
+        return None
+    best = min(profiles, key=lambda p: abs(p["time_s"] - time_s))
+    return best["time_s"], np.asarray(best["r_m"]), np.asarray(best["z_m"])
+
+
+def _value_at(times, values, t):
+    return float(np.interp(t, times, values))
+
+
+def _top_part(r, z):
+    """The top surface: from the axis while r increases (the side wall follows)."""
+    stop = len(r)
+    for k in range(1, len(r)):
+        if r[k] < r[k - 1] - 1e-15 or (z[k] < z[k - 1] and abs(r[k] - r[k - 1]) < 1e-12 * max(r[k], 1e-9)):
+            stop = k
+            break
+    return r[:stop], z[:stop]
+
+
+# ---------------------------------------------------------------------------
+# figures
+# ---------------------------------------------------------------------------
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _combo_label(material, contact):
+    return f"{material} material, {contact} contact"
+
+
+def plot_experiment_profiles(runs: Runs, experiment: str, options: ReportOptions, path: Path) -> Path:
+    """Paper Fig. 3b / 4b: top profiles at the output times, band over D, line at 6.1e-9."""
+    plt = _pyplot()
+    case = load_case(experiment)
+    times = case.run.output_times
+    combos = _combos(options)
+    fig, axes = plt.subplots(len(combos), len(times), figsize=(3.1 * len(times), 2.4 * len(combos)),
+                             squeeze=False, constrained_layout=True)
+    H, R = case.sample.thickness * 1e3, case.sample.radius * 1e3
+    for row, (material, contact) in enumerate(combos):
+        for col, t in enumerate(times):
+            ax = axes[row, col]
+            ax.plot([0, R, R], [H, H, 0], color="0.7", lw=0.8, ls=":")
+            curves = []
+            for D in (2.6e-9, 7.0e-9):
+                record = runs.get(experiment, material, contact, D)
+                if _ok(record):
+                    _, r, z = _profile(record, t)
+                    curves.append((r * 1e3, z * 1e3))
+                    ax.plot(r * 1e3, z * 1e3, color="c", lw=0.8)
+            if len(curves) == 2:
+                (r1, z1), (r2, z2) = (_top_part(*curves[0]), _top_part(*curves[1]))
+                grid = np.linspace(0, min(r1.max(), r2.max()), 200)
+                ax.fill_between(grid, np.interp(grid, r1, z1), np.interp(grid, r2, z2), color="c", alpha=0.35,
+                                lw=0, label="D = 2.6e-9 ... 7.0e-9 m²/s")
+            record = runs.get(experiment, material, contact, NOMINAL_D)
+            if _ok(record):
+                t_found, r, z = _profile(record, t)
+                ax.plot(r * 1e3, z * 1e3, color="k", lw=1.2, label="D = 6.1e-9 m²/s")
+                # zoom on the swollen region: the top and the upper side wall
+                rise = max(float(z.max()) * 1e3 - H, 1e-3 * H)
+                ax.set_ylim(max(0.0, H - max(4 * rise, 0.1 * H)), H + 1.3 * rise)
+                ax.set_xlim(0, float(r.max()) * 1e3 * 1.03)
+            if row == 0:
+                ax.set_title(f"t = {t / 60:g} min", fontsize=9)
+            if col == 0:
+                ax.set_ylabel(f"z (mm)\n{material}, {contact}", fontsize=8)
+            if row == len(combos) - 1:
+                ax.set_xlabel("r (mm)", fontsize=8)
+            ax.tick_params(labelsize=7)
+    axes[0, 0].legend(fontsize=6, loc="lower left")
+    fig.suptitle(f"{experiment} (case {EXPERIMENTS[experiment]}): top surface and side wall, model {options.model}; "
+                 "dotted: reference state", fontsize=9)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _silhouette(ax, r, z, color="0.4"):
+    r = np.asarray(r)
+    z = np.asarray(z)
+    polygon_r = np.concatenate([-r[::-1], r, [r[-1], -r[-1]]])
+    polygon_z = np.concatenate([z[::-1], z, [0.0, 0.0]])
+    ax.fill(polygon_r, polygon_z, color=color, alpha=0.8, lw=0)
+
+
+def plot_side_views(runs: Runs, experiment: str, options: ReportOptions, path: Path) -> Path:
+    """Paper Fig. 3a / 4a: side views (mirrored silhouettes) at the output times, D = 6.1e-9."""
+    plt = _pyplot()
+    case = load_case(experiment)
+    times = case.run.output_times
+    combos = _combos(options)
+    fig, axes = plt.subplots(len(combos), len(times), figsize=(3.0 * len(times), 2.0 * len(combos)),
+                             squeeze=False, constrained_layout=True)
+    for row, (material, contact) in enumerate(combos):
+        record = runs.get(experiment, material, contact, NOMINAL_D)
+        for col, t in enumerate(times):
+            ax = axes[row, col]
+            if _ok(record):
+                _, r, z = _profile(record, t)
+                _silhouette(ax, r * 1e3, z * 1e3)
+                R, H = case.sample.radius * 1e3, case.sample.thickness * 1e3
+                ax.plot([-R, -R, R, R], [0, H, H, 0], color="r", lw=0.6, ls="--")
+            ax.set_aspect("equal")
+            ax.tick_params(labelsize=6)
+            if row == 0:
+                ax.set_title(f"t = {t / 60:g} min", fontsize=8)
+            if col == 0:
+                ax.set_ylabel(f"{material}\n{contact}\nz (mm)", fontsize=7)
+    fig.suptitle(f"{experiment}: side views (grey: swollen, red dashed: reference), model {options.model}, "
+                 "D = 6.1e-9 m²/s", fontsize=9)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def plot_case_shapes(runs: Runs, options: ReportOptions, path: Path) -> Path:
+    """Paper Fig. 5a: top-surface displacement at the end of the train, cases ii-vi."""
+    plt = _pyplot()
+    combos = _combos(options)
+    fig, axes = plt.subplots(len(combos), len(CASES), figsize=(2.7 * len(CASES), 2.1 * len(combos)),
+                             squeeze=False, constrained_layout=True)
+    for col, name in enumerate(CASES):
+        case = load_case(name)
+        for row, (material, contact) in enumerate(combos):
+            ax = axes[row, col]
+            record = runs.get(name, material, contact)
+            if _ok(record):
+                _, r, z = _profile(record, case.train.end_time)
+                _silhouette(ax, r * 1e3, z * 1e3)
+                R, H = case.sample.radius * 1e3, case.sample.thickness * 1e3
+                ax.plot([-R, -R, R, R], [0, H, H, 0], color="r", lw=0.5, ls="--")
+                ax.set_ylim(0, max(z.max() * 1e3 * 1.15, H * 1.3))
+                shape = _summary(record, "shape", "?")
+                ax.text(0.02, 0.95, f"{shape}\nu_max {_summary(record, 'train_end_max_displacement_m') * 1e3:.2f} mm",
+                        transform=ax.transAxes, va="top", fontsize=7)
+            ax.tick_params(labelsize=6)
+            if row == 0:
+                ax.set_title(f"{name} (paper: {PAPER_SHAPES[name]})", fontsize=8)
+            if col == 0:
+                ax.set_ylabel(f"{material}\n{contact}\nz (mm)", fontsize=7)
+    fig.suptitle(f"Cases ii–vi at the end of the 30-droplet train (model {options.model}); "
+                 "vertical axis stretched for the thin samples", fontsize=9)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def plot_case_growth(runs: Runs, options: ReportOptions, path: Path) -> Path:
+    """Paper Fig. 5b: max axial displacement against t* = t / (count * period)."""
+    plt = _pyplot()
+    combos = _combos(options)
+    fig, axes = plt.subplots(1, len(combos), figsize=(3.6 * len(combos), 3.2), squeeze=False,
+                             constrained_layout=True, sharey=True)
+    for col, (material, contact) in enumerate(combos):
+        ax = axes[0, col]
+        for k, name in enumerate(CASES):
+            record = runs.get(name, material, contact)
+            if not _ok(record):
+                continue
+            case = load_case(name)
+            series = _series(record)
+            ax.plot(series["time_s"] / case.train.end_time, series["max_displacement_m"] * 1e3, color=f"C{k}",
+                    label=name)
+        ax.axvline(1.0, color="0.6", lw=0.8, ls="--")
+        ax.set_xlabel("t* = t / (count × period)")
+        ax.set_title(_combo_label(material, contact), fontsize=8)
+    axes[0, 0].set_ylabel("max axial displacement (mm)")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"Cases ii–vi: growth during the train (t* < 1) and post-train relaxation (model {options.model})",
+                 fontsize=9)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------------------
+# the numbers
+# ---------------------------------------------------------------------------
+def level0_table(options: ReportOptions, runs: Runs) -> list[dict]:
+    rows = []
+    for material in options.materials:
+        for experiment in EXPERIMENTS:
+            case = load_case(experiment, [f"material.preset={MATERIALS[material]}"])
+            level0 = classify(case)
+            record = runs.get(experiment, material, "puddle-fv1d")
+            rows.append({
+                "experiment": experiment, "material": material,
+                "absorption_s": level0["timescales"]["absorption_s"],
+                "absorption_scaling_s": level0["timescales"]["absorption_scaling_s"],
+                "spreading_s": level0["timescales"]["spreading_s"],
+                "period_s": case.train.period,
+                "equilibration_s": level0["timescales"]["equilibration_s"],
+                "regime_level0": level0["temporal_regime"],
+                "regime_fv1d_puddle": _summary(record, "temporal_regime", "failed"),
+                "geometric_case": level0["geometric_case"],
+            })
+    return rows
+
+
+def _first_emptying(record):
+    if not _ok(record):
+        return float("nan")
+    series = _series(record)
+    empty = series["time_s"][(series["time_s"] > 0) & (series["puddle_volume_m3"] <= 1e-12 * 1e-8)]
+    return float(empty[0]) if empty.size else float("nan")
+
+
+def _verdict(ok: bool, text: str) -> tuple[str, str]:
+    return ("agrees" if ok else "disagrees"), text
+
+
+def statements(runs: Runs, options: ReportOptions) -> list[dict]:
+    """The paper's quantitative statements next to the product's numbers."""
+    rows = []
+
+    def add(statement, paper, product, verdict, reason):
+        rows.append({"statement": statement, "paper": paper, "product": product, "verdict": verdict,
+                     "reason": reason})
+
+    published = load_case("seed-disc").material
+    calibrated = load_case("seed-disc", ["material.preset=pdms33-hexane-calibrated"]).material
+    J_pub, J_cal = equilibrium_swelling(published, "free"), equilibrium_swelling(calibrated, "free")
+    add("free-swelling J_eq and lambda_eq", "J_eq = 2.71, lambda_eq = 1.39",
+        f"published: {J_pub:.2f}, {equilibrium_stretch(published, J_pub):.2f}; calibrated: {J_cal:.2f}, "
+        f"{equilibrium_stretch(calibrated, J_cal):.3f}",
+        "published: disagrees (x%.1f); calibrated: agrees (by construction)" % (J_pub / 2.71),
+        "chi = 0.4 with G = 75 kPa cannot give 2.71; chi = %.3f does" % calibrated.chi)
+
+    t_level0 = {m: classify(load_case("seed-disc", [f"material.preset={MATERIALS[m]}"]))["timescales"]["absorption_s"]
+                for m in options.materials}
+    t_fv1d = {m: _first_emptying(runs.get("first-droplet", m, "puddle-fv1d")) for m in options.materials}
+    inside = {m: 12.0 <= t_fv1d[m] <= 15.0 for m in options.materials}
+    add("first droplets absorbed in", "12–15 s",
+        "; ".join(f"{m}: {t_level0[m]:.1f} s (level 0), {t_fv1d[m]:.1f} s (fv1d puddle)" for m in options.materials),
+        "; ".join(f"{m}: {'agrees' if inside[m] else 'disagrees'}" for m in options.materials),
+        "t_a = (v/(S sqrt D))^2 scales as 1/S^2: the two parameter sets bracket the measurement")
+    # D implied by the measured absorption time through the sorptivity
+    implied = {}
+    for m in options.materials:
+        case = load_case("seed-disc", [f"material.preset={MATERIALS[m]}"])
+        S = classify(case)["timescales"]["sorptivity"]
+        v = case.train.droplet_volume / case.train.footprint_area
+        implied[m] = (v ** 2 / (S ** 2 * 15.0), v ** 2 / (S ** 2 * 12.0))
+    add("diffusion coefficient within the ATR interval", "D = 6.1e-9 in [2.6e-9, 7.0e-9] m²/s",
+        "; ".join(f"{m}: D implied by t_a = 12–15 s is {lo:.2e}–{hi:.2e}" for m, (lo, hi) in implied.items()),
+        "; ".join(f"{m}: {'agrees' if (2.6e-9 <= lo and hi <= 7.0e-9) else 'partly outside'}"
+                  for m, (lo, hi) in implied.items()),
+        "the absorption time of the first droplet measures S^2 D; S depends on chi")
+
+    def per_combo(fn):
+        return {(m, c): fn(m, c) for m, c in _combos(options)}
+
+    def fmt(values, unit="", scale=1.0, digits=3):
+        return "; ".join(f"{m}/{c}: {v * scale:.{digits}g}{unit}" for (m, c), v in values.items())
+
+    cylinder = load_case("seed-cylinder")
+    centre_stretch = per_combo(lambda m, c: 1 + _summary(runs.get("seed-cylinder", m, c), "center_displacement_m")
+                               / cylinder.sample.thickness)
+    add("case iii centre stretch after 10 min", "about 1.1", fmt(centre_stretch),
+        "; ".join(f"{m}/{c}: {'agrees' if abs(v - 1.1) <= 0.05 else 'disagrees'}" for (m, c), v in centre_stretch.items()),
+        "(delta + u_centre)/delta of the cylinder; |difference| <= 0.05 counts as agreement")
+    umax_iii = per_combo(lambda m, c: _summary(runs.get("seed-cylinder", m, c), "max_displacement_m"))
+    add("case iii max displacement", "about 1 mm", fmt(umax_iii, " mm", 1e3),
+        "; ".join(f"{m}/{c}: {'agrees' if 0.8e-3 <= v <= 1.2e-3 else 'disagrees'}" for (m, c), v in umax_iii.items()),
+        "within ±20% counts as agreement")
+    umax_iv = per_combo(lambda m, c: _summary(runs.get("case-iv", m, c), "train_end_max_displacement_m"))
+    add("case iv max displacement", "0.18 mm", fmt(umax_iv, " mm", 1e3),
+        "; ".join(f"{m}/{c}: {'agrees' if abs(v - 0.18e-3) <= 0.036e-3 else 'disagrees'}" for (m, c), v in umax_iv.items()),
+        "within ±20%; a 0.1 mm film swollen to the constrained J_eq rises (J_eq - J0) x 0.1 mm / J0")
+    disc = load_case("seed-disc")
+    stretch_v = per_combo(lambda m, c: 1 + _summary(runs.get("seed-disc", m, c), "max_displacement_m")
+                          / disc.sample.thickness)
+    add("case v max stretch", "1.5 ± 0.1", fmt(stretch_v),
+        "; ".join(f"{m}/{c}: {'agrees' if abs(v - 1.5) <= 0.1 else 'disagrees'}" for (m, c), v in stretch_v.items()),
+        "(delta + u_max)/delta of the disc at 7 min")
+    imbibed = per_combo(lambda m, c: _summary(runs.get("seed-disc", m, c), "absorbed_volume_m3") / disc.train.dispensed_volume)
+    add("case v imbibed fraction of 280 uL in 7 min", "97%", fmt(imbibed, "", 100, 3) + " (%)",
+        "; ".join(f"{m}/{c}: {'agrees' if abs(v - 0.97) <= 0.05 else 'disagrees'}" for (m, c), v in imbibed.items()),
+        "the paper's FE used a time-averaged contact area tuned to imbibe 97%; the puddle model is supply-limited")
+    shapes = {name: per_combo(lambda m, c, name=name: _summary(runs.get(name, m, c), "shape", "failed")) for name in CASES}
+    add("shapes: mushroom ii, iii; mesa iv, v; cap vi", ", ".join(f"{n[5:]}: {s}" for n, s in PAPER_SHAPES.items()),
+        "; ".join(f"{n[5:]}: " + "/".join(sorted(set(v.values()))) for n, v in shapes.items()),
+        "; ".join(f"{n[5:]}: {'agrees' if set(v.values()) == {PAPER_SHAPES[n]} else 'disagrees'}" for n, v in shapes.items()),
+        "shape rule of hierarchy/shape.py applied to the profile at the end of the run")
+    saturation = {}
+    for name in CASES:
+        case = load_case(name)
+        def growth(m, c, case=case, name=name):
+            record = runs.get(name, m, c)
+            if not _ok(record):
+                return float("nan")
+            s = _series(record)
+            end = case.train.end_time
+            u_end = _value_at(s["time_s"], s["max_displacement_m"], end)
+            u_before = _value_at(s["time_s"], s["max_displacement_m"], 0.75 * end)
+            return (u_end - u_before) / u_end if u_end > 0 else float("nan")
+        saturation[name] = per_combo(growth)
+    expected_saturating = {"case-ii": False, "case-iii": False, "case-iv": True, "case-v": True, "case-vi": True}
+    add("max displacement saturates in iv–vi, not in ii–iii",
+        "saturating: iv, v, vi; growing: ii, iii",
+        "; ".join(f"{n[5:]}: growth over the last quarter of the train "
+                  + "/".join(f"{v * 100:.0f}%" for v in saturation[n].values()) for n in CASES),
+        "; ".join(f"{n[5:]}: {'agrees' if all((v < SATURATION_GROWTH) == expected_saturating[n] for v in saturation[n].values()) else 'disagrees'}"
+                  for n in CASES),
+        f"saturating = growth below {SATURATION_GROWTH:.0%} (a sqrt(t) growth gives 13%)")
+    relax = {}
+    for name in CASES:
+        case = load_case(name)
+        def ratio(m, c, case=case, name=name):
+            record = runs.get(name, m, c)
+            if not _ok(record):
+                return float("nan")
+            s = _series(record)
+            return _summary(record, "max_displacement_m") / _value_at(s["time_s"], s["max_displacement_m"], case.train.end_time)
+        relax[name] = per_combo(ratio)
+    add("features dissipate after the train", "localized features relax (Fig. 5b)",
+        "; ".join(f"{n[5:]}: u_max(20 min)/u_max(train end) " + "/".join(f"{v:.2f}" for v in relax[n].values())
+                  for n in CASES),
+        "; ".join(f"{n[5:]}: {'agrees' if all(v < 0.98 for v in relax[n].values()) else 'disagrees'}" for n in CASES),
+        "20 min runs; lateral equilibration of a wide sample takes hours (R_s^2/D_eff)")
+    return rows
+
+
+# ---------------------------------------------------------------------------
+# the report
+# ---------------------------------------------------------------------------
+def _markdown_table(rows: list[dict], columns: list[str], formats: dict | None = None) -> str:
+    formats = formats or {}
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    for row in rows:
+        cells = []
+        for column in columns:
+            value = row[column]
+            cells.append(formats[column].format(value) if column in formats and isinstance(value, float) else str(value))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def build_report(out_dir: Path | str, options: ReportOptions = ReportOptions()) -> dict:
+    from . import __version__
+
+    started = time.perf_counter()
+    out_dir = Path(out_dir)
+    figures_dir = out_dir / "figures"
+    figures_dir.mkdir(parents=True, exist_ok=True)
+    runs, counts = compute_runs(out_dir / "report-runs", options)
+    figures = {}
+    for experiment in EXPERIMENTS:
+        figures[f"{experiment}_profiles"] = plot_experiment_profiles(runs, experiment, options,
+                                                                     figures_dir / f"{experiment}_profiles.png")
+        figures[f"{experiment}_side_views"] = plot_side_views(runs, experiment, options,
+                                                              figures_dir / f"{experiment}_side_views.png")
+    figures["cases_shapes"] = plot_case_shapes(runs, options, figures_dir / "cases_shapes.png")
+    figures["cases_growth"] = plot_case_growth(runs, options, figures_dir / "cases_growth.png")
+    regime_summary = None
+    if options.regime_map:
+        from .regime_map import RegimeMapOptions, regime_map
+
+        map_options = RegimeMapOptions(executor=options.executor, workers=options.workers,
+                                       scheduler=options.scheduler, progress=options.progress)
+        if options.quick:
+            map_options = RegimeMapOptions(periods=("0.3 s", "3000 s", 5), volumes=("1 uL", "100 uL", 3),
+                                           thickness_ratios=(0.07, 11.0, 3), width_ratios=(3.0, 35.0, 2),
+                                           executor=options.executor, workers=options.workers,
+                                           scheduler=options.scheduler, progress=options.progress)
+        regime_summary = regime_map(out_dir / "regime-map-runs", map_options)
+        for path in regime_summary["figures"]:
+            target = figures_dir / Path(path).name
+            target.write_bytes(Path(path).read_bytes())
+            figures[Path(path).stem] = target
+    level0 = level0_table(options, runs)
+    table = statements(runs, options)
+    failed = sorted({f"{k[0]}/{k[1]}/{k[2]}/D={k[3]:.2g}: {r.get('error', 'missing') if r else 'missing'}"
+                     for k, r in runs.records.items() if not _ok(r)})
+    result = {
+        "software_version": __version__, "options": {k: str(v) for k, v in asdict(options).items()},
+        "level0": level0, "statements": table, "figures": {k: str(v) for k, v in figures.items()},
+        "failed_runs": failed, "computed_runs": counts["computed"], "regime_map": regime_summary,
+        "wall_time_s": time.perf_counter() - started,
+    }
+    (out_dir / "report.json").write_text(json.dumps(result, indent=2, default=str))
+    (out_dir / "validation.md").write_text(render_markdown(result, options, out_dir))
+    return result
+
+
+def render_markdown(result: dict, options: ReportOptions, out_dir: Path) -> str:
+    figure = lambda key, caption: f"![{caption}](figures/{Path(result['figures'][key]).name})\n\n*{caption}*\n"  # noqa: E731
+    lines = [
+        "# Validation report",
+        "",
+        f"Generated by `dropswell report{' --quick' if options.quick else ''} --out {out_dir}` "
+        f"(dropswell {result['software_version']}, model `{options.model}` for profiles and shapes, "
+        f"{'coarse settings' if options.quick else 'default resolution'}; {result['wall_time_s'] / 60:.1f} min). "
+        "Every number below is computed by that command from runs; nothing is typed.",
+        "",
+        "## 1. Timescales and regimes of the two experiments",
+        "",
+        _markdown_table(result["level0"], ["experiment", "material", "absorption_s", "absorption_scaling_s",
+                                           "spreading_s", "period_s", "regime_level0", "regime_fv1d_puddle",
+                                           "geometric_case"],
+                        {"absorption_s": "{:.1f}", "absorption_scaling_s": "{:.0f}", "spreading_s": "{:.3f}",
+                         "period_s": "{:.1f}"}),
+        "",
+        "`absorption_s`: first droplet on a fresh sample from the sorptivity (level 0); `absorption_scaling_s`: "
+        "`R_d^2/D`; `regime_fv1d_puddle`: the regime the level-1 simulation shows with the supply-limited puddle.",
+        "",
+        "## 2. Case iii: seed-cylinder",
+        "",
+        figure("seed-cylinder_profiles", "Top surface and side wall at 2, 5, 7, 10 min; band: D from 2.6e-9 to "
+               "7.0e-9 m²/s, line: 6.1e-9 (paper Fig. 3b)"),
+        figure("seed-cylinder_side_views", "Side views at the same times (paper Fig. 3a)"),
+        "## 3. Case v: seed-disc",
+        "",
+        figure("seed-disc_profiles", "Top surface at 1, 3, 5, 7 min; band over D (paper Fig. 4b)"),
+        figure("seed-disc_side_views", "Side views (paper Fig. 4a)"),
+        "## 4. Cases ii–vi after 30 droplets",
+        "",
+        figure("cases_shapes", "Shapes at the end of the train (paper Fig. 5a)"),
+        figure("cases_growth", "Max axial displacement against t* including the post-train relaxation (paper Fig. 5b)"),
+    ]
+    if result.get("regime_map"):
+        lines += ["## 5. Regime maps", "", figure("temporal_map", "Temporal regime map (paper Fig. 1a)"),
+                  figure("geometric_map", "Geometric regime map (paper Fig. 1b)")]
+    lines += [
+        "## 6. The paper's statements and the product's numbers",
+        "",
+        "Each row for both material presets (published, calibrated) and both contact models "
+        "(continuous as in the paper, supply-limited puddle).",
+        "",
+        _markdown_table(result["statements"], ["statement", "paper", "product", "verdict", "reason"]),
+        "",
+    ]
+    if result["failed_runs"]:
+        lines += ["## Runs that failed", ""] + [f"* {line}" for line in result["failed_runs"]] + [""]
+    return "\n".join(lines) + "\n"
