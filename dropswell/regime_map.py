@@ -36,6 +36,7 @@ per point), and the two sweeps' own datasets in ``DIR/temporal/sweep.nc`` and
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 import time
@@ -446,7 +447,9 @@ def _edges(values: np.ndarray) -> np.ndarray:
     return np.exp(np.concatenate([[2 * logv[0] - mid[0]], mid, [2 * logv[-1] - mid[-1]]]))
 
 
+@functools.lru_cache(maxsize=1)
 def _experiments():
+    """Where the paper's two experiments sit on both maps (level 0; computed once per process)."""
     from hierarchy.case import load_case
     from hierarchy.classify import classify
 
@@ -457,7 +460,7 @@ def _experiments():
                       "absorption_s": info["timescales"]["absorption_s"],
                       "thickness_ratio": info["ratios"]["thickness_over_droplet_radius"],
                       "width_ratio": info["ratios"]["width_over_droplet_radius"]})
-    return marks
+    return tuple(marks)
 
 
 def _plain_log_ticks(ax) -> None:
