@@ -1,0 +1,510 @@
+"""Fitting the diffusivity ``D`` to uptake and ATR-onset data (``dropswell fit-diffusivity``).
+
+Forward models (one per ``--geometry``; the sample's dimensions come from the case)
+------------------------------------------------------------------------------------
+* ``free-sheet``: a disc of reference thickness ``delta`` and radius ``R_s``
+  in a bath, both faces wetted, edges neglected (thin-sheet limit):
+  :mod:`reduced.bath_uptake`, generalised plane strain.
+* ``sphere``: a sphere of reference radius ``R_s`` (``sample.radius``) in a
+  bath: :mod:`reduced.bath_uptake`, radial large deformation.
+* ``bonded-film``: a layer of thickness ``delta`` bonded to an impermeable
+  substrate, top face ``pi R_s^2`` wetted: ``reduced.fv1d.simulate`` with
+  ``contact = "bath"`` (the bonded film of :mod:`reduced.bath_uptake` is the
+  same equations and is checked against it to 0.1 % in the tests).
+* ``cylinder``: not offered: a finite cylinder wetted on all faces needs the
+  level-3 FE model, which is not yet fast or robust enough to sit inside a
+  fit; an InputError says so.
+
+Scale invariance. ``D`` enters only through ``tau = D t / L^2`` (``L`` the
+thickness or radius), so the fractional uptake ``f(tau) = V / V_eq`` of ONE
+run at the case's other parameters gives the whole family
+``V(t; D) = V_eq f(D t / L^2)``. ``V_eq`` is the closed-form equilibrium
+uptake (free ``J_eq`` for sheet and sphere, lateral for the film) times the
+sample's dry volume. ``f`` is tabulated on a geometric ``tau`` grid and
+interpolated with a monotone cubic (PCHIP) in ``ln tau``; below the first grid
+point ``f ~ sqrt(tau)`` (early sorption). Every fit evaluation after the one
+forward run is an interpolation.
+
+Least squares and the interval
+------------------------------
+Unweighted least squares in the data's unit (m^3) for ``theta = ln D``
+(positive ``D``, and the model is closer to linear in ``ln D``): a coarse
+scan over ``D0 * 10^[-3, 3]`` (``D0`` the case's value), then
+``scipy.optimize.least_squares``. The 95 % interval is the Gauss–Newton one:
+``s^2 = SSR / (n - p)``, ``cov = s^2 (J^T J)^-1`` with ``J = dV/dtheta`` at the
+optimum, ``theta +- t_{0.975, n-p} sqrt(cov)``, mapped back to ``D`` (so the
+interval is asymmetric about ``D``). Its coverage is checked by repeated
+noisy draws (tests/test_fit_diffusivity.py).
+
+``chi``: the fit uses the case's ``chi``; ``--J-eq X`` first sets
+``chi = fit_chi(material, X, "free")`` (closed form), so that the model's
+equilibrium uptake is the measured one; ``--fit-chi`` fits ``chi`` together
+with ``D`` (p = 2; one forward run per trial ``chi``, finite differences),
+and then the interval of ``D`` is the Gauss–Newton one of the 2 x 2
+covariance. The report gives the free (and lateral) ``J_eq`` the fitted
+material implies.
+
+ATR onset
+---------
+A film of reference thickness ``h`` bonded to the (impermeable) ATR crystal,
+wetted on top from ``t = 0``; the onset is the first time the solvent volume
+fraction at the crystal, ``phi = (J - 1)/J`` at ``Z = h``, exceeds the
+threshold ``phi_on`` (default 0.02; the reference state has 0.003). By scale
+invariance ``t_on = tau_on h^2 / D`` with ``tau_on`` from one run of the
+bonded film (:mod:`reduced.bath_uptake`). Given onsets ``t_k`` for thicknesses
+``h_k``, ``ln D`` is fitted by least squares on ``ln t_on`` (multiplicative
+timing errors): ``ln D = mean(ln(tau_on h_k^2) - ln t_k)``, standard error
+``s / sqrt(n)``, interval with Student's t on ``n - 1`` degrees of freedom.
+At least two onsets are needed for an interval.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from hierarchy.case import Case
+from hierarchy.equilibrium import equilibrium_swelling, fit_chi
+from hierarchy.errors import InputError
+from hierarchy.material import Material
+
+GEOMETRIES = ("bonded-film", "free-sheet", "sphere", "cylinder")
+SCAN_DECADES = 3.0  # the fit searches D0 * 10^[-3, 3]
+DEFAULT_ONSET_FRACTION = 0.02
+TAU_PER_DECADE = 40
+
+
+# --------------------------------------------------------------------------
+# data
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class UptakeData:
+    times: np.ndarray  # s
+    volumes: np.ndarray  # m^3 absorbed
+    column: str  # which column the volumes came from
+    path: str
+
+
+def _read_csv(path, field_name="DATA.csv"):
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as handle:
+            reader = csv.DictReader(handle)
+            header = [h.strip() for h in (reader.fieldnames or [])]
+            rows = [{(k or "").strip(): v for k, v in row.items()} for row in reader]
+    except (OSError, UnicodeDecodeError) as error:
+        raise InputError(field_name, str(path), f"a readable CSV file ({type(error).__name__})") from None
+    return header, rows
+
+
+def _column(rows, name, path):
+    try:
+        values = np.array([float(row[name]) for row in rows])
+    except (TypeError, ValueError):
+        raise InputError(f"DATA.csv:{name}", str(path), f"numbers in column {name}") from None
+    if not np.all(np.isfinite(values)):
+        raise InputError(f"DATA.csv:{name}", str(path), f"finite numbers in column {name}")
+    return values
+
+
+def _check_times(times, path, column="time_s"):
+    if np.any(times < 0):
+        raise InputError(f"DATA.csv:{column}", float(times.min()), "non-negative times")
+    if np.any(np.diff(times) <= 0):
+        k = int(np.nonzero(np.diff(times) <= 0)[0][0])
+        raise InputError(f"DATA.csv:{column}", f"{times[k]:g} then {times[k + 1]:g}", "strictly increasing times")
+
+
+def read_uptake(path, material: Material) -> UptakeData:
+    """Uptake CSV (DESIGN.md section 5): ``time_s`` and one of ``mass_gain_g``,
+    ``absorbed_volume_m3``. Masses become volumes with the solvent density."""
+    header, rows = _read_csv(path)
+    if "time_s" not in header:
+        raise InputError("DATA.csv", str(path), "a CSV with a column time_s (and mass_gain_g or absorbed_volume_m3)")
+    if "absorbed_volume_m3" in header:
+        column = "absorbed_volume_m3"
+    elif "mass_gain_g" in header:
+        column = "mass_gain_g"
+    else:
+        raise InputError("DATA.csv", str(path), "a column mass_gain_g or absorbed_volume_m3 next to time_s")
+    if not rows:
+        raise InputError("DATA.csv", str(path), "at least one data row")
+    times = _column(rows, "time_s", path)
+    values = _column(rows, column, path)
+    _check_times(times, path)
+    volumes = values * 1e-3 / material.solvent_density if column == "mass_gain_g" else values
+    return UptakeData(times=times, volumes=volumes, column=column, path=str(path))
+
+
+def read_onsets(path):
+    """ATR-onset CSV: ``thickness_m,onset_time_s`` (one row per film)."""
+    header, rows = _read_csv(path)
+    missing = [c for c in ("thickness_m", "onset_time_s") if c not in header]
+    if missing:
+        raise InputError("DATA.csv", str(path), "ATR onsets with columns thickness_m,onset_time_s (missing: " + ", ".join(missing) + ")")
+    thickness = _column(rows, "thickness_m", path)
+    onset = _column(rows, "onset_time_s", path)
+    if np.any(thickness <= 0):
+        raise InputError("DATA.csv:thickness_m", float(thickness.min()), "positive film thicknesses")
+    if np.any(onset <= 0):
+        raise InputError("DATA.csv:onset_time_s", float(onset.min()), "positive onset times")
+    return thickness, onset
+
+
+def is_onset_file(path) -> bool:
+    header, _ = _read_csv(path)
+    return "onset_time_s" in header
+
+
+# --------------------------------------------------------------------------
+# the forward family
+# --------------------------------------------------------------------------
+@dataclass
+class UptakeFamily:
+    """``V(t; D) = volume_eq * f(D t / length^2)`` from one forward run."""
+
+    geometry: str
+    material: Material
+    length: float  # m, the L of tau = D t / L^2
+    volume_eq: float  # m^3, closed-form equilibrium uptake
+    J_eq: float
+    tau: np.ndarray  # > 0, increasing
+    fraction: np.ndarray
+    model: str
+
+    def __post_init__(self):
+        from scipy.interpolate import PchipInterpolator
+
+        keep = self.tau > 0
+        self.tau, self.fraction = self.tau[keep], self.fraction[keep]
+        self._interp = PchipInterpolator(np.log(self.tau), self.fraction, extrapolate=False)
+
+    def fraction_at(self, tau):
+        tau = np.asarray(tau, float)
+        out = np.empty_like(tau)
+        low = tau < self.tau[0]
+        high = tau > self.tau[-1]
+        mid = ~(low | high)
+        out[mid] = self._interp(np.log(tau[mid]))
+        out[low] = self.fraction[0] * np.sqrt(np.maximum(tau[low], 0.0) / self.tau[0])  # early sorption ~ sqrt(t)
+        out[high] = self.fraction[-1]
+        return out
+
+    def volume(self, t, D):
+        return self.volume_eq * self.fraction_at(D * np.asarray(t, float) / self.length ** 2)
+
+
+def _sample_length(case: Case, geometry: str) -> float:
+    return case.sample.radius if geometry == "sphere" else case.sample.thickness
+
+
+def _equilibrium_volume(case: Case, material: Material, geometry: str):
+    J0 = material.reference_swelling
+    constraint = "lateral" if geometry == "bonded-film" else "free"
+    J_eq = equilibrium_swelling(material, constraint)
+    if geometry == "sphere":
+        reference_volume = 4.0 / 3.0 * math.pi * case.sample.radius ** 3
+    else:
+        reference_volume = case.sample.reference_volume
+    return reference_volume * (J_eq - J0) / J0, J_eq
+
+
+def forward_family(case: Case, geometry: str, tau_max: float, material: Material | None = None, cells: int | None = None) -> UptakeFamily:
+    """One forward run covering ``0 < tau <= tau_max``; see the module docstring."""
+    from reduced import bath_uptake
+
+    material = case.material if material is None else material
+    if geometry == "cylinder":
+        raise InputError(
+            "--geometry", geometry,
+            "bonded-film, free-sheet or sphere: a finite cylinder needs the level-3 FE model as forward "
+            "model, which is not available for fitting yet",
+        )
+    if geometry not in GEOMETRIES:
+        raise InputError("--geometry", geometry, "one of: " + ", ".join(GEOMETRIES))
+    length = _sample_length(case, geometry)
+    volume_eq, J_eq = _equilibrium_volume(case, material, geometry)
+    if geometry == "bonded-film":
+        tau, fraction = _fv1d_bath_fraction(case, material, length, volume_eq, tau_max)
+        model = "reduced.fv1d.simulate (contact = bath)"
+    else:
+        unit = material.with_changes(diffusivity=1.0)
+        kwargs = {} if cells is None else {"cells": cells}
+        solution = bath_uptake.simulate_uptake(unit, geometry, 1.0, tau_max, **kwargs)
+        tau, fraction = solution.times, solution.fraction
+        model = f"reduced.bath_uptake ({geometry})"
+    return UptakeFamily(geometry=geometry, material=material, length=length, volume_eq=volume_eq, J_eq=J_eq,
+                        tau=np.asarray(tau, float), fraction=np.asarray(fraction, float), model=model)
+
+
+def _fv1d_bath_fraction(case, material, length, volume_eq, tau_max):
+    """Fractional uptake of the bonded film from ``reduced.fv1d`` (contact = bath)
+    with output times on a geometric tau grid, 40 per decade."""
+    from hierarchy.case import Run
+    from reduced import fv1d
+
+    D = material.diffusivity
+    t_end = tau_max * length ** 2 / D
+    t_first = 1e-8 * length ** 2 / D
+    outputs = tuple(float(t) for t in np.logspace(math.log10(t_first), math.log10(t_end), int(TAU_PER_DECADE * math.log10(t_end / t_first)) + 1))
+    outputs = tuple(t for t in outputs if 0 < t <= t_end)
+    run_case = replace(case, material=material, train=replace(case.train, contact="bath"),
+                       run=Run(duration=t_end, output_times=outputs))
+    result = fv1d.simulate(run_case)
+    times = np.asarray(result.times, float)
+    volumes = np.asarray(result.absorbed_volume, float)
+    keep = np.concatenate([[True], np.diff(times) > 0])
+    return times[keep] * D / length ** 2, volumes[keep] / volume_eq
+
+
+# --------------------------------------------------------------------------
+# the fit
+# --------------------------------------------------------------------------
+def _student_t(dof: int) -> float:
+    from scipy.stats import t as student
+
+    return float(student.ppf(0.975, dof))
+
+
+def fit_family(family: UptakeFamily, times, volumes, D0: float) -> dict:
+    """Least-squares ``ln D`` for one family (p = 1); Gauss–Newton interval."""
+    from scipy.optimize import least_squares
+
+    times, volumes = np.asarray(times, float), np.asarray(volumes, float)
+    n = times.size
+    if n <= 1:
+        raise InputError("DATA.csv", n, "more data points than fitted parameters (1: D), to estimate the noise")
+
+    scale = family.volume_eq  # least_squares' tolerances are absolute: work in units of V_eq
+
+    def residuals(theta):
+        return (family.volume(times, math.exp(theta[0])) - volumes) / scale
+
+    lo, hi = math.log(D0) - SCAN_DECADES * math.log(10), math.log(D0) + SCAN_DECADES * math.log(10)
+    scan = np.linspace(lo, hi, 121)
+    ssr = [float(np.sum(residuals([th]) ** 2)) for th in scan]
+    start = float(scan[int(np.argmin(ssr))])
+    def jacobian(theta):
+        return _jacobian_ln_d(family, times, theta[0])[:, None] / scale
+
+    solution = least_squares(residuals, [start], jac=jacobian, bounds=([lo], [hi]), x_scale=[1.0],
+                             xtol=1e-12, ftol=1e-14, gtol=1e-14)
+    theta = float(solution.x[0])
+    res = residuals([theta]) * scale
+    jac = _jacobian_ln_d(family, times, theta)
+    return _gauss_newton_summary(theta, res, jac[:, None], n, 1, lo, hi)
+
+
+def _jacobian_ln_d(family, times, theta, step=1e-5):
+    plus = family.volume(times, math.exp(theta + step))
+    minus = family.volume(times, math.exp(theta - step))
+    return (plus - minus) / (2 * step)
+
+
+def _gauss_newton_summary(theta, res, jac, n, p, lo=None, hi=None, index=0):
+    dof = n - p
+    ssr = float(np.sum(res ** 2))
+    s2 = ssr / dof
+    JTJ = jac.T @ jac
+    try:
+        cov = s2 * np.linalg.inv(JTJ)
+    except np.linalg.LinAlgError:
+        raise InputError("DATA.csv", "(data)", "data that constrain D (the model does not change with D at these times)") from None
+    se = math.sqrt(max(cov[index, index], 0.0))
+    tq = _student_t(dof)
+    warnings = []
+    if lo is not None and (abs(theta - lo) < 1e-6 or abs(theta - hi) < 1e-6):
+        warnings.append("the best D is at the edge of the searched range D0 * 10^[-3, 3]: check the data and the case")
+    return {
+        "ln_D": theta, "ln_D_standard_error": se, "D": math.exp(theta),
+        "ci95": [math.exp(theta - tq * se), math.exp(theta + tq * se)],
+        "student_t_0975": tq, "degrees_of_freedom": dof, "residual_rms": math.sqrt(ssr / n),
+        "residual_std": math.sqrt(s2), "residuals": res.tolist(), "covariance": cov.tolist(), "warnings": warnings,
+    }
+
+
+def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | None = None, fit_chi_too: bool = False,
+               cells: int | None = None) -> dict:
+    """Fit ``D`` (and optionally ``chi``) to an uptake curve; see the module docstring."""
+    material = case.material
+    chi_source = "case"
+    if J_eq is not None:
+        material = material.with_changes(chi=fit_chi(material, J_eq, "free"))
+        chi_source = f"fit_chi to the measured free J_eq = {J_eq:g}"
+    D0 = material.diffusivity
+    length = _sample_length(case, geometry)
+    t_pos = data.times[data.times > 0]
+    if t_pos.size == 0:
+        raise InputError("DATA.csv:time_s", 0.0, "some positive times")
+    tau_max = 10 ** SCAN_DECADES * D0 * float(data.times.max()) / length ** 2 * 1.01
+    n = data.times.size
+    p = 2 if fit_chi_too else 1
+    if n <= p:
+        raise InputError("DATA.csv", f"{n} points", f"more data points than fitted parameters ({p}), to estimate the noise")
+    if not fit_chi_too:
+        family = forward_family(case, geometry, tau_max, material, cells)
+        summary = fit_family(family, data.times, data.volumes, D0)
+    else:
+        family, summary = _fit_with_chi(case, data, geometry, material, tau_max, cells)
+        chi_source = "fitted together with D"
+    material = family.material
+    J_free = equilibrium_swelling(material, "free")
+    J_lateral = equilibrium_swelling(material, "lateral")
+    summary.update({
+        "geometry": geometry, "forward_model": family.model, "n_points": int(n), "parameters": p,
+        "chi": material.chi, "chi_source": chi_source, "J_eq_free_implied": J_free, "J_eq_lateral_implied": J_lateral,
+        "equilibrium_volume_m3": family.volume_eq, "length_m": family.length, "data_column": data.column,
+        "times_s": data.times.tolist(), "data_volume_m3": data.volumes.tolist(),
+        "fitted_volume_m3": family.volume(data.times, summary["D"]).tolist(),
+        "ci_method": "Gauss-Newton covariance of ln D, s^2 = SSR/(n-p), Student t(0.975, n-p); interval mapped to D",
+    })
+    summary["_family"] = family
+    return summary
+
+
+def _fit_with_chi(case, data, geometry, material, tau_max, cells):
+    """Joint least squares in (ln D, chi); one forward run per trial chi."""
+    from scipy.optimize import least_squares
+
+    cache = {}
+
+    def family_for(chi):
+        key = round(float(chi), 10)
+        if key not in cache:
+            cache[key] = forward_family(case, geometry, tau_max, material.with_changes(chi=key), cells)
+        return cache[key]
+
+    scale = family_for(material.chi).volume_eq
+
+    def residuals(x):
+        return (family_for(x[1]).volume(data.times, math.exp(x[0])) - data.volumes) / scale
+
+    first = fit_family(family_for(material.chi), data.times, data.volumes, material.diffusivity)
+    lo_chi, hi_chi = material.chi - 0.3, material.chi + 0.3
+    D0 = material.diffusivity
+    lo, hi = math.log(D0) - SCAN_DECADES * math.log(10), math.log(D0) + SCAN_DECADES * math.log(10)
+    solution = least_squares(residuals, [first["ln_D"], material.chi], bounds=([lo, lo_chi], [hi, hi_chi]),
+                             diff_step=[1e-6, 1e-4], xtol=1e-10, ftol=1e-12)
+    theta, chi = float(solution.x[0]), float(solution.x[1])
+    res = residuals([theta, chi]) * scale
+    h_chi = 1e-4
+    jac = np.column_stack([
+        _jacobian_ln_d(family_for(chi), data.times, theta),
+        (family_for(chi + h_chi).volume(data.times, math.exp(theta)) - family_for(chi - h_chi).volume(data.times, math.exp(theta))) / (2 * h_chi),
+    ])
+    summary = _gauss_newton_summary(theta, res, jac, data.times.size, 2)
+    cov = np.array(summary["covariance"])
+    tq = summary["student_t_0975"]
+    summary["chi_standard_error"] = math.sqrt(max(cov[1, 1], 0.0))
+    summary["chi_ci95"] = [chi - tq * summary["chi_standard_error"], chi + tq * summary["chi_standard_error"]]
+    summary["forward_runs"] = len(cache)
+    return family_for(chi), summary
+
+
+# --------------------------------------------------------------------------
+# ATR onset
+# --------------------------------------------------------------------------
+def onset_tau(case: Case, threshold: float, material: Material | None = None, cells: int = 80, tau_max: float = 50.0) -> float:
+    """Dimensionless onset ``tau_on = D t_on / h^2`` of the bonded film: the first
+    time the solvent fraction at the crystal exceeds ``threshold``."""
+    from reduced import bath_uptake
+
+    material = case.material if material is None else material
+    J0 = material.reference_swelling
+    J_lat = equilibrium_swelling(material, "lateral")
+    phi0, phi_eq = 1 - 1 / J0, 1 - 1 / J_lat
+    if not (phi0 < threshold < phi_eq):
+        raise InputError("--onset-fraction", threshold, f"a solvent fraction between the reference {phi0:.4g} and the equilibrium {phi_eq:.4g}")
+    unit = material.with_changes(diffusivity=1.0)
+    solution = bath_uptake.simulate_uptake(unit, "bonded-film", 1.0, tau_max, cells=cells, steps_per_decade=80)
+    phi = 1 - 1 / solution.centre_swelling
+    above = np.nonzero(phi >= threshold)[0]
+    if above.size == 0:
+        raise InputError("--onset-fraction", threshold, "a threshold the crystal reaches")
+    k = int(above[0])
+    # linear in ln tau between the grid points that bracket the crossing
+    t1, t2 = solution.times[k - 1], solution.times[k]
+    w = (threshold - phi[k - 1]) / (phi[k] - phi[k - 1])
+    if t1 <= 0:
+        return float(t2)
+    return float(math.exp(math.log(t1) + w * (math.log(t2) - math.log(t1))))
+
+
+def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FRACTION, *, J_eq=None, cells: int = 80) -> dict:
+    """``D`` from ATR onset times of films of reference thickness ``thickness``."""
+    thickness, onset = np.asarray(thickness, float), np.asarray(onset, float)
+    n = thickness.size
+    if n < 2:
+        raise InputError("DATA.csv", f"{n} onset", "at least 2 onsets (more points than the 1 fitted parameter) for an interval")
+    material = case.material
+    chi_source = "case"
+    if J_eq is not None:
+        material = material.with_changes(chi=fit_chi(material, J_eq, "free"))
+        chi_source = f"fit_chi to the measured free J_eq = {J_eq:g}"
+    tau_on = onset_tau(case, threshold, material, cells)
+    estimates = np.log(tau_on * thickness ** 2) - np.log(onset)  # ln D from each film
+    theta = float(np.mean(estimates))
+    res = np.log(tau_on * thickness ** 2 / math.exp(theta)) - np.log(onset)  # residuals in ln t
+    s = float(np.sqrt(np.sum(res ** 2) / (n - 1)))
+    se = s / math.sqrt(n)
+    tq = _student_t(n - 1)
+    return {
+        "geometry": "bonded-film (ATR onset)", "forward_model": "reduced.bath_uptake (bonded-film), onset at the crystal",
+        "D": math.exp(theta), "ci95": [math.exp(theta - tq * se), math.exp(theta + tq * se)], "ln_D": theta,
+        "ln_D_standard_error": se, "student_t_0975": tq, "degrees_of_freedom": n - 1,
+        "onset_fraction": threshold, "tau_onset": tau_on, "n_points": int(n), "parameters": 1,
+        "thickness_m": thickness.tolist(), "onset_time_s": onset.tolist(),
+        "fitted_onset_time_s": (tau_on * thickness ** 2 / math.exp(theta)).tolist(),
+        "residuals": res.tolist(), "residual_kind": "ln(model onset) - ln(measured onset)",
+        "residual_rms": float(np.sqrt(np.mean(res ** 2))), "chi": material.chi, "chi_source": chi_source,
+        "J_eq_free_implied": equilibrium_swelling(material, "free"),
+        "J_eq_lateral_implied": equilibrium_swelling(material, "lateral"),
+        "ci_method": "least squares on ln t_on; s^2 = SSR/(n-1), se(ln D) = s/sqrt(n), Student t(0.975, n-1)",
+        "warnings": [],
+    }
+
+
+# --------------------------------------------------------------------------
+# figure
+# --------------------------------------------------------------------------
+def fit_figure(result: dict, path) -> None:
+    """Data against the fitted curve, with the curves at the interval's ends."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, ax_res) = plt.subplots(2, 1, figsize=(6.4, 5.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    if "onset_time_s" in result:
+        h = np.asarray(result["thickness_m"])
+        hh = np.linspace(0, h.max() * 1.1, 100)
+        for D, style, label in ((result["D"], "-", f"fit D = {result['D']:.3g} m^2/s"),
+                                (result["ci95"][0], ":", "95 % interval"), (result["ci95"][1], ":", None)):
+            ax.plot(hh * 1e3, result["tau_onset"] * hh ** 2 / D, style, color="tab:blue", label=label)
+        ax.plot(h * 1e3, result["onset_time_s"], "o", color="tab:red", label="ATR onsets")
+        ax_res.plot(h * 1e3, result["residuals"], "o", color="tab:red")
+        ax_res.set_xlabel("film thickness (mm)")
+        ax.set_ylabel("onset time (s)")
+        ax_res.set_ylabel("ln residual")
+    else:
+        family = result["_family"]
+        t = np.asarray(result["times_s"])
+        tt = np.linspace(0, t.max() * 1.05, 300)
+        for D, style, label in ((result["D"], "-", f"fit D = {result['D']:.3g} m^2/s"),
+                                (result["ci95"][0], ":", "95 % interval"), (result["ci95"][1], ":", None)):
+            ax.plot(tt, family.volume(tt, D) * 1e9, style, color="tab:blue", label=label)
+        ax.plot(t, np.asarray(result["data_volume_m3"]) * 1e9, "o", ms=4, color="tab:red", label="data")
+        ax_res.plot(t, np.asarray(result["residuals"]) * 1e9, "o", ms=4, color="tab:red")
+        ax_res.set_xlabel("time (s)")
+        ax.set_ylabel("absorbed volume (uL)")
+        ax_res.set_ylabel("model - data (uL)")
+    ax_res.axhline(0, color="gray", lw=0.8)
+    ax.set_title(f"{result['geometry']}: D = {result['D']:.3g} [{result['ci95'][0]:.3g}, {result['ci95'][1]:.3g}] m^2/s", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

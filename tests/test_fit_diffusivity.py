@@ -1,0 +1,244 @@
+"""``dropswell fit-diffusivity``: D from synthetic uptake / ATR-onset data made
+by the forward models themselves, interval coverage, bad input."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dropswell import calibration as cal
+from dropswell.commands import fit_diffusivity as command
+from hierarchy.case import load_case
+from hierarchy.errors import InputError
+
+D_TRUE = 4.0e-9  # the "unknown" truth, away from the case's 6.1e-9
+
+
+@pytest.fixture(scope="module")
+def case():
+    # a 0.5 mm sheet / film of radius 5 mm, or a sphere of radius 5 mm
+    return load_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5 mm"'])
+
+
+def _write_uptake(path, times, volumes, column="absorbed_volume_m3", factor=1.0):
+    with open(path, "w") as handle:
+        handle.write(f"time_s,{column}\n")
+        for t, v in zip(times, volumes):
+            handle.write(f"{float(t)!r},{float(v) * factor!r}\n")
+
+
+def _args(case, data, geometry, tmp_path, **kw):
+    base = dict(case=case, data=str(data), geometry=geometry, J_eq=None, fit_chi=False, onset_fraction=None,
+                figure=str(tmp_path / "fit.png"), cells=None)
+    base.update(kw)
+    return argparse.Namespace(**base)
+
+
+def _family(case, geometry, t_max, cells=None):
+    L = case.sample.radius if geometry == "sphere" else case.sample.thickness
+    return cal.forward_family(case, geometry, 10 ** cal.SCAN_DECADES * case.material.diffusivity * t_max / L ** 2 * 1.01,
+                              cells=cells)
+
+
+# ---------------------------------------------------------------- recovery
+@pytest.mark.parametrize("geometry, t_max", [("free-sheet", 600.0), ("sphere", 1200.0), ("bonded-film", 600.0)])
+def test_noisy_synthetic_data_recover_the_true_D_within_the_interval(geometry, t_max, case, tmp_path):
+    family = _family(case, geometry, t_max)
+    times = np.linspace(0.0, t_max, 16)
+    rng = np.random.default_rng(11)
+    volumes = family.volume(times, D_TRUE) + 0.01 * family.volume_eq * rng.standard_normal(times.size)
+    data = tmp_path / "uptake.csv"
+    _write_uptake(data, times, volumes)
+    result = command.execute(_args(case, data, geometry, tmp_path))
+    lo, hi = result["ci95"]
+    assert lo < D_TRUE < hi
+    assert lo < result["D"] < hi
+    assert hi / lo < 1.6  # the data do constrain D
+    assert len(result["residuals"]) == 16
+    assert result["residual_std"] == pytest.approx(0.01 * family.volume_eq, rel=0.5)  # noise level recovered
+    assert result["J_eq_free_implied"] == pytest.approx(9.708, rel=1e-3)  # the published chi = 0.4
+    assert open(result["figure"], "rb").read(4) == b"\x89PNG"
+    assert "95 % interval" in command.render(result)
+
+
+def test_noise_free_data_give_the_true_D(case, tmp_path):
+    family = _family(case, "sphere", 1200.0)
+    times = np.linspace(60.0, 1200.0, 10)
+    data = tmp_path / "uptake.csv"
+    _write_uptake(data, times, family.volume(times, D_TRUE))
+    result = command.execute(_args(case, data, "sphere", tmp_path))
+    assert result["D"] == pytest.approx(D_TRUE, rel=1e-6)
+
+
+def test_mass_gain_column_is_converted_with_the_solvent_density(case, tmp_path):
+    family = _family(case, "free-sheet", 600.0)
+    times = np.linspace(0.0, 600.0, 12)
+    grams = family.volume(times, D_TRUE) * case.material.solvent_density * 1e3  # m^3 -> g
+    data = tmp_path / "mass.csv"
+    _write_uptake(data, times, grams, column="mass_gain_g")
+    result = command.execute(_args(case, data, "free-sheet", tmp_path))
+    assert result["D"] == pytest.approx(D_TRUE, rel=1e-6)
+    assert result["data_column"] == "mass_gain_g"
+
+
+def test_measured_J_eq_calibrates_chi_first(case, tmp_path):
+    calibrated = load_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5 mm"',
+                                         'material.preset="pdms33-hexane-calibrated"'])
+    family = _family(calibrated, "free-sheet", 600.0)
+    times = np.linspace(0.0, 600.0, 12)
+    data = tmp_path / "uptake.csv"
+    _write_uptake(data, times, family.volume(times, D_TRUE))
+    result = command.execute(_args(case, data, "free-sheet", tmp_path, J_eq=2.71))
+    assert result["J_eq_free_implied"] == pytest.approx(2.71, rel=1e-9)
+    assert result["chi"] == pytest.approx(calibrated.material.chi, rel=1e-9)
+    assert result["D"] == pytest.approx(D_TRUE, rel=1e-6)
+
+
+def test_chi_fitted_together_with_D(tmp_path):
+    """Data from chi = 0.45 (J_eq 7.0) on a 1 mm sphere up to 72 % of the
+    uptake, noise 0.5 % of V_eq: the joint fit (started from the case's
+    chi = 0.4) recovers both within their intervals (measured chi = 0.445,
+    D = 3.80e-9, 12 forward runs)."""
+    sphere = ['sample.thickness="0.5 mm"', 'sample.radius="1 mm"', 'train.footprint_radius="1 mm"']
+    truth = load_case("seed-disc", sphere + ["material.chi=0.45"])
+    family = _family(truth, "sphere", 10000.0, cells=24)
+    times = np.linspace(0.0, 10000.0, 20)
+    rng = np.random.default_rng(3)
+    volumes = family.volume(times, D_TRUE) + 0.005 * family.volume_eq * rng.standard_normal(times.size)
+    data = tmp_path / "uptake.csv"
+    _write_uptake(data, times, volumes)
+    result = command.execute(_args(load_case("seed-disc", sphere), data, "sphere", tmp_path, fit_chi=True, cells=24))
+    assert result["parameters"] == 2
+    assert result["ci95"][0] < D_TRUE < result["ci95"][1]
+    assert result["chi_ci95"][0] < 0.45 < result["chi_ci95"][1]
+    assert result["chi"] == pytest.approx(0.45, abs=0.01)
+
+
+# ---------------------------------------------------------------- coverage
+def _coverage(family, draws, seed):
+    times = np.linspace(0.0, 600.0, 16)
+    clean = family.volume(times, D_TRUE)
+    rng = np.random.default_rng(seed)
+    hits = 0
+    for _ in range(draws):
+        noisy = clean + 0.01 * family.volume_eq * rng.standard_normal(times.size)
+        lo, hi = cal.fit_family(family, times, noisy, 6.1e-9)["ci95"]
+        hits += lo < D_TRUE < hi
+    return hits / draws
+
+
+def test_interval_coverage_over_repeated_noisy_draws(case):
+    """300 draws (16 points, noise 1 % of V_eq), one forward run for all of
+    them (scale invariance). Measured coverage 0.953 with this seed; binomial
+    sd at 300 draws is 0.0126, so [0.91, 0.99] is a 3-sigma band around 0.95."""
+    family = _family(case, "free-sheet", 600.0, cells=30)
+    rate = _coverage(family, 300, seed=2026)
+    assert 0.91 <= rate <= 0.99, rate
+
+
+@pytest.mark.slow
+def test_interval_coverage_2000_draws(case):
+    """Long version: 2000 draws, 3-sigma band 0.95 +- 0.015."""
+    family = _family(case, "free-sheet", 600.0)
+    rate = _coverage(family, 2000, seed=7)
+    assert 0.935 <= rate <= 0.965, rate
+
+
+# ---------------------------------------------------------------- ATR onset
+def test_atr_onsets_recover_D(case, tmp_path):
+    tau_on = cal.onset_tau(case, 0.02)
+    h = np.array([0.3e-3, 0.5e-3, 0.7e-3, 0.9e-3])
+    rng = np.random.default_rng(5)
+    onset = tau_on * h ** 2 / D_TRUE * np.exp(0.05 * rng.standard_normal(h.size))
+    data = tmp_path / "atr.csv"
+    data.write_text("thickness_m,onset_time_s\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(h, onset)))
+    result = command.execute(_args(case, data, "bonded-film", tmp_path))
+    assert result["ci95"][0] < D_TRUE < result["ci95"][1]
+    assert result["tau_onset"] == pytest.approx(tau_on)
+    assert result["degrees_of_freedom"] == 3
+    assert open(result["figure"], "rb").read(4) == b"\x89PNG"
+
+
+def test_atr_onset_is_converged_and_threshold_monotone(case):
+    """tau_on on 80 and 160 cells agree to 0.5 %; a higher threshold comes later."""
+    a = cal.onset_tau(case, 0.02, cells=80)
+    b = cal.onset_tau(case, 0.02, cells=160)
+    assert a == pytest.approx(b, rel=5e-3)
+    assert cal.onset_tau(case, 0.05, cells=80) > a
+
+
+def test_atr_interval_coverage(case):
+    """1000 draws of 4 onsets with 5 % log-normal timing noise: the t-interval is
+    exact for this log-linear model; measured coverage 0.951 with this seed."""
+    tau_on = cal.onset_tau(case, 0.02)
+    h = np.array([0.3e-3, 0.5e-3, 0.7e-3, 0.9e-3])
+    rng = np.random.default_rng(99)
+    hits = 0
+    for _ in range(1000):
+        onset = tau_on * h ** 2 / D_TRUE * np.exp(0.05 * rng.standard_normal(h.size))
+        theta = np.mean(np.log(tau_on * h ** 2) - np.log(onset))
+        res = np.log(tau_on * h ** 2 / math.exp(theta)) - np.log(onset)
+        se = math.sqrt(np.sum(res ** 2) / 3) / 2
+        hits += abs(theta - math.log(D_TRUE)) < 3.182446305284263 * se
+    assert 0.935 <= hits / 1000 <= 0.965
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.mark.parametrize("content, match", [
+    ("t,absorbed_volume_m3\n0,0\n1,1e-9\n", "time_s"),
+    ("time_s,volume\n0,0\n1,1e-9\n", "mass_gain_g or absorbed_volume_m3"),
+    ("time_s,absorbed_volume_m3\n0,0\n10,1e-9\n5,2e-9\n", "strictly increasing"),
+    ("time_s,absorbed_volume_m3\n-1,0\n10,1e-9\n", "non-negative"),
+    ("time_s,absorbed_volume_m3\n10,1e-9\n", "more data points than fitted parameters"),
+    ("time_s,absorbed_volume_m3\n0,0\n10,abc\n", "numbers in column"),
+    ("thickness_m\n1e-3\n", "time_s"),
+    ("thickness_m,onset_time_s\n1e-3,20\n", "at least 2 onsets"),
+])
+def test_bad_data_files(content, match, case, tmp_path):
+    data = tmp_path / "bad.csv"
+    data.write_text(content)
+    with pytest.raises(InputError, match=match):
+        command.execute(_args(case, data, "bonded-film", tmp_path))
+
+
+def test_two_points_are_too_few_for_two_parameters(case, tmp_path):
+    data = tmp_path / "two.csv"
+    data.write_text("time_s,absorbed_volume_m3\n10,1e-9\n20,2e-9\n")
+    with pytest.raises(InputError, match=r"fitted parameters \(2\)"):
+        command.execute(_args(case, data, "sphere", tmp_path, fit_chi=True))
+
+
+def test_cylinder_is_refused_with_the_reason(case, tmp_path):
+    data = tmp_path / "ok.csv"
+    data.write_text("time_s,absorbed_volume_m3\n0,0\n10,1e-9\n20,2e-9\n")
+    with pytest.raises(InputError, match="level-3 FE"):
+        command.execute(_args(case, data, "cylinder", tmp_path))
+
+
+def test_cli_exit_status_2_with_one_line(tmp_path):
+    data = tmp_path / "bad.csv"
+    data.write_text("time_s,absorbed_volume_m3\n0,0\n10,1e-9\n5,2e-9\n")
+    proc = subprocess.run([sys.executable, "-m", "dropswell.cli", "fit-diffusivity", str(data), "--geometry", "free-sheet"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and "strictly increasing" in proc.stderr
+
+
+def test_cli_json_output(tmp_path, case):
+    family = _family(case, "bonded-film", 600.0)
+    times = np.linspace(0.0, 600.0, 8)
+    data = tmp_path / "uptake.csv"
+    _write_uptake(data, times, family.volume(times, D_TRUE))
+    proc = subprocess.run([sys.executable, "-m", "dropswell.cli", "fit-diffusivity", str(data), "--geometry", "bonded-film",
+                           "--set", "sample.thickness=0.5 mm", "--set", "sample.radius=5 mm", "--json"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["D"] == pytest.approx(D_TRUE, rel=1e-4)
+    assert len(result["ci95"]) == 2 and len(result["residuals"]) == 8
