@@ -80,7 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
         module = _command_module(name)
         if module is None:
             continue
-        command = sub.add_parser(name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP))
+        # argparse %-formats help strings (not descriptions): escape a literal "95 %"
+        command = sub.add_parser(name, help=module.HELP.replace("%", "%%"),
+                                 description=getattr(module, "DESCRIPTION", module.HELP))
         if getattr(module, "TAKES_CASE", False):
             _add_case_arguments(command)
         module.add_arguments(command)
