@@ -469,6 +469,68 @@ def statements(runs: Runs, options: ReportOptions) -> list[dict]:
     return rows
 
 
+def discussion(runs: Runs, options: ReportOptions) -> list[str]:
+    """Section 7, every number computed."""
+    from hierarchy.sorption import similarity_solution
+
+    pub = load_case("seed-disc").material
+    cal = load_case("seed-disc", ["material.preset=pdms33-hexane-calibrated"]).material
+    lat = {name: equilibrium_swelling(m, "lateral") for name, m in (("published", pub), ("calibrated", cal))}
+    free = {name: equilibrium_swelling(m, "free") for name, m in (("published", pub), ("calibrated", cal))}
+    collapse = {name: m.lateral_effective_diffusivity(m.reference_swelling) / m.lateral_effective_diffusivity(lat[name])
+                for name, m in (("published", pub), ("calibrated", cal))}
+    S = {name: similarity_solution(m).sorptivity for name, m in (("published", pub), ("calibrated", cal))}
+    lines = [
+        "## 7. Discussion",
+        "",
+        f"**What the published parameters imply.** With G = {pub.shear_modulus / 1e3:g} kPa and chi = {pub.chi:g} the "
+        f"theory's free-swelling equilibrium is J = {free['published']:.2f}, {free['published'] / 2.71:.1f} times the "
+        "measured 2.71: the published set cannot reproduce the paper's own free-swelling test. A laterally "
+        f"constrained surface layer swells to J = {lat['published']:.3f}, above the crease threshold of a neo-Hookean "
+        "layer (about 2.4), consistent with the crumpling the paper saw in case v; the effective diffusivity falls "
+        f"{collapse['published']:.0f}-fold across the swelling range.",
+        "",
+        f"**What the calibrated set changes.** chi = {cal.chi:.4f} reproduces J_eq = 2.71; the constrained surface "
+        f"then swells to J = {lat['calibrated']:.3f} (just below the crease threshold), D_eff falls only "
+        f"{collapse['calibrated']:.0f}-fold, and the sorptivity drops from {S['published']:.3f} to "
+        f"{S['calibrated']:.3f}, so a droplet takes (S_pub/S_cal)^2 = {(S['published'] / S['calibrated']) ** 2:.2f} "
+        "times longer to be absorbed and every displacement is smaller:",
+        "",
+    ]
+    rows = []
+    for name in (*EXPERIMENTS, *CASES):
+        cells = [name]
+        for material in options.materials:
+            for contact in options.contacts:
+                record = runs.get(name, material, contact)
+                cells.append(f"{_summary(record, 'max_displacement_m') * 1e3:.3f}")
+        rows.append("| " + " | ".join(cells) + " |")
+    header = "| case | " + " | ".join(f"{m}/{c}" for m in options.materials for c in options.contacts) + " |"
+    lines += ["Max axial displacement at the end of each run (mm):", "", header,
+              "|" + "---|" * (1 + len(options.materials) * len(options.contacts)), *rows, ""]
+    ratios = []
+    for name in (*EXPERIMENTS, *CASES):
+        for material in options.materials:
+            a = _summary(runs.get(name, material, "puddle"), "absorbed_volume_m3")
+            b = _summary(runs.get(name, material, "continuous"), "absorbed_volume_m3")
+            if b and b == b:
+                ratios.append((name, material, a / b))
+    if ratios:
+        low = min(ratios, key=lambda item: item[2])
+        high = max(ratios, key=lambda item: item[2])
+        lines += [
+            "**Supply-limited puddle against constant contact.** The paper's model kept the footprint wet for the whole "
+            "train. With the puddle, the footprint dries whenever the dispensed solvent is used up, and it stays wet "
+            "after the train while solvent is left. Absorbed volume at the end of the run, puddle over continuous: "
+            f"from {low[2]:.3f} ({low[0]}, {low[1]}) to {high[2]:.3f} ({high[0]}, {high[1]}). Where the ratio is near 1 "
+            "the puddle never emptied (the matched experiments flood after their first droplets, see section 1), so "
+            "constant contact was a fair idealisation during the train; after the train the puddle keeps feeding the "
+            "sample, which constant contact (dry after count x period) does not.",
+            "",
+        ]
+    return lines
+
+
 # ---------------------------------------------------------------------------
 # the report
 # ---------------------------------------------------------------------------
@@ -518,11 +580,12 @@ def build_report(out_dir: Path | str, options: ReportOptions = ReportOptions()) 
             figures[Path(path).stem] = target
     level0 = level0_table(options, runs)
     table = statements(runs, options)
+    discussion_lines = discussion(runs, options)
     failed = sorted({f"{k[0]}/{k[1]}/{k[2]}/D={k[3]:.2g}: {r.get('error', 'missing') if r else 'missing'}"
                      for k, r in runs.records.items() if not _ok(r)})
     result = {
         "software_version": __version__, "options": {k: str(v) for k, v in asdict(options).items()},
-        "level0": level0, "statements": table, "figures": {k: str(v) for k, v in figures.items()},
+        "level0": level0, "statements": table, "discussion": discussion_lines, "figures": {k: str(v) for k, v in figures.items()},
         "failed_runs": failed, "computed_runs": counts["computed"], "regime_map": regime_summary,
         "wall_time_s": time.perf_counter() - started,
     }
@@ -578,6 +641,7 @@ def render_markdown(result: dict, options: ReportOptions, out_dir: Path) -> str:
         _markdown_table(result["statements"], ["statement", "paper", "product", "verdict", "reason"]),
         "",
     ]
+    lines += result["discussion"]
     if result["failed_runs"]:
         lines += ["## Runs that failed", ""] + [f"* {line}" for line in result["failed_runs"]] + [""]
     return "\n".join(lines) + "\n"

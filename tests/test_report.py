@@ -1,0 +1,58 @@
+"""`dropswell report --quick`: every figure and table, numbers from the runs."""
+
+import copy
+import json
+
+import pytest
+
+from dropswell.cli import main
+from dropswell.report import EXPERIMENTS, ReportOptions, Runs, statements
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    # level 2 behind the shapes keeps this smoke test at about a minute on 2 cores;
+    # the full report (docs/validation.md) uses the FE
+    code = main(["report", "--quick", "--model", "fv2d", "--out", str(out), "--json"])
+    assert code == 0
+    return out
+
+
+def test_every_figure_and_table_is_produced(quick_report):
+    result = json.loads((quick_report / "report.json").read_text())
+    expected = {f"{e}_profiles" for e in EXPERIMENTS} | {f"{e}_side_views" for e in EXPERIMENTS} | {
+        "cases_shapes", "cases_growth", "temporal_map", "geometric_map"}
+    assert expected <= set(result["figures"])
+    for path in result["figures"].values():
+        assert (quick_report / "figures" / path.split("/")[-1]).stat().st_size > 10_000
+    text = (quick_report / "validation.md").read_text()
+    for name in expected:
+        assert f"figures/{name}.png" in text
+    assert not result["failed_runs"]
+    statements_required = ["free-swelling J_eq", "first droplets absorbed", "case iii centre stretch",
+                           "case iii max displacement", "case iv max displacement", "case v max stretch",
+                           "case v imbibed", "shapes:", "saturates", "dissipate", "diffusion coefficient"]
+    for phrase in statements_required:
+        assert any(phrase in row["statement"] for row in result["statements"]), phrase
+    assert len(result["level0"]) == 4  # two experiments x two materials
+
+
+def test_table_numbers_come_from_the_runs(quick_report):
+    """Rebuild the table from the stored runs, then from doctored runs: the
+    numbers follow the records (nothing typed)."""
+    from dropswell.report import compute_runs
+
+    options = ReportOptions(quick=True, model="fv2d", regime_map=False, progress=False)
+    runs, counts = compute_runs(quick_report / "report-runs", options)
+    assert counts["computed"] == 0  # all reused from the store
+    original = statements(runs, options)
+    row = next(r for r in original if r["statement"] == "case iii max displacement")
+    record = runs.get("seed-cylinder", "published", "continuous")
+    assert f"{record['summary']['max_displacement_m'] * 1e3:.3g} mm" in row["product"]
+
+    doctored = Runs(copy.deepcopy(runs.records))
+    doctored.get("seed-cylinder", "published", "continuous")["summary"]["max_displacement_m"] = 1.0e-3
+    changed = next(r for r in statements(doctored, options) if r["statement"] == "case iii max displacement")
+    assert "published/continuous: 1 mm" in changed["product"]
+    assert changed["verdict"].startswith("published/continuous: agrees")
