@@ -1,0 +1,432 @@
+"""Level 2 (reduced.fv2d): closure limits, compiled vs numpy, level-1 reduction,
+conservation, quantized J_n, convergence order, invariance, bad input.
+
+Every tolerance is justified next to its assertion; the numbers measured when
+these tests were written are in docs/parts/fv2d.md.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from hierarchy import constitutive as law
+from hierarchy.case import load_case
+from hierarchy.classify import quantized_swelling
+from hierarchy.errors import InputError, SolverError
+from hierarchy.sorption import sorptivity
+from reduced import fv1d, fv2d, fv2d_kernels as kernels, fv2d_reference as reference
+from reduced.fv2d_grid import build_grid
+from reduced.fv2d_law import radial_kirchhoff_potential, radial_mobility
+
+
+@pytest.fixture(scope="module")
+def material():
+    return load_case("seed-disc").material
+
+
+def small_problem(material, **kw):
+    """A 2-D problem on a coarse grid (fast): free side, footprint half the radius."""
+    defaults = dict(
+        constants=material.constants(), J0=material.reference_swelling, radius=2e-3, thickness=1e-3,
+        footprint=1e-3, side="free", bottom="roller", mode="continuous", t_end=20.0, contact_end=math.inf,
+        base_axial=8, base_inner=5, base_outer=5,
+    )
+    defaults.update(kw)
+    return fv2d.Problem(**defaults)
+
+
+# ---------------------------------------------------------------------------
+# the closure's constitutive pieces
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("a_r, a", [(1.001, 1.001), (1.2, 1.1), (0.95, 1.3)])
+def test_radial_potential_is_antiderivative_of_radial_mobility(material, a_r, a):
+    chi, G, RT, omega, _, D = material.constants()
+    for J1, J2 in [(1.003, 1.5), (1.5, 3.8), (2.0, 6.0)]:
+        exact, _ = quad(lambda J: radial_mobility(J, chi, G, RT, omega, a_r, a, D), J1, J2, epsabs=0, epsrel=1e-13)
+        diff = radial_kirchhoff_potential(J2, chi, G, RT, omega, a_r, a, D) - radial_kirchhoff_potential(
+            J1, chi, G, RT, omega, a_r, a, D)
+        # closed form vs adaptive quadrature: both near machine precision
+        assert diff == pytest.approx(exact, rel=1e-10)
+
+
+def test_closure_mobilities_follow_from_the_constitutive_potential(material):
+    """``m_z = D (J-1)/RT (A^2/J^2) dmu/dJ`` and ``m_r = D (J-1)/(RT a_r^2) dmu/dJ``
+    with ``mu(J; A) = RT mix(J) + Omega G (J/A^2 - 1/J)``, the P_zz = 0 pressure."""
+    chi, G, RT, omega, _, D = material.constants()
+    a_r, a = 1.17, 1.09
+    A = a * a
+    for J in (1.01, 1.7, 3.2):
+        h = 1e-6 * J
+        mu = lambda x: RT * law.mixing_potential(x, chi) + omega * G * (x / A ** 2 - 1.0 / x)  # noqa: E731
+        assert law.lateral_chemical_potential(J, chi, G, RT, omega, a) == pytest.approx(mu(J), rel=1e-13)
+        dmu = (mu(J + h) - mu(J - h)) / (2 * h)  # central difference, error ~ h^2 ~ 1e-12 relative
+        m_z = D * (J - 1) / RT * (A * A / (J * J)) * dmu
+        m_r = D * (J - 1) / (RT * a_r * a_r) * dmu
+        assert law.lateral_effective_diffusivity(J, chi, G, RT, omega, a, D) == pytest.approx(m_z, rel=1e-7)
+        assert radial_mobility(J, chi, G, RT, omega, a_r, a, D) == pytest.approx(m_r, rel=1e-7)
+
+
+# ---------------------------------------------------------------------------
+# closure limits and the compiled closure against the numpy reference
+# ---------------------------------------------------------------------------
+def closure_both(grid, J, side_code, J0, l0):
+    n = J.size
+    cl = np.zeros((9, n))
+    wall = np.zeros(grid.shape[1])
+    kernels.update_closure(J, grid.kmap, grid.rc, grid.rf, grid.W, side_code, J0, l0, cl[0], cl[1], cl[2], cl[3],
+                           cl[4], wall)
+    ref = reference.closure(J, grid, side_code == kernels.SIDE_FREE, J0, l0)
+    return cl, wall, ref
+
+
+def test_closure_limits_and_numpy_reference(material):
+    J0, l0 = material.reference_swelling, material.reference_stretch
+    grid = build_grid(12.5e-3, 1e-3, 5e-3, l0, "footprint", base_axial=10, base_inner=12, base_outer=12)
+    n = grid.cells
+    # uniform swelling, free side: free isotropic swelling (a = J^(1/3), lam = J^(1/3))
+    J = np.full(n, 1.8)
+    cl, wall, ref = closure_both(grid, J, kernels.SIDE_FREE, J0, l0)
+    free = 1.8 ** (1 / 3)
+    np.testing.assert_allclose(cl[2], free, rtol=1e-12)  # exact up to round-off of the sums
+    np.testing.assert_allclose(cl[3], free, rtol=1e-12)
+    np.testing.assert_allclose(J / cl[4], free, rtol=1e-12)
+    # r-independent field, roller side: laterally constrained, a = l0 (the level-1 kinematics)
+    Jc = np.empty(n)
+    Jc[grid.kmap] = np.linspace(3.8, 1.003, grid.shape[1])[None, :]
+    cl, wall, ref = closure_both(grid, Jc, kernels.SIDE_ROLLER, J0, l0)
+    np.testing.assert_allclose(cl[2], l0, rtol=1e-14)
+    np.testing.assert_allclose(cl[3], l0, rtol=1e-14)
+    # a swollen disc r < a through the thickness in a dry annulus (plane-stress inclusion):
+    # hoop strain inside = (1+nu)/2 eps + (1-nu)/2 eps a^2/R^2 with nu = 1/2
+    Jd = np.full(n, J0)
+    inside = grid.rc < 5e-3
+    Jd[grid.kmap[inside, :]] = 2.0
+    cl, wall, ref = closure_both(grid, Jd, kernels.SIDE_FREE, J0, l0)
+    eps = math.log(2.0 / J0) / 3
+    expected = 0.75 * eps + 0.25 * eps * (5e-3 / 12.5e-3) ** 2
+    hoop = np.log(cl[3][grid.kmap[inside, :]] / l0)
+    np.testing.assert_allclose(hoop, expected, rtol=1e-12)  # piecewise-constant eps is integrated exactly
+    assert wall[0] == pytest.approx(eps * (5e-3 / 12.5e-3) ** 2, rel=1e-12)  # u(R)/R = 2 I / R^2
+    # compiled against numpy on a random field, free and roller side
+    rng = np.random.default_rng(3)
+    Jr = 1.003 + 2.5 * rng.random(n)
+    for code in (kernels.SIDE_FREE, kernels.SIDE_ROLLER):
+        cl, wall, (a_r, a_t, A, wall_ref) = closure_both(grid, Jr, code, J0, l0)
+        np.testing.assert_allclose(cl[2], a_r, rtol=1e-13)
+        np.testing.assert_allclose(cl[3], a_t, rtol=1e-13)
+        np.testing.assert_allclose(wall, wall_ref, rtol=1e-12, atol=1e-15)
+
+
+def test_thin_skin_on_thick_sample_is_nearly_constrained(material):
+    """A swollen top cell (J = 3.8) on a 12.5 mm dry sample: the depth window of
+    length a = 5 mm sees mostly dry polymer, so the skin's lateral strain is a
+    small fraction of free swelling (< 5%)."""
+    J0, l0 = material.reference_swelling, material.reference_stretch
+    grid = build_grid(12.5e-3, 12.5e-3, 5e-3, l0, "footprint", base_axial=20, base_inner=8, base_outer=8)
+    J = np.full(grid.cells, J0)
+    J[grid.kmap[:, 0]] = 3.8
+    cl, wall, ref = closure_both(grid, J, kernels.SIDE_FREE, J0, l0)
+    lateral = np.log(cl[4][grid.kmap[:, 0]] / l0 ** 2) / 2
+    assert np.all(lateral < 0.05 * math.log(3.8 / J0) / 3)
+
+
+# ---------------------------------------------------------------------------
+# operator and linear solver: compiled against numpy
+# ---------------------------------------------------------------------------
+def test_compiled_operator_matches_numpy_reference_and_finite_differences(material):
+    J0, l0 = material.reference_swelling, material.reference_stretch
+    c = np.ascontiguousarray(material.constants())
+    grid = build_grid(3e-3, 1e-3, 1.5e-3, l0, "top+side", base_axial=4, base_inner=3, base_outer=3)
+    n = grid.cells
+    rng = np.random.default_rng(7)
+    J = 1.003 + 2.0 * rng.random(n)
+    a_r, a_t, A, _ = reference.closure(J, grid, True, J0, l0)
+    Jb = np.full(grid.bc.size, 3.9)
+    R_ref, dR_ref, total_ref = reference.operator(J, grid, a_r, A, c, True, Jb)
+    fa_r = np.empty(grid.fp.size); fa = np.empty(grid.fp.size)
+    ba_r = np.empty(grid.bc.size); ba = np.empty(grid.bc.size)
+    kernels.face_closure(a_r, A, grid.fp, grid.fq, grid.bc, fa_r, fa, ba_r, ba)
+    R = np.empty(n)
+    total = kernels.net_inflow(J, c, grid.fp, grid.fq, grid.ftr, grid.fdir, fa_r, fa, grid.bc, grid.btr, grid.bdir,
+                               ba_r, ba, True, Jb, R)
+    scale = np.abs(R_ref).max()
+    np.testing.assert_allclose(R, R_ref, rtol=0, atol=1e-12 * scale)
+    assert total == pytest.approx(total_ref, rel=1e-12)
+    # Newton matrix V - k dR/dJ from the banded assembly
+    k = 0.37
+    bw = grid.bandwidth
+    AB = np.empty((n, 2 * bw + 1)); rhs = np.empty(n)
+    kernels.assemble(J, grid.V * J, k, grid.V, c, grid.fp, grid.fq, grid.ftr, grid.fdir, fa_r, fa, grid.bc, grid.btr,
+                     grid.bdir, ba_r, ba, True, Jb, AB, rhs, bw)
+    dense = np.zeros((n, n))
+    for row in range(n):
+        for d in range(2 * bw + 1):
+            col = row + d - bw
+            if 0 <= col < n:
+                dense[row, col] = AB[row, d]
+    np.testing.assert_allclose(dense, np.diag(grid.V) - k * dR_ref, rtol=0, atol=1e-12 * np.abs(dense).max())
+    np.testing.assert_allclose(rhs, k * R_ref, rtol=0, atol=1e-12 * k * scale)
+    # dR/dJ against central differences of R (closure frozen); error ~ h^2 R''' ~ 1e-9 relative
+    h = 1e-6
+    for col in (0, n // 2, n - 1):
+        Jp = J.copy(); Jp[col] += h
+        Jm = J.copy(); Jm[col] -= h
+        fd = (reference.operator(Jp, grid, a_r, A, c, True, Jb)[0] - reference.operator(Jm, grid, a_r, A, c, True, Jb)[0]) / (2 * h)
+        np.testing.assert_allclose(dR_ref[:, col], fd, rtol=0, atol=1e-6 * np.abs(dR_ref).max())
+    # banded LU (no pivoting) against a dense solve
+    x = np.empty(n)
+    b = rng.random(n)
+    kernels.assemble(J, grid.V * J, k, grid.V, c, grid.fp, grid.fq, grid.ftr, grid.fdir, fa_r, fa, grid.bc, grid.btr,
+                     grid.bdir, ba_r, ba, True, Jb, AB, rhs, bw)
+    kernels.band_solve(AB, b, bw, x)
+    np.testing.assert_allclose(x, np.linalg.solve(dense, b), rtol=1e-11, atol=1e-14)
+
+
+# ---------------------------------------------------------------------------
+# level 2 = level 1 for the laterally constrained column
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("contact", ["puddle", "continuous"])
+def test_constrained_column_reproduces_level1_step_for_step(contact):
+    case = load_case("seed-disc", overrides=[
+        'sample.side="roller"', "sample.radius=5 mm", f'train.contact="{contact}"', "train.period=20 s",
+        "train.count=5", "run.duration=200 s", 'run.output_times=["50 s", "150 s"]'])
+    p1 = fv1d.problem_from_case(case)
+    p1.first_step = 1e-4
+    mesh = fv1d.graded_mesh(p1.thickness, p1.resolution, p1.base_cells, p1.base_ratio, p1.top_cell)
+    p2 = fv2d.problem_from_case(case)
+    p2.base_inner = 3
+    p2.first_step = 1e-4
+    p2.axial_widths = mesh.widths
+    s1 = fv1d.solve_column(p1)
+    s2 = fv2d.run_problem(p2)
+    # same integrator, same mesh, closure a = l0 exactly: the same steps ...
+    assert s2.counters[kernels.CNT_STEPS] == s1.counters[0]
+    # ... and the same field, to the Newton tolerance (1e-10 per iterate; measured 2e-13)
+    J2 = s2.J[s2.grid.kmap]
+    assert np.abs(J2 - s1.J[None, :]).max() < 1e-9
+    area = math.pi * case.sample.radius ** 2
+    absorbed1 = s1.history[-1, 1] * area
+    absorbed2 = s2.history[-1, kernels.COL_V]
+    assert absorbed2 == pytest.approx(absorbed1, rel=1e-10)
+    # the top displacement of every column equals level 1's
+    assert s2.history[-1, kernels.COL_UC] == pytest.approx(s1.history[-1, 1], rel=1e-10)
+    assert s2.history[-1, kernels.COL_UMAX] == pytest.approx(s1.history[-1, 1], rel=1e-10)
+
+
+def test_early_uptake_follows_similarity_solution(material):
+    """Constrained column, fresh surface at mu = 0 (bath on the top of a roller
+    sample): absorbed volume per area = S sqrt(D t) while the front is far from
+    the bottom (t = 5 s: front ~ 0.2 mm in a 1 mm layer). Measured relative
+    differences: -8.7e-4 at resolution 1 (top cell 1 um), 6e-5 at resolution 2
+    (mesh error of the first cells); asserted 3e-3 and 1e-3, and decreasing."""
+    S = sorptivity(material)
+    errors = []
+    for res in (1, 2):
+        p = small_problem(material, side="roller", footprint=2e-3, mode="bath", t_end=5.0, base_axial=20,
+                          axial_ratio=1.12, base_inner=2, base_outer=2, top_cell=1e-6, resolution=res)
+        s = fv2d.run_problem(p)
+        v = s.history[-1, kernels.COL_V] / (math.pi * p.radius ** 2)
+        errors.append(abs(v / (S * math.sqrt(material.diffusivity * 5.0)) - 1.0))
+    assert errors[0] < 3e-3 and errors[1] < 1e-3 and errors[1] < errors[0]
+
+
+# ---------------------------------------------------------------------------
+# conservation
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("contact", ["puddle", "continuous", "bath"])
+def test_solvent_is_conserved(contact):
+    """Absorbed + puddle = dispensed (puddle), absorbed = time integral of the
+    inflow (continuous, bath), to 1e-9 relative: the discrete balance holds to
+    the Newton tolerance (measured 1e-13 .. 1e-12)."""
+    case = load_case("seed-disc", overrides=[
+        "sample.radius=4 mm", "sample.thickness=1 mm", "train.footprint_radius=2 mm", "train.droplet_volume=1 uL",
+        f'train.contact="{contact}"', "train.period=8 s", "train.count=4", "run.duration=60 s",
+        'run.output_times=["10 s", "30 s"]'])
+    result = fv2d.simulate(case)
+    assert result.mass_balance_error < 1e-9, result.mass_balance_error
+    if contact == "puddle":
+        assert result.diagnostics["puddle_emptied"] >= 1  # the located emptying was exercised
+        # the puddle volume never goes negative (located to 1e-10 V_d)
+        assert result.puddle_volume.min() >= -1e-9 * case.train.droplet_volume
+    assert result.absorbed_volume[-1] > 0
+
+
+# ---------------------------------------------------------------------------
+# quantized growth after equilibration
+# ---------------------------------------------------------------------------
+def test_equilibrates_to_quantized_swelling_and_free_shape():
+    """Small droplets, long period, small free sample: after the train the
+    field relaxes to J_n = J0 + n V_d / V_p, uniform to 1% of the swelling
+    J_n - J0, and the closure's shape is free isotropic swelling."""
+    case = load_case("seed-disc", overrides=[
+        "sample.radius=2 mm", "sample.thickness=0.5 mm", "train.footprint_radius=1 mm",
+        "train.droplet_volume=0.05 uL", 'train.contact="puddle"', "train.period=1500 s", "train.count=3",
+        "run.duration=12000 s", 'run.output_times=["1000 s"]'])
+    result = fv2d.simulate(case)
+    J0 = case.material.reference_swelling
+    Jn = float(quantized_swelling(case, 3))
+    assert result.mass_balance_error < 1e-9
+    assert result.puddle_volume[-1] == 0.0 or abs(result.puddle_volume[-1]) < 1e-9 * case.train.droplet_volume
+    # mean J from the balance: J_n to the conservation tolerance
+    assert result.final_mean_J == pytest.approx(Jn, rel=1e-9)
+    # uniform to 1% of the swelling (measured spread: see docs/parts/fv2d.md)
+    assert result.final_max_J - result.final_min_J < 0.01 * (Jn - J0)
+    # the uniform free sample is stress-free: top and side displacements of free swelling
+    free = (Jn / J0) ** (1 / 3) - 1
+    assert result.max_displacement[-1] == pytest.approx(case.sample.thickness * free, rel=1e-2)
+    r, z = result.profiles[max(result.profiles)]
+    assert r.max() - case.sample.radius == pytest.approx(case.sample.radius * free, rel=1e-2)
+    assert result.shape == "uniform"
+    assert result.temporal_regime == "quantized"
+
+
+# ---------------------------------------------------------------------------
+# convergence under grid refinement (measured order)
+# ---------------------------------------------------------------------------
+def _refinement(material, resolutions=(1, 2, 4), **kw):
+    values = []
+    for res in resolutions:
+        p = small_problem(material, resolution=res, t_end=30.0, tolerance=1e-7, **kw)
+        s = fv2d.run_problem(p)
+        values.append((s.history[-1, kernels.COL_V], s.history[-1, kernels.COL_UMAX]))
+    values = np.array(values)
+    e1 = np.abs(values[0] - values[1])
+    e2 = np.abs(values[1] - values[2])
+    return values, np.log2(e1 / e2), e2
+
+
+def test_grid_convergence_order_column(material):
+    """Nested grids (every cell split in two in r and Z; resolution 1, 2, 4) of
+    the 2-D code on the constrained column (roller side, whole top wet),
+    absorbed volume at 30 s, time error made negligible (tolerance 1e-7): the
+    scheme is second order (measured 1.9987, as level 1)."""
+    values, order, _ = _refinement(material, side="roller", footprint=2e-3, mode="bath", base_axial=40,
+                                   axial_ratio=1.12, base_inner=1)
+    assert 1.8 < order[0] < 2.2, order
+
+
+@pytest.mark.slow
+def test_grid_convergence_order_footprint_edge(material):
+    """The same on a 2-D problem: footprint r <= 1 mm on a free 2 mm sample
+    (plate closure). The switch from mu = 0 to no-flux at r = a is a sqrt
+    singularity, which limits the absorbed volume to first order (measured
+    1.08); the top displacement converges at 1.80. Asserted: > 0.8 and > 1.5,
+    and the finest grid within 2% (Richardson estimate). Takes ~40 s."""
+    values, order, e2 = _refinement(material, base_axial=12, axial_ratio=1.25, base_inner=6, base_outer=6)
+    assert order[0] > 0.8 and order[1] > 1.5, order
+    richardson = e2 / (2.0 ** order - 1.0)
+    assert np.all(richardson < 0.02 * np.abs(values[2])), richardson / np.abs(values[2])
+
+
+# ---------------------------------------------------------------------------
+# invariance and the wetting step
+# ---------------------------------------------------------------------------
+def test_scale_invariance(material):
+    """Lengths x k, times x k^2: identical steps, absorbed volume x k^3 and
+    displacements x k to round-off (1e-9)."""
+    k = 3.0
+    base = dict(mode="puddle", arrivals=np.array([0.0, 5.0]), droplet_volume=2e-10, t_end=30.0,
+                output_times=np.array([7.0]))
+    p1 = small_problem(material, **base)
+    s1 = fv2d.run_problem(p1)
+    p2 = small_problem(material, mode="puddle", arrivals=np.array([0.0, 5.0 * k * k]), droplet_volume=2e-10 * k ** 3,
+                       t_end=30.0 * k * k, output_times=np.array([7.0 * k * k]), radius=2e-3 * k,
+                       thickness=1e-3 * k, footprint=1e-3 * k)
+    s2 = fv2d.run_problem(p2)
+    assert s1.counters[kernels.CNT_STEPS] == s2.counters[kernels.CNT_STEPS]
+    assert s2.history[-1, kernels.COL_V] == pytest.approx(k ** 3 * s1.history[-1, kernels.COL_V], rel=1e-9)
+    assert s2.history[-1, kernels.COL_UMAX] == pytest.approx(k * s1.history[-1, kernels.COL_UMAX], rel=1e-9)
+    np.testing.assert_allclose(s2.J, s1.J, rtol=1e-9)
+
+
+def _absorbed_at_outputs(solution):
+    J0 = solution.problem.J0
+    return np.array([np.sum(solution.grid.V * (J - J0)) / J0 for _, J in sorted(solution.snapshots.items())])
+
+
+def test_wetting_ramp_only_shifts_time(material):
+    """DESIGN.md section 6, as level 1: a linear ramp of the wet surface value
+    over tau delays the uptake by a fraction of tau, so halving it changes the
+    absorbed volume by ~ tau/(4 t) (0.4% at 10 tau, measured). Asserted: the
+    change decays like 1/t, is below 0.1% from 100 ramp times on, and the
+    default (no ramp, tiny first steps) is the tau -> 0 limit of the trend."""
+    tau = 0.05
+    times = np.array([10 * tau, 100 * tau, 1000 * tau])
+
+    def uptake(ramp):
+        p = small_problem(material, ramp_time=ramp, t_end=times[-1], output_times=times, tolerance=1e-5)
+        return _absorbed_at_outputs(fv2d.run_problem(p))
+
+    full, half, none = uptake(tau), uptake(tau / 2), uptake(0.0)
+    change = half / full - 1.0
+    assert np.all(change > 0)
+    assert change[1] < 1e-3 and change[2] < 1e-4
+    assert 6.0 < change[0] / change[1] < 14.0  # ~ 1/t: a pure time shift
+    assert np.max(np.abs(none / half - 1.0) / change) < 1.2
+
+
+def test_first_step_size_does_not_matter(material):
+    values = []
+    for first in (1e-6, 5e-7):
+        p = small_problem(material, first_step=first, t_end=10.0, output_times=np.array([1.0, 10.0]))
+        values.append(_absorbed_at_outputs(fv2d.run_problem(p)))
+    # both follow the error-controlled steps after a few growth steps: 0.1%
+    assert np.max(np.abs(values[1] / values[0] - 1.0)) < 1e-3
+
+
+# ---------------------------------------------------------------------------
+# the RunResult of a preset, regularity at the axis
+# ---------------------------------------------------------------------------
+def test_seed_disc_run_result():
+    case = load_case("seed-disc")
+    result = fv2d.simulate(case)
+    assert result.model == "fv2d" and result.completed
+    assert result.mass_balance_error < 1e-9
+    for t in list(case.train.arrival_times) + list(case.run.output_times):
+        assert np.any(np.isclose(result.times, t, rtol=0, atol=1e-9)), t
+    assert np.all(np.diff(result.times) > 0)
+    assert set(case.run.output_times) <= set(result.profiles)
+    assert len(result.fields) == len(result.profiles)
+    f = result.fields[-1]
+    nv = f.points.shape[0]
+    assert f.cells["quad"].max() < nv and f.point_data["displacement"].shape == (nv, 2)
+    for key in ("J", "mu", "solvent_fraction"):
+        assert f.point_data[key].shape == (nv,) and np.all(np.isfinite(f.point_data[key]))
+    assert result.shape == "mesa"  # case v of the paper
+    assert result.compile_time_s >= 0 and result.wall_time_s > 0
+    assert result.diagnostics["inflow_volume_m3"] == pytest.approx(result.absorbed_volume[-1], rel=1e-9)
+    assert 0 < result.train_end_max_displacement
+    # regular at the axis: the first columns' displacement and hoop strain vary smoothly
+    r, z = result.profiles[max(result.profiles)]
+    top = z[: len(r) // 2]
+    assert abs(top[1] - top[2]) < 0.05 * abs(top[1] - case.sample.thickness)
+
+
+# ---------------------------------------------------------------------------
+# bad input and failures
+# ---------------------------------------------------------------------------
+def test_nonpositive_effective_diffusivity_is_input_error(material):
+    """The Flory–Huggins law with constant chi has no spinodal on the swelling
+    path J0 .. J(mu = 0) (docs/parts/fv2d.md), so the guards are exercised with
+    an unphysical constant set: D_eff <= 0 -> InputError, in the case check and
+    in the compiled kernel."""
+    case = load_case("seed-disc")
+    object.__setattr__(case.material, "diffusivity", -6.1e-9)  # bypass validation on purpose
+    with pytest.raises(InputError, match="D_eff"):
+        fv2d.simulate(case)
+    c = material.constants().copy()
+    c[5] = -6.1e-9
+    with pytest.raises(InputError, match="D_eff"):
+        fv2d.run_problem(small_problem(material, constants=c))
+
+
+def test_solver_failure_keeps_partial_state(material):
+    p = small_problem(material, max_steps=5)
+    with pytest.raises(SolverError) as info:
+        fv2d.run_problem(p)
+    assert info.value.time_reached is not None and info.value.time_reached < p.t_end
+    assert isinstance(info.value.state, fv2d.Solution)
