@@ -408,7 +408,7 @@ def _fit_with_chi(case, data, geometry, material, tau_max, cells):
 # --------------------------------------------------------------------------
 # ATR onset
 # --------------------------------------------------------------------------
-def onset_tau(case: Case, threshold: float, material: Material | None = None, cells: int = 80, tau_max: float = 50.0) -> float:
+def onset_tau(case: Case, threshold: float, material: Material | None = None, cells: int = 80, tau_max: float = 2.0) -> float:
     """Dimensionless onset ``tau_on = D t_on / h^2`` of the bonded film: the first
     time the solvent fraction at the crystal exceeds ``threshold``."""
     from reduced import bath_uptake
@@ -423,6 +423,8 @@ def onset_tau(case: Case, threshold: float, material: Material | None = None, ce
     solution = bath_uptake.simulate_uptake(unit, "bonded-film", 1.0, tau_max, cells=cells, steps_per_decade=80)
     phi = 1 - 1 / solution.centre_swelling
     above = np.nonzero(phi >= threshold)[0]
+    if above.size == 0 and tau_max < 100.0:  # a slow material or a high threshold: go on longer
+        return onset_tau(case, threshold, material, cells, 100.0)
     if above.size == 0:
         raise InputError("--onset-fraction", threshold, "a threshold the crystal reaches")
     k = int(above[0])

@@ -166,11 +166,12 @@ def test_atr_onsets_recover_D(case, tmp_path):
 
 
 def test_atr_onset_is_converged_and_threshold_monotone(case):
-    """tau_on on 80 and 160 cells agree to 0.5 %; a higher threshold comes later."""
-    a = cal.onset_tau(case, 0.02, cells=80)
-    b = cal.onset_tau(case, 0.02, cells=160)
-    assert a == pytest.approx(b, rel=5e-3)
-    assert cal.onset_tau(case, 0.05, cells=80) > a
+    """tau_on on 40 and 80 cells agree to 0.2 % (measured 9e-4; 80 -> 160:
+    2.6e-4); a higher threshold comes later."""
+    a = cal.onset_tau(case, 0.02, cells=40)
+    b = cal.onset_tau(case, 0.02, cells=80)
+    assert a == pytest.approx(b, rel=2e-3)
+    assert cal.onset_tau(case, 0.05, cells=40) > a
 
 
 def test_atr_interval_coverage(case):
