@@ -436,8 +436,10 @@ def onset_tau(case: Case, threshold: float, material: Material | None = None, ce
     return float(math.exp(math.log(t1) + w * (math.log(t2) - math.log(t1))))
 
 
-def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FRACTION, *, J_eq=None, cells: int = 80) -> dict:
-    """``D`` from ATR onset times of films of reference thickness ``thickness``."""
+def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FRACTION, *, J_eq=None, cells: int = 80,
+               tau_on: float | None = None) -> dict:
+    """``D`` from ATR onset times of films of reference thickness ``thickness``
+    (``tau_on``: a precomputed :func:`onset_tau` for this material and threshold)."""
     thickness, onset = np.asarray(thickness, float), np.asarray(onset, float)
     n = thickness.size
     if n < 2:
@@ -447,7 +449,8 @@ def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FR
     if J_eq is not None:
         material = material.with_changes(chi=fit_chi(material, J_eq, "free"))
         chi_source = f"fit_chi to the measured free J_eq = {J_eq:g}"
-    tau_on = onset_tau(case, threshold, material, cells)
+    if tau_on is None:
+        tau_on = onset_tau(case, threshold, material, cells)
     estimates = np.log(tau_on * thickness ** 2) - np.log(onset)  # ln D from each film
     theta = float(np.mean(estimates))
     res = np.log(tau_on * thickness ** 2 / math.exp(theta)) - np.log(onset)  # residuals in ln t

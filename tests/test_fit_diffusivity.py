@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import subprocess
 import sys
 
@@ -135,7 +134,7 @@ def _coverage(family, draws, seed):
 
 def test_interval_coverage_over_repeated_noisy_draws(case):
     """300 draws (16 points, noise 1 % of V_eq), one forward run for all of
-    them (scale invariance). Measured coverage 0.953 with this seed; binomial
+    them (scale invariance). Measured coverage 0.947 with this seed; binomial
     sd at 300 draws is 0.0126, so [0.91, 0.99] is a 3-sigma band around 0.95."""
     family = _family(case, "free-sheet", 600.0, cells=30)
     rate = _coverage(family, 300, seed=2026)
@@ -144,7 +143,7 @@ def test_interval_coverage_over_repeated_noisy_draws(case):
 
 @pytest.mark.slow
 def test_interval_coverage_2000_draws(case):
-    """Long version: 2000 draws, 3-sigma band 0.95 +- 0.015."""
+    """Long version: 2000 draws, 3-sigma band 0.95 +- 0.015 (measured 0.9545)."""
     family = _family(case, "free-sheet", 600.0)
     rate = _coverage(family, 2000, seed=7)
     assert 0.935 <= rate <= 0.965, rate
@@ -175,19 +174,19 @@ def test_atr_onset_is_converged_and_threshold_monotone(case):
 
 
 def test_atr_interval_coverage(case):
-    """1000 draws of 4 onsets with 5 % log-normal timing noise: the t-interval is
-    exact for this log-linear model; measured coverage 0.951 with this seed."""
+    """1000 draws of 4 onsets with 5 % log-normal timing noise through
+    calibration.fit_onsets (one forward run for all: tau_on); the t-interval is
+    exact for this log-linear model. Measured coverage 0.947 with this seed
+    (binomial sd 0.007)."""
     tau_on = cal.onset_tau(case, 0.02)
     h = np.array([0.3e-3, 0.5e-3, 0.7e-3, 0.9e-3])
     rng = np.random.default_rng(99)
     hits = 0
     for _ in range(1000):
         onset = tau_on * h ** 2 / D_TRUE * np.exp(0.05 * rng.standard_normal(h.size))
-        theta = np.mean(np.log(tau_on * h ** 2) - np.log(onset))
-        res = np.log(tau_on * h ** 2 / math.exp(theta)) - np.log(onset)
-        se = math.sqrt(np.sum(res ** 2) / 3) / 2
-        hits += abs(theta - math.log(D_TRUE)) < 3.182446305284263 * se
-    assert 0.935 <= hits / 1000 <= 0.965
+        lo, hi = cal.fit_onsets(case, h, onset, 0.02, tau_on=tau_on)["ci95"]
+        hits += lo < D_TRUE < hi
+    assert 0.925 <= hits / 1000 <= 0.975
 
 
 # ---------------------------------------------------------------- bad input
