@@ -535,8 +535,9 @@ def _run_dask(tasks, workers, scheduler, on_done, processes=True):
         except (OSError, TimeoutError) as error:
             raise InputError("--scheduler", scheduler, f"the address of a running Dask scheduler ({error})") from None
     else:
+        # CRITICAL: the workers' heartbeats log "stream closed" errors while the cluster shuts down
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=None, silence_logs=logging.CRITICAL)
         client = Client(cluster)
     try:
         futures = {client.submit(evaluate_point, point.case, model, key=f"dropswell-point-{point.key}", pure=False): point
