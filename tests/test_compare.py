@@ -149,3 +149,39 @@ def test_cli_exit_status_2(tmp_path, run_dir):
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["times"][0]["max_m"] < 1e-15
+
+
+def test_end_to_end_run_images_profile_compare(tmp_path):
+    """A real fv1d run of the seed disc; backlit images rendered from its
+    profiles at 60 s and 180 s (40 um pixels, blur, noise) go through
+    'dropswell profile' and back into 'dropswell compare': the experiment is
+    the model itself, so the distances are the imaging error, < 2 pixels."""
+    from dropswell import imaging
+    from skimage import io
+
+    run_dir = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "dropswell.cli", "run", "seed-disc", "--model", "fv1d", "--out", str(run_dir)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    model = compare.read_profiles_csv(run_dir / "profiles.csv")
+    pixel = 40e-6
+    images = []
+    for t in (60.0, 180.0):
+        r, z = model[t]
+        image = imaging.render_backlit(r, z, pixel, (120, 800), axis_px=399.6, blur_px=1.2, noise=0.03, seed=int(t))
+        path = tmp_path / f"disc_{t:g}s.png"
+        io.imsave(path, (image * 255).astype("uint8"), check_contrast=False)
+        images.append(str(path))
+    exp_csv = tmp_path / "exp.csv"
+    proc = subprocess.run([sys.executable, "-m", "dropswell.cli", "profile", *images, "--pixel-size", "40 um", "--out", str(exp_csv)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "dropswell.cli", "compare", str(exp_csv), str(run_dir), "--json"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert [e["model_time_s"] for e in result["times"]] == [60.0, 180.0]
+    for entry in result["times"]:
+        assert entry["max_m"] < 2 * pixel
+        assert entry["rms_m"] < 0.5 * pixel
+        assert entry["swelling_height_m"] > 0

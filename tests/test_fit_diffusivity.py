@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import subprocess
 import sys
 
@@ -242,3 +243,21 @@ def test_cli_json_output(tmp_path, case):
     result = json.loads(proc.stdout)
     assert result["D"] == pytest.approx(D_TRUE, rel=1e-4)
     assert len(result["ci95"]) == 2 and len(result["residuals"]) == 8
+
+
+def test_bonded_film_fit_is_model_independent(case, tmp_path):
+    """Noise-free data from the independent bonded film of reduced.bath_uptake,
+    fitted with the fv1d family: the same D to 0.3 % (the two implementations
+    agree to < 0.1 % in uptake; uptake ~ sqrt(D) doubles the relative error)."""
+    from reduced import bath_uptake
+
+    area = math.pi * case.sample.radius ** 2
+    times = np.linspace(0.0, 600.0, 13)
+    film = bath_uptake.simulate_uptake(case.material.with_changes(diffusivity=D_TRUE), "bonded-film",
+                                       case.sample.thickness, 600.0, area=area, output_times=times[1:], cells=80)
+    volumes = np.interp(times, film.times, film.absorbed_volume)
+    data = tmp_path / "film.csv"
+    _write_uptake(data, times, volumes)
+    result = command.execute(_args(case, data, "bonded-film", tmp_path))
+    assert result["D"] == pytest.approx(D_TRUE, rel=3e-3)
+    assert result["forward_model"].startswith("reduced.fv1d")

@@ -207,3 +207,22 @@ def test_cli_exit_status_2_with_one_line_reason(tmp_path):
         capture_output=True, text=True,
     )
     assert proc.returncode == 2 and "--pixel-size" in proc.stderr and "unit" in proc.stderr
+
+
+@pytest.mark.parametrize("suffix, rgb", [(".tif", False), (".tiff", True), (".jpg", True), (".png", True)])
+def test_tiff_jpeg_and_rgb_files_read_and_extract(tmp_path, suffix, rgb):
+    """16-bit gray TIFF, RGB TIFF, RGB JPEG (quality 90: block artefacts), RGB PNG."""
+    r_true, z_true = mesa_profile()
+    image = imaging.render_backlit(r_true, z_true, PIXEL, (200, 800), axis_px=402.2, blur_px=1.5, noise=0.03, seed=4)
+    path = tmp_path / f"frame_30s{suffix}"
+    if suffix == ".tif":
+        io.imsave(path, (image * 65535).astype(np.uint16), check_contrast=False)
+    else:
+        pixels = (image * 255).astype(np.uint8)
+        pixels = np.stack([pixels] * 3, axis=-1) if rgb else pixels
+        kwargs = {"quality": 90} if suffix == ".jpg" else {}
+        io.imsave(path, pixels, check_contrast=False, **kwargs)
+    gray = imaging.load_grayscale(path)
+    assert gray.shape == (200, 800) and 0.0 <= gray.min() and gray.max() <= 1.0
+    result = imaging.extract_profile(gray, PIXEL)
+    assert distance_to_polyline(r_true, z_true, result.r_m, result.z_m).max() / PIXEL < 2.0
