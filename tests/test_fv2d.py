@@ -424,6 +424,25 @@ def test_nonpositive_effective_diffusivity_is_input_error(material):
         fv2d.run_problem(small_problem(material, constants=c))
 
 
+def test_checkpoint_resume_gives_the_same_run():
+    """Checkpoints at output times; resuming from the first continues the same
+    run (same steps and final field to round-off)."""
+    import pickle
+
+    from hierarchy.results import RunOptions
+
+    case = load_case("seed-disc", overrides=[
+        "sample.radius=4 mm", "train.footprint_radius=2 mm", "train.droplet_volume=1 uL", 'train.contact="puddle"',
+        "train.period=8 s", "train.count=3", "run.duration=40 s", 'run.output_times=["10 s", "20 s"]'])
+    saved = []
+    full = fv2d.simulate(case, RunOptions(save_checkpoint=lambda state: saved.append(pickle.dumps(state))))
+    assert len(saved) == 4  # 10 s, 20 s, the train end (24 s), the end (40 s)
+    resumed = fv2d.simulate(case, RunOptions(resume=True, load_checkpoint=lambda: pickle.loads(saved[0])))
+    assert resumed.steps == full.steps
+    assert resumed.absorbed_volume[-1] == pytest.approx(full.absorbed_volume[-1], rel=1e-12)
+    assert resumed.mass_balance_error < 1e-9
+
+
 def test_solver_failure_keeps_partial_state(material):
     p = small_problem(material, max_steps=5)
     with pytest.raises(SolverError) as info:
