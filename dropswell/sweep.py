@@ -700,7 +700,10 @@ def collect(sweep: Sweep, store: Store, points: list[Point] | None = None):
         for name, value in (record.get("summary") or {}).items():
             if value is None:
                 continue
-            variables[name][point.index] = value if names[name] == "str" else float(value)
+            if names[name] == "str":
+                variables[name][point.index] = str(value)
+            elif isinstance(value, (int, float)):  # a text value where others are numbers stays NaN
+                variables[name][point.index] = float(value)
         meta["status"][point.index] = record.get("status", "missing")
         meta["error"][point.index] = record.get("error", "")
         meta["point_key"][point.index] = point.key
