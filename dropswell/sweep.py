@@ -123,8 +123,7 @@ class Sweep:
         points = []
         for index in itertools.product(*(range(n) for n in self.shape)):
             overrides = tuple(_override_text(axis.key, axis.values[i]) for axis, i in zip(self.axes, index))
-            case = _resolve(self.base_raw, self.base_overrides + overrides, self.base_name,
-                            "sweep point " + ", ".join(overrides))
+            case = _resolve(self.base_raw, self.base_overrides + overrides, self.base_name)
             points.append(Point(index, overrides, case, point_key(case, self.model)))
         return points
 
@@ -155,7 +154,7 @@ def _override_text(key: str, value) -> str:
     return f"{key}={_toml_value(value)}"
 
 
-def _resolve(base_raw: dict, overrides, name: str, where: str) -> Case:
+def _resolve(base_raw: dict, overrides, name: str) -> Case:
     return build_case(apply_overrides(base_raw, overrides), name=name)
 
 
@@ -189,7 +188,7 @@ def _list_axis(key: str, items, base_raw, base_overrides, name) -> Axis:
     coords = []
     for k, item in enumerate(items):
         try:
-            case = _resolve(base_raw, base_overrides + (_override_text(key, item),), name, key)
+            case = _resolve(base_raw, base_overrides + (_override_text(key, item),), name)
         except InputError as error:
             raise _axis_error(f"sweep.{key}[{k}]", item, error) from None
         coords.append(_coordinate(case, key, item))
@@ -215,7 +214,7 @@ def _range_axis(key: str, spec: dict, base_raw, base_overrides, name) -> Axis:
     ends = {}
     for end in ("start", "stop"):
         try:
-            case = _resolve(base_raw, base_overrides + (_override_text(key, spec[end]),), name, key)
+            case = _resolve(base_raw, base_overrides + (_override_text(key, spec[end]),), name)
         except InputError as error:
             raise _axis_error(f"sweep.{key}.{end}", spec[end], error) from None
         resolved = _resolved_value(case, key)
@@ -279,7 +278,7 @@ def parse_sweep(raw: dict, base_dir: Path | str = ".") -> Sweep:
         raise InputError("set", base_overrides, "a list of 'section.key=value' strings")
     base_overrides = tuple(base_overrides)
     name = Path(base).stem if base.endswith(".toml") else base
-    _resolve(base_raw, base_overrides, name, "base")  # the base itself must be valid
+    _resolve(base_raw, base_overrides, name)  # the base itself must be valid
     description = raw.get("description", "")
     if not isinstance(description, str):
         raise InputError("description", description, "a string")
