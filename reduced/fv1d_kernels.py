@@ -329,7 +329,8 @@ def run_column(J, h, dist, c, J0, J_wet, mode, arrivals, droplet_height, contact
         # ---- events at the current time ------------------------------------
         while ka < n_arr and arrivals[ka] <= t:
             if mode == PUDDLE:
-                _record(hist, counters, t, _content(J, h, J0), q, wet, inflow, J, FLAG_BEFORE_ARRIVAL)
+                if t > 0.0:  # at t = 0 the start row is that state
+                    _record(hist, counters, t, _content(J, h, J0), q, wet, inflow, J, FLAG_BEFORE_ARRIVAL)
                 q += droplet_height
                 if not wet:
                     wet = True
