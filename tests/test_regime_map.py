@@ -138,3 +138,19 @@ def test_cli_runs_and_reports_json(tmp_path, capsys):
     assert (tmp_path / "temporal_map.png").exists()
     assert main(["regime-map", "--out", str(tmp_path), "--temporal-model", "fv9d"]) == 2
     assert "--temporal-model" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_half_resolution_level2_keeps_shapes_and_displacements(default_map, tmp_path):
+    """The default geometric map runs level 2 at resolution 0.5; at the model's default (1)
+    every cell must have the same shape class and a max displacement within 5%."""
+    _, _, coarse = default_map
+    regime_map(tmp_path, RegimeMapOptions(progress=False, geometric_resolution=1.0,
+                                          periods=("1 s", "10 s", 2), volumes=("1 uL", "10 uL", 2)))
+    with xr.open_dataset(tmp_path / "regime_map.nc") as fine:
+        fine = fine.load()
+    assert np.all(fine["geometric_status"].values == "ok")
+    np.testing.assert_array_equal(fine["shape"].values, coarse["shape"].values)
+    relative = np.abs(coarse["train_end_max_displacement_m"] / fine["train_end_max_displacement_m"] - 1.0)
+    print("max relative change of the max displacement, resolution 0.5 vs 1:", float(relative.max()))
+    assert float(relative.max()) < 0.05
