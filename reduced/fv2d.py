@@ -64,6 +64,15 @@ MAX_HISTORY_ROWS = 4000  # time-series rows kept in the RunResult (events always
 
 MODES = {"puddle": kernels.PUDDLE, "continuous": kernels.CONTINUOUS, "bath": kernels.BATH}
 
+# one-paragraph validity statement (printed on the regime map by dropswell.regime_map)
+VALIDITY = (
+    "Level 2 (fv2d, local kinematic closure): exact for the laterally constrained column (equals level 1 "
+    "step for step, 1e-13) and for the final uniform state (J_n, free isotropic shape); plate-like "
+    "(plane-stress) lateral relaxation for thin samples; the side-wall bulge and thick samples rest on a "
+    "heuristic depth window; no stress-assisted diffusion, bending or creasing. Measured against level 3: "
+    "docs/validation.md (cross-model table)."
+)
+
 
 # ---------------------------------------------------------------------------
 # problem set-up (independent of Case so tests can drive it directly)

@@ -1,0 +1,75 @@
+"""Cross-model consistency: level 2 (fv2d) against level 3 (fe).
+
+Everything here runs the FE model, so it is all ``@pytest.mark.slow`` (run with
+``python -m pytest tests/cross_model -m slow``); the full table over the case
+presets, both materials and both contact modes is written by
+``python benchmarks/cross_model.py`` (docs/parts/cross-model-table.md).
+
+Tolerances: where both models solve the same equations (the constrained
+column, the final uniform state) the differences are discretisation errors and
+the tolerances are those of the models' own convergence tests; for the case
+presets the issue-5 targets are asserted (absorbed volume 5%, max displacement
+15%, the same shape class) — a failure there is a measured limit of the
+closure, reported in the table, not a tolerance to widen.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hierarchy.case import load_case
+from hierarchy.classify import quantized_swelling
+
+fullfe = pytest.importorskip("fullfe")
+from reduced import fv2d  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+
+def _at(result, times, values):
+    return np.interp(times, result.times, values)
+
+
+def test_constrained_column_fe_equals_fv2d():
+    """Roller side, whole top wet (the exact level-1 geometry): fe and fv2d solve
+    the same problem; absorbed volume and top displacement agree to 2% at the
+    outputs (FE mesh error of the surface layer at these resolutions)."""
+    case = load_case("seed-disc", overrides=[
+        'sample.side="roller"', "sample.radius=2 mm", "train.footprint_radius=2 mm", 'train.contact="continuous"',
+        "train.count=4", "run.duration=120 s", 'run.output_times=["30 s", "60 s", "120 s"]'])
+    fe = fullfe.simulate(case)
+    f2 = fv2d.simulate(case)
+    times = np.array(case.run.output_times)
+    for name in ("absorbed_volume", "max_displacement"):
+        a = _at(f2, times, getattr(f2, name))
+        b = _at(fe, times, getattr(fe, name))
+        assert np.max(np.abs(a - b) / np.abs(b)) < 0.02, (name, a, b)
+
+
+def test_final_uniform_state_is_quantized_in_both():
+    """Small droplets, long period: both models relax to J_n, uniform to 1%."""
+    case = load_case("seed-disc", overrides=[
+        "sample.radius=2 mm", "sample.thickness=0.5 mm", "train.footprint_radius=1 mm",
+        "train.droplet_volume=0.05 uL", 'train.contact="puddle"', "train.period=1500 s", "train.count=3",
+        "run.duration=12000 s", 'run.output_times=["1000 s"]'])
+    J0 = case.material.reference_swelling
+    Jn = float(quantized_swelling(case, 3))
+    for result in (fullfe.simulate(case), fv2d.simulate(case)):
+        assert result.mass_balance_error < 1e-9, (result.model, result.mass_balance_error)
+        assert result.final_mean_J == pytest.approx(Jn, rel=1e-6), result.model
+        assert result.final_max_J - result.final_min_J < 0.01 * (Jn - J0), result.model
+
+
+@pytest.mark.parametrize("name", ["seed-cylinder", "seed-disc", "case-ii", "case-iii", "case-iv", "case-v", "case-vi"])
+def test_case_preset_targets(name):
+    """Issue-5 targets against fe for the published material, continuous contact."""
+    case = load_case(name)
+    fe = fullfe.simulate(case)
+    f2 = fv2d.simulate(case)
+    times = np.array(sorted(set(case.run.output_times) | {case.run.duration}))
+    absorbed = np.abs(_at(f2, times, f2.absorbed_volume) / _at(fe, times, fe.absorbed_volume) - 1)
+    umax = np.abs(_at(f2, times, f2.max_displacement) / _at(fe, times, fe.max_displacement) - 1)
+    assert absorbed.max() < 0.05, absorbed
+    assert umax.max() < 0.15, umax
+    assert f2.shape == fe.shape
