@@ -151,6 +151,15 @@ def temporal_base(options: RegimeMapOptions) -> dict:
     }
 
 
+def temporal_base_case(options: RegimeMapOptions):
+    """The temporal map's base as a resolved :class:`Case` (period and volume at their base values)."""
+    from hierarchy.case import apply_overrides, build_case
+
+    raw = temporal_base(options)
+    raw.pop("name")
+    return build_case(apply_overrides(raw, list(options.overrides)))
+
+
 def geometric_base(options: RegimeMapOptions) -> dict:
     from hierarchy.units import parse_quantity
 
@@ -353,6 +362,17 @@ def combine(temporal_ds, geometric_ds, options, thresholds, droplet_radius, thic
             data[target] = t[source]
         elif source in ("temporal_regime", "temporal_regime_level0"):
             data[target] = xr.full_like(t["status"], "", dtype=object).astype(str)
+    # how much of the layer's equilibrium capacity the whole train dispenses (> 1: the layer
+    # cannot take it all, the puddle must stay: flooding by capacity rather than by rate)
+    base = temporal_base_case(options)
+    J0 = base.material.reference_swelling
+    from hierarchy.equilibrium import equilibrium_swelling
+
+    capacity_per_area = base.sample.thickness * (equilibrium_swelling(base.material, "lateral") - J0) / J0
+    dispensed_per_area = base.train.count * t["droplet_volume_m3"] / base.train.footprint_area
+    data["capacity_fraction"] = (dispensed_per_area / capacity_per_area).broadcast_like(t["status"])
+    data["capacity_fraction"].attrs["long_name"] = (
+        "count V_d / (pi a^2 delta (J_lateral_eq - J0)/J0): train volume over what the column absorbs at equilibrium")
     dims = ("thickness_m", "radius_m")
     cases = np.array([[geometric_case(droplet_radius, h, 2.0 * r, thresholds) for r in radius] for h in thickness])
     data["geometric_case"] = (dims, cases)
@@ -500,6 +520,13 @@ def plot_temporal(dataset, path: Path, options: RegimeMapOptions, thresholds) ->
     x_edges, y_edges = _edges(periods), _edges(ta_row)
     ax.pcolormesh(x_edges, y_edges, codes.T, cmap=cmap, vmin=-0.5, vmax=3.5, shading="flat",
                   edgecolors="white", linewidth=0.6)
+    if "capacity_fraction" in dataset:
+        over = dataset["capacity_fraction"].transpose("period_s", "droplet_volume_m3").values > 1.0
+        from matplotlib.patches import Rectangle
+
+        for i, j in zip(*np.nonzero(over)):
+            ax.add_patch(Rectangle((x_edges[i], y_edges[j]), x_edges[i + 1] - x_edges[i], y_edges[j + 1] - y_edges[j],
+                                   facecolor="none", edgecolor="#222222", hatch="///", lw=0, zorder=2))
     x_line = np.geomspace(x_edges[0], x_edges[-1], 50)
     ax.plot(x_line, thresholds.flooding_ratio * x_line, color="black", lw=1.6,
             label=f"level 0: t_a = {thresholds.flooding_ratio:g} t_dt (flooding above)")
@@ -534,6 +561,9 @@ def plot_temporal(dataset, path: Path, options: RegimeMapOptions, thresholds) ->
     handles = [Patch(color=REGIME_COLOURS[n], label=f"simulated: {n}") for n in order] + handles
     if np.any(codes == 3):
         handles.append(Patch(color=FAILED_COLOUR, label="run failed (see regime_map.csv)"))
+    if "capacity_fraction" in dataset and np.any(dataset["capacity_fraction"].values > 1.0):
+        handles.append(Patch(facecolor="white", edgecolor="black", hatch="///",
+                             label="hatched: the train exceeds the layer's equilibrium capacity"))
     _plain_log_ticks(ax)
     fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=8, title_fontsize=8,
                title="simulated regime (colour): flooding = the puddle never empties during the train; quantized = "

@@ -59,6 +59,23 @@ def test_absorption_time_grows_as_the_droplet_volume_squared(default_map):
     assert float(ds["absorption_s"].std("period_s").max()) <= 1e-9 * float(t_a.max())
 
 
+def test_a_train_beyond_the_layer_capacity_is_never_quantized(default_map):
+    """capacity_fraction = count V_d / (pi a^2 delta (J_lat - J0)/J0); above 1 the layer cannot
+    absorb every droplet, so the simulation must not report quantized growth there."""
+    from hierarchy.case import load_case
+    from hierarchy.equilibrium import equilibrium_swelling
+
+    _, _, ds = default_map
+    material = load_case("seed-disc").material
+    J0 = material.reference_swelling
+    capacity = 1e-3 * (equilibrium_swelling(material, "lateral") - J0) / J0
+    expected = 6 * ds["droplet_volume_m3"] / (np.pi * 5e-3 ** 2) / capacity
+    np.testing.assert_allclose(ds["capacity_fraction"].isel(period_s=0).values, expected.values, rtol=1e-12)
+    over = ds["capacity_fraction"].values > 1.0
+    assert over.any() and not over.all()
+    assert not np.any(ds["temporal_regime"].values[over] == "quantized")
+
+
 def test_default_map_has_every_geometric_case_with_a_level2_shape(default_map):
     _, summary, ds = default_map
     assert ds.attrs["level2_available"] == 1
