@@ -486,7 +486,10 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
         puddle = case.train.droplet_volume * np.searchsorted(arrivals, times, side="right") - absorbed
     profiles = {}
     fields = []
+    requested = set(float(t) for t in case.run.output_times) | {float(case.run.duration)}
     for t, J in sorted(solution.snapshots.items()):
+        if not any(abs(t - r) <= 1e-9 * max(r, 1.0) for r in requested):
+            continue  # internal stops (the train end) are not output times
         kin = kinematics(problem, grid, J)
         top_r, top_z, side_r, side_z = surface_profile(problem, grid, kin)
         profiles[float(t)] = (np.concatenate([top_r, side_r]), np.concatenate([top_z, side_z]))
