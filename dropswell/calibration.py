@@ -11,9 +11,15 @@ Forward models (one per ``--geometry``; the sample's dimensions come from the ca
   substrate, top face ``pi R_s^2`` wetted: ``reduced.fv1d.simulate`` with
   ``contact = "bath"`` (the bonded film of :mod:`reduced.bath_uptake` is the
   same equations and is checked against it to 0.1 % in the tests).
-* ``cylinder``: not offered: a finite cylinder wetted on all faces needs the
-  level-3 FE model, which is not yet fast or robust enough to sit inside a
-  fit; an InputError says so.
+* ``cylinder``: a finite cylinder (radius ``R_s``, thickness ``delta``) wetted
+  on all faces, by the documented **product-rule surrogate**: the unabsorbed
+  fractions multiply, ``1 - f = (1 - f_sheet(D t/delta^2)) (1 - f_long(D t/R_s^2))``,
+  with the free sheet of thickness ``delta`` and the long cylinder of radius
+  ``R_s`` of :mod:`reduced.bath_uptake` (both large-deformation, both ending at
+  the free ``J_eq``). The product rule is exact for linear (Fickian) diffusion
+  (Crank 1975, section 5.3 / Newman's rule) and approximate otherwise; it has
+  NOT been checked against the level-3 FE model (not available for this when
+  written), and every cylinder result carries a warning saying so.
 
 Scale invariance. ``D`` enters only through ``tau = D t / L^2`` (``L`` the
 thickness or radius), so the fractional uptake ``f(tau) = V / V_eq`` of ONE
@@ -177,22 +183,12 @@ class UptakeFamily:
     model: str
 
     def __post_init__(self):
-        from scipy.interpolate import PchipInterpolator
-
-        keep = self.tau > 0
-        self.tau, self.fraction = self.tau[keep], self.fraction[keep]
-        self._interp = PchipInterpolator(np.log(self.tau), self.fraction, extrapolate=False)
+        self._table = _Tabulated(self.tau, self.fraction)
+        self.tau, self.fraction = self._table.tau, self._table.fraction
 
     def fraction_at(self, tau):
-        tau = np.asarray(tau, float)
-        out = np.empty_like(tau)
-        low = tau < self.tau[0]
-        high = tau > self.tau[-1]
-        mid = ~(low | high)
-        out[mid] = self._interp(np.log(tau[mid]))
-        out[low] = self.fraction[0] * np.sqrt(np.maximum(tau[low], 0.0) / self.tau[0])  # early sorption ~ sqrt(t)
-        out[high] = self.fraction[-1]
-        return out
+        """PCHIP in ln tau; early sorption ~ sqrt(tau) below the first point."""
+        return self._table(tau)
 
     def volume(self, t, D):
         return self.volume_eq * self.fraction_at(D * np.asarray(t, float) / self.length ** 2)
@@ -218,12 +214,6 @@ def forward_family(case: Case, geometry: str, tau_max: float, material: Material
     from reduced import bath_uptake
 
     material = case.material if material is None else material
-    if geometry == "cylinder":
-        raise InputError(
-            "--geometry", geometry,
-            "bonded-film, free-sheet or sphere: a finite cylinder needs the level-3 FE model as forward "
-            "model, which is not available for fitting yet",
-        )
     if geometry not in GEOMETRIES:
         raise InputError("--geometry", geometry, "one of: " + ", ".join(GEOMETRIES))
     length = _sample_length(case, geometry)
@@ -231,6 +221,10 @@ def forward_family(case: Case, geometry: str, tau_max: float, material: Material
     if geometry == "bonded-film":
         tau, fraction = _fv1d_bath_fraction(case, material, length, volume_eq, tau_max)
         model = "reduced.fv1d.simulate (contact = bath)"
+    elif geometry == "cylinder":
+        tau, fraction = _product_rule_fraction(case, material, tau_max, cells)
+        model = ("product-rule surrogate: free sheet (delta) x long cylinder (R_s), reduced.bath_uptake; "
+                 "exact in the linear limit, not validated against the level-3 FE")
     else:
         unit = material.with_changes(diffusivity=1.0)
         kwargs = {} if cells is None else {"cells": cells}
@@ -239,6 +233,43 @@ def forward_family(case: Case, geometry: str, tau_max: float, material: Material
         model = f"reduced.bath_uptake ({geometry})"
     return UptakeFamily(geometry=geometry, material=material, length=length, volume_eq=volume_eq, J_eq=J_eq,
                         tau=np.asarray(tau, float), fraction=np.asarray(fraction, float), model=model)
+
+
+def _product_rule_fraction(case, material, tau_max, cells):
+    """``f(tau) = 1 - (1 - f_sheet(tau)) (1 - f_long(tau delta^2 / R_s^2))``, ``tau = D t / delta^2``."""
+    from reduced import bath_uptake
+
+    unit = material.with_changes(diffusivity=1.0)
+    kwargs = {} if cells is None else {"cells": cells}
+    ratio = (case.sample.thickness / case.sample.radius) ** 2
+    sheet = bath_uptake.simulate_uptake(unit, "free-sheet", 1.0, tau_max, **kwargs)
+    long_cylinder = bath_uptake.simulate_uptake(unit, "long-cylinder", 1.0, tau_max * ratio, **kwargs)
+    sheet_f = _Tabulated(sheet.times, sheet.fraction)
+    cylinder_f = _Tabulated(long_cylinder.times, long_cylinder.fraction)
+    tau = np.unique(np.concatenate([sheet.times, long_cylinder.times / ratio]))
+    tau = tau[(tau > 0) & (tau <= tau_max)]
+    return tau, 1.0 - (1.0 - sheet_f(tau)) * (1.0 - cylinder_f(tau * ratio))
+
+
+class _Tabulated:
+    """PCHIP in ln tau; ~sqrt(tau) below the first point; constant beyond the last."""
+
+    def __init__(self, tau, fraction):
+        from scipy.interpolate import PchipInterpolator
+
+        keep = tau > 0
+        self.tau, self.fraction = np.asarray(tau)[keep], np.asarray(fraction)[keep]
+        self._interp = PchipInterpolator(np.log(self.tau), self.fraction, extrapolate=False)
+
+    def __call__(self, tau):
+        tau = np.asarray(tau, float)
+        out = np.empty_like(tau)
+        low, high = tau < self.tau[0], tau > self.tau[-1]
+        mid = ~(low | high)
+        out[mid] = self._interp(np.log(tau[mid]))
+        out[low] = self.fraction[0] * np.sqrt(np.maximum(tau[low], 0.0) / self.tau[0])
+        out[high] = self.fraction[-1]
+        return out
 
 
 def _fv1d_bath_fraction(case, material, length, volume_eq, tau_max):
@@ -352,6 +383,10 @@ def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | Non
         family, summary = _fit_with_chi(case, data, geometry, material, tau_max, cells)
         chi_source = "fitted together with D"
     material = family.material
+    if geometry == "cylinder":
+        summary["warnings"].append(
+            "cylinder: product-rule surrogate (sheet x long cylinder), exact only in the linear limit and not "
+            "validated against the level-3 FE model")
     J_free = equilibrium_swelling(material, "free")
     J_lateral = equilibrium_swelling(material, "lateral")
     summary.update({

@@ -52,6 +52,18 @@ so ``p = (G/J)(lam_r^2 - 1) - sigma_rr`` and
 Uniform ``J`` gives ``lam_r = lam_t``, ``sigma_rr = 0`` and the free
 equilibrium. Absorbed volume ``4 pi int (J - J0) X^2 dX``.
 
+Long cylinder (generalised plane strain)
+---------------------------------------
+As the sphere with one hoop direction and a uniform axial stretch ``lam_z``:
+``r^2 = int_0^X 2 J X' / lam_z dX'``, ``lam_t = r/X``, ``lam_r = J/(lam_t lam_z)``;
+``d sigma_rr/dr + (sigma_rr - sigma_tt)/r = 0`` gives
+``sigma_rr(X) = int_X^Xs G (lam_r^2 - lam_t^2) lam_r / (J r) dX'``; ``lam_z`` makes the
+axial force vanish, ``int sigma_zz r dr = 0`` with
+``sigma_zz = G (lam_z^2 - lam_r^2)/J + sigma_rr`` (an extra unknown of the Newton
+system); ``mu = mu_lat(J; sqrt(lam_t lam_z)) - Omega sigma_rr``. Flux as the sphere
+with face area ``X``. It is one factor of the finite-cylinder surrogate of
+``dropswell.calibration``.
+
 Verification (tests/test_bath_uptake.py): the closed-form free ``J_eq`` at
 long times, the linear small-step limit against Crank's series (sheet and
 sphere), conservation (absorbed = time integral of the inflow), measured
@@ -74,7 +86,8 @@ from hierarchy.sorption import check_positive_diffusivity
 
 from . import bath_uptake_kernels as kernels
 
-GEOMETRIES = {"free-sheet": kernels.SHEET_FREE, "bonded-film": kernels.SHEET_BONDED, "sphere": kernels.SPHERE}
+GEOMETRIES = {"free-sheet": kernels.SHEET_FREE, "bonded-film": kernels.SHEET_BONDED, "sphere": kernels.SPHERE,
+              "long-cylinder": kernels.CYLINDER}
 DEFAULT_CELLS = 60
 DEFAULT_GRADING = 30.0  # largest / smallest cell (smallest at the wetted surface)
 DEFAULT_STEPS_PER_DECADE = 40
@@ -181,7 +194,10 @@ def _solve(material, geometry, size, t_end, *, cells, grading=DEFAULT_GRADING, s
         grid = time_grid(t_end, Xs ** 2 / material.diffusivity, first_step, steps_per_decade, output_times)
     records = np.zeros((grid.size, kernels.N_REC))
     counters = np.zeros(kernels.N_CNT, dtype=np.int64)
-    J = np.full(cells, J0)
+    # unknowns: the cell values of J (and, for the long cylinder, its axial stretch)
+    J = np.full(cells + 1, J0) if geometry == "long-cylinder" else np.full(cells, J0)
+    if geometry == "long-cylinder":
+        J[-1] = l0
     consts = material.constants()
     start = time.perf_counter()
     status, last = kernels.run(code, J, grid, xf, xc, consts, float(surface_potential), J0, MAX_NEWTON,
@@ -194,14 +210,15 @@ def simulate_uptake(
     material: Material, geometry: str, size: float, duration: float, *, area: float | None = None,
     cells: int = DEFAULT_CELLS, grading: float = DEFAULT_GRADING, steps_per_decade: int = DEFAULT_STEPS_PER_DECADE,
     first_step: float = DEFAULT_FIRST_STEP, surface_potential: float = 0.0, output_times=(), grid=None,
-    order: int = DEFAULT_ORDER,
+    order: int = DEFAULT_ORDER, length: float | None = None,
 ) -> UptakeSolution:
     """Bath uptake of ``geometry`` (free-sheet: reference thickness ``size``,
     both faces wetted; bonded-film: thickness ``size`` wetted on top; sphere:
     reference radius ``size``) for ``duration`` seconds.
 
     ``area``: reference area of a sheet or film (default 1 m^2, i.e. results
-    per unit area). ``surface_potential``: ``mu_b`` of the bath (J/mol), 0 for
+    per unit area). long-cylinder: reference radius ``size``, results for the
+    reference ``length`` (default 1 m). ``surface_potential``: ``mu_b`` of the bath (J/mol), 0 for
     pure solvent; a small value above ``mu0`` gives the linear limit.
     Raises InputError for bad arguments or a spinodal material (D_eff <= 0 on
     the swelling range) and SolverError (partial solution in ``.state``) when
@@ -216,6 +233,8 @@ def simulate_uptake(
         raise InputError("grading", grading, "a cell-size ratio >= 1")
     constraint = "lateral" if geometry == "bonded-film" else "free"
     J0 = material.reference_swelling
+    if length is not None and not (np.isfinite(length) and length > 0):
+        raise InputError("length", length, "a positive length (SI)")
     if surface_potential <= material.reference_chemical_potential:
         raise InputError("surface_potential", surface_potential, f"a bath potential above mu0 = {material.reference_chemical_potential:.6g} J/mol (uptake)")
     J_eq = equilibrium_swelling(material, constraint, surface_potential)
@@ -233,6 +252,11 @@ def simulate_uptake(
         area_ref = 4.0 * math.pi * size ** 2
         to_volume = 4.0 * math.pi
         equilibrium_volume = 4.0 / 3.0 * math.pi * size ** 3 * (J_eq - J0) / J0
+    elif geometry == "long-cylinder":
+        reference_length = 1.0 if length is None else float(length)
+        area_ref = 2.0 * math.pi * size * reference_length  # lateral surface
+        to_volume = 2.0 * math.pi * reference_length / l0  # dry length per reference length: 1/l0
+        equilibrium_volume = math.pi * size ** 2 * reference_length * (J_eq - J0) / J0
     else:
         area_ref = 1.0 if area is None else float(area)
         halves = 2.0 if geometry == "free-sheet" else 1.0
@@ -245,7 +269,7 @@ def simulate_uptake(
         inflow_volume=to_volume * records[rows, kernels.REC_INFLOW],
         surface_swelling=records[rows, kernels.REC_SURFACE_J].copy(), stretch=records[rows, kernels.REC_STRETCH].copy(),
         centre_swelling=records[rows, kernels.REC_CENTRE_J].copy(), min_swelling=records[rows, kernels.REC_MIN_J].copy(),
-        max_swelling=records[rows, kernels.REC_MAX_J].copy(), final_J=J.copy(), cell_centres_dry=xc,
+        max_swelling=records[rows, kernels.REC_MAX_J].copy(), final_J=J[:cells].copy(), cell_centres_dry=xc,
         equilibrium_swelling=J_eq, equilibrium_volume=equilibrium_volume, steps=int(counters[kernels.CNT_STEPS]),
         newton_iterations=int(counters[kernels.CNT_NEWTON]), rejected_steps=int(counters[kernels.CNT_REJECTED]),
         wall_time_s=wall, compile_time_s=compile_time,

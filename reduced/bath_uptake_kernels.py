@@ -8,7 +8,11 @@ the symmetry plane or centre, ``X = 0``, to the wetted surface ``X = Xs``):
                  uniform lateral stretch ``lam`` with ``lam^6 = <J^2>``;
 ``SHEET_BONDED`` the same with ``lam = l0`` held: a film bonded to an
                  impermeable substrate at ``X = 0``, wetted on top;
-``SPHERE``       a sphere with radial equilibrium, ``mu = mu_lat(J; lam_t) - Omega sigma_rr``.
+``SPHERE``       a sphere with radial equilibrium, ``mu = mu_lat(J; lam_t) - Omega sigma_rr``;
+``CYLINDER``     a long cylinder (generalised plane strain): radial equilibrium
+                 and one uniform axial stretch ``lam_z`` from zero axial force,
+                 carried as the extra unknown ``J[n]`` (residual ``R[n]`` = the
+                 axial force), ``mu = mu_lat(J; sqrt(lam_t lam_z)) - Omega sigma_rr``.
 
 Unknowns are the cell values ``J_i``; the residual of cell ``i`` is
 
@@ -52,6 +56,7 @@ _lat_deff = _LAW["lateral_effective_diffusivity"]
 SHEET_FREE = 0
 SHEET_BONDED = 1
 SPHERE = 2
+CYLINDER = 3
 
 OK = 0
 FAILED = 1
@@ -60,7 +65,7 @@ FAILED = 1
 REC_ABSORBED = 0  # int (J - J0) dV_dry (per dry area for sheets, per steradian for the sphere)
 REC_INFLOW = 1  # time integral of the surface inflow, same measure
 REC_SURFACE_J = 2
-REC_STRETCH = 3  # sheet: lateral stretch lam; sphere: hoop stretch at the surface
+REC_STRETCH = 3  # sheet: lateral stretch lam; sphere: hoop stretch at the surface; cylinder: axial stretch
 REC_CENTRE_J = 4  # J at X = 0 (extrapolated with zero slope)
 REC_MIN_J = 5
 REC_MAX_J = 6
@@ -115,7 +120,7 @@ def residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alph
     and ``Jold = J^n``; variable-step BDF2 with ``alpha = (1+2w)/(1+w)`` and
     ``Jold = (1+w) J^n - w^2/(1+w) J^(n-1)``, ``w = dt_n / dt_(n-1)``."""
     chi, G, RT, omega, l0, D = consts[0], consts[1], consts[2], consts[3], consts[4], consts[5]
-    n = J.size
+    n = xc.size  # cells; a long cylinder has one more unknown, its axial stretch J[n]
     Xs = xf[n]
     mu = np.empty(n)
     lface = np.empty(n + 1)  # lateral stretch at faces
@@ -145,6 +150,38 @@ def residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alph
             mu[i] = RT * _mixing_potential(J[i], chi) + omega * pressure
         lam_s = lface[n]
         size = r3f[n] ** (1.0 / 3.0)
+    elif geometry == CYLINDER:
+        # long cylinder, generalised plane strain: uniform axial stretch lz = J[n]
+        lz = J[n]
+        r2f = np.empty(n + 1)
+        r2f[0] = 0.0
+        lr = np.empty(n)
+        rc = np.empty(n)
+        for i in range(n):
+            r2f[i + 1] = r2f[i] + J[i] * (xf[i + 1] ** 2 - xf[i] ** 2) / lz
+            rc[i] = np.sqrt(r2f[i] + J[i] * (xc[i] ** 2 - xf[i] ** 2) / lz)
+            lt = rc[i] / xc[i]
+            lr[i] = J[i] / (lt * lz)
+        # lateral stretch of the constrained-layer functions: l^2 = lam_t lam_z
+        for i in range(1, n + 1):
+            lface[i] = np.sqrt(np.sqrt(r2f[i]) / xf[i] * lz)
+        lface[0] = lface[1]
+        # radial equilibrium d sigma_rr/dr + (sigma_rr - sigma_tt)/r = 0, sigma_rr(surface) = 0;
+        # zero axial force int sigma_zz r dr = 0 is the extra equation for lz
+        tail = 0.0
+        force = 0.0
+        for i in range(n - 1, -1, -1):
+            lt = rc[i] / xc[i]
+            g = G * (lr[i] * lr[i] - lt * lt) * lr[i] / (J[i] * rc[i])
+            sigma = tail + g * (xf[i + 1] - xc[i])
+            tail += g * (xf[i + 1] - xf[i])
+            pressure = G * (lr[i] * lr[i] - 1.0) / J[i] - sigma
+            mu[i] = RT * _mixing_potential(J[i], chi) + omega * pressure
+            szz = G * (lz * lz - lr[i] * lr[i]) / J[i] + sigma
+            force += szz * rc[i] * lr[i] * (xf[i + 1] - xf[i])
+        R[n] = force / (G * Xs * Xs)
+        lam_s = lface[n]
+        size = np.sqrt(r2f[n])
     else:
         if geometry == SHEET_FREE:
             m2 = 0.0
@@ -168,21 +205,37 @@ def residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alph
     for i in range(n - 1):
         l = lface[i + 1]
         M = _mean_mobility(J[i], J[i + 1], l, chi, G, RT, omega, D)
-        area = xf[i + 1] * xf[i + 1] if geometry == SPHERE else 1.0
+        area = _face_area(geometry, xf[i + 1])
         flux[i + 1] = -area * M * (mu[i + 1] - mu[i]) / (xc[i + 1] - xc[i])
     M = _mean_mobility(J[n - 1], Js, lam_s, chi, G, RT, omega, D)
-    area = Xs * Xs if geometry == SPHERE else 1.0
+    area = _face_area(geometry, Xs)
     flux[n] = -area * M * (mu_b - mu[n - 1]) / (Xs - xc[n - 1])
     for i in range(n):
-        if geometry == SPHERE:
-            v = (xf[i + 1] ** 3 - xf[i] ** 3) / 3.0
-        else:
-            v = xf[i + 1] - xf[i]
+        v = _cell_volume(geometry, xf[i], xf[i + 1])
         R[i] = v * (alpha * J[i] - Jold[i]) / dt + flux[i + 1] - flux[i]
     aux[0] = Js
     aux[1] = lam_s
     aux[2] = -flux[n]
     aux[3] = size
+
+
+@numba.njit(cache=True)
+def _face_area(geometry, x):
+    """Face area per unit solid angle / radian / lateral area."""
+    if geometry == SPHERE:
+        return x * x
+    if geometry == CYLINDER:
+        return x
+    return 1.0
+
+
+@numba.njit(cache=True)
+def _cell_volume(geometry, a, b):
+    if geometry == SPHERE:
+        return (b ** 3 - a ** 3) / 3.0
+    if geometry == CYLINDER:
+        return 0.5 * (b * b - a * a)
+    return b - a
 
 
 @numba.njit(cache=True)
@@ -287,22 +340,19 @@ def run(geometry, J, times, xf, xc, consts, mu_b, J0, max_iter, tol, max_halving
 
 @numba.njit(cache=True)
 def _record(geometry, J, xf, xc, J0, aux, inflow, records, k):
-    n = J.size
+    n = xc.size
     absorbed = 0.0
     lo = J[0]
     hi = J[0]
     for i in range(n):
-        if geometry == SPHERE:
-            v = (xf[i + 1] ** 3 - xf[i] ** 3) / 3.0
-        else:
-            v = xf[i + 1] - xf[i]
+        v = _cell_volume(geometry, xf[i], xf[i + 1])
         absorbed += v * (J[i] - J0)
         lo = min(lo, J[i])
         hi = max(hi, J[i])
     records[k, REC_ABSORBED] = absorbed
     records[k, REC_INFLOW] = inflow
     records[k, REC_SURFACE_J] = aux[0]
-    records[k, REC_STRETCH] = aux[1]
+    records[k, REC_STRETCH] = J[n] if geometry == CYLINDER else aux[1]
     # zero-slope parabola through the first two centres: J(0) = J_0 - (J_1 - J_0) x0^2 / (x1^2 - x0^2)
     x0 = xc[0]
     x1 = xc[1]

@@ -40,6 +40,14 @@ def crank_sheet(tau, terms=200):
     return 1 - np.sum(8 / ((2 * k + 1) ** 2 * np.pi ** 2) * np.exp(-np.outer(tau, rate)), axis=1)
 
 
+def crank_cylinder(tau, terms=400):
+    """Crank (1975) eq. 5.23: long cylinder of radius 1 (roots of J0)."""
+    from scipy.special import jn_zeros
+
+    a = jn_zeros(0, terms)
+    return 1 - np.sum(4 / a ** 2 * np.exp(-np.outer(tau, a ** 2)), axis=1)
+
+
 def crank_sphere(tau, terms=400):
     """Crank (1975) eq. 6.20: sphere of radius 1."""
     k = np.arange(1, terms + 1)
@@ -47,7 +55,7 @@ def crank_sphere(tau, terms=400):
 
 
 # ---------------------------------------------------------------- equilibrium
-@pytest.mark.parametrize("geometry", ["free-sheet", "sphere"])
+@pytest.mark.parametrize("geometry", ["free-sheet", "sphere", "long-cylinder"])
 @pytest.mark.parametrize("which", ["published", "calibrated"])
 def test_long_time_state_is_the_closed_form_free_equilibrium(geometry, which, request):
     material = request.getfixturevalue(which)
@@ -57,7 +65,7 @@ def test_long_time_state_is_the_closed_form_free_equilibrium(geometry, which, re
     assert solution.min_swelling[-1] == pytest.approx(J_eq, rel=1e-4)
     assert solution.max_swelling[-1] == pytest.approx(J_eq, rel=1e-4)
     assert solution.fraction[-1] == pytest.approx(1.0, abs=1e-4)
-    if geometry == "free-sheet":  # uniform state: lam = J^(1/3)
+    if geometry in ("free-sheet", "long-cylinder"):  # uniform state: lateral / axial stretch J^(1/3)
         assert solution.stretch[-1] == pytest.approx(J_eq ** (1 / 3), rel=1e-4)
 
 
@@ -82,11 +90,13 @@ def test_free_sheet_surface_starts_at_the_constrained_value(published):
 
 
 # ---------------------------------------------------------------- linear limit
-@pytest.mark.parametrize("geometry, crank, half", [("free-sheet", crank_sheet, 0.5), ("sphere", crank_sphere, 1.0)])
+@pytest.mark.parametrize("geometry, crank, half", [
+    ("free-sheet", crank_sheet, 0.5), ("sphere", crank_sphere, 1.0), ("long-cylinder", crank_cylinder, 1.0)])
 def test_small_step_limit_is_cranks_series(geometry, crank, half, published):
     """Bath potential mu0 + 1e-4 |mu0|: J rises by 1.3e-6, linear Fickian
     diffusion with D_lin = D_eff(J0) (dry frame) on the dry half-thickness /
-    radius. Measured max deviation 2.4e-4 (cells 60); the stress coupling
+    radius. Measured max deviation 2.4e-4 / 2.5e-4 / 2.8e-4 (sheet / sphere /
+    long cylinder, cells 60); the stress coupling
     changes D_lin by O(Omega G / RT * (J0 - 1)) ~ 1e-5."""
     mu0 = published.reference_chemical_potential
     solution = bu.simulate_uptake(published, geometry, 1.0, 2.0, cells=60, surface_potential=mu0 + 1e-4 * abs(mu0))
@@ -97,7 +107,7 @@ def test_small_step_limit_is_cranks_series(geometry, crank, half, published):
     window = (tau > 1e-3) & (tau < 1.0)
     deviation = np.abs(solution.fraction[window] - crank(tau[window]))
     assert deviation.max() < 5e-4
-    assert solution.fraction[-1] == pytest.approx(1.0, abs=1e-6)
+    assert solution.fraction[-1] == pytest.approx(crank(tau[-1:])[0], abs=1e-5)  # 1 - 2e-6 .. 1 - 2e-9
 
 
 # ---------------------------------------------------------------- early sorption
@@ -115,7 +125,7 @@ def test_bonded_film_early_uptake_follows_the_sorptivity(calibrated):
 
 
 # ---------------------------------------------------------------- conservation
-@pytest.mark.parametrize("geometry", ["free-sheet", "bonded-film", "sphere"])
+@pytest.mark.parametrize("geometry", ["free-sheet", "bonded-film", "sphere", "long-cylinder"])
 @pytest.mark.parametrize("order", [1, 2])
 def test_absorbed_volume_equals_time_integral_of_inflow(geometry, order, published):
     solution = bu.simulate_uptake(published, geometry, 1.0, 1.0, cells=20, order=order, area=2.5)
@@ -129,26 +139,27 @@ def _orders(values):
     return np.log2(d[:-1] / d[1:])
 
 
-@pytest.mark.parametrize("geometry", ["free-sheet", "sphere"])
+@pytest.mark.parametrize("geometry", ["free-sheet", "sphere", "long-cylinder"])
 def test_measured_order_in_space_is_two(geometry, published):
     """Absorbed volume at t = 0.05 (D = L = 1) on 15, 30, 60 cells (the same
     time grid, so the time error cancels in the differences). Measured
-    1.87 (sheet) / 1.84 (sphere) from 15-30-60, 1.94 / 1.96 from 30-60-120."""
+    1.87 (sheet) / 1.84 (sphere) / 1.79 (long cylinder) from 15-30-60,
+    1.94 / 1.96 / 1.92 from 30-60-120."""
     grid = bu.time_grid(0.05, 0.25, 1e-9, 40)
     values = [bu.simulate_uptake(published, geometry, 1.0, 0.05, cells=n, grid=grid).absorbed_volume[-1] for n in (15, 30, 60)]
     assert _orders(values)[0] == pytest.approx(2.0, abs=0.25)
 
 
-@pytest.mark.parametrize("geometry", ["free-sheet", "sphere"])
+@pytest.mark.parametrize("geometry", ["free-sheet", "sphere", "long-cylinder"])
 def test_measured_order_in_time_is_two_for_bdf2(geometry, published):
-    """10, 20, 40 steps per decade on 30 cells: measured 2.02 / 2.03."""
+    """10, 20, 40 steps per decade on 30 cells: measured 2.02 / 2.03 / 2.03."""
     values = [bu.simulate_uptake(published, geometry, 1.0, 0.05, cells=30, steps_per_decade=k).absorbed_volume[-1]
               for k in (10, 20, 40)]
     assert _orders(values)[0] == pytest.approx(2.0, abs=0.2)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("geometry", ["free-sheet", "sphere", "bonded-film"])
+@pytest.mark.parametrize("geometry", ["free-sheet", "sphere", "bonded-film", "long-cylinder"])
 def test_measured_orders_on_finer_meshes(geometry, published):
     grid = bu.time_grid(0.05, 0.25, 1e-9, 40)
     values = [bu.simulate_uptake(published, geometry, 1.0, 0.05, cells=n, grid=grid).absorbed_volume[-1] for n in (15, 30, 60, 120)]
@@ -179,18 +190,19 @@ def test_scale_invariance(published):
     assert np.allclose(scaled.fraction, base.fraction, rtol=1e-9, atol=1e-12)
 
 
-@pytest.mark.parametrize("geometry", [kernels.SHEET_FREE, kernels.SHEET_BONDED, kernels.SPHERE])
+@pytest.mark.parametrize("geometry", [kernels.SHEET_FREE, kernels.SHEET_BONDED, kernels.SPHERE, kernels.CYLINDER])
 def test_compiled_residual_matches_its_python_original(geometry, published):
     rng = np.random.default_rng(geometry)
     n = 12
     xf = bu.graded_faces(1.0, n, 5.0)
     xc = 0.5 * (xf[1:] + xf[:-1])
-    J = 1.003 + 2.0 * rng.random(n)
-    Jold = J - 0.01 * rng.random(n)
+    unknowns = n + 1 if geometry == kernels.CYLINDER else n
+    J = 1.003 + 2.0 * rng.random(unknowns)
+    Jold = J - 0.01 * rng.random(unknowns)
     consts = published.constants()
     out = []
     for fn in (kernels.residual, kernels.residual.py_func):
-        R, aux = np.empty(n), np.empty(4)
+        R, aux = np.empty(unknowns), np.empty(4)
         fn(geometry, J, Jold, 0.1, xf, xc, consts, 0.0, 2.0, R, aux, 1.3)
         out.append((R, aux))
     assert np.allclose(out[0][0], out[1][0], rtol=1e-10, atol=1e-14)

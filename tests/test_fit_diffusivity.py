@@ -215,11 +215,33 @@ def test_two_points_are_too_few_for_two_parameters(case, tmp_path):
         command.execute(_args(case, data, "sphere", tmp_path, fit_chi=True))
 
 
-def test_cylinder_is_refused_with_the_reason(case, tmp_path):
-    data = tmp_path / "ok.csv"
-    data.write_text("time_s,absorbed_volume_m3\n0,0\n10,1e-9\n20,2e-9\n")
-    with pytest.raises(InputError, match="level-3 FE"):
-        command.execute(_args(case, data, "cylinder", tmp_path))
+def test_cylinder_surrogate_limits_and_recovery(case, tmp_path):
+    """The product-rule surrogate reduces to its factors: a flat disc
+    (delta/R_s = 0.01) follows the free sheet, a slender rod (delta/R_s = 100)
+    the long cylinder, to 1e-3 over the fitted range; data from the surrogate
+    with noise recover D within the interval, with the not-validated warning."""
+    from reduced import bath_uptake
+
+    unit = case.material.with_changes(diffusivity=1.0)
+    tau = np.logspace(-4, 0, 30)
+    flat = load_case("seed-disc", ['sample.thickness="0.05 mm"', 'sample.radius="5 mm"'])
+    surrogate = cal.forward_family(flat, "cylinder", 10.0, cells=30)
+    sheet = bath_uptake.simulate_uptake(unit, "free-sheet", 1.0, 10.0, cells=30)
+    assert np.allclose(surrogate.fraction_at(tau), np.interp(tau, sheet.times, sheet.fraction), atol=1e-3)
+    rod = load_case("seed-disc", ['sample.thickness="100 mm"', 'sample.radius="1 mm"', 'train.footprint_radius="1 mm"'])
+    surrogate = cal.forward_family(rod, "cylinder", 1e-3, cells=30)
+    long_cylinder = bath_uptake.simulate_uptake(unit, "long-cylinder", 1.0, 10.0, cells=30)
+    tau_rod = tau * 1e-4  # tau = D t / delta^2 = (D t / R^2) (R / delta)^2
+    assert np.allclose(surrogate.fraction_at(tau_rod), np.interp(tau, long_cylinder.times, long_cylinder.fraction), atol=1e-3)
+
+    family = _family(case, "cylinder", 600.0, cells=30)
+    times = np.linspace(0.0, 600.0, 14)
+    rng = np.random.default_rng(8)
+    data = tmp_path / "cyl.csv"
+    _write_uptake(data, times, family.volume(times, D_TRUE) + 0.01 * family.volume_eq * rng.standard_normal(times.size))
+    result = command.execute(_args(case, data, "cylinder", tmp_path, cells=30))
+    assert result["ci95"][0] < D_TRUE < result["ci95"][1]
+    assert any("not validated against the level-3 FE" in w for w in result["warnings"])
 
 
 def test_cli_exit_status_2_with_one_line(tmp_path):

@@ -15,8 +15,8 @@ def add_arguments(parser) -> None:
     )
     parser.add_argument(
         "--geometry", required=True, choices=("bonded-film", "free-sheet", "sphere", "cylinder"),
-        help="forward model; sample dimensions from the case (sphere: radius = sample.radius). "
-             "ATR-onset data need bonded-film",
+        help="forward model; sample dimensions from the case (sphere: radius = sample.radius; "
+             "cylinder: product-rule surrogate, see docs). ATR-onset data need bonded-film",
     )
     parser.add_argument("--J-eq", dest="J_eq", type=float, metavar="X",
                         help="measured free-swelling J_eq: chi is first calibrated to it (fit_chi)")
@@ -53,8 +53,6 @@ def execute(args) -> dict:
     else:
         if args.onset_fraction is not None:
             raise InputError("--onset-fraction", args.onset_fraction, "ATR onset data (columns thickness_m,onset_time_s)")
-        if args.geometry == "cylinder":
-            calibration.forward_family(case, "cylinder", 1.0)  # raises the InputError that explains why
         data = calibration.read_uptake(args.data, case.material)
         result = calibration.fit_uptake(case, data, args.geometry, J_eq=args.J_eq, fit_chi_too=args.fit_chi, cells=args.cells)
     figure = Path(args.figure) if args.figure else Path(args.data).with_name(Path(args.data).stem + "_fit.png")
