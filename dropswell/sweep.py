@@ -73,6 +73,7 @@ SERIES = {
     "puddle_volume": "puddle_volume_m3",
     "wet": "wet",
 }
+SCHEDULER_TIMEOUT_S = 20.0  # connecting to --scheduler ADDR
 MAX_UNION_TIMES = 4000  # above this many distinct times the series are resampled on a uniform grid
 
 
@@ -530,7 +531,7 @@ def _run_dask(tasks, workers, scheduler, on_done, processes=True):
     cluster = None
     if scheduler:
         try:
-            client = Client(scheduler, timeout="20s")
+            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
         except (OSError, TimeoutError) as error:
             raise InputError("--scheduler", scheduler, f"the address of a running Dask scheduler ({error})") from None
     else:

@@ -257,6 +257,23 @@ def test_local_and_dask_executors_give_identical_datasets(tmp_path, standin):
     xr.testing.assert_identical(comparable(serial), comparable(local))
 
 
+def test_an_existing_dask_scheduler_is_used_by_address(tmp_path, standin, monkeypatch):
+    from distributed import LocalCluster
+
+    import dropswell.sweep
+
+    model, _ = standin
+    sweep = small_sweep(model, periods=("5 s", "20 s"))
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        remote, stats = run_sweep(sweep, tmp_path / "remote", scheduler=cluster.scheduler_address, progress=False)
+    assert stats.executor == "dask" and stats.computed == 6
+    local, _ = run_sweep(sweep, tmp_path / "local", workers=1, progress=False)
+    xr.testing.assert_identical(comparable(remote), comparable(local))
+    monkeypatch.setattr(dropswell.sweep, "SCHEDULER_TIMEOUT_S", 2.0)
+    with pytest.raises(InputError, match="--scheduler"):
+        run_sweep(sweep, tmp_path / "nowhere", scheduler="tcp://127.0.0.1:9", progress=False)
+
+
 def test_solver_failures_are_recorded_and_not_recomputed(tmp_path, standin, monkeypatch):
     model, _ = standin
     monkeypatch.setenv("STANDIN_FAIL_PERIOD", "20.0")
