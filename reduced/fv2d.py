@@ -60,6 +60,7 @@ UNIFORM_FRACTION = 0.1  # simulated regime, as level 1
 # of the reference thickness that holds one droplet at the surface swelling
 # (level 1 uses 20; 10 keeps the 2-D Newton systems small, see docs/parts/fv2d.md)
 TOP_CELLS_PER_DROPLET_LAYER = 10.0
+CREASE_RATIO = 2.4  # critical lam_z / lam_lateral of a neo-Hookean swollen skin (Hong, Zhao & Suo 2009)
 MAX_HISTORY_ROWS = 4000  # time-series rows kept in the RunResult (events always kept)
 
 MODES = {"puddle": kernels.PUDDLE, "continuous": kernels.CONTINUOUS, "bath": kernels.BATH}
@@ -522,6 +523,11 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
         "final_wet_surface_J": [float(solution.Jwet.min()), float(solution.Jwet.max())] if solution.Jwet.size else [],
         "final_side_hoop_strain_top": float(math.exp(kin.wall_hoop[0]) - 1.0),
         "linear_solver": "banded LU without pivoting inside numba",
+        # DESIGN.md section 6: a laterally compressed swollen skin creases above a
+        # swelling ratio lam_z / lam_lateral of about 2.4; level 2 cannot resolve
+        # the instability, it only reports the largest ratio in the top cells at the end
+        "final_skin_swelling_ratio_max": float(np.max((J[grid.kmap[:, 0]] / kin.area[:, 0]) / np.sqrt(kin.area[:, 0]))),
+        "crease_threshold": CREASE_RATIO,
     }
     return RunResult(
         model=MODEL, model_note=model_note(case), case=case,
