@@ -32,7 +32,11 @@ import math
 import numba
 import numpy as np
 
-from .fv1d_law import lateral_effective_diffusivity, lateral_kirchhoff_potential
+from .fv1d_law import invalidate_stale_cache, lateral_effective_diffusivity, lateral_kirchhoff_potential
+
+# numba's cache of these kernels embeds the compiled constitutive functions but is
+# keyed on this file only: drop it when hierarchy/constitutive.py has changed
+invalidate_stale_cache(__file__)
 
 GAMMA = 2.0 - math.sqrt(2.0)
 # local error constant of TR-BDF2: LTE = C h^3 y'''

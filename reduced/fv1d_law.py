@@ -16,7 +16,10 @@ does not recompile.
 
 from __future__ import annotations
 
+import hashlib
+import os
 import types
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -56,3 +59,30 @@ _COMPILED = _compile_law()
 lateral_chemical_potential = _COMPILED["lateral_chemical_potential"]
 lateral_effective_diffusivity = _COMPILED["lateral_effective_diffusivity"]
 lateral_kirchhoff_potential = _COMPILED["lateral_kirchhoff_potential"]
+
+
+def invalidate_stale_cache(kernel_file: str) -> None:
+    """Delete numba's cached kernels of ``kernel_file`` if ``hierarchy/constitutive.py``
+    changed since they were compiled.
+
+    numba keys a cached function on its own source file only; kernels that call
+    the constitutive functions inline them, so an edit of the law would
+    otherwise leave stale physics in the cache. The source hash of the law is
+    kept in a stamp file next to the cache (default cache location only; with
+    ``NUMBA_CACHE_DIR`` set the caller owns the cache).
+    """
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    kernel = Path(kernel_file)
+    cache_dir = kernel.parent / "__pycache__"
+    try:
+        digest = hashlib.sha256(Path(_law.__file__).read_bytes()).hexdigest()[:20]
+        stamp = cache_dir / f"{kernel.stem}.law-hash"
+        if stamp.exists() and stamp.read_text().strip() == digest:
+            return
+        for cached in cache_dir.glob(f"{kernel.stem}.*.nb[ic]"):
+            cached.unlink(missing_ok=True)
+        cache_dir.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # read-only install: numba falls back to its user cache dir
+        pass

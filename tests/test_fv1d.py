@@ -389,5 +389,6 @@ def test_import_is_light_and_cache_is_on_disk():
     code = ("import sys, reduced.fv1d as m; assert 'fipy' not in sys.modules; "
             "print(m.compile_kernels())")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    # a fresh process loads the kernels from numba's disk cache (compiling takes ~7 s here)
-    assert float(out.stdout.strip()) < 3.0
+    # a fresh process loads the kernels from numba's disk cache: 0.3 s on an idle
+    # machine, up to ~2 s when it is shared; a cold compile takes 7-20 s
+    assert float(out.stdout.strip()) < 5.0
