@@ -38,9 +38,9 @@ def plot_run(result: RunResult, out_dir: Path) -> list[Path]:
     ax_q.set_ylabel("volume (uL)")
     ax_q.set_xlabel("time (min)")
     arrivals = [t / 60.0 for t in case.train.arrival_times if t <= result.times[-1]]
-    for ax in (ax_u, ax_q):
-        for k, t in enumerate(arrivals):
-            ax.axvline(t, color="0.8", lw=0.6, zorder=0, label="droplet arrival" if (k == 0 and ax is ax_q) else None)
+    for ax in (ax_u, ax_q):  # one collection per axis: many axvline calls are slow to draw
+        ax.vlines(arrivals, 0, 1, transform=ax.get_xaxis_transform(), colors="0.8", lw=0.6, zorder=0,
+                  label="droplet arrival" if ax is ax_q else None)
     ax_q.legend(loc="best", fontsize=8)
     fig.suptitle(f"{case.name}: {result.model}, contact = {case.train.contact}, regime: {result.temporal_regime}, "
                  f"shape: {result.shape}", fontsize=9)
