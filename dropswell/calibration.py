@@ -16,10 +16,14 @@ Forward models (one per ``--geometry``; the sample's dimensions come from the ca
   fractions multiply, ``1 - f = (1 - f_sheet(D t/delta^2)) (1 - f_long(D t/R_s^2))``,
   with the free sheet of thickness ``delta`` and the long cylinder of radius
   ``R_s`` of :mod:`reduced.bath_uptake` (both large-deformation, both ending at
-  the free ``J_eq``). The product rule is exact for linear (Fickian) diffusion
-  (Crank 1975, section 5.3 / Newman's rule) and approximate otherwise; it has
-  NOT been checked against the level-3 FE model (not available for this when
-  written), and every cylinder result carries a warning saying so.
+  the free ``J_eq``). ``--cylinder-bottom substrate``: the bottom rests on a
+  roller substrate and stays dry (as ``contact = "bath"`` of the run models);
+  that plane is a symmetry plane, so the sheet factor is half of a free sheet of
+  thickness ``2 delta``. The product rule is exact for linear (Fickian) diffusion
+  (Crank 1975, section 5.3 / Newman's rule) and approximate otherwise; it was
+  checked against the level-3 FE for one case only (seed cylinder in a bath,
+  bottom on the substrate, the first minute: surrogate 0.5 % .. 1.7 % below the
+  FE at resolution 0.5), and every cylinder result carries a warning saying so.
 
 Scale invariance. ``D`` enters only through ``tau = D t / L^2`` (``L`` the
 thickness or radius), so the fractional uptake ``f(tau) = V / V_eq`` of ONE
@@ -79,6 +83,7 @@ from hierarchy.errors import InputError
 from hierarchy.material import Material
 
 GEOMETRIES = ("bonded-film", "free-sheet", "sphere", "cylinder")
+CYLINDER_BOTTOMS = ("wetted", "substrate")
 SCAN_DECADES = 3.0  # the fit searches D0 * 10^[-3, 3]
 DEFAULT_ONSET_FRACTION = 0.02
 TAU_PER_DECADE = 40
@@ -209,8 +214,13 @@ def _equilibrium_volume(case: Case, material: Material, geometry: str):
     return reference_volume * (J_eq - J0) / J0, J_eq
 
 
-def forward_family(case: Case, geometry: str, tau_max: float, material: Material | None = None, cells: int | None = None) -> UptakeFamily:
-    """One forward run covering ``0 < tau <= tau_max``; see the module docstring."""
+def forward_family(case: Case, geometry: str, tau_max: float, material: Material | None = None, cells: int | None = None,
+                   cylinder_bottom: str = "wetted") -> UptakeFamily:
+    """One forward run covering ``0 < tau <= tau_max``; see the module docstring.
+
+    ``cylinder_bottom``: ``"wetted"`` (immersed sample, all faces wet) or
+    ``"substrate"`` (the bottom rests on a roller substrate and stays dry, as
+    in ``contact = "bath"`` of the run models)."""
     from reduced import bath_uptake
 
     material = case.material if material is None else material
@@ -222,9 +232,11 @@ def forward_family(case: Case, geometry: str, tau_max: float, material: Material
         tau, fraction = _fv1d_bath_fraction(case, material, length, volume_eq, tau_max)
         model = "reduced.fv1d.simulate (contact = bath)"
     elif geometry == "cylinder":
-        tau, fraction = _product_rule_fraction(case, material, tau_max, cells)
-        model = ("product-rule surrogate: free sheet (delta) x long cylinder (R_s), reduced.bath_uptake; "
-                 "exact in the linear limit, not validated against the level-3 FE")
+        if cylinder_bottom not in CYLINDER_BOTTOMS:
+            raise InputError("--cylinder-bottom", cylinder_bottom, "one of: " + ", ".join(CYLINDER_BOTTOMS))
+        tau, fraction = _product_rule_fraction(case, material, tau_max, cells, cylinder_bottom == "wetted")
+        model = (f"product-rule surrogate (bottom {cylinder_bottom}): free sheet x long cylinder (R_s), "
+                 "reduced.bath_uptake; exact in the linear limit, checked against the level-3 FE only for one case")
     else:
         unit = material.with_changes(diffusivity=1.0)
         kwargs = {} if cells is None else {"cells": cells}
@@ -235,20 +247,26 @@ def forward_family(case: Case, geometry: str, tau_max: float, material: Material
                         tau=np.asarray(tau, float), fraction=np.asarray(fraction, float), model=model)
 
 
-def _product_rule_fraction(case, material, tau_max, cells):
-    """``f(tau) = 1 - (1 - f_sheet(tau)) (1 - f_long(tau delta^2 / R_s^2))``, ``tau = D t / delta^2``."""
+def _product_rule_fraction(case, material, tau_max, cells, bottom_wetted=True):
+    """``f(tau) = 1 - (1 - f_sheet(tau s)) (1 - f_long(tau delta^2 / R_s^2))``, ``tau = D t / delta^2``.
+
+    The sheet factor is the free sheet of thickness ``delta`` wetted on both
+    faces (``s = 1``), or, for a bottom on a roller substrate (dry, flat,
+    free to slide: a symmetry plane), half of a free sheet of thickness
+    ``2 delta`` (``s = 1/4``)."""
     from reduced import bath_uptake
 
     unit = material.with_changes(diffusivity=1.0)
     kwargs = {} if cells is None else {"cells": cells}
     ratio = (case.sample.thickness / case.sample.radius) ** 2
-    sheet = bath_uptake.simulate_uptake(unit, "free-sheet", 1.0, tau_max, **kwargs)
+    sheet_scale = 1.0 if bottom_wetted else 0.25
+    sheet = bath_uptake.simulate_uptake(unit, "free-sheet", 1.0, tau_max * sheet_scale, **kwargs)
     long_cylinder = bath_uptake.simulate_uptake(unit, "long-cylinder", 1.0, tau_max * ratio, **kwargs)
     sheet_f = _Tabulated(sheet.times, sheet.fraction)
     cylinder_f = _Tabulated(long_cylinder.times, long_cylinder.fraction)
-    tau = np.unique(np.concatenate([sheet.times, long_cylinder.times / ratio]))
+    tau = np.unique(np.concatenate([sheet.times / sheet_scale, long_cylinder.times / ratio]))
     tau = tau[(tau > 0) & (tau <= tau_max)]
-    return tau, 1.0 - (1.0 - sheet_f(tau)) * (1.0 - cylinder_f(tau * ratio))
+    return tau, 1.0 - (1.0 - sheet_f(tau * sheet_scale)) * (1.0 - cylinder_f(tau * ratio))
 
 
 class _Tabulated:
@@ -359,7 +377,7 @@ def _gauss_newton_summary(theta, res, jac, n, p, lo=None, hi=None, index=0):
 
 
 def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | None = None, fit_chi_too: bool = False,
-               cells: int | None = None) -> dict:
+               cells: int | None = None, cylinder_bottom: str = "wetted") -> dict:
     """Fit ``D`` (and optionally ``chi``) to an uptake curve; see the module docstring."""
     material = case.material
     chi_source = "case"
@@ -377,16 +395,17 @@ def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | Non
     if n <= p:
         raise InputError("DATA.csv", f"{n} points", f"more data points than fitted parameters ({p}), to estimate the noise")
     if not fit_chi_too:
-        family = forward_family(case, geometry, tau_max, material, cells)
+        family = forward_family(case, geometry, tau_max, material, cells, cylinder_bottom)
         summary = fit_family(family, data.times, data.volumes, D0)
     else:
-        family, summary = _fit_with_chi(case, data, geometry, material, tau_max, cells)
+        family, summary = _fit_with_chi(case, data, geometry, material, tau_max, cells, cylinder_bottom)
         chi_source = "fitted together with D"
     material = family.material
     if geometry == "cylinder":
         summary["warnings"].append(
-            "cylinder: product-rule surrogate (sheet x long cylinder), exact only in the linear limit and not "
-            "validated against the level-3 FE model")
+            "cylinder: product-rule surrogate (sheet x long cylinder), exact only in the linear limit; checked "
+            "against the level-3 FE for one case only (seed cylinder, bottom on substrate, first minute: 2 %)")
+        summary["cylinder_bottom"] = cylinder_bottom
     J_free = equilibrium_swelling(material, "free")
     J_lateral = equilibrium_swelling(material, "lateral")
     summary.update({
@@ -401,7 +420,7 @@ def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | Non
     return summary
 
 
-def _fit_with_chi(case, data, geometry, material, tau_max, cells):
+def _fit_with_chi(case, data, geometry, material, tau_max, cells, cylinder_bottom="wetted"):
     """Joint least squares in (ln D, chi); one forward run per trial chi."""
     from scipy.optimize import least_squares
 
@@ -410,7 +429,7 @@ def _fit_with_chi(case, data, geometry, material, tau_max, cells):
     def family_for(chi):
         key = round(float(chi), 10)
         if key not in cache:
-            cache[key] = forward_family(case, geometry, tau_max, material.with_changes(chi=key), cells)
+            cache[key] = forward_family(case, geometry, tau_max, material.with_changes(chi=key), cells, cylinder_bottom)
         return cache[key]
 
     scale = family_for(material.chi).volume_eq

@@ -35,7 +35,7 @@ def _write_uptake(path, times, volumes, column="absorbed_volume_m3", factor=1.0)
 
 def _args(case, data, geometry, tmp_path, **kw):
     base = dict(case=case, data=str(data), geometry=geometry, J_eq=None, fit_chi=False, onset_fraction=None,
-                figure=str(tmp_path / "fit.png"), cells=None)
+                figure=str(tmp_path / "fit.png"), cells=None, cylinder_bottom="wetted")
     base.update(kw)
     return argparse.Namespace(**base)
 
@@ -241,7 +241,7 @@ def test_cylinder_surrogate_limits_and_recovery(case, tmp_path):
     _write_uptake(data, times, family.volume(times, D_TRUE) + 0.01 * family.volume_eq * rng.standard_normal(times.size))
     result = command.execute(_args(case, data, "cylinder", tmp_path, cells=30))
     assert result["ci95"][0] < D_TRUE < result["ci95"][1]
-    assert any("not validated against the level-3 FE" in w for w in result["warnings"])
+    assert any("checked against the level-3 FE for one case only" in w for w in result["warnings"])
 
 
 def test_cli_exit_status_2_with_one_line(tmp_path):
@@ -283,3 +283,28 @@ def test_bonded_film_fit_is_model_independent(case, tmp_path):
     result = command.execute(_args(case, data, "bonded-film", tmp_path))
     assert result["D"] == pytest.approx(D_TRUE, rel=3e-3)
     assert result["forward_model"].startswith("reduced.fv1d")
+
+
+@pytest.mark.slow
+def test_cylinder_surrogate_against_the_fe_bath():
+    """The seed cylinder (R_s 5 mm, delta 12.5 mm) in a bath with its bottom on
+    the roller substrate: the product-rule surrogate against the level-3 FE
+    (resolution 0.5, ~70 s) at 10, 30, 60 s. Measured once with the FE of the
+    time: surrogate 0.5 %, 1.4 %, 1.7 % below the FE; bound 3 %."""
+    try:
+        import fullfe
+    except ImportError:
+        pytest.skip("fullfe not available")
+    from hierarchy.errors import SolverError
+
+    case = load_case("seed-cylinder", ['train.contact="bath"', 'run.duration="60 s"',
+                                       'run.output_times=["10 s", "30 s", "60 s"]', "numerics.resolution=0.5"])
+    try:
+        fe = fullfe.simulate(case)
+    except SolverError as error:
+        pytest.skip(f"the FE did not finish: {error}")
+    D, delta = case.material.diffusivity, case.sample.thickness
+    family = cal.forward_family(case, "cylinder", D * 60.0 / delta ** 2 * 1.01, cylinder_bottom="substrate")
+    for t in (10.0, 30.0, 60.0):
+        k = int(np.argmin(abs(np.asarray(fe.times) - t)))
+        assert family.volume(np.array([t]), D)[0] == pytest.approx(fe.absorbed_volume[k], rel=0.03)

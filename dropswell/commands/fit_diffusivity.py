@@ -23,6 +23,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--fit-chi", action="store_true", help="fit chi together with D (uptake data only)")
     parser.add_argument("--onset-fraction", type=float, default=None, metavar="PHI",
                         help="ATR onset threshold on the solvent volume fraction at the crystal (default 0.02)")
+    parser.add_argument("--cylinder-bottom", choices=("wetted", "substrate"), default="wetted",
+                        help="cylinder: 'wetted' (immersed, all faces wet; default) or 'substrate' (bottom on a "
+                             "roller substrate, dry)")
     parser.add_argument("--figure", metavar="PNG", help="data-against-fit figure (default: <DATA stem>_fit.png next to DATA)")
     parser.add_argument("--cells", type=int, default=None, help="cells of the level-1 forward model (default: the model's)")
 
@@ -54,7 +57,8 @@ def execute(args) -> dict:
         if args.onset_fraction is not None:
             raise InputError("--onset-fraction", args.onset_fraction, "ATR onset data (columns thickness_m,onset_time_s)")
         data = calibration.read_uptake(args.data, case.material)
-        result = calibration.fit_uptake(case, data, args.geometry, J_eq=args.J_eq, fit_chi_too=args.fit_chi, cells=args.cells)
+        result = calibration.fit_uptake(case, data, args.geometry, J_eq=args.J_eq, fit_chi_too=args.fit_chi, cells=args.cells,
+                                        cylinder_bottom=getattr(args, "cylinder_bottom", "wetted"))
     figure = Path(args.figure) if args.figure else Path(args.data).with_name(Path(args.data).stem + "_fit.png")
     figure.parent.mkdir(parents=True, exist_ok=True)
     calibration.fit_figure(result, figure)
