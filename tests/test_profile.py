@@ -207,6 +207,13 @@ def test_cli_exit_status_2_with_one_line_reason(tmp_path):
         capture_output=True, text=True,
     )
     assert proc.returncode == 2 and "--pixel-size" in proc.stderr and "unit" in proc.stderr
+    blank = tmp_path / "blank_2s.png"
+    io.imsave(blank, np.full((60, 80), 230, dtype=np.uint8), check_contrast=False)
+    proc = subprocess.run(
+        [sys.executable, "-m", "dropswell.cli", "profile", str(blank), "--pixel-size", "12 um", "--out", str(tmp_path / "o.csv")],
+        capture_output=True, text=True,
+    )
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and "no silhouette found" in proc.stderr
 
 
 @pytest.mark.parametrize("suffix, rgb", [(".tif", False), (".tiff", True), (".jpg", True), (".png", True)])
