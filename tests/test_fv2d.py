@@ -186,6 +186,36 @@ def test_compiled_operator_matches_numpy_reference_and_finite_differences(materi
     np.testing.assert_allclose(x, np.linalg.solve(dense, b), rtol=1e-11, atol=1e-14)
 
 
+def test_compiled_time_loop_matches_scipy_on_the_numpy_reference(material):
+    """The whole compiled run (TR-BDF2 stages, implicit closure, wet surface
+    values, events) against scipy's Radau integrating the numpy reference ODE
+    ``V dJ/dt = R(J; closure(J))`` (wet values by brentq) on a 4 x 4 grid with
+    the plate closure and a free side, continuous contact, t = 5 s. The
+    difference is fv2d's time error: measured 4.4e-4, 8.9e-5, 4.7e-6, 2.3e-7
+    for tolerances 2e-4, 1e-5, 1e-7, 1e-9 (~ tol^(2/3), second order)."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import brentq
+
+    chi, G, RT, omega, l0, D = material.constants()
+    J0 = material.reference_swelling
+    p = small_problem(material, t_end=5.0, base_axial=4, base_inner=2, base_outer=2)
+    grid = fv2d.make_grid(p)
+
+    def rhs(t, J):
+        a_r, a_t, A, _ = reference.closure(J, grid, True, J0, l0)
+        Jb = np.array([brentq(lambda x: law.lateral_chemical_potential(x, chi, G, RT, omega, a), 1.0 + 1e-12, 1e3,
+                              xtol=1e-14) for a in np.sqrt(A[grid.bc])])
+        return reference.operator(J, grid, a_r, A, material.constants(), True, Jb)[0] / grid.V
+
+    exact = solve_ivp(rhs, (0.0, 5.0), np.full(grid.cells, J0), method="Radau", rtol=1e-10, atol=1e-13,
+                      first_step=1e-9).y[:, -1]
+    errors = []
+    for tol in (1e-7, 1e-9):
+        p.tolerance = tol
+        errors.append(np.abs(fv2d.run_problem(p).J - exact).max())
+    assert errors[0] < 2e-5 and errors[1] < 1e-6 and errors[1] < errors[0] / 5, errors
+
+
 # ---------------------------------------------------------------------------
 # level 2 = level 1 for the laterally constrained column
 # ---------------------------------------------------------------------------
