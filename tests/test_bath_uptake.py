@@ -113,8 +113,9 @@ def test_small_step_limit_is_cranks_series(geometry, crank, half, published):
 # ---------------------------------------------------------------- early sorption
 def test_bonded_film_early_uptake_follows_the_sorptivity(calibrated):
     """v = S sqrt(D t) (hierarchy.sorption) while the front is far from the
-    substrate: at t = 1e-3 (front at ~0.1 of the thickness) within 1.5 %,
-    and the error halves... shrinks with the mesh."""
+    substrate: at t = 1e-3 (front at ~0.1 of the thickness) within 1.5 % on
+    60 cells, and the error shrinks by at least 40 % on 120 cells (measured
+    -0.98 % and -0.26 %: second order)."""
     S = sorptivity(calibrated)
     errors = []
     for cells in (60, 120):
