@@ -1,0 +1,44 @@
+"""Level 3: scikit-fem coupled axisymmetric large-deformation u–mu solver (``--model fe``).
+
+``simulate(case, options) -> RunResult``; see docs/parts/fe.md.
+"""
+
+from __future__ import annotations
+
+import time
+
+from hierarchy.results import RunOptions
+
+__all__ = ["simulate"]
+
+
+def simulate(case, options: RunOptions | None = None):
+    """Run the case with the full FE model and return a :class:`RunResult`.
+
+    Raises :class:`~hierarchy.errors.InputError` for a material whose
+    diffusion problem is ill-posed on the swelling range (spinodal) and
+    :class:`~hierarchy.errors.SolverError` (partial result in ``.state``) when
+    Newton fails ``MAX_CUTS`` times in a row.
+    """
+    from hierarchy.equilibrium import equilibrium_swelling
+    from hierarchy.sorption import check_positive_diffusivity
+
+    from .result import build_result
+    from .solver import Integrator, Problem
+
+    options = options if options is not None else RunOptions()
+    m = case.material
+    check_positive_diffusivity(m, m.reference_swelling, equilibrium_swelling(m, "lateral"))
+    start = time.perf_counter()
+    problem = Problem(case)
+    problem.setup_s = time.perf_counter() - start
+    integrator = Integrator(problem, options)
+    restored = False
+    if options.resume and options.load_checkpoint is not None:
+        saved = options.load_checkpoint()
+        if saved is not None:
+            restored = integrator.restore(saved)
+    if not restored:
+        integrator.fresh_state()
+    integrator.run()
+    return build_result(problem, integrator)

@@ -1,0 +1,70 @@
+"""Boundary dof sets of the section and the wetting ramp.
+
+Mechanics: axis ``u_r = 0``; bottom ``roller`` (``u_z = 0``) or ``bonded``
+(``u = 0``); side ``roller`` (``u_r = 0``) or free; everything else
+traction-free. Solvent: insulated except on the wetted set, where ``mu`` is
+prescribed (Dirichlet), which makes the inflow the reaction at those dofs.
+
+Wetted set: ``puddle``/``continuous``: the top dofs with ``r <= a``; ``bath``:
+the top and, if the side is free, the side wall.
+
+Wetting ramp (DESIGN.md section 6, "wetting is a step"): when a surface
+becomes wet at ``t_w`` its prescribed ``mu`` goes linearly from the value it
+had then to 0 over ``wet_ramp_time``; default ``2e-3 R_d^2 / D`` (0.59 s for
+the 10 uL droplet with D = 6.1e-9 m^2/s), short against the train period
+(15-18 s) and the first output (1 min), and defined in diffusion units so that
+the problem stays exactly scale invariant. Its effect on the outputs is
+measured in tests/test_fe_slow.py and docs/parts/fe.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+DEFAULT_RAMP_FRACTION = 2e-3  # of R_d^2 / D
+
+
+def _close(a, b, scale=1.0):
+    return np.abs(a - b) <= 1e-9 * scale
+
+
+def displacement_dirichlet(disc, case) -> np.ndarray:
+    sec = disc.section
+    r, z = disc.u_location
+    comp = disc.u_component
+    fixed = (_close(r, 0.0) & (comp == 0))
+    bottom = _close(z, 0.0)
+    if case.sample.bottom == "bonded":
+        fixed |= bottom
+    else:
+        fixed |= bottom & (comp == 1)
+    if case.sample.side == "roller":
+        fixed |= _close(r, sec.radius, sec.radius) & (comp == 0)
+    return np.nonzero(fixed)[0]
+
+
+def wet_mu_dofs(disc, case) -> np.ndarray:
+    """Global indices (in the full unknown vector) of the wetted mu dofs."""
+    sec = disc.section
+    r, z = disc.m_location
+    top = _close(z, sec.height)
+    if case.train.contact == "bath":
+        wet = top.copy()
+        if case.sample.side == "free":
+            wet |= _close(r, sec.radius, sec.radius)
+    else:
+        wet = top & (r <= sec.footprint * (1.0 + 1e-9) + 1e-12)
+    return np.nonzero(wet)[0] + disc.n_u
+
+
+def ramp_time(case) -> float:
+    """Wetting ramp in seconds (``numerics.wet_ramp_time`` or the default)."""
+    if case.numerics.wet_ramp_time is not None:
+        return float(case.numerics.wet_ramp_time)
+    return DEFAULT_RAMP_FRACTION * case.train.droplet_radius ** 2 / case.material.diffusivity
+
+
+def ramp_fraction(t_since_wet: float, t_ramp: float) -> float:
+    if t_ramp <= 0:
+        return 1.0
+    return float(min(max(t_since_wet / t_ramp, 0.0), 1.0))

@@ -1,0 +1,230 @@
+"""Discrete u–mu equations on the axisymmetric section: residual and exact Jacobian.
+
+Formulation (docs/parts/fe.md has the derivation):
+
+* unknowns: displacement ``u`` relative to the stress-free pre-swollen
+  reference state (Taylor–Hood P2, vector) and ``m = mu / RT`` (P1);
+  lengths are in units of the sample thickness, time ``tau = t D / L^2``,
+  stresses in units of ``G``.
+* kinematics: ``F_ref = I + Grad u`` with the axisymmetric components
+  ``[rr, rz, zr, zz, tt]`` (``F_tt = 1 + u_r / r``); the dry-referenced
+  deformation gradient is ``F = l0 F_ref`` and ``J = det F`` is dry-referenced
+  (``J = J0`` in the reference state).
+* mechanics (per reference volume, the constant factor ``l0/J0`` dropped):
+  ``R_u(v) = int P(F, mu) : dF_ref(v) 2 pi r dA`` with
+  ``P/G = F + (W_vol'(J, mu)/G - 1/J) cof F`` (hierarchy.constitutive:
+  ``volumetric_energy_dJ``).
+* solvent balance (per reference volume, divided by ``Omega J0`` so that a
+  row sum is a solvent volume rate):
+  ``R_m(eta) = int [(J - J_old) / (J0 dtau) eta
+  + ((J - 1)/J0) (C_ref^-1 Grad m) . Grad eta] 2 pi r dA``,
+  which in a laterally constrained column reduces to level 1's
+  ``dJ/dt = d/dZ(l0^2 D_eff dJ/dZ)``.
+
+All constitutive numbers come from :mod:`hierarchy.constitutive`. Each basis is
+built once; the per-quadrature-point arrays (``dF`` of every local shape
+function, the weights ``2 pi r dx``) are precomputed; ``F``, ``J``, ``P`` and the
+tangent are computed once per Newton iteration and contracted with einsum into
+element matrices, scattered by a precomputed CSR map.
+
+Hoop terms: ``v_r / r`` is evaluated at the (interior) quadrature points only,
+never at the axis, and the weight ``2 pi r`` multiplies every integrand, so the
+hoop contribution ``P_tt v_r / r * r`` is regular.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from skfem import CellBasis, ElementTriP1, ElementTriP2, ElementVector
+
+from hierarchy import constitutive as law
+
+INTORDER = 2  # see docs: 3 points per element
+IDENTITY5 = np.array([1.0, 0.0, 0.0, 1.0, 1.0])
+
+
+class Discretisation:
+    """Bases, precomputed quadrature arrays and the CSR scatter map."""
+
+    def __init__(self, section, material):
+        mesh = section.mesh
+        self.section = section
+        self.ubasis = CellBasis(mesh, ElementVector(ElementTriP2()), intorder=INTORDER)
+        self.mbasis = CellBasis(mesh, ElementTriP1(), quadrature=self.ubasis.quadrature)
+        ub, mb = self.ubasis, self.mbasis
+        self.n_u = ub.N
+        self.n_m = mb.N
+        self.n = self.n_u + self.n_m
+        r_q = ub.global_coordinates().value[0]  # (ne, nq), strictly inside the elements
+        self.r_q = r_q
+        self.weight = 2.0 * np.pi * r_q * ub.dx  # (ne, nq)
+        # dF_ref of every local displacement shape function: (12, 5, ne, nq)
+        B = []
+        for phi in ub.basis:
+            f = phi[0]
+            B.append(np.stack([f.grad[0, 0], f.grad[0, 1], f.grad[1, 0], f.grad[1, 1], f.value[0] / r_q]))
+        self.B = np.array(B)
+        self.N = np.array([phi[0].value for phi in mb.basis])  # (3, ne, nq)
+        self.G = np.array([phi[0].grad for phi in mb.basis])  # (3, 2, ne, nq)
+        self.u_dofs = ub.element_dofs  # (12, ne)
+        self.m_dofs = mb.element_dofs + self.n_u  # (3, ne)
+        self.dofs = np.vstack([self.u_dofs, self.m_dofs])  # (15, ne)
+        self._build_scatter()
+        # dof bookkeeping
+        self.u_component = np.empty(self.n_u, dtype=int)
+        self.u_component[ub.nodal_dofs[0]] = 0
+        self.u_component[ub.nodal_dofs[1]] = 1
+        self.u_component[ub.facet_dofs[0]] = 0
+        self.u_component[ub.facet_dofs[1]] = 1
+        self.u_location = ub.doflocs  # (2, n_u)
+        self.m_location = mb.doflocs  # (2, n_m)
+        # material constants
+        self.material = material
+        self.chi = material.chi
+        self.G_mod = material.shear_modulus
+        self.RT = material.RT
+        self.omega = material.molar_volume
+        self.J0 = material.reference_swelling
+        self.l0 = material.reference_stretch
+        self.g = material.elastic_number  # Omega G / RT
+
+    # ------------------------------------------------------------------ scatter
+    def _build_scatter(self):
+        d = self.dofs
+        nloc, ne = d.shape
+        rows = np.broadcast_to(d[:, None, :], (nloc, nloc, ne)).ravel()
+        cols = np.broadcast_to(d[None, :, :], (nloc, nloc, ne)).ravel()
+        key = rows.astype(np.int64) * self.n + cols
+        unique, inverse = np.unique(key, return_inverse=True)
+        self._slot = inverse
+        self._indices = (unique % self.n).astype(np.int32)
+        counts = np.bincount((unique // self.n).astype(np.int64), minlength=self.n)
+        self._indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        self._nnz = unique.size
+
+    def _matrix(self, Ke):
+        """CSR from element matrices ``Ke`` of shape (15, 15, ne)."""
+        data = np.bincount(self._slot, weights=Ke.ravel(), minlength=self._nnz)
+        return sp.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
+
+    # --------------------------------------------------------------- kinematics
+    def deformation(self, x):
+        """Dry-referenced ``F`` components (5, ne, nq) at the quadrature points."""
+        u_loc = x[self.u_dofs]  # (12, ne)
+        grad = np.einsum("bkeq,be->keq", self.B, u_loc)
+        return self.l0 * (IDENTITY5[:, None, None] + grad)
+
+    @staticmethod
+    def jacobian_determinant(F):
+        return (F[0] * F[3] - F[1] * F[2]) * F[4]
+
+    def volume_ratio(self, x):
+        """Dry-referenced ``J`` at the quadrature points."""
+        return self.jacobian_determinant(self.deformation(x))
+
+    def admissible(self, x, margin=1e-9):
+        """``J > 1`` (and positive in-plane and hoop stretches) at every quadrature point."""
+        F = self.deformation(x)
+        planar = F[0] * F[3] - F[1] * F[2]
+        J = planar * F[4]
+        return bool(np.all(planar > 0) and np.all(F[4] > 0) and np.all(J > 1.0 + margin))
+
+    def m_at_quadrature(self, x):
+        return np.einsum("ieq,ie->eq", self.N, x[self.m_dofs])
+
+    # -------------------------------------------------------------- integrals
+    def absorbed_volume(self, J):
+        """Non-dimensional ``int (J - J0)/J0 dV`` over the reference volume."""
+        return float(np.sum((J - self.J0) / self.J0 * self.weight))
+
+    def volume_integral(self, values):
+        return float(np.sum(values * self.weight))
+
+    # ------------------------------------------------------ residual, Jacobian
+    def assemble(self, x, J_old, dtau, jacobian=True):
+        """Residual (n,) and, if asked, the exact Jacobian (CSR n x n).
+
+        ``J_old``: dry ``J`` at the quadrature points at the previous time level.
+        """
+        F = self.deformation(x)
+        planar = F[0] * F[3] - F[1] * F[2]
+        J = planar * F[4]
+        cof = np.stack([F[3] * F[4], -F[2] * F[4], -F[1] * F[4], F[0] * F[4], planar])
+        m_loc = x[self.m_dofs]
+        m_q = np.einsum("ieq,ie->eq", self.N, m_loc)
+        grad_m = np.einsum("ikeq,ie->keq", self.G, m_loc)
+        # constitutive: W_vol'(J, mu)/G and W_vol''/G from hierarchy.constitutive
+        dW = law.volumetric_energy_dJ(J, m_q * self.RT, self.chi, self.RT, self.omega) / self.G_mod
+        d2W = law.volumetric_energy_dJ2(J, self.chi, self.RT, self.omega) / self.G_mod
+        s = dW - 1.0 / J
+        P = F + s * cof  # nominal stress / G, (5, ne, nq)
+        w = self.weight
+        # reference-frame in-plane block and C^-1
+        f = F[:4] / self.l0  # [rr, rz, zr, zz]
+        C00 = f[0] * f[0] + f[2] * f[2]
+        C01 = f[0] * f[1] + f[2] * f[3]
+        C11 = f[1] * f[1] + f[3] * f[3]
+        detC = C00 * C11 - C01 * C01
+        Ci00, Ci01, Ci11 = C11 / detC, -C01 / detC, C00 / detC
+        mob = (J - 1.0) / self.J0
+        flux_r = Ci00 * grad_m[0] + Ci01 * grad_m[1]  # C^-1 Grad m
+        flux_z = Ci01 * grad_m[0] + Ci11 * grad_m[1]
+        rate = (J - J_old) / (self.J0 * dtau)
+
+        R_u = np.einsum("keq,bkeq->be", P * w, self.B)
+        R_m = np.einsum("eq,ieq->ie", rate * w, self.N) + np.einsum(
+            "eq,ieq->ie", mob * flux_r * w, self.G[:, 0]
+        ) + np.einsum("eq,ieq->ie", mob * flux_z * w, self.G[:, 1])
+        R = np.bincount(self.u_dofs.ravel(), weights=R_u.ravel(), minlength=self.n)
+        R += np.bincount(self.m_dofs.ravel(), weights=R_m.ravel(), minlength=self.n)
+        if not jacobian:
+            return R, None
+
+        ne = F.shape[1]
+        l0 = self.l0
+        # ---- K_uu: B^T A B with A/G = I + (1/J^2 + W'') cof x cof + s d2J/dF2
+        coef = 1.0 / (J * J) + d2W
+        Bw = self.B * w  # (12, 5, ne, nq)
+        # A . B_b (without forming A): I B_b + coef (cof . B_b) cof + s H B_b
+        cB = np.einsum("keq,bkeq->beq", cof, self.B)  # cof : dF_b, (12, ne, nq)
+        Bb = self.B
+        HB = np.empty_like(Bb)
+        HB[:, 0] = F[4] * Bb[:, 3] + F[3] * Bb[:, 4]
+        HB[:, 1] = -F[4] * Bb[:, 2] - F[2] * Bb[:, 4]
+        HB[:, 2] = -F[4] * Bb[:, 1] - F[1] * Bb[:, 4]
+        HB[:, 3] = F[4] * Bb[:, 0] + F[0] * Bb[:, 4]
+        HB[:, 4] = F[3] * Bb[:, 0] - F[2] * Bb[:, 1] - F[1] * Bb[:, 2] + F[0] * Bb[:, 3]
+        AB = l0 * (Bb + (coef * cB)[:, None] * cof[None] + s * HB)  # (12, 5, ne, nq)
+        K = np.zeros((15, 15, ne))
+        K[:12, :12] = np.einsum("akeq,bkeq->abe", Bw, AB)
+        # ---- K_um: dP/dm = -(1/g) cof
+        cBw = cB * w
+        K[:12, 12:] = np.einsum("aeq,jeq->aje", cBw, self.N) * (-1.0 / self.g)
+        # ---- K_mm
+        Gr, Gz = self.G[:, 0], self.G[:, 1]
+        aR = Ci00 * Gr + Ci01 * Gz  # a_i = C^-1 Grad eta_i, (3, ne, nq)
+        aZ = Ci01 * Gr + Ci11 * Gz
+        K[12:, 12:] = np.einsum("ieq,jeq->ije", (mob * w) * Gr, aR) + np.einsum("ieq,jeq->ije", (mob * w) * Gz, aZ)
+        # ---- K_mu: through J (storage and mobility) and through C^-1
+        dJ_b = l0 * cB  # dJ along the trial displacement, (12, ne, nq)
+        gi = self.N / (self.J0 * dtau) + (flux_r * Gr + flux_z * Gz) / self.J0  # (3, ne, nq)
+        K[12:, :12] = np.einsum("ieq,beq->ibe", gi * w, dJ_b)
+        # T_i[k, l] = -((f bb)_k a_l + (f a_i)_k bb_l), bb = C^-1 Grad m
+        fb_r = f[0] * flux_r + f[1] * flux_z
+        fb_z = f[2] * flux_r + f[3] * flux_z
+        fa_r = f[0] * aR + f[1] * aZ
+        fa_z = f[2] * aR + f[3] * aZ
+        T = -np.stack([
+            fb_r * aR + fa_r * flux_r,  # rr
+            fb_r * aZ + fa_r * flux_z,  # rz
+            fb_z * aR + fa_z * flux_r,  # zr
+            fb_z * aZ + fa_z * flux_z,  # zz
+        ], axis=1)  # (3, 4, ne, nq)
+        K[12:, :12] += np.einsum("ikeq,bkeq->ibe", T * (mob * w), self.B[:, :4])
+        return R, self._matrix(K)
+
+    def mechanical_tangent(self, x):
+        """Drained mechanical tangent ``d R_u / d u`` at fixed ``mu`` (symmetric)."""
+        _, K = self.assemble(x, self.volume_ratio(x), 1.0)
+        return K[: self.n_u, : self.n_u]

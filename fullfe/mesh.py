@@ -1,0 +1,89 @@
+"""Graded triangular mesh of the axisymmetric (r, z) section, built from the case.
+
+Coordinates are non-dimensional: lengths divided by ``length_scale`` (the
+sample thickness). Mesh coordinate 0 is ``r`` (distance from the axis), 1 is
+``z`` (height above the bottom, the wetted top at ``z = thickness``).
+
+Grading (why): the wetted top carries a boundary layer that is infinitely
+thin at the instant of wetting (early sorption ``~ sqrt(D t)``), and the edge
+of the wet region (``r = a`` on the top, or the top/side corner when the whole
+top is wet) is a singular line. Element sizes grow geometrically away from the
+top and from the wet edge, from ``h_min`` to ``h_max``; ``numerics.resolution``
+divides every size and the growth exponent, so refinement is uniform in the
+graded index space (the refinement study uses it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from skfem import MeshTri
+
+# Defaults (justified by the refinement study in docs/parts/fe.md).
+# The smallest elements, at the wetted top and at the wet edge, are a fraction
+# of the diffusion length of the wetting ramp, sqrt(D t_ramp): in the u-mu form
+# J must follow mu (J - 1 ~ exp(mu/RT) near the dry state) at every quadrature
+# point, and a sorption front spread over fewer than a few elements produces
+# pressures of order RT/Omega (250 G) and a spuriously indefinite tangent.
+FRONT_H_MIN = 0.15  # of sqrt(D t_ramp)
+H_MAX = 0.12  # coarsest element, fraction of min(R, delta)
+GROWTH = 1.25  # geometric growth of neighbouring element sizes
+
+
+def graded_points(length: float, h_min: float, h_max: float, growth: float, toward: float) -> np.ndarray:
+    """Points on ``[0, length]`` with sizes ``h_min`` at ``toward`` (a point in
+    the interval) growing by ``growth`` per element up to ``h_max``."""
+    h_min = min(h_min, length)
+    h_max = max(min(h_max, length), h_min)
+
+    def one_side(extent):
+        if extent <= 0:
+            return np.zeros(1)
+        sizes = []
+        h, total = h_min, 0.0
+        while total + h < extent:
+            sizes.append(h)
+            total += h
+            h = min(h * growth, h_max)
+        # distribute the remainder proportionally so the last element is not a sliver
+        sizes = np.asarray(sizes) if sizes else np.array([extent])
+        sizes *= extent / sizes.sum()
+        return np.concatenate([[0.0], np.cumsum(sizes)])
+
+    below = toward - one_side(toward)[::-1]
+    above = toward + one_side(length - toward)
+    pts = np.unique(np.concatenate([below, above]))
+    pts[0], pts[-1] = 0.0, length
+    return pts
+
+
+@dataclass
+class SectionMesh:
+    mesh: MeshTri
+    radius: float  # non-dimensional sample radius
+    height: float  # non-dimensional thickness (1)
+    footprint: float  # non-dimensional footprint radius a
+    length_scale: float  # m
+    r_points: np.ndarray
+    z_points: np.ndarray
+
+
+def build_mesh(case, ramp_s: float) -> SectionMesh:
+    sample, train = case.sample, case.train
+    res = float(case.numerics.resolution or 1.0)
+    L = sample.thickness
+    R = sample.radius / L
+    H = 1.0
+    a = min(train.footprint_radius / L, R)
+    smaller = min(R, H)
+    growth = GROWTH ** (1.0 / res)
+    h_max = H_MAX * smaller / res
+    # axial: graded towards the wetted top (bath also wets the side: graded radially below)
+    h_min = FRONT_H_MIN * np.sqrt(case.material.diffusivity * ramp_s) / L / res
+    z = graded_points(H, h_min, h_max, growth, toward=H)
+    # radial: graded towards the wet edge r = a (the corner when a = R or in a bath)
+    edge = R if train.contact == "bath" else a
+    r = graded_points(R, h_min, h_max, growth, toward=edge)
+    mesh = MeshTri.init_tensor(r, z)
+    return SectionMesh(mesh=mesh, radius=R, height=H, footprint=a, length_scale=L, r_points=r, z_points=z)
