@@ -64,8 +64,10 @@ invariance ``t_on = tau_on h^2 / D`` with ``tau_on`` from one run of the
 bonded film (:mod:`reduced.bath_uptake`). Given onsets ``t_k`` for thicknesses
 ``h_k``, ``ln D`` is fitted by least squares on ``ln t_on`` (multiplicative
 timing errors): ``ln D = mean(ln(tau_on h_k^2) - ln t_k)``, standard error
-``s / sqrt(n)``, interval with Student's t on ``n - 1`` degrees of freedom.
-At least two onsets are needed for an interval.
+``s / sqrt(n)``, interval with Student's t on ``n - 1`` degrees of freedom
+(at least two onsets), or, with a known relative timing uncertainty ``u``
+(``--onset-uncertainty``), ``se = u / sqrt(n)`` and the normal quantile, which
+also works for a single film.
 """
 
 from __future__ import annotations
@@ -491,13 +493,21 @@ def onset_tau(case: Case, threshold: float, material: Material | None = None, ce
 
 
 def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FRACTION, *, J_eq=None, cells: int = 80,
-               tau_on: float | None = None) -> dict:
+               tau_on: float | None = None, onset_uncertainty: float | None = None) -> dict:
     """``D`` from ATR onset times of films of reference thickness ``thickness``
-    (``tau_on``: a precomputed :func:`onset_tau` for this material and threshold)."""
+    (``tau_on``: a precomputed :func:`onset_tau` for this material and threshold).
+
+    ``onset_uncertainty``: a known relative standard uncertainty of each onset
+    time (e.g. 0.1); then ``se(ln D) = u / sqrt(n)`` with the normal quantile
+    1.96, which also gives an interval for a single onset. Without it the
+    noise is estimated from the residuals (at least 2 onsets)."""
     thickness, onset = np.asarray(thickness, float), np.asarray(onset, float)
     n = thickness.size
-    if n < 2:
-        raise InputError("DATA.csv", f"{n} onset", "at least 2 onsets (more points than the 1 fitted parameter) for an interval")
+    if onset_uncertainty is not None and not (np.isfinite(onset_uncertainty) and onset_uncertainty > 0):
+        raise InputError("--onset-uncertainty", onset_uncertainty, "a positive relative uncertainty such as 0.1")
+    if n < 1 or (n < 2 and onset_uncertainty is None):
+        raise InputError("DATA.csv", f"{n} onset", "at least 2 onsets (more points than the 1 fitted parameter) "
+                         "for an interval, or --onset-uncertainty")
     material = case.material
     chi_source = "case"
     if J_eq is not None:
@@ -508,13 +518,19 @@ def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FR
     estimates = np.log(tau_on * thickness ** 2) - np.log(onset)  # ln D from each film
     theta = float(np.mean(estimates))
     res = np.log(tau_on * thickness ** 2 / math.exp(theta)) - np.log(onset)  # residuals in ln t
-    s = float(np.sqrt(np.sum(res ** 2) / (n - 1)))
-    se = s / math.sqrt(n)
-    tq = _student_t(n - 1)
+    if onset_uncertainty is None:
+        s = float(np.sqrt(np.sum(res ** 2) / (n - 1)))
+        se = s / math.sqrt(n)
+        tq = _student_t(n - 1)
+        ci_method = "least squares on ln t_on; s^2 = SSR/(n-1), se(ln D) = s/sqrt(n), Student t(0.975, n-1)"
+    else:
+        se = onset_uncertainty / math.sqrt(n)
+        tq = 1.959963984540054
+        ci_method = "least squares on ln t_on; known relative onset uncertainty u: se(ln D) = u/sqrt(n), normal 1.96"
     return {
         "geometry": "bonded-film (ATR onset)", "forward_model": "reduced.bath_uptake (bonded-film), onset at the crystal",
         "D": math.exp(theta), "ci95": [math.exp(theta - tq * se), math.exp(theta + tq * se)], "ln_D": theta,
-        "ln_D_standard_error": se, "student_t_0975": tq, "degrees_of_freedom": n - 1,
+        "ln_D_standard_error": se, "student_t_0975": tq, "degrees_of_freedom": n - 1 if onset_uncertainty is None else None,
         "onset_fraction": threshold, "tau_onset": tau_on, "n_points": int(n), "parameters": 1,
         "thickness_m": thickness.tolist(), "onset_time_s": onset.tolist(),
         "fitted_onset_time_s": (tau_on * thickness ** 2 / math.exp(theta)).tolist(),
@@ -522,7 +538,7 @@ def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FR
         "residual_rms": float(np.sqrt(np.mean(res ** 2))), "chi": material.chi, "chi_source": chi_source,
         "J_eq_free_implied": equilibrium_swelling(material, "free"),
         "J_eq_lateral_implied": equilibrium_swelling(material, "lateral"),
-        "ci_method": "least squares on ln t_on; s^2 = SSR/(n-1), se(ln D) = s/sqrt(n), Student t(0.975, n-1)",
+        "ci_method": ci_method, "onset_uncertainty": onset_uncertainty,
         "warnings": [],
     }
 

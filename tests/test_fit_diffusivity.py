@@ -35,7 +35,7 @@ def _write_uptake(path, times, volumes, column="absorbed_volume_m3", factor=1.0)
 
 def _args(case, data, geometry, tmp_path, **kw):
     base = dict(case=case, data=str(data), geometry=geometry, J_eq=None, fit_chi=False, onset_fraction=None,
-                figure=str(tmp_path / "fit.png"), cells=None, cylinder_bottom="wetted")
+                figure=str(tmp_path / "fit.png"), cells=None, cylinder_bottom="wetted", onset_uncertainty=None)
     base.update(kw)
     return argparse.Namespace(**base)
 
@@ -163,6 +163,20 @@ def test_atr_onsets_recover_D(case, tmp_path):
     assert result["tau_onset"] == pytest.approx(tau_on)
     assert result["degrees_of_freedom"] == 3
     assert open(result["figure"], "rb").read(4) == b"\x89PNG"
+
+
+def test_single_atr_onset_with_a_known_timing_uncertainty(case, tmp_path):
+    """One film, onset known to 10 %: D within the normal interval, whose
+    half-width in ln D is 1.96 * 0.1."""
+    tau_on = cal.onset_tau(case, 0.02)
+    h = 0.5e-3
+    data = tmp_path / "atr1.csv"
+    data.write_text(f"thickness_m,onset_time_s\n{h!r},{tau_on * h ** 2 / D_TRUE * 1.05!r}\n")
+    result = command.execute(_args(case, data, "bonded-film", tmp_path, onset_uncertainty=0.1))
+    lo, hi = result["ci95"]
+    assert lo < D_TRUE < hi
+    assert math.log(hi / lo) == pytest.approx(2 * 1.959963984540054 * 0.1, rel=1e-9)
+    assert result["D"] == pytest.approx(D_TRUE / 1.05, rel=1e-9)  # the same tau_on as here
 
 
 def test_atr_onset_is_converged_and_threshold_monotone(case):

@@ -23,6 +23,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--fit-chi", action="store_true", help="fit chi together with D (uptake data only)")
     parser.add_argument("--onset-fraction", type=float, default=None, metavar="PHI",
                         help="ATR onset threshold on the solvent volume fraction at the crystal (default 0.02)")
+    parser.add_argument("--onset-uncertainty", type=float, default=None, metavar="REL",
+                        help="known relative standard uncertainty of each ATR onset time (e.g. 0.1); allows one onset")
     parser.add_argument("--cylinder-bottom", choices=("wetted", "substrate"), default="wetted",
                         help="cylinder: 'wetted' (immersed, all faces wet; default) or 'substrate' (bottom on a "
                              "roller substrate, dry)")
@@ -52,10 +54,13 @@ def execute(args) -> dict:
         thickness, onset = calibration.read_onsets(args.data)
         threshold = calibration.DEFAULT_ONSET_FRACTION if args.onset_fraction is None else args.onset_fraction
         result = calibration.fit_onsets(case, thickness, onset, threshold, J_eq=args.J_eq,
+                                        onset_uncertainty=getattr(args, "onset_uncertainty", None),
                                         **({} if args.cells is None else {"cells": args.cells}))
     else:
         if args.onset_fraction is not None:
             raise InputError("--onset-fraction", args.onset_fraction, "ATR onset data (columns thickness_m,onset_time_s)")
+        if getattr(args, "onset_uncertainty", None) is not None:
+            raise InputError("--onset-uncertainty", args.onset_uncertainty, "ATR onset data (columns thickness_m,onset_time_s)")
         data = calibration.read_uptake(args.data, case.material)
         result = calibration.fit_uptake(case, data, args.geometry, J_eq=args.J_eq, fit_chi_too=args.fit_chi, cells=args.cells,
                                         cylinder_bottom=getattr(args, "cylinder_bottom", "wetted"))
