@@ -499,6 +499,19 @@ def _progress(total: int, show: bool | None, desc: str):
     return tqdm(total=total, desc=desc, unit="point", file=sys.stderr, leave=False)
 
 
+def _exit_with_parent(parent_pid: int) -> None:
+    """Pool-worker initializer: leave when the coordinating process is gone (killed with
+    SIGKILL it cannot stop its pool, and the workers would wait on the task queue forever)."""
+    import threading
+
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="dropswell-parent-watch", daemon=True).start()
+
+
 def _run_local(tasks, workers, on_done):
     """``tasks``: list of (point, model)."""
     if workers <= 1 or len(tasks) <= 1:
@@ -512,7 +525,8 @@ def _run_local(tasks, workers, on_done):
     # elsewhere the platform's default (spawn) re-imports the model once per worker.
     methods = multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if "fork" in methods and sys.platform.startswith("linux") else None)
-    with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context) as pool:
+    with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context,
+                                                initializer=_exit_with_parent, initargs=(os.getpid(),)) as pool:
         futures = {pool.submit(evaluate_point, point.case, model): point for point, model in tasks}
         try:
             for future in concurrent.futures.as_completed(futures):

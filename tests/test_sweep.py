@@ -46,6 +46,10 @@ from hierarchy.results import RunResult
 
 
 def simulate(case, options=None):
+    pids = os.environ.get("STANDIN_PIDS")
+    if pids:
+        with open(pids, "a") as handle:
+            handle.write(f"{os.getpid()}\\n")
     log = os.environ.get("STANDIN_LOG")
     if log:
         with open(log, "a") as handle:
@@ -83,7 +87,7 @@ def standin(tmp_path, monkeypatch):
     module_dir.mkdir()
     (module_dir / f"{name}.py").write_text(STANDIN)
     monkeypatch.syspath_prepend(str(module_dir))
-    for variable in ("STANDIN_LOG", "STANDIN_DELAY", "STANDIN_FAIL_PERIOD"):
+    for variable in ("STANDIN_LOG", "STANDIN_DELAY", "STANDIN_FAIL_PERIOD", "STANDIN_PIDS"):
         monkeypatch.delenv(variable, raising=False)
     return f"{name}:simulate", module_dir
 
@@ -300,9 +304,11 @@ def test_resume_after_a_kill_recomputes_only_the_unfinished_points(tmp_path, sta
         "train.period" = ["5 s", "10 s", "20 s", "40 s"]
     ''')
     out = tmp_path / "killed"
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(module_dir), str(REPO)]), STANDIN_DELAY="0.5")
+    pid_file = tmp_path / "worker_pids.txt"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(module_dir), str(REPO)]), STANDIN_DELAY="0.5",
+               STANDIN_PIDS=str(pid_file))
     code = ("import sys; from dropswell.sweep import load_sweep, run_sweep; "
-            "run_sweep(load_sweep(sys.argv[1]), sys.argv[2], workers=1, progress=False)")
+            "run_sweep(load_sweep(sys.argv[1]), sys.argv[2], workers=2, progress=False)")
     proc = subprocess.Popen([sys.executable, "-c", code, str(sweep_file), str(out)], env=env, cwd=tmp_path)
     points_dir = out / "points"
     deadline = time.monotonic() + 90
@@ -315,6 +321,13 @@ def test_resume_after_a_kill_recomputes_only_the_unfinished_points(tmp_path, sta
     finished_before = {p.stem for p in points_dir.glob("*.json")}
     assert 3 <= len(finished_before) < 8, "the kill must land mid-way"
     assert not (out / "sweep.nc").exists()
+    # the pool's workers leave with their killed parent (no orphans computing or waiting forever)
+    worker_pids = {int(line) for line in pid_file.read_text().split()} - {proc.pid}
+    assert worker_pids
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(alive(pid) for pid in worker_pids):
+        time.sleep(0.1)
+    assert not any(alive(pid) for pid in worker_pids)
 
     log = tmp_path / "calls.log"
     monkeypatch.setenv("STANDIN_LOG", str(log))  # every call of the stand-in leaves a line
@@ -328,6 +341,15 @@ def test_resume_after_a_kill_recomputes_only_the_unfinished_points(tmp_path, sta
     # a third run computes nothing
     _, third = run_sweep(load_sweep(sweep_file), out, workers=1, progress=False)
     assert third.computed == 0
+
+
+def alive(pid: int) -> bool:
+    """Running (not gone, not a zombie waiting to be reaped)."""
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
 
 
 def test_store_ignores_torn_files(tmp_path):
