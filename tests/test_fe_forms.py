@@ -1,0 +1,163 @@
+"""Level 3 (fullfe): the discrete equations themselves, on small meshes.
+
+* the residual vanishes in the stress-free pre-swollen reference state;
+* the assembled Jacobian equals a central finite-difference Jacobian at a
+  deformed, non-uniform state (every block: uu, u-mu, mu-u, mu-mu);
+* mesh coordinate 0 is r: the weights 2 pi r dA integrate the sample volume;
+* hoop terms are evaluated at interior quadrature points only (r > 0) and stay
+  bounded as r -> 0;
+* the inertia count used for instability detection equals the dense
+  eigenvalue count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hierarchy.case import load_case
+from fullfe.forms import Discretisation
+from fullfe.mesh import build_mesh, graded_points
+from fullfe.output import drained_stability
+from fullfe.solver import Problem
+
+
+def _small(overrides=()):
+    case = load_case("seed-cylinder", ["numerics.resolution=0.15", *overrides])
+    section = build_mesh(case, 0.5)
+    return case, Discretisation(section, case.material)
+
+
+def _reference_state(case, disc):
+    x = np.zeros(disc.n)
+    x[disc.n_u:] = case.material.reference_chemical_potential / case.material.RT
+    return x
+
+
+def _deformed_state(case, disc):
+    """Expansive, sheared, non-uniform displacement and a non-uniform mu."""
+    x = _reference_state(case, disc)
+    r, z = disc.u_location
+    radial = disc.u_component == 0
+    x[: disc.n_u] = np.where(radial, r * (0.15 + 0.03 * np.cos(2 * z)), 0.2 * z + 0.02 * np.sin(3 * r))
+    rm, zm = disc.m_location
+    x[disc.n_u:] *= 0.5 + 0.3 * np.cos(rm + 2 * zm)
+    return x
+
+
+def test_residual_vanishes_in_reference_state():
+    case, disc = _small()
+    x = _reference_state(case, disc)
+    J = disc.volume_ratio(x)
+    assert np.allclose(J, case.material.reference_swelling, rtol=1e-14)
+    R, K = disc.assemble(x, J, 1e-3)
+    # scale: one mechanical row of a unit stress (P/G = 1) and one mass row of
+    # the mixing pressure RT/(Omega G) ~ 250 (cancellation happens at that size)
+    scale = np.abs(K).max() * 1e-3
+    assert np.max(np.abs(R)) <= 1e-12 * max(scale, 1.0) * 1e3
+    assert np.max(np.abs(R[: disc.n_u])) < 1e-10
+    assert np.max(np.abs(R[disc.n_u:])) == 0.0  # no rate, no gradient
+
+
+def test_jacobian_matches_finite_differences():
+    case, disc = _small()
+    x = _deformed_state(case, disc)
+    assert disc.admissible(x)
+    J_old = disc.volume_ratio(x) * 0.99
+    dtau = 1e-2
+    _, K = disc.assemble(x, J_old, dtau)
+    K = K.toarray()
+    eps = 1e-7
+    fd = np.empty_like(K)
+    for j in range(disc.n):
+        xp, xm = x.copy(), x.copy()
+        xp[j] += eps
+        xm[j] -= eps
+        fd[:, j] = (disc.assemble(xp, J_old, dtau, False)[0] - disc.assemble(xm, J_old, dtau, False)[0]) / (2 * eps)
+    nu = disc.n_u
+    blocks = {"uu": (slice(0, nu), slice(0, nu)), "um": (slice(0, nu), slice(nu, None)),
+              "mu": (slice(nu, None), slice(0, nu)), "mm": (slice(nu, None), slice(nu, None))}
+    for name, (rows, cols) in blocks.items():
+        exact, approx = K[rows, cols], fd[rows, cols]
+        # central differences: truncation ~eps^2, round-off ~1e-16 |R| / eps
+        assert np.max(np.abs(exact - approx)) <= 1e-6 * np.max(np.abs(exact)), name
+
+
+def test_mesh_coordinate_zero_is_radius_and_weights_integrate_volume():
+    case, disc = _small()
+    L = disc.section.length_scale
+    volume = np.sum(disc.weight) * L ** 3
+    assert volume == pytest.approx(case.sample.reference_volume, rel=1e-12)
+    # mesh extent: coordinate 0 spans the radius, coordinate 1 the thickness
+    p = disc.section.mesh.p
+    assert p[0].max() * L == pytest.approx(case.sample.radius, rel=1e-12)
+    assert p[1].max() * L == pytest.approx(case.sample.thickness, rel=1e-12)
+
+
+def test_hoop_terms_only_at_interior_points_and_regular_at_axis():
+    case, disc = _small()
+    assert np.all(disc.r_q > 0)
+    # u_r = r * const: hoop strain u_r / r equals the radial gradient everywhere,
+    # including the elements touching the axis (regular as r -> 0)
+    x = _reference_state(case, disc)
+    x[: disc.n_u] = np.where(disc.u_component == 0, 0.1 * disc.u_location[0], 0.0)
+    F = disc.deformation(x)  # dry-referenced F = l0 (I + Grad u)
+    assert np.allclose(F[4], F[0], rtol=1e-12)
+    assert np.allclose(F[0], disc.l0 * 1.1, rtol=1e-12)
+
+
+def test_axis_dofs_are_fixed_radially():
+    case = load_case("seed-cylinder", ["numerics.resolution=0.15"])
+    problem = Problem(case)
+    d = problem.disc
+    on_axis = (np.abs(d.u_location[0]) < 1e-12) & (d.u_component == 0)
+    assert np.all(np.isin(np.nonzero(on_axis)[0], problem.fixed_u))
+    bottom_z = (np.abs(d.u_location[1]) < 1e-12) & (d.u_component == 1)
+    assert np.all(np.isin(np.nonzero(bottom_z)[0], problem.fixed_u))
+    # roller bottom: the radial component is free there (except on the axis)
+    bottom_r = (np.abs(d.u_location[1]) < 1e-12) & (d.u_component == 0) & (d.u_location[0] > 0)
+    assert not np.any(np.isin(np.nonzero(bottom_r)[0], problem.fixed_u))
+
+
+def test_inertia_count_equals_dense_eigenvalues():
+    case, disc = _small()
+    problem_fixed = np.nonzero((np.abs(disc.u_location[0]) < 1e-12) & (disc.u_component == 0)
+                               | (np.abs(disc.u_location[1]) < 1e-12) & (disc.u_component == 1))[0]
+    for x in (_reference_state(case, disc), _laterally_swollen(case, disc, 3.0)):
+        negatives, _ = drained_stability(disc, x, problem_fixed)
+        K = disc.mechanical_tangent(x).toarray()
+        free = np.setdiff1d(np.arange(disc.n_u), problem_fixed)
+        dense = int(np.sum(np.linalg.eigvalsh(K[np.ix_(free, free)]) < 0))
+        assert negatives == dense
+    # the reference state is stable; a laterally constrained layer at J = 3
+    # (above the creasing threshold ~2.4) is not
+    assert drained_stability(disc, _reference_state(case, disc), problem_fixed)[0] == 0
+    assert drained_stability(disc, _laterally_swollen(case, disc, 3.0), problem_fixed)[0] > 0
+
+
+def _laterally_swollen(case, disc, J):
+    x = _reference_state(case, disc)
+    stretch = J / case.material.reference_swelling
+    x[: disc.n_u] = np.where(disc.u_component == 1, (stretch - 1.0) * disc.u_location[1], 0.0)
+    x[disc.n_u:] = case.material.lateral_chemical_potential(J) / case.material.RT
+    return x
+
+
+def test_admissibility_rejects_dry_states():
+    case, disc = _small()
+    x = _reference_state(case, disc)
+    assert disc.admissible(x)
+    x[: disc.n_u] = np.where(disc.u_component == 1, -0.005 * disc.u_location[1], 0.0)  # J < 1
+    assert not disc.admissible(x)
+
+
+def test_graded_points_sizes():
+    pts = graded_points(1.0, 0.01, 0.1, 1.2, toward=1.0)
+    h = np.diff(pts)
+    assert pts[0] == 0.0 and pts[-1] == 1.0
+    assert h[-1] == pytest.approx(0.01, rel=0.3)  # smallest at the graded end
+    assert np.all(h[:-1] / h[1:] <= 1.2 * 1.3)  # geometric growth (after rescaling)
+    assert h.max() <= 0.1 * 1.3
+    assert math.isclose(h.sum(), 1.0)
