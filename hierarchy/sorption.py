@@ -19,6 +19,7 @@ reference area is ``v = (1/J0) int (J - J0) dZ``, so ``S = -2 w(0) / J0``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,7 +69,17 @@ def check_positive_diffusivity(material: Material, J_low: float, J_high: float, 
 
 
 def similarity_solution(material: Material, surface_potential: float = 0.0, eta_max: float | None = None) -> SimilaritySolution:
-    """Solve the similarity problem for a surface held at ``surface_potential`` (J/mol)."""
+    """Solve the similarity problem for a surface held at ``surface_potential`` (J/mol).
+
+    Cached per (material, potential): it depends on nothing else, costs
+    0.1-0.3 s, and every run summary and sweep point asks for it. The arrays
+    of the returned solution are read-only for that reason.
+    """
+    return _similarity_solution(material, float(surface_potential), eta_max)
+
+
+@functools.lru_cache(maxsize=128)
+def _similarity_solution(material: Material, surface_potential: float, eta_max: float | None) -> SimilaritySolution:
     J0 = material.reference_swelling
     Js = equilibrium_swelling(material, "lateral", surface_potential)
     if not Js > J0:
@@ -105,6 +116,8 @@ def similarity_solution(material: Material, surface_potential: float = 0.0, eta_
     sol = solve_ivp(rhs, (0.0, eta_max), [Js, flux], method="LSODA", rtol=1e-11, atol=1e-13, dense_output=True)
     eta = np.concatenate([np.linspace(0.0, 0.05 * eta_max, 2000), np.linspace(0.05 * eta_max, eta_max, 2000)[1:]])
     f = sol.sol(eta)[0]
+    eta.setflags(write=False)
+    f.setflags(write=False)
     return SimilaritySolution(sorptivity=-2.0 * flux / J0, surface_swelling=Js, eta=eta, swelling=f)
 
 
