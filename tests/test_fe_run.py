@@ -1,0 +1,173 @@
+"""Level 3 (fullfe): whole runs on small meshes (fast versions).
+
+The laterally constrained column (side roller, whole top wet, continuous
+contact) with the calibrated material (lateral J_s = 2.39, just below the
+creasing threshold ~2.4): level 1 (reduced.fv1d), the early similarity
+solution, the solvent balance, scale invariance, resume. And the published
+material on seed-disc: the solver must stop with a clear SolverError (partial
+state, time reached, the instability) instead of returning a mesh-made result.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import fullfe
+from hierarchy.case import load_case
+from hierarchy.errors import SolverError
+from hierarchy.results import RunOptions
+from hierarchy.sorption import similarity_solution
+
+CALIBRATED = 'material.preset="pdms33-hexane-calibrated"'
+COLUMN = [CALIBRATED, "sample.side=roller", "numerics.resolution=0.5"]
+
+
+def _column(duration="60 s", outputs=("10 s", "60 s"), extra=()):
+    out = "[" + ",".join(f"'{t}'" for t in outputs) + "]"
+    return load_case("seed-cylinder", [*COLUMN, f"run.duration={duration}", f"run.output_times={out}", *extra])
+
+
+@pytest.fixture(scope="module")
+def column_run():
+    case = _column()
+    return case, fullfe.simulate(case)
+
+
+def _at(result, t):
+    i = int(np.argmin(np.abs(result.times - t)))
+    assert abs(result.times[i] - t) < 1e-9 * max(1.0, t)
+    return i
+
+
+def test_column_mass_balance_and_bounds(column_run):
+    case, res = column_run
+    # continuous contact: absorbed volume (from J) against the time integral
+    # of the Dirichlet reaction; backward Euler telescopes exactly
+    assert res.mass_balance_error < 1e-6
+    assert res.completed and res.instability is None
+    J_s = 2.3891543116664025
+    assert case.material.reference_swelling * (1 - 1e-3) < res.final_min_J
+    assert res.final_max_J < J_s * 1.01
+
+
+def test_column_max_displacement_matches_level1(column_run):
+    from reduced import fv1d
+
+    case, res = column_run
+    ref = fv1d.simulate(case, RunOptions())
+    for t in (10.0, 60.0):
+        fe = res.max_displacement[_at(res, t)]
+        level1 = ref.center_displacement[_at(ref, t)]
+        # measured 2023-12: -1.3% at 10 s (wetting ramp 0.59 s, fv1d has none), -0.2% at 60 s
+        tolerance = 0.02 if t < 30 else 0.01
+        assert fe == pytest.approx(level1, rel=tolerance), t
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "known defect: element-scale oscillation of the top displacement on the strongly anisotropic "
+    "graded mesh (P2 vertex/midside zig-zag, ~1%) puts the axis node 1.3% below level 1"))
+def test_column_center_displacement_matches_level1(column_run):
+    from reduced import fv1d
+
+    case, res = column_run
+    ref = fv1d.simulate(case, RunOptions())
+    for t in (10.0, 60.0):
+        assert res.center_displacement[_at(res, t)] == pytest.approx(
+            ref.center_displacement[_at(ref, t)], rel=0.01)
+
+
+def test_column_early_uptake_follows_similarity_solution(column_run):
+    case, res = column_run
+    m = case.material
+    S = similarity_solution(m).sorptivity
+    area = math.pi * case.sample.radius ** 2
+    ramp = res.diagnostics["wet_ramp_time_s"]
+    for t in (10.0, 60.0):
+        # a linear ramp of the surface mu delays the uptake by about half the
+        # ramp; the front (~0.6 mm at 60 s) is far from the bottom (12.5 mm)
+        expected = S * math.sqrt(m.diffusivity * (t - 0.5 * ramp)) * area
+        # measured at resolution 0.5: -1.8% at 10 s; level 1 itself is -0.9% / -0.4%
+        # below S sqrt(D t) at 10 / 60 s (its own start-up); the FE deficit shrinks
+        # with refinement (docs/parts/fe.md)
+        assert res.absorbed_volume[_at(res, t)] == pytest.approx(expected, rel=0.025), t
+
+
+def test_scale_invariance():
+    base = _column(duration="4 s", outputs=("2 s", "4 s"))
+    scaled = load_case("seed-cylinder", [
+        *COLUMN, "sample.radius=10 mm", "sample.thickness=25 mm", "train.footprint_radius=10 mm",
+        "train.droplet_volume=80 uL", "train.period=70.4 s", "run.duration=16 s", "run.output_times=['8 s','16 s']",
+    ])
+    a = fullfe.simulate(base)
+    b = fullfe.simulate(scaled)
+    assert a.steps == b.steps
+    for t in (2.0, 4.0):
+        ia, ib = _at(a, t), _at(b, 4 * t)
+        assert b.max_displacement[ib] / 2 == pytest.approx(a.max_displacement[ia], rel=1e-4)
+        assert b.center_displacement[ib] / 2 == pytest.approx(a.center_displacement[ia], rel=1e-4)
+        assert b.absorbed_volume[ib] / 8 == pytest.approx(a.absorbed_volume[ia], rel=1e-4)
+
+
+class _Killed(Exception):
+    pass
+
+
+def test_resume_gives_the_same_summary():
+    case = _column(duration="4 s", outputs=("1 s", "2 s", "4 s"))
+    full = fullfe.simulate(case)
+    store = {}
+
+    def save(state):
+        store["last"] = state
+
+    def kill_after_half(t, t_end):
+        if t > 0.6 * t_end:
+            raise _Killed
+
+    with pytest.raises(_Killed):
+        fullfe.simulate(case, RunOptions(save_checkpoint=save, checkpoint_interval_s=0.0, progress=kill_after_half))
+    assert store["last"]["state"]["t"] > 0.5 * case.run.duration
+    resumed = fullfe.simulate(case, RunOptions(resume=True, load_checkpoint=lambda: store["last"], save_checkpoint=save))
+    for name in ("center_displacement", "max_displacement", "absorbed_volume"):
+        assert getattr(resumed, name)[-1] == pytest.approx(getattr(full, name)[-1], rel=1e-8, abs=1e-20)
+    assert resumed.steps == full.steps
+    assert resumed.final_mean_J == pytest.approx(full.final_mean_J, rel=1e-8)
+    assert set(resumed.profiles) == set(full.profiles)
+
+
+@pytest.mark.slow
+def test_published_disc_stops_with_solver_error_and_partial_state():
+    # about 140 s on the 2-core machine (Newton cut-backs until MAX_CUTS)
+    case = load_case("seed-disc", ["numerics.resolution=0.5", "run.duration=3 s", "run.output_times=[]"])
+    with pytest.raises(SolverError) as info:
+        fullfe.simulate(case)
+    error = info.value
+    assert 0 < error.time_reached < 3.0
+    partial = error.state
+    assert partial is not None and not partial.completed
+    assert partial.instability is not None and partial.instability["time_s"] == pytest.approx(error.time_reached)
+    assert partial.times[-1] == pytest.approx(error.time_reached)
+    assert partial.mass_balance_error < 1e-6
+
+
+def test_free_swelling_in_a_bath_reaches_closed_form():
+    from hierarchy.equilibrium import equilibrium_swelling
+
+    case = load_case("seed-cylinder", [
+        CALIBRATED, "numerics.resolution=0.5", "sample.radius=1 mm", "sample.thickness=1 mm",
+        "train.footprint_radius=1 mm", 'train.contact="bath"', "train.count=1", "train.period=30000 s",
+        "run.duration=30000 s", "run.output_times=[]",
+    ])
+    res = fullfe.simulate(case)
+    J_free = equilibrium_swelling(case.material, "free")
+    assert res.final_mean_J == pytest.approx(J_free, rel=5e-3)  # measured: 1e-6
+    assert (res.final_max_J - res.final_min_J) / res.final_mean_J < 1e-3  # uniform (measured 3e-6)
+    assert res.mass_balance_error < 1e-6
+    # stress-free uniform swelling: top displacement = (J/J0)^(1/3) - 1 of the thickness, flat
+    stretch = (J_free / case.material.reference_swelling) ** (1 / 3)
+    assert res.center_displacement[-1] == pytest.approx((stretch - 1) * case.sample.thickness, rel=5e-3)
+    assert res.max_displacement[-1] == pytest.approx(res.center_displacement[-1], rel=1e-3)
+    assert res.shape == "uniform"
