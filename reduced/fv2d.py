@@ -217,15 +217,20 @@ class _Run:
 
 
 def _lateral_wet_value(problem: Problem) -> float:
-    chi, G, RT, omega, l0, _ = (float(x) for x in problem.constants)
+    """Surface value of the constrained closure (``A = l0^2``): the lateral ``J_s``."""
+    l0 = float(problem.constants[4])
     return float(kernels.wet_value(l0, np.ascontiguousarray(problem.constants, dtype=np.float64), 3.0))
 
 
 def run_problem(problem: Problem, options: RunOptions | None = None, run: _Run | None = None) -> Solution:
-    """March a problem through all its stops; raises SolverError / InputError."""
+    """March a problem through all its stops; raises SolverError / InputError.
+
+    Python regains control only at the stops (output times, the train end, the
+    end): progress is reported and a checkpoint saved there (not every
+    ``checkpoint_interval_s``: a segment between two stops is one compiled call,
+    seconds long on the presets)."""
     compile_kernels()
     run = run or _Run(problem)
-    last_save = time.perf_counter()
     while run.next_stop < len(run.stops):
         t_stop = run.stops[run.next_stop]
         status = run.advance(t_stop)
@@ -243,8 +248,6 @@ def run_problem(problem: Problem, options: RunOptions | None = None, run: _Run |
                 options.progress(t_stop, problem.t_end)
             if options.save_checkpoint is not None:
                 options.save_checkpoint(run)
-                last_save = time.perf_counter()
-    del last_save
     return run.solution()
 
 

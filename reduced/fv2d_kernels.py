@@ -56,7 +56,7 @@ BDF_B = -((1.0 - GAMMA) ** 2) / (GAMMA * (2.0 - GAMMA))
 BDF_C = (1.0 - GAMMA) / (2.0 - GAMMA)
 
 PUDDLE, CONTINUOUS, BATH = 0, 1, 2
-# closure variants (argument ``side_free`` of update_closure)
+# closure variants (argument ``side_code`` of update_closure, ``side_free`` of run_segment)
 SIDE_ROLLER, SIDE_FREE, CONSTRAINED = 0, 1, 2
 RADIAL, AXIAL = 0, 1
 # history columns
@@ -82,7 +82,7 @@ POISSON = 0.5  # the network deforms isochorically at fixed J
 # closure
 # ---------------------------------------------------------------------------
 @numba.njit(cache=True)
-def update_closure(J, kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop):
+def update_closure(J, kmap, rc, rf, W, side_code, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop):
     """Lateral stretches of every cell from the swelling field (docs/parts/fv2d.md).
 
     ``eps = ln(J/J0)/3`` is the free (isotropic) swelling strain; ``epsbar`` its
@@ -90,10 +90,11 @@ def update_closure(J, kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t,
     then the axisymmetric plane-stress (incompressible) Lame solution of a
     layer with eigenstrain ``epsbar``: hoop ``(1+nu)/r^2 int_0^r epsbar s ds + C``,
     radial ``(1+nu) epsbar - (1+nu)/r^2 int_0^r epsbar s ds + C``, with ``C``
-    from a traction-free (``side_free``) or a roller side wall.
+    from a traction-free (``side_code = SIDE_FREE``) or a roller side wall
+    (``SIDE_ROLLER``); ``CONSTRAINED`` gives ``a_r = a_theta = l0`` everywhere.
     """
     nr, nz = kmap.shape
-    if side_free == CONSTRAINED:
+    if side_code == CONSTRAINED:
         for k in range(J.size):
             eps[k] = 0.0
             epsbar[k] = 0.0
@@ -121,7 +122,7 @@ def update_closure(J, kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t,
             inner = integral + 0.5 * e * (rc[i] * rc[i] - rf[i] * rf[i])
             a_t[k] = inner  # temporarily: int_0^rc epsbar s ds
             integral += 0.5 * e * (rf[i + 1] * rf[i + 1] - rf[i] * rf[i])
-        if side_free == SIDE_FREE:
+        if side_code == SIDE_FREE:
             C = (1.0 - POISSON) * integral / R2
         else:
             C = -nu1 * integral / R2
