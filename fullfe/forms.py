@@ -142,10 +142,13 @@ class Discretisation:
         return float(np.sum(values * self.weight))
 
     # ------------------------------------------------------ residual, Jacobian
-    def assemble(self, x, J_old, dtau, jacobian=True):
+    def assemble(self, x, J_old, dtau, jacobian=True, F_old=None, viscosity=0.0):
         """Residual (n,) and, if asked, the exact Jacobian (CSR n x n).
 
         ``J_old``: dry ``J`` at the quadrature points at the previous time level.
+        ``viscosity`` (> 0 with ``F_old``, the dry F of the previous level): the
+        optional regularising stress ``(t_v/dt) G (F - F_old)/l0`` (a
+        Kelvin–Voigt-like damping of the deformation rate, t_v/dt given).
         """
         F = self.deformation(x)
         planar = F[0] * F[3] - F[1] * F[2]
@@ -159,6 +162,8 @@ class Discretisation:
         d2W = law.volumetric_energy_dJ2(J, self.chi, self.RT, self.omega) / self.G_mod
         s = dW - 1.0 / J
         P = F + s * cof  # nominal stress / G, (5, ne, nq)
+        if viscosity > 0.0:
+            P = P + viscosity * (F - F_old) / self.l0
         w = self.weight
         # reference-frame in-plane block and C^-1
         f = F[:4] / self.l0  # [rr, rz, zr, zz]
@@ -197,6 +202,8 @@ class Discretisation:
         HB[:, 4] = F[3] * Bb[:, 0] - F[2] * Bb[:, 1] - F[1] * Bb[:, 2] + F[0] * Bb[:, 3]
         AB = l0 * (Bb + (coef * cB)[:, None] * cof[None] + s * HB)  # (12, 5, ne, nq)
         K = np.zeros((15, 15, ne))
+        if viscosity > 0.0:
+            AB = AB + viscosity * Bb
         K[:12, :12] = np.einsum("akeq,bkeq->abe", Bw, AB)
         # ---- K_um: dP/dm = -(1/g) cof
         cBw = cB * w

@@ -46,7 +46,7 @@ def _norm(R, free):
     return float(np.linalg.norm(R[free])) if free.size else 0.0
 
 
-def solve(disc, x_start, J_old, dtau, free, timers: Timers):
+def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosity=0.0):
     """Solve ``R(x) = 0`` on the free dofs from ``x_start`` (Dirichlet values
     already set in ``x_start``). Returns (x, R at x, stats)."""
     stats = NewtonStats()
@@ -55,7 +55,7 @@ def solve(disc, x_start, J_old, dtau, free, timers: Timers):
         stats.reason = "start outside J > 1"
         return x, None, stats
     t0 = time.perf_counter()
-    R, K = disc.assemble(x, J_old, dtau)
+    R, K = disc.assemble(x, J_old, dtau, F_old=F_old, viscosity=viscosity)
     timers.assembly_s += time.perf_counter() - t0
     norm = _norm(R, free)
     for it in range(MAX_ITERATIONS):
@@ -80,7 +80,7 @@ def solve(disc, x_start, J_old, dtau, free, timers: Timers):
             trial = x + alpha * delta
             if disc.admissible(trial):
                 t0 = time.perf_counter()
-                R_trial, K_trial = disc.assemble(trial, J_old, dtau)
+                R_trial, K_trial = disc.assemble(trial, J_old, dtau, F_old=F_old, viscosity=viscosity)
                 timers.assembly_s += time.perf_counter() - t0
                 norm_trial = _norm(R_trial, free)
                 if norm_trial <= (1.0 - 1e-4 * alpha) * norm or alpha * np.max(np.abs(delta_f)) < STEP_TOLERANCE:

@@ -57,6 +57,7 @@ def build_result(problem, integrator, completed=True) -> RunResult:
         "setup_s": float(problem.setup_s),
         "inflow_volume_m3": float(s["inflow"]),
         "wet_ramp_time_s": float(problem.ramp_s),
+        "viscous_time_s": float(problem.viscous_s),
         "time_tolerance": float(integrator.rtol),
         "puddle_emptied_at_s": list(map(float, s["puddle_emptied_at"])),
         "stability_checks": s["stability_checks"],

@@ -41,6 +41,13 @@ from .newton import Timers, solve
 from .output import FieldSampler, SurfaceSampler, drained_stability
 
 MAX_CUTS = 8
+# Regularisation (DESIGN.md section 6: "a small viscosity"): a damping stress
+# (t_v/dt) G (F - F_old)/l0 added to the mechanics, t_v = VISCOUS_FRACTION R_d^2/D
+# (0.05 s for the 10 uL droplet; in diffusion units so scale invariance holds).
+# Without it the laterally compressed wet skin of the published material
+# buckles at the element scale within ~1 s and Newton stalls; its effect on
+# the outputs is measured in docs/parts/fe.md. Set to 0 to switch it off.
+VISCOUS_FRACTION = 1.7e-4
 DEFAULT_TIME_TOLERANCE = 3e-3
 REJECT_ERROR = 3.0
 EMPTY_TOLERANCE = 1e-9  # of V_d, puddle emptying instant
@@ -67,6 +74,7 @@ class Problem:
         all_dofs = np.arange(n)
         self.free_dry = np.setdiff1d(all_dofs, self.fixed_u)
         self.free_wet = np.setdiff1d(self.free_dry, self.wet_dofs)
+        self.viscous_s = VISCOUS_FRACTION * case.train.droplet_radius ** 2 / m.diffusivity
         self.surface = SurfaceSampler(self.disc)
         self.fields = FieldSampler(self.disc)
 
@@ -202,7 +210,9 @@ class Integrator:
             free = p.free_wet
         else:
             free = p.free_dry
-        x, R, stats = solve(p.disc, x0, s["J_q"], dt / p.T, free, self.timers)
+        visc = p.viscous_s / dt if p.viscous_s > 0 else 0.0
+        F_old = p.disc.deformation(s["x"]) if visc > 0 else None
+        x, R, stats = solve(p.disc, x0, s["J_q"], dt / p.T, free, self.timers, F_old=F_old, viscosity=visc)
         if R is None:
             self._last_failure = stats
             return None

@@ -79,6 +79,19 @@ def test_column_center_displacement_matches_level1(column_run):
             ref.center_displacement[_at(ref, t)], rel=0.01)
 
 
+def test_viscous_regularisation_changes_the_column_little(column_run, monkeypatch):
+    import fullfe.solver
+
+    case, res = column_run
+    monkeypatch.setattr(fullfe.solver, "VISCOUS_FRACTION", 0.0)
+    plain = fullfe.simulate(case)
+    assert plain.diagnostics["viscous_time_s"] == 0.0
+    i, j = _at(res, 60.0), _at(plain, 60.0)
+    # measured: max displacement -0.12%, absorbed volume -0.1% at 60 s
+    assert res.max_displacement[i] == pytest.approx(plain.max_displacement[j], rel=5e-3)
+    assert res.absorbed_volume[i] == pytest.approx(plain.absorbed_volume[j], rel=5e-3)
+
+
 def test_column_early_uptake_follows_similarity_solution(column_run):
     case, res = column_run
     m = case.material
@@ -139,8 +152,13 @@ def test_resume_gives_the_same_summary():
 
 
 @pytest.mark.slow
-def test_published_disc_stops_with_solver_error_and_partial_state():
-    # about 140 s on the 2-core machine (Newton cut-backs until MAX_CUTS)
+def test_published_disc_without_viscosity_stops_with_solver_error(monkeypatch):
+    # about 140 s on the 2-core machine (Newton cut-backs until MAX_CUTS).
+    # Without the viscous regularisation the compressed wet skin buckles at the
+    # element scale at t ~ 1 s; the run must stop clearly, keeping the last state.
+    import fullfe.solver
+
+    monkeypatch.setattr(fullfe.solver, "VISCOUS_FRACTION", 0.0)
     case = load_case("seed-disc", ["numerics.resolution=0.5", "run.duration=3 s", "run.output_times=[]"])
     with pytest.raises(SolverError) as info:
         fullfe.simulate(case)
