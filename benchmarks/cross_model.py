@@ -91,7 +91,10 @@ def relative_difference(model: dict, reference: dict, name: str, times) -> float
     return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300)))
 
 
-def compare(cases, materials, contacts, cache: Path, duration: float | None, models=MODELS) -> list[dict]:
+def compare(cases, materials, contacts, cache: Path, duration: float | None, models=MODELS,
+            on_row=None) -> list[dict]:
+    """All rows; ``on_row(rows)`` is called after each one (the table is
+    rewritten as the sweep goes, so an interrupted sweep still leaves one)."""
     from hierarchy.case import load_case
 
     rows = []
@@ -113,6 +116,8 @@ def compare(cases, materials, contacts, cache: Path, duration: float | None, mod
                 rows.append(row)
                 print(f"{key}: " + ", ".join(
                     f"{m} {'ERROR' if 'error' in runs[m] else runs[m]['shape']}" for m in models), flush=True)
+                if on_row is not None:
+                    on_row(rows)
     return rows
 
 
@@ -173,16 +178,21 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
-    rows = compare(args.cases.split(","), args.materials.split(","), args.contacts.split(","), cache, args.duration)
     import platform
 
     info = {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
             "machine": f"{os.cpu_count()} CPUs ({platform.processor() or platform.machine()})",
             "args": " ".join(argv if argv is not None else sys.argv[1:])}
-    text = markdown(rows, info)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(text)
-    print(text)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+    def write(rows):
+        out.write_text(markdown(rows, info))
+
+    rows = compare(args.cases.split(","), args.materials.split(","), args.contacts.split(","), cache, args.duration,
+                   on_row=write)
+    write(rows)
+    print(out.read_text())
     return 0
 
 
