@@ -37,5 +37,7 @@ def test_wetting_ramp_halved_changes_late_uptake_little():
     a = fullfe.simulate(load_case("seed-cylinder", base))
     ramp = a.diagnostics["wet_ramp_time_s"]
     b = fullfe.simulate(load_case("seed-cylinder", [*base, f"numerics.wet_ramp_time={ramp / 2} s"]))
-    # a linear ramp delays the uptake by ~ramp/2: expected change ramp/(8 t) = 0.12% at 60 s
-    assert b.absorbed_volume[-1] == pytest.approx(a.absorbed_volume[-1], rel=3e-3)
+    # a linear ramp delays the uptake by ~ramp/2: expected change ramp/(8 t) = 0.12% at 60 s;
+    # measured +0.28% (the smallest mesh size scales with sqrt(D t_ramp), so halving
+    # the ramp also refines the mesh at the top)
+    assert b.absorbed_volume[-1] == pytest.approx(a.absorbed_volume[-1], rel=5e-3)
