@@ -41,3 +41,17 @@ def test_wetting_ramp_halved_changes_late_uptake_little():
     # measured +0.28% (the smallest mesh size scales with sqrt(D t_ramp), so halving
     # the ramp also refines the mesh at the top)
     assert b.absorbed_volume[-1] == pytest.approx(a.absorbed_volume[-1], rel=5e-3)
+
+
+def test_puddle_mode_balance_and_emptying():
+    # measured: first droplet gone at 8.52 s, balance 3.4e-11, regime matched
+    case = load_case("seed-disc", ["numerics.resolution=0.5", 'train.contact="puddle"', "train.count=3",
+                                   "run.duration=45 s", "run.output_times=['15 s','45 s']"])
+    res = fullfe.simulate(case)
+    emptied = res.diagnostics["puddle_emptied_at_s"]
+    assert emptied and 0.0 < emptied[0] < case.train.period
+    assert res.mass_balance_error < 1e-6
+    at_second = abs(res.times - case.train.period).argmin()
+    # the puddle was empty just before the second arrival: it holds exactly one droplet
+    assert res.puddle_volume[at_second] == pytest.approx(case.train.droplet_volume, rel=1e-6)
+    assert res.temporal_regime == "matched"
