@@ -70,8 +70,9 @@ VALIDITY = (
     "Level 2 (fv2d, local kinematic closure): exact for the laterally constrained column (equals level 1 "
     "step for step, 1e-13) and for the final uniform state (J_n, free isotropic shape); plate-like "
     "(plane-stress) lateral relaxation for thin samples; the side-wall bulge and thick samples rest on a "
-    "heuristic depth window; no stress-assisted diffusion, bending or creasing. Measured against level 3: "
-    "docs/validation.md (cross-model table)."
+    "heuristic depth window; no stress-assisted diffusion, bending or creasing. First 60-s comparisons with "
+    "level 3 (docs/validation.md, cross-model table): same shape class; absorbed volume within 6% (disc, "
+    "case v) and 17% (cylinder, case iii), max displacement within 12% and 16%."
 )
 
 
