@@ -20,7 +20,12 @@ Rule (thresholds chosen on that description and documented in docs/theory.md):
    more near the top than at the bottom (by more than that tolerance times
    ``u_max``): **uniform**.
 2. ``bulge`` = outward radial displacement of the side wall near the top minus
-   that at the bottom. If ``bulge > mushroom_bulge * u_max``: **mushroom**.
+   that at the bottom. If the swelling reaches the edge of the top (axial
+   displacement at the top's outer edge at least ``EDGE_FRACTION`` of
+   ``u_max``: the swollen region spans the width, "R_d ~ L") and
+   ``bulge > mushroom_bulge * u_max``: **mushroom**. A localised swelling in a
+   wide sample also pushes the side wall out elastically (the FE shows up to
+   0.3 ``u_max`` in case vi), which is not a mushroom.
 3. Otherwise the swelling is localised. ``plateau`` = radius out to which the
    top stays within ``plateau_drop`` (5%) of its axis value, relative to the
    radius where the displacement has fallen to half of it. Flat (``plateau >=
@@ -33,6 +38,7 @@ import numpy as np
 
 UNIFORM_TOLERANCE = 0.05
 MUSHROOM_BULGE = 0.25
+EDGE_FRACTION = 0.3
 PLATEAU_DROP = 0.05
 MESA_PLATEAU = 0.5
 
@@ -64,7 +70,8 @@ def classify_shape(
     flat = (u_max - float(np.min(u_top))) <= UNIFORM_TOLERANCE * u_max
     if flat and abs(bulge) <= MUSHROOM_BULGE * u_max:
         return "uniform"
-    if bulge > MUSHROOM_BULGE * u_max:
+    spans_width = u_top[-1] >= EDGE_FRACTION * u_max
+    if spans_width and bulge > MUSHROOM_BULGE * u_max:
         return "mushroom"
     u_axis = u_top[0]
     if not u_axis > 0:

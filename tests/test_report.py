@@ -44,7 +44,7 @@ def test_table_numbers_come_from_the_runs(quick_report):
     from dropswell.report import compute_runs
 
     options = ReportOptions(quick=True, model="fv2d", regime_map=False, progress=False)
-    runs, counts = compute_runs(quick_report / "report-runs", options)
+    runs, counts = compute_runs(quick_report / "report-runs" / "points-store", options)
     assert counts["computed"] == 0  # all reused from the store
     original = statements(runs, options)
     row = next(r for r in original if r["statement"] == "case iii max displacement")

@@ -21,6 +21,9 @@ def add_arguments(parser):
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     parser.add_argument("--executor", choices=("local", "dask"), default="local", help="default: %(default)s")
     parser.add_argument("--scheduler", default=None, metavar="ADDR", help="address of a running Dask scheduler")
+    parser.add_argument("--store", default=None, metavar="DIR",
+                        help="where the runs are cached (default: OUT/report-runs); a re-run with the same store "
+                             "reuses every finished run")
     parser.add_argument("--no-regime-map", action="store_true", help="skip the regime maps")
 
 
@@ -28,7 +31,8 @@ def execute(args):
     from dropswell.report import ReportOptions, build_report
 
     options = ReportOptions(quick=args.quick, model=args.model, resolution=args.resolution, workers=args.workers,
-                            executor=args.executor, scheduler=args.scheduler, regime_map=not args.no_regime_map)
+                            executor=args.executor, scheduler=args.scheduler, regime_map=not args.no_regime_map,
+                            store=args.store)
     result = build_report(args.out, options)
     return {"out": args.out, "validation": f"{args.out}/validation.md", "figures": list(result["figures"].values()),
             "computed_runs": result["computed_runs"], "failed_runs": result["failed_runs"],
