@@ -280,7 +280,7 @@ def plot_case_shapes(runs: Runs, options: ReportOptions, path: Path) -> Path:
                 ax.plot([-R, -R, R, R], [0, H, H, 0], color="r", lw=0.5, ls="--")
                 ax.set_ylim(0, max(z.max() * 1e3 * 1.15, H * 1.3))
                 shape = _summary(record, "shape", "?")
-                ax.text(0.02, 0.95, f"{shape} (class at the end of the run)\nu_max at train end {_summary(record, 'train_end_max_displacement_m') * 1e3:.2f} mm",
+                ax.text(0.02, 0.95, f"{shape}\nu_max at train end {_summary(record, 'train_end_max_displacement_m') * 1e3:.2f} mm",
                         transform=ax.transAxes, va="top", fontsize=7)
             ax.tick_params(labelsize=6)
             if row == 0:
@@ -430,7 +430,7 @@ def statements(runs: Runs, options: ReportOptions) -> list[dict]:
     add("shapes: mushroom ii, iii; mesa iv, v; cap vi", ", ".join(f"{n[5:]}: {s}" for n, s in PAPER_SHAPES.items()),
         "; ".join(f"{n[5:]}: " + "/".join(sorted(set(v.values()))) for n, v in shapes.items()),
         "; ".join(f"{n[5:]}: {'agrees' if set(v.values()) == {PAPER_SHAPES[n]} else 'disagrees'}" for n, v in shapes.items()),
-        "shape rule of hierarchy/shape.py applied to the profile at the end of the run")
+        "shape rule of hierarchy/shape.py applied to the profile at the end of the train")
     saturation = {}
     for name in CASES:
         case = load_case(name)

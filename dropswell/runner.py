@@ -28,7 +28,7 @@ MODELS = {
     "fipy1d": "reduced.fipy_twin",
 }
 # bump a model's number when its results change, so sweeps recompute
-MODEL_VERSIONS = {"fv1d": 2, "fv2d": 2, "fe": 2, "fipy1d": 2}  # 2: shape rule needs the swelling to span the width for "mushroom"
+MODEL_VERSIONS = {"fv1d": 3, "fv2d": 3, "fe": 2, "fipy1d": 3}  # 2: shape rule (span); 3: shape at the train end
 CHECKPOINT = "checkpoint.pkl"
 
 

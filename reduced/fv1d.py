@@ -440,11 +440,11 @@ def _result(case: Case, solution: ColumnSolution, compile_time: float, completed
         profiles[float(t_out)] = _surface_profile(case, float(output_rows[k, kernels.COL_V]))
         thickness_profiles[float(t_out)] = (mesh.centres.copy(), solution.profiles[k].copy())
     J = solution.J
-    final_u = float(u[-1])
-    shape = classify_shape(*_surface_parts(case, final_u), case.sample.radius, H)
     train_end = min(train.end_time, case.run.duration)
     at_train_end = np.nonzero(np.isclose(times, train_end, rtol=0, atol=1e-12 * max(train_end, 1.0)))[0]
     train_end_u = float(u[at_train_end[-1]]) if at_train_end.size else float(np.interp(train_end, times, u))
+    # the shape that forms: the class at the end of the train (as levels 2 and 3)
+    shape = classify_shape(*_surface_parts(case, train_end_u), case.sample.radius, H)
     regime, regime_details = simulated_regime(case, solution)
     counters = solution.counters
     inflow = float(hist[-1, kernels.COL_INFLOW]) * area

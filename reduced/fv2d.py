@@ -499,10 +499,16 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
         top_r, top_z, side_r, side_z = surface_profile(problem, grid, kin)
         profiles[float(t)] = (np.concatenate([top_r, side_r]), np.concatenate([top_z, side_z]))
         fields.append(field_snapshot(problem, grid, J, t, kin))
-    kin = kinematics(problem, grid, solution.J)
+    train_end = min(case.train.end_time, float(hist[-1, kernels.COL_T]))
+    # the shape that forms: the class at the end of the train (as levels 1 and 3)
+    shape_J = solution.J
+    for t, J_snapshot in solution.snapshots.items():
+        if abs(t - train_end) <= 1e-9 * max(train_end, 1.0):
+            shape_J = J_snapshot
+    kin = kinematics(problem, grid, shape_J)
     top_r, top_z, side_r, side_z = surface_profile(problem, grid, kin)
     shape = classify_shape(top_r, top_z, side_r, side_z, problem.radius, problem.thickness)
-    train_end = min(case.train.end_time, float(hist[-1, kernels.COL_T]))
+    kin = kinematics(problem, grid, solution.J)  # the final state, for the diagnostics below
     at_end = np.nonzero(hist[:, kernels.COL_T] <= train_end * (1 + 1e-12))[0]
     train_end_umax = float(hist[at_end[-1], kernels.COL_UMAX]) if at_end.size else float("nan")
     V = grid.V
