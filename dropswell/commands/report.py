@@ -25,14 +25,28 @@ def add_arguments(parser):
                         help="where the runs are cached (default: OUT/report-runs); a re-run with the same store "
                              "reuses every finished run")
     parser.add_argument("--no-regime-map", action="store_true", help="skip the regime maps")
+    parser.add_argument("--materials", default="published,calibrated",
+                        help="comma-separated material presets to include (default: %(default)s)")
+    parser.add_argument("--contacts", default="continuous,puddle",
+                        help="comma-separated contact models to include (default: %(default)s)")
+
+
+def _choices(option, text, allowed):
+    from hierarchy.errors import InputError
+
+    items = tuple(item.strip() for item in text.split(",") if item.strip())
+    if not items or any(item not in allowed for item in items):
+        raise InputError(option, text, "a comma-separated list of: " + ", ".join(allowed))
+    return items
 
 
 def execute(args):
-    from dropswell.report import ReportOptions, build_report
+    from dropswell.report import CONTACTS, MATERIALS, ReportOptions, build_report
 
     options = ReportOptions(quick=args.quick, model=args.model, resolution=args.resolution, workers=args.workers,
                             executor=args.executor, scheduler=args.scheduler, regime_map=not args.no_regime_map,
-                            store=args.store)
+                            store=args.store, materials=_choices("--materials", args.materials, tuple(MATERIALS)),
+                            contacts=_choices("--contacts", args.contacts, CONTACTS))
     result = build_report(args.out, options)
     return {"out": args.out, "validation": f"{args.out}/validation.md", "figures": list(result["figures"].values()),
             "computed_runs": result["computed_runs"], "failed_runs": result["failed_runs"],
