@@ -20,12 +20,14 @@ Rule (thresholds chosen on that description and documented in docs/theory.md):
    more near the top than at the bottom (by more than that tolerance times
    ``u_max``): **uniform**.
 2. ``bulge`` = outward radial displacement of the side wall near the top minus
-   that at the bottom. If the swelling reaches the edge of the top (axial
-   displacement at the top's outer edge at least ``EDGE_FRACTION`` of
-   ``u_max``: the swollen region spans the width, "R_d ~ L") and
+   that at the bottom. If the swollen region spans the width (the radius where
+   the top's displacement has fallen to half its axis value is at least
+   ``SPAN_FRACTION`` of the top's outer radius: "R_d ~ L") and
    ``bulge > mushroom_bulge * u_max``: **mushroom**. A localised swelling in a
-   wide sample also pushes the side wall out elastically (the FE shows up to
-   0.3 ``u_max`` in case vi), which is not a mushroom.
+   wide sample also pushes the side wall out elastically (the FE shows 0.3
+   ``u_max`` in case vi), which is not a mushroom; and the FE's mushroom has a
+   domed top whose corner is pulled out and down, so the displacement at the
+   corner itself is no measure of the span.
 3. Otherwise the swelling is localised. ``plateau`` = radius out to which the
    top stays within ``plateau_drop`` (5%) of its axis value, relative to the
    radius where the displacement has fallen to half of it. Flat (``plateau >=
@@ -38,7 +40,7 @@ import numpy as np
 
 UNIFORM_TOLERANCE = 0.05
 MUSHROOM_BULGE = 0.25
-EDGE_FRACTION = 0.3
+SPAN_FRACTION = 0.6  # FE mushroom (case iii): 0.75; localised mesa/cap (a / R_s = 0.4): 0.4-0.5
 PLATEAU_DROP = 0.05
 MESA_PLATEAU = 0.5
 
@@ -70,14 +72,14 @@ def classify_shape(
     flat = (u_max - float(np.min(u_top))) <= UNIFORM_TOLERANCE * u_max
     if flat and abs(bulge) <= MUSHROOM_BULGE * u_max:
         return "uniform"
-    spans_width = u_top[-1] >= EDGE_FRACTION * u_max
+    u_axis = u_top[0]
+    half = np.nonzero(u_top < 0.5 * max(u_axis, 0.0))[0] if u_axis > 0 else np.array([0])
+    r_half = top_r[half[0]] if half.size else top_r[-1]
+    spans_width = r_half >= SPAN_FRACTION * top_r[-1]
     if spans_width and bulge > MUSHROOM_BULGE * u_max:
         return "mushroom"
-    u_axis = u_top[0]
     if not u_axis > 0:
         return "cap"
-    half = np.nonzero(u_top < 0.5 * u_axis)[0]
-    r_half = top_r[half[0]] if half.size else top_r[-1]
     drop = np.nonzero(u_top < (1.0 - PLATEAU_DROP) * u_axis)[0]
     r_plateau = top_r[drop[0]] if drop.size else top_r[-1]
     return "mesa" if r_plateau >= MESA_PLATEAU * r_half else "cap"
