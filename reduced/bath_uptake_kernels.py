@@ -45,7 +45,10 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .fv1d_law import _COMPILED as _LAW  # hierarchy.constitutive compiled by numba
+from .compiled_law import COMPILED as _LAW  # hierarchy.constitutive compiled by numba
+from .compiled_law import invalidate_stale_cache
+
+invalidate_stale_cache(__file__)  # kernels inline the law: drop them when it changes
 
 _mixing_potential = _LAW["mixing_potential"]
 _lat_mu = _LAW["lateral_chemical_potential"]

@@ -32,7 +32,7 @@ import math
 import numba
 import numpy as np
 
-from .fv1d_law import invalidate_stale_cache, lateral_effective_diffusivity, lateral_kirchhoff_potential
+from .compiled_law import invalidate_stale_cache, lateral_effective_diffusivity, lateral_kirchhoff_potential
 
 # numba's cache of these kernels embeds the compiled constitutive functions but is
 # keyed on this file only: drop it when hierarchy/constitutive.py has changed

@@ -48,6 +48,9 @@ from .fv2d_law import (
     c_radial_kirchhoff_potential as radial_potential,
     c_radial_mobility as radial_mobility,
 )
+from .compiled_law import invalidate_stale_cache
+
+invalidate_stale_cache(__file__)  # kernels inline the law: drop them when it changes
 
 GAMMA = 2.0 - math.sqrt(2.0)
 ERROR_CONSTANT = (-3.0 * GAMMA ** 2 + 4.0 * GAMMA - 2.0) / (12.0 * (2.0 - GAMMA))

@@ -2,8 +2,8 @@
 
 Nothing of ``mu(J)`` is re-derived here: the functions of
 :mod:`hierarchy.constitutive` are re-bound to a namespace whose names point at
-compiled callees and compiled with ``numba.njit(cache=True)`` (the same
-technique as :mod:`reduced.fv1d_law`; the bytecode is that of
+compiled callees and compiled with ``numba.njit(cache=True)`` (by
+:mod:`reduced.compiled_law`, shared with level 1; the bytecode is that of
 ``hierarchy/constitutive.py``).
 
 The level-2 closure (docs/parts/fv2d.md) gives every cell a deformation
@@ -52,32 +52,13 @@ def radial_kirchhoff_potential(J, chi, G, RT, omega, a_r, a, D):
     return D / (a_r * a_r) * (mixing + elastic)
 
 
-# callees before callers
-_ORDER = (
-    "mixing_potential",
-    "mixing_potential_dJ",
-    "chemical_potential",
-    "lateral_pressure",
-    "lateral_chemical_potential",
-    "lateral_chemical_potential_dJ",
-    "lateral_effective_diffusivity",
-    "_lateral_kirchhoff_antiderivative",
-    "lateral_kirchhoff_potential",
-)
-
-
 def _compile():
-    namespace = {"np": np, "__name__": _law.__name__}
-    compiled = {}
-    for name in _ORDER:
-        original = getattr(_law, name)
-        rebound = types.FunctionType(original.__code__, namespace, name, original.__defaults__, original.__closure__)
-        rebound.__qualname__ = original.__qualname__
-        jitted = numba.njit(cache=True)(rebound)
-        namespace[name] = jitted
-        compiled[name] = jitted
-    # the two radial functions, compiled against the compiled core
-    own = {"np": np, "__name__": __name__, "lateral_chemical_potential_dJ": compiled["lateral_chemical_potential_dJ"]}
+    """The compiled core (shared with every compiled model) plus the two radial
+    functions, compiled against it."""
+    from .compiled_law import COMPILED as core
+
+    compiled = dict(core)
+    own = {"np": np, "__name__": __name__, "lateral_chemical_potential_dJ": core["lateral_chemical_potential_dJ"]}
     for fn in (radial_mobility, radial_kirchhoff_potential):
         rebound = types.FunctionType(fn.__code__, own, fn.__name__)
         rebound.__qualname__ = "compiled_" + fn.__qualname__

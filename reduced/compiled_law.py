@@ -1,4 +1,5 @@
-"""The constitutive functions of :mod:`hierarchy.constitutive`, compiled by numba.
+"""The constitutive functions of :mod:`hierarchy.constitutive`, compiled by numba,
+once, for every compiled model (levels 1 and 2, bath uptake).
 
 No physics is re-derived here. The functions of ``hierarchy.constitutive``
 call each other (``lateral_effective_diffusivity`` calls
@@ -54,11 +55,11 @@ def _compile_law():
     return compiled
 
 
-_COMPILED = _compile_law()
+COMPILED = _compile_law()  # name -> compiled function
 
-lateral_chemical_potential = _COMPILED["lateral_chemical_potential"]
-lateral_effective_diffusivity = _COMPILED["lateral_effective_diffusivity"]
-lateral_kirchhoff_potential = _COMPILED["lateral_kirchhoff_potential"]
+lateral_chemical_potential = COMPILED["lateral_chemical_potential"]
+lateral_effective_diffusivity = COMPILED["lateral_effective_diffusivity"]
+lateral_kirchhoff_potential = COMPILED["lateral_kirchhoff_potential"]
 
 
 def invalidate_stale_cache(kernel_file: str) -> None:
