@@ -53,6 +53,7 @@ class ReportOptions:
     progress: bool | None = None
     regime_map: bool = True
     store: Path | None = None  # where the runs are kept (default DIR/report-runs); not part of the report
+    reuse_only: bool = False  # render from the finished runs in the store, compute nothing (missing runs are listed)
     materials: tuple = tuple(MATERIALS)
     contacts: tuple = CONTACTS
 
@@ -109,8 +110,11 @@ def compute_runs(out_dir: Path, options: ReportOptions) -> tuple[Runs, dict]:
     labelled = [(label, sweep, sweep.points()) for label, sweep in _sweeps(options)]
     # the heavy model first so no core idles at the end
     labelled.sort(key=lambda item: item[1].model == "fv1d")
-    counts = compute([(sweep, points) for _, sweep, points in labelled], store, options.executor, options.workers,
-                     options.scheduler, options.progress, desc="report runs")
+    if options.reuse_only:
+        counts = {"computed": 0}
+    else:
+        counts = compute([(sweep, points) for _, sweep, points in labelled], store, options.executor,
+                         options.workers, options.scheduler, options.progress, desc="report runs")
     runs = Runs()
     for (base, material, contact), sweep, points in labelled:
         for point in points:
@@ -354,8 +358,11 @@ def _first_emptying(record):
     return float(empty[0]) if empty.size else float("nan")
 
 
-def _verdict(ok: bool, text: str) -> tuple[str, str]:
-    return ("agrees" if ok else "disagrees"), text
+def _judge(value, agrees: bool) -> str:
+    """'agrees' / 'disagrees', or 'no result' when the run is missing or failed (NaN)."""
+    if isinstance(value, float) and value != value:
+        return "no result"
+    return "agrees" if agrees else "disagrees"
 
 
 def statements(runs: Runs, options: ReportOptions) -> list[dict]:
@@ -406,25 +413,25 @@ def statements(runs: Runs, options: ReportOptions) -> list[dict]:
     centre_stretch = per_combo(lambda m, c: 1 + _summary(runs.get("seed-cylinder", m, c), "center_displacement_m")
                                / cylinder.sample.thickness)
     add("case iii centre stretch after 10 min", "about 1.1", fmt(centre_stretch),
-        "; ".join(f"{m}/{c}: {'agrees' if abs(v - 1.1) <= 0.05 else 'disagrees'}" for (m, c), v in centre_stretch.items()),
+        "; ".join(f"{m}/{c}: {_judge(v, abs(v - 1.1) <= 0.05)}" for (m, c), v in centre_stretch.items()),
         "(delta + u_centre)/delta of the cylinder; |difference| <= 0.05 counts as agreement")
     umax_iii = per_combo(lambda m, c: _summary(runs.get("seed-cylinder", m, c), "max_displacement_m"))
     add("case iii max displacement", "about 1 mm", fmt(umax_iii, " mm", 1e3),
-        "; ".join(f"{m}/{c}: {'agrees' if 0.8e-3 <= v <= 1.2e-3 else 'disagrees'}" for (m, c), v in umax_iii.items()),
+        "; ".join(f"{m}/{c}: {_judge(v, 0.8e-3 <= v <= 1.2e-3)}" for (m, c), v in umax_iii.items()),
         "within ±20% counts as agreement")
     umax_iv = per_combo(lambda m, c: _summary(runs.get("case-iv", m, c), "train_end_max_displacement_m"))
     add("case iv max displacement", "0.18 mm", fmt(umax_iv, " mm", 1e3),
-        "; ".join(f"{m}/{c}: {'agrees' if abs(v - 0.18e-3) <= 0.036e-3 else 'disagrees'}" for (m, c), v in umax_iv.items()),
+        "; ".join(f"{m}/{c}: {_judge(v, abs(v - 0.18e-3) <= 0.036e-3)}" for (m, c), v in umax_iv.items()),
         "within ±20%; a 0.1 mm film swollen to the constrained J_eq rises (J_eq - J0) x 0.1 mm / J0")
     disc = load_case("seed-disc")
     stretch_v = per_combo(lambda m, c: 1 + _summary(runs.get("seed-disc", m, c), "max_displacement_m")
                           / disc.sample.thickness)
     add("case v max stretch", "1.5 ± 0.1", fmt(stretch_v),
-        "; ".join(f"{m}/{c}: {'agrees' if abs(v - 1.5) <= 0.1 else 'disagrees'}" for (m, c), v in stretch_v.items()),
+        "; ".join(f"{m}/{c}: {_judge(v, abs(v - 1.5) <= 0.1)}" for (m, c), v in stretch_v.items()),
         "(delta + u_max)/delta of the disc at 7 min")
     imbibed = per_combo(lambda m, c: _summary(runs.get("seed-disc", m, c), "absorbed_volume_m3") / disc.train.dispensed_volume)
     add("case v imbibed fraction of 280 uL in 7 min", "97%", fmt(imbibed, "", 100, 3) + " (%)",
-        "; ".join(f"{m}/{c}: {'agrees' if abs(v - 0.97) <= 0.05 else 'disagrees'}" for (m, c), v in imbibed.items()),
+        "; ".join(f"{m}/{c}: {_judge(v, abs(v - 0.97) <= 0.05)}" for (m, c), v in imbibed.items()),
         "the paper's FE used a time-averaged contact area tuned to imbibe 97%; the puddle model is supply-limited")
     shapes = {name: per_combo(lambda m, c, name=name: _summary(runs.get(name, m, c), "shape", "failed")) for name in CASES}
     add("shapes: mushroom ii, iii; mesa iv, v; cap vi", ", ".join(f"{n[5:]}: {s}" for n, s in PAPER_SHAPES.items()),
@@ -641,8 +648,8 @@ def render_markdown(result: dict, options: ReportOptions, out_dir: Path) -> str:
     lines += [
         "## 6. The paper's statements and the product's numbers",
         "",
-        "Each row for both material presets (published, calibrated) and both contact models "
-        "(continuous as in the paper, supply-limited puddle).",
+        "Each row for the material presets (" + ", ".join(options.materials) + ") and contact models ("
+        + ", ".join(options.contacts) + ") of this run; continuous is the paper's model, puddle the supply-limited one.",
         "",
         _markdown_table(result["statements"], ["statement", "paper", "product", "verdict", "reason"]),
         "",

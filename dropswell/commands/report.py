@@ -25,6 +25,9 @@ def add_arguments(parser):
                         help="where the runs are cached (default: OUT/report-runs); a re-run with the same store "
                              "reuses every finished run")
     parser.add_argument("--no-regime-map", action="store_true", help="skip the regime maps")
+    parser.add_argument("--reuse-only", action="store_true",
+                        help="render from the runs already finished in the store, compute nothing "
+                             "(missing runs are listed in the report)")
     parser.add_argument("--materials", default="published,calibrated",
                         help="comma-separated material presets to include (default: %(default)s)")
     parser.add_argument("--contacts", default="continuous,puddle",
@@ -45,7 +48,7 @@ def execute(args):
 
     options = ReportOptions(quick=args.quick, model=args.model, resolution=args.resolution, workers=args.workers,
                             executor=args.executor, scheduler=args.scheduler, regime_map=not args.no_regime_map,
-                            store=args.store, materials=_choices("--materials", args.materials, tuple(MATERIALS)),
+                            store=args.store, reuse_only=args.reuse_only, materials=_choices("--materials", args.materials, tuple(MATERIALS)),
                             contacts=_choices("--contacts", args.contacts, CONTACTS))
     result = build_report(args.out, options)
     return {"out": args.out, "validation": f"{args.out}/validation.md", "figures": list(result["figures"].values()),
