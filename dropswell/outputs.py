@@ -65,17 +65,6 @@ def write_profiles(profiles: dict, out_dir: Path, name: str = "profiles.csv", co
                 writer.writerow([repr(float(time)), repr(float(a)), repr(float(b))])
 
 
-def read_profiles(path: Path) -> dict[float, tuple[np.ndarray, np.ndarray]]:
-    """Inverse of :func:`write_profiles` for ``profiles.csv``."""
-    data = np.genfromtxt(path, delimiter=",", names=True)
-    data = np.atleast_1d(data)
-    out = {}
-    for time in np.unique(data["time_s"]):
-        rows = data[data["time_s"] == time]
-        out[float(time)] = (np.asarray(rows["r_m"]), np.asarray(rows["z_m"]))
-    return out
-
-
 def write_fields(result: RunResult, out_dir: Path) -> None:
     """XDMF time series (meshio) that ParaView opens: fields.xdmf + fields.h5."""
     if not result.fields:

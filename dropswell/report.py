@@ -29,6 +29,8 @@ from hierarchy.case import load_case
 from hierarchy.classify import classify
 from hierarchy.equilibrium import equilibrium_stretch, equilibrium_swelling
 
+from .figures import _pyplot
+
 MATERIALS = {"published": "pdms33-hexane", "calibrated": "pdms33-hexane-calibrated"}
 CONTACTS = ("continuous", "puddle")
 DIFFUSIVITIES = ("2.6e-9 m^2/s", "6.1e-9 m^2/s", "7.0e-9 m^2/s")
@@ -167,15 +169,6 @@ def _top_part(r, z):
 # ---------------------------------------------------------------------------
 # figures
 # ---------------------------------------------------------------------------
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _combo_label(material, contact):
     return f"{material} material, {contact} contact"
 
@@ -236,6 +229,17 @@ def _silhouette(ax, r, z, color="0.4"):
     ax.fill(polygon_r, polygon_z, color=color, alpha=0.8, lw=0)
 
 
+def _shape_panel(ax, case, record, time_s, lw):
+    """Mirrored silhouette of the run at ``time_s`` over the reference outline; z (m) or None."""
+    if not _ok(record):
+        return None
+    _, r, z = _profile(record, time_s)
+    _silhouette(ax, r * 1e3, z * 1e3)
+    R, H = case.sample.radius * 1e3, case.sample.thickness * 1e3
+    ax.plot([-R, -R, R, R], [0, H, H, 0], color="r", lw=lw, ls="--")
+    return z
+
+
 def plot_side_views(runs: Runs, experiment: str, options: ReportOptions, path: Path) -> Path:
     """Paper Fig. 3a / 4a: side views (mirrored silhouettes) at the output times, D = 6.1e-9."""
     plt = _pyplot()
@@ -248,11 +252,7 @@ def plot_side_views(runs: Runs, experiment: str, options: ReportOptions, path: P
         record = runs.get(experiment, material, contact, NOMINAL_D)
         for col, t in enumerate(times):
             ax = axes[row, col]
-            if _ok(record):
-                _, r, z = _profile(record, t)
-                _silhouette(ax, r * 1e3, z * 1e3)
-                R, H = case.sample.radius * 1e3, case.sample.thickness * 1e3
-                ax.plot([-R, -R, R, R], [0, H, H, 0], color="r", lw=0.6, ls="--")
+            _shape_panel(ax, case, record, t, lw=0.6)
             ax.set_aspect("equal")
             ax.tick_params(labelsize=6)
             if row == 0:
@@ -267,7 +267,7 @@ def plot_side_views(runs: Runs, experiment: str, options: ReportOptions, path: P
 
 
 def plot_case_shapes(runs: Runs, options: ReportOptions, path: Path) -> Path:
-    """Paper Fig. 5a: top-surface displacement at the end of the train, cases ii-vi."""
+    """Paper Fig. 5a: side views at the end of the train, cases ii-vi."""
     plt = _pyplot()
     combos = _combos(options)
     fig, axes = plt.subplots(len(combos), len(CASES), figsize=(2.7 * len(CASES), 2.1 * len(combos)),
@@ -277,12 +277,9 @@ def plot_case_shapes(runs: Runs, options: ReportOptions, path: Path) -> Path:
         for row, (material, contact) in enumerate(combos):
             ax = axes[row, col]
             record = runs.get(name, material, contact)
-            if _ok(record):
-                _, r, z = _profile(record, case.train.end_time)
-                _silhouette(ax, r * 1e3, z * 1e3)
-                R, H = case.sample.radius * 1e3, case.sample.thickness * 1e3
-                ax.plot([-R, -R, R, R], [0, H, H, 0], color="r", lw=0.5, ls="--")
-                ax.set_ylim(0, max(z.max() * 1e3 * 1.15, H * 1.3))
+            z = _shape_panel(ax, case, record, case.train.end_time, lw=0.5)
+            if z is not None:
+                ax.set_ylim(0, max(z.max() * 1e3 * 1.15, case.sample.thickness * 1e3 * 1.3))
                 shape = _summary(record, "shape", "?")
                 ax.text(0.02, 0.95, f"{shape}\nu_max at train end {_summary(record, 'train_end_max_displacement_m') * 1e3:.2f} mm",
                         transform=ax.transAxes, va="top", fontsize=7)

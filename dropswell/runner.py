@@ -33,21 +33,22 @@ CHECKPOINT = "checkpoint.pkl"
 
 
 def model_module(name: str):
+    """The module behind ``--model name``; InputError if unknown or unfinished."""
     if name not in MODELS:
         raise InputError("--model", name, "one of: " + ", ".join(MODELS))
     try:
-        return importlib.import_module(MODELS[name])
+        module = importlib.import_module(MODELS[name])
     except ModuleNotFoundError as error:
         if error.name and MODELS[name].startswith(error.name):
             raise InputError("--model", name, f"an available model (module {MODELS[name]} is not installed)") from None
         raise
+    if not hasattr(module, "simulate"):
+        raise InputError("--model", name, "an available model (this one is not implemented yet)")
+    return module
 
 
 def simulate(case: Case, model: str, options: RunOptions | None = None) -> RunResult:
-    module = model_module(model)
-    if not hasattr(module, "simulate"):
-        raise InputError("--model", model, "an available model (this one is not implemented yet)")
-    return module.simulate(case, options or RunOptions())
+    return model_module(model).simulate(case, options or RunOptions())
 
 
 def case_hash(case: Case, model: str) -> str:
@@ -132,8 +133,6 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
     from .outputs import write_outputs
 
     module = model_module(model)
-    if not hasattr(module, "simulate"):
-        raise InputError("--model", model, "an available model (this one is not implemented yet)")
     out_dir = Path(out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -25,6 +25,7 @@ DIMENSIONS = {
     "surface_tension": ("[mass] / [time] ** 2", "N / m"),
     "density": ("[mass] / [length] ** 3", "kg / m ** 3"),
     "mass": ("[mass]", "kg"),
+    "chemical_potential": ("[mass] * [length] ** 2 / [time] ** 2 / [substance]", "J / mol"),
     "dimensionless": ("", ""),
 }
 
@@ -71,6 +72,7 @@ def _example_unit(dimension: str) -> str:
         "length": "mm", "volume": "uL", "time": "s", "pressure": "kPa",
         "diffusivity": "m^2/s", "molar_volume": "cm^3/mol", "molar_mass": "g/mol",
         "temperature": "K", "surface_tension": "mN/m", "density": "g/cm^3", "mass": "g",
+        "chemical_potential": "J/mol",
     }[dimension]
 
 

@@ -18,9 +18,9 @@ def add_arguments(parser):
 
 def execute(args):
     from hierarchy.equilibrium import equilibrium_stretch, equilibrium_swelling
-    from hierarchy.units import parse_quantity, registry
+    from hierarchy.units import parse_quantity
 
-    mu = _parse_potential(args.solvent_potential)
+    mu = parse_quantity(args.solvent_potential, "chemical_potential", "--solvent-potential")
     material = args.case.material
     J = equilibrium_swelling(material, args.constraint, mu)
     return {
@@ -33,15 +33,3 @@ def execute(args):
         "shear_modulus_Pa": material.shear_modulus,
     }
 
-
-def _parse_potential(text):
-    from hierarchy.errors import InputError
-    from hierarchy.units import registry
-
-    try:
-        quantity = registry().Quantity(text)
-        if getattr(quantity, "dimensionless", True):
-            return float(getattr(quantity, "magnitude", quantity))
-        return float(quantity.to("J/mol").magnitude)
-    except Exception:
-        raise InputError("--solvent-potential", text, "a chemical potential such as '-100 J/mol' or a number in J/mol") from None
