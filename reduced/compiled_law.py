@@ -62,22 +62,26 @@ lateral_effective_diffusivity = COMPILED["lateral_effective_diffusivity"]
 lateral_kirchhoff_potential = COMPILED["lateral_kirchhoff_potential"]
 
 
-def invalidate_stale_cache(kernel_file: str) -> None:
+def invalidate_stale_cache(kernel_file: str, *depends: str) -> None:
     """Delete numba's cached kernels of ``kernel_file`` if ``hierarchy/constitutive.py``
-    changed since they were compiled.
+    (or one of the other compiled modules ``depends`` the kernels call) changed
+    since they were compiled.
 
     numba keys a cached function on its own source file only; kernels that call
     the constitutive functions inline them, so an edit of the law would
-    otherwise leave stale physics in the cache. The source hash of the law is
-    kept in a stamp file next to the cache (default cache location only; with
-    ``NUMBA_CACHE_DIR`` set the caller owns the cache).
+    otherwise leave stale physics in the cache. The source hash of the law (and
+    of ``depends``) is kept in a stamp file next to the cache (default cache
+    location only; with ``NUMBA_CACHE_DIR`` set the caller owns the cache).
     """
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     kernel = Path(kernel_file)
     cache_dir = kernel.parent / "__pycache__"
     try:
-        digest = hashlib.sha256(Path(_law.__file__).read_bytes()).hexdigest()[:20]
+        sources = hashlib.sha256(Path(_law.__file__).read_bytes())
+        for path in depends:
+            sources.update(Path(path).read_bytes())
+        digest = sources.hexdigest()[:20]
         stamp = cache_dir / f"{kernel.stem}.law-hash"
         if stamp.exists() and stamp.read_text().strip() == digest:
             return

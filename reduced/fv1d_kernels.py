@@ -20,48 +20,38 @@ Discretisation (see docs/parts/fv1d.md):
   local-error estimate of Bank et al. (1985); Newton on each stage with the
   Thomas algorithm (the Jacobian is tridiagonal and an M-matrix since
   ``dPhi/dJ = D_eff > 0``), step halving whenever an iterate would leave
-  ``J > 1``.
+  ``J > 1``. The stages, the Newton damping, the step control and the
+  puddle's emptying are those of :mod:`reduced.trbdf2`, shared with level 2;
+  this module supplies the residual, its Jacobian and the linear solve.
 * puddle (volume per footprint area ``q``): ``dq/dt = -F_top / J0``, integrated
   by the same stages, so ``sum h J + J0 q`` is invariant to round-off.
 """
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 
+from . import trbdf2
 from .compiled_law import invalidate_stale_cache, lateral_effective_diffusivity, lateral_kirchhoff_potential
+from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
+    BATH, CNT_EMPTIED, CNT_LINESEARCH, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_REJECTED, CNT_ROOT, CNT_ROWS, CNT_STEPS,
+    CONTINUOUS, FAIL_NEWTON, FAIL_ROWS, FAIL_STEPS, FLAG_ARRIVAL, FLAG_BEFORE_ARRIVAL, FLAG_CONTACT_END, FLAG_EMPTIED,
+    FLAG_END, FLAG_OUTPUT, FLAG_START, FLAG_STEP, NEWTON_CONVERGED, NEWTON_DIVERGED, NEWTON_MAX_ITER, OK, PUDDLE,
+    newton_update, ramp_fraction,
+)
 
-# numba's cache of these kernels embeds the compiled constitutive functions but is
-# keyed on this file only: drop it when hierarchy/constitutive.py has changed
-invalidate_stale_cache(__file__)
+# numba's cache of these kernels embeds the compiled constitutive functions and
+# the shared stepping of reduced.trbdf2 but is keyed on this file only: drop it
+# when hierarchy/constitutive.py or reduced/trbdf2.py has changed
+invalidate_stale_cache(__file__, trbdf2.__file__)
 
-GAMMA = 2.0 - math.sqrt(2.0)
-# local error constant of TR-BDF2: LTE = C h^3 y'''
-ERROR_CONSTANT = (-3.0 * GAMMA ** 2 + 4.0 * GAMMA - 2.0) / (12.0 * (2.0 - GAMMA))
-BDF_A = 1.0 / (GAMMA * (2.0 - GAMMA))
-BDF_B = -((1.0 - GAMMA) ** 2) / (GAMMA * (2.0 - GAMMA))
-BDF_C = (1.0 - GAMMA) / (2.0 - GAMMA)
-
-# contact modes
-PUDDLE, CONTINUOUS, BATH, INSULATED = 0, 1, 2, 3
+# contact modes beyond the shared PUDDLE, CONTINUOUS, BATH
+INSULATED = 3
 # history columns
 (COL_T, COL_V, COL_Q, COL_WET, COL_INFLOW, COL_JMIN, COL_JMAX, COL_FLAG) = range(8)
 N_COLUMNS = 8
-# history row flags (bits)
-FLAG_STEP, FLAG_BEFORE_ARRIVAL, FLAG_ARRIVAL, FLAG_OUTPUT, FLAG_EMPTIED, FLAG_CONTACT_END, FLAG_START, FLAG_END = (
-    1, 2, 4, 8, 16, 32, 64, 128)
-# counters
-(CNT_STEPS, CNT_REJECTED, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_ROOT, CNT_ROWS, CNT_EMPTIED, CNT_LINESEARCH) = range(8)
 N_COUNTERS = 8
-# status
-OK, FAIL_NEWTON, FAIL_STEPS, FAIL_ROWS = 0, 1, 2, 3
-
-NEWTON_MAX_ITER = 30
-NEWTON_TOL = 1e-10  # max |delta J| at convergence (absolute; J is O(1))
-J_FLOOR = 1.0 + 1e-12  # the dry state J = 1 is a log singularity
 
 
 @numba.njit(cache=True)
@@ -105,7 +95,8 @@ def thomas(lower, diag, upper, rhs, work, x):
 
 @numba.njit(cache=True)
 def newton_stage(J, B, k, h, dist, c, wet, phi_b, w, counters):
-    """Solve ``h J - k R(J) = B`` for ``J`` in place (start: the value in ``J``).
+    """Solve ``h J - k R(J) = B`` for ``J`` in place (start: the value in ``J``),
+    damped by :func:`reduced.trbdf2.newton_update`.
 
     ``w`` is a (9, n) work array. Returns ``(converged, F_top)``.
     """
@@ -135,28 +126,10 @@ def newton_stage(J, B, k, h, dist, c, wet, phi_b, w, counters):
                 up[i] = 0.0
             di[i] = h[i] - k * dRdJ
         thomas(lo, di, up, rhs, tmp, dx)
-        counters[CNT_NEWTON] += 1
-        # damping: every iterate keeps J > 1
-        scale = 1.0
-        for _ in range(60):
-            ok = True
-            for i in range(n):
-                if not (J[i] + scale * dx[i] > J_FLOOR):
-                    ok = False
-                    break
-            if ok:
-                break
-            scale *= 0.5
-            counters[CNT_LINESEARCH] += 1
-        biggest = 0.0
-        for i in range(n):
-            step = scale * dx[i]
-            J[i] += step
-            if abs(step) > biggest:
-                biggest = abs(step)
-        if not (biggest == biggest):  # NaN
+        outcome = newton_update(J, dx, counters)
+        if outcome == NEWTON_DIVERGED:
             return False, 0.0
-        if biggest <= NEWTON_TOL and scale == 1.0:
+        if outcome == NEWTON_CONVERGED:
             evaluate(J, c, phi, deff)
             top = 0.0
             if wet:
@@ -170,81 +143,48 @@ def newton_stage(J, B, k, h, dist, c, wet, phi_b, w, counters):
 def boundary_value(t, wet_since, J_start, J_wet, ramp):
     """Surface value while wet: ``J_wet``, or a linear ramp in ``J`` from the top
     cell's value at wetting to ``J_wet`` over ``ramp`` seconds."""
-    if ramp <= 0.0:
-        return J_wet
-    s = (t - wet_since) / ramp
+    s = ramp_fraction(t, wet_since, ramp)
     if s >= 1.0:
         return J_wet
-    if s < 0.0:
-        s = 0.0
     return J_start + (J_wet - J_start) * s
 
 
 @numba.njit(cache=True)
+def _surface_potential(t, c, wet, wet_since, J_start, J_wet, ramp):
+    """``Phi_b`` at ``t`` while wet (0 otherwise)."""
+    if not wet:
+        return 0.0
+    return lateral_kirchhoff_potential(boundary_value(t, wet_since, J_start, J_wet, ramp),
+                                       c[0], c[1], c[2], c[3], c[4], c[5])
+
+
+@numba.njit(cache=True, inline="always")
+def _stage_rate(args, J, t, R):
+    h, dist, c, wet, wet_since, J_start, J_wet, ramp, w, counters = args
+    evaluate(J, c, w[0], w[1])
+    return residual(w[0], dist, h[0], c[4] * c[4], wet, _surface_potential(t, c, wet, wet_since, J_start, J_wet, ramp),
+                    R)
+
+
+@numba.njit(cache=True, inline="always")
+def _stage_solve(args, J, B, k, t_stage):
+    h, dist, c, wet, wet_since, J_start, J_wet, ramp, w, counters = args
+    phi_b = _surface_potential(t_stage, c, wet, wet_since, J_start, J_wet, ramp)
+    return newton_stage(J, B, k, h, dist, c, wet, phi_b, w, counters)
+
+
+@numba.njit(cache=True, inline="always")  # into run_column: a level-1 step is short (~15 us)
 def trbdf2_step(Jn, t, dt, h, dist, c, wet, wet_since, J_start, J_wet, ramp, J0,
                 Jg, J1, est, w, B, fn, counters):
     """One TR-BDF2 step from ``(t, Jn)``. Writes ``Jg`` (stage), ``J1`` (end),
     ``est`` (local error estimate per cell).
 
     Returns ``(converged, Ftop_n, Ftop_g, Ftop_1)``: the top inflow at the three
-    stage points, which :func:`stage_combine` integrates like ``J`` itself.
+    stage points, which :func:`reduced.trbdf2.stage_combine` integrates like ``J``
+    itself. The stages are those of :func:`reduced.trbdf2.step`.
     """
-    n = Jn.size
-    chi, G, RT, omega, l0, D = c[0], c[1], c[2], c[3], c[4], c[5]
-    l0sq = l0 * l0
-    phi = w[0]
-    deff = w[1]
-    R = w[2]
-    phi_bn = 0.0
-    if wet:
-        phi_bn = lateral_kirchhoff_potential(boundary_value(t, wet_since, J_start, J_wet, ramp), chi, G, RT, omega, l0, D)
-    evaluate(Jn, c, phi, deff)
-    Fn = residual(phi, dist, h[0], l0sq, wet, phi_bn, R)
-    for i in range(n):
-        fn[i] = R[i] / h[i]
-    # stage 1: trapezoidal rule to t + gamma dt
-    k1 = 0.5 * GAMMA * dt
-    phi_bg = 0.0
-    if wet:
-        phi_bg = lateral_kirchhoff_potential(
-            boundary_value(t + GAMMA * dt, wet_since, J_start, J_wet, ramp), chi, G, RT, omega, l0, D)
-    for i in range(n):
-        B[i] = h[i] * Jn[i] + k1 * R[i]
-        Jg[i] = Jn[i]
-    ok, Fg = newton_stage(Jg, B, k1, h, dist, c, wet, phi_bg, w, counters)
-    if not ok:
-        return False, Fn, 0.0, 0.0
-    # stage 2: BDF2 through t, t + gamma dt, t + dt
-    k2 = BDF_C * dt
-    phi_b1 = 0.0
-    if wet:
-        phi_b1 = lateral_kirchhoff_potential(
-            boundary_value(t + dt, wet_since, J_start, J_wet, ramp), chi, G, RT, omega, l0, D)
-    for i in range(n):
-        B[i] = h[i] * (BDF_A * Jg[i] + BDF_B * Jn[i])
-        # predictor: extrapolate through the stage
-        J1[i] = Jn[i] + (Jg[i] - Jn[i]) / GAMMA
-        if not (J1[i] > J_FLOOR):
-            J1[i] = Jg[i]
-    ok, F1 = newton_stage(J1, B, k2, h, dist, c, wet, phi_b1, w, counters)
-    if not ok:
-        return False, Fn, Fg, 0.0
-    # embedded error estimate (Bank et al. 1985, Hosea & Shampine 1996):
-    # 2 C dt (f_n/gamma - f_g/(gamma(1-gamma)) + f_1/(1-gamma)), with the stage
-    # derivatives taken from the stage equations themselves
-    for i in range(n):
-        fg = 2.0 * (Jg[i] - Jn[i]) / (GAMMA * dt) - fn[i]
-        f1 = (J1[i] - BDF_A * Jg[i] - BDF_B * Jn[i]) / k2
-        est[i] = 2.0 * ERROR_CONSTANT * dt * (
-            fn[i] / GAMMA - fg / (GAMMA * (1.0 - GAMMA)) + f1 / (1.0 - GAMMA))
-    return True, Fn, Fg, F1
-
-
-@numba.njit(cache=True)
-def stage_combine(yn, dt, Fn, Fg, F1):
-    """Apply the TR-BDF2 stages to ``dy/dt = F``: the value at ``t + dt``."""
-    yg = yn + 0.5 * GAMMA * dt * (Fn + Fg)
-    return BDF_A * yg + BDF_B * yn + BDF_C * dt * F1
+    return trbdf2.step(_stage_rate, _stage_solve, (h, dist, c, wet, wet_since, J_start, J_wet, ramp, w, counters),
+                       Jn, t, dt, h, Jg, J1, est, B, fn, w[2])
 
 
 @numba.njit(cache=True)
@@ -280,14 +220,45 @@ def _content(J, h, J0):
     return s / J0
 
 
-@numba.njit(cache=True)
-def _error_norm(est, J, tol_abs):
-    e = 0.0
-    for i in range(J.size):
-        r = abs(est[i]) / tol_abs
-        if r > e:
-            e = r
-    return e
+# the callbacks of reduced.trbdf2.advance; ``args`` as built in run_column. Inlined
+# (numba IR) like advance itself: a level-1 step takes ~15 us, and calls that
+# unpack ``args`` are a few per cent of it
+_ADVANCE_ARGS = "J h dist c wet_since J_start J_wet ramp J0 Jg J1 Jtry est w B fn hist counters".split()
+_A_J, _A_H, _A_J0, _A_J1, _A_JTRY, _A_HIST, _A_COUNTERS = (
+    _ADVANCE_ARGS.index(name) for name in ("J", "h", "J0", "J1", "Jtry", "hist", "counters"))
+
+
+@numba.njit(cache=True, inline="always")
+def _step_into(args, wet, t, dt, Jout):
+    J, h, dist, c, wet_since, J_start, J_wet, ramp, J0, Jg, J1, Jtry, est, w, B, fn, hist, counters = args
+    return trbdf2_step(J, t, dt, h, dist, c, wet, wet_since, J_start, J_wet, ramp, J0, Jg, Jout, est, w, B, fn,
+                       counters)
+
+
+@numba.njit(cache=True, inline="always")
+def _attempt(args, wet, t, dt):
+    return _step_into(args, wet, t, dt, args[_A_J1])
+
+
+@numba.njit(cache=True, inline="always")
+def _trial(args, wet, t, s):
+    return _step_into(args, wet, t, s, args[_A_JTRY])
+
+
+@numba.njit(cache=True, inline="always")
+def _failed(args):
+    return OK
+
+
+@numba.njit(cache=True, inline="always")
+def _rejected(args):
+    return None
+
+
+@numba.njit(cache=True, inline="always")
+def _record_step(args, t, q, wet, inflow, flag):
+    J, h, J0, hist, counters = args[_A_J], args[_A_H], args[_A_J0], args[_A_HIST], args[_A_COUNTERS]
+    return _record(hist, counters, t, _content(J, h, J0), q, wet, inflow, J, flag)
 
 
 @numba.njit(cache=True)
@@ -306,12 +277,7 @@ def run_column(J, h, dist, c, J0, J_wet, mode, arrivals, droplet_height, contact
     """
     n = J.size
     w = np.empty((9, n))
-    Jg = np.empty(n)
-    J1 = np.empty(n)
-    Jtry = np.empty(n)
-    est = np.empty(n)
-    B = np.empty(n)
-    fn = np.empty(n)
+    Jg, J1, Jtry, est, B, fn = trbdf2.stage_arrays(n)
     qtol = 1e-10 * droplet_height
     t = 0.0
     q = 0.0  # puddle per area (puddle mode only)
@@ -340,16 +306,14 @@ def run_column(J, h, dist, c, J0, J_wet, mode, arrivals, droplet_height, contact
                     wet = True
                     wet_since = t
                     J_start = J[0]
-                    if fixed_dt <= 0.0:
-                        dt = dt_first
+                    dt = trbdf2.restart_step(dt, fixed_dt, dt_first)
             if not _record(hist, counters, t, _content(J, h, J0), q, wet, inflow, J, FLAG_ARRIVAL):
                 return FAIL_ROWS
             ka += 1
         if contact_open and contact_end <= t:
             contact_open = False
             wet = False
-            if fixed_dt <= 0.0:
-                dt = dt_first
+            dt = trbdf2.restart_step(dt, fixed_dt, dt_first)
             if not _record(hist, counters, t, _content(J, h, J0), q, wet, inflow, J, FLAG_CONTACT_END):
                 return FAIL_ROWS
         while ko < n_out and output_times[ko] <= t:
@@ -369,105 +333,12 @@ def run_column(J, h, dist, c, J0, J_wet, mode, arrivals, droplet_height, contact
         if contact_open and contact_end < t_next:
             t_next = contact_end
         # ---- steps up to the next event ------------------------------------
-        while t < t_next:
-            if counters[CNT_STEPS] + counters[CNT_REJECTED] >= max_steps:
-                status = FAIL_STEPS
-                break
-            dt_try = min(dt, dt_max)
-            landing = False
-            if t + dt_try >= t_next * (1.0 - 1e-13) or t + 1.05 * dt_try >= t_next:
-                dt_try = t_next - t
-                landing = True
-            ok, Fn, Fg, F1 = trbdf2_step(J, t, dt_try, h, dist, c, wet, wet_since, J_start, J_wet, ramp, J0,
-                                         Jg, J1, est, w, B, fn, counters)
-            if not ok:
-                counters[CNT_REJECTED] += 1
-                dt = 0.25 * dt_try
-                if dt < 1e-14 * max(t, 1e-3) or dt < 1e-300:
-                    status = FAIL_NEWTON
-                    break
-                continue
-            err = 0.0
-            if fixed_dt <= 0.0:
-                err = _error_norm(est, J, tol_abs)
-                if err > 1.0:
-                    counters[CNT_REJECTED] += 1
-                    dt = dt_try * max(0.2, 0.9 * err ** (-1.0 / 3.0))
-                    continue
-            q1 = q
-            if mode == PUDDLE and wet:
-                q1 = q - stage_combine(0.0, dt_try, Fn, Fg, F1) / J0
-            emptied = False
-            if mode == PUDDLE and wet and q1 <= qtol:
-                emptied = True
-                if q1 < -qtol:
-                    # locate the instant the puddle empties: Illinois false
-                    # position on q(t + s) over s in (0, dt_try)
-                    s_lo, q_lo = 0.0, q
-                    s_hi, q_hi = dt_try, q1
-                    side = 0
-                    found = False
-                    for _ in range(100):
-                        counters[CNT_ROOT] += 1
-                        s = s_lo + (s_hi - s_lo) * q_lo / (q_lo - q_hi)
-                        if not (s > s_lo and s < s_hi):
-                            s = 0.5 * (s_lo + s_hi)
-                        ok, Fn, Fg, F1 = trbdf2_step(J, t, s, h, dist, c, wet, wet_since, J_start, J_wet, ramp,
-                                                     J0, Jg, Jtry, est, w, B, fn, counters)
-                        if not ok:
-                            s_hi, q_hi = s, q_hi  # treat as overshoot; shrink
-                            continue
-                        qs = q - stage_combine(0.0, s, Fn, Fg, F1) / J0
-                        if abs(qs) <= qtol or (s_hi - s_lo) <= 1e-12 * (t + s):
-                            for i in range(n):
-                                J1[i] = Jtry[i]
-                            dt_try = s
-                            q1 = qs
-                            found = True
-                            break
-                        if qs > 0.0:
-                            s_lo, q_lo = s, qs
-                            if side == 1:
-                                q_hi *= 0.5
-                            side = 1
-                        else:
-                            s_hi, q_hi = s, qs
-                            if side == -1:
-                                q_lo *= 0.5
-                            side = -1
-                    if not found:
-                        status = FAIL_NEWTON
-                        break
-                    landing = False
-            # ---- accept ----------------------------------------------------
-            if wet:
-                inflow = stage_combine(inflow, dt_try, Fn / J0, Fg / J0, F1 / J0)
-            t_new = t + dt_try
-            if landing:
-                t_new = t_next
-            for i in range(n):
-                J[i] = J1[i]
-            q = q1
-            t = t_new
-            counters[CNT_STEPS] += 1
-            last_err = err
-            flag = FLAG_STEP
-            if emptied:
-                wet = False
-                counters[CNT_EMPTIED] += 1
-                flag = FLAG_EMPTIED
-            if not _record(hist, counters, t, _content(J, h, J0), q, wet, inflow, J, flag):
-                return FAIL_ROWS
-            if fixed_dt > 0.0:
-                dt = fixed_dt
-            elif emptied:
-                dt = dt_first
-            else:
-                factor = growth_max if err <= 0.0 else min(growth_max, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
-                new_dt = dt_try * factor
-                if landing and new_dt < dt:
-                    new_dt = dt  # a step shortened to land on an event says little
-                dt = new_dt
+        args = (J, h, dist, c, wet_since, J_start, J_wet, ramp, J0, Jg, J1, Jtry, est, w, B, fn, hist, counters)
+        status, t, dt, q, wet, inflow, last_err = trbdf2.advance(
+            _attempt, _trial, _failed, _rejected, _record_step, args, J, J1, Jtry, est, counters, t, t_next, dt, q,
+            wet, inflow, last_err, mode, qtol, J0, tol_abs, dt_first, dt_max, fixed_dt, max_steps, growth_max)
+        if status == FAIL_ROWS:
+            return FAIL_ROWS
         if status != OK:
             break
     state[0] = t

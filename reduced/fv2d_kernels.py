@@ -24,10 +24,11 @@ Discretisation (docs/parts/fv2d.md):
   ("lagged"): the mass balance stays exact, the lag is a first-order error in
   the *kinematics* only, and it vanishes identically for the laterally
   constrained column (``a_r = a_theta = l0``);
-* TR-BDF2 (gamma = 2 - sqrt 2) with the embedded error estimate, the same
-  integrator, constants, step control and event logic as level 1
-  (:mod:`reduced.fv1d_kernels`), so that the constrained column reproduces
-  level 1 step for step; each Newton system is banded (5-point stencil,
+* TR-BDF2 (gamma = 2 - sqrt 2) with the embedded error estimate: the
+  integrator, constants, Newton damping, step control and puddle emptying of
+  :mod:`reduced.trbdf2`, shared with level 1 (:mod:`reduced.fv1d_kernels`),
+  and the same event logic, so that the constrained column reproduces level 1
+  step for step; each Newton system is banded (5-point stencil,
   half-bandwidth = the shorter grid direction) and solved in place by banded
   Gaussian elimination without pivoting (the Jacobian ``V - k dR/dJ`` is a
   column-diagonally-dominant M-matrix since every ``dPhi/dJ > 0``).
@@ -48,36 +49,32 @@ from .fv2d_law import (
     c_radial_kirchhoff_potential as radial_potential,
     c_radial_mobility as radial_mobility,
 )
+from . import trbdf2
 from .compiled_law import invalidate_stale_cache
+from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
+    BATH, CNT_EMPTIED, CNT_LINESEARCH, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_REJECTED, CNT_ROOT, CNT_ROWS, CNT_STEPS,
+    CONTINUOUS, FAIL_NEWTON, FAIL_ROWS, FAIL_STEPS, FLAG_ARRIVAL, FLAG_BEFORE_ARRIVAL, FLAG_CONTACT_END, FLAG_EMPTIED,
+    FLAG_END, FLAG_OUTPUT, FLAG_START, FLAG_STEP, J_FLOOR, NEWTON_CONVERGED, NEWTON_DIVERGED, NEWTON_MAX_ITER, OK,
+    PUDDLE, newton_update, ramp_fraction,
+)
 
-invalidate_stale_cache(__file__)  # kernels inline the law: drop them when it changes
+# kernels inline the law and the shared stepping: drop them when either changes
+invalidate_stale_cache(__file__, trbdf2.__file__)
 
-GAMMA = 2.0 - math.sqrt(2.0)
-ERROR_CONSTANT = (-3.0 * GAMMA ** 2 + 4.0 * GAMMA - 2.0) / (12.0 * (2.0 - GAMMA))
-BDF_A = 1.0 / (GAMMA * (2.0 - GAMMA))
-BDF_B = -((1.0 - GAMMA) ** 2) / (GAMMA * (2.0 - GAMMA))
-BDF_C = (1.0 - GAMMA) / (2.0 - GAMMA)
-
-PUDDLE, CONTINUOUS, BATH = 0, 1, 2
 # closure variants (argument ``side_code`` of update_closure, ``side_free`` of run_segment)
 SIDE_ROLLER, SIDE_FREE, CONSTRAINED = 0, 1, 2
 RADIAL, AXIAL = 0, 1
 # history columns
 (COL_T, COL_V, COL_Q, COL_WET, COL_INFLOW, COL_UC, COL_UMAX, COL_JMIN, COL_JMAX, COL_JMEAN, COL_FLAG) = range(11)
 N_COLUMNS = 11
-FLAG_STEP, FLAG_BEFORE_ARRIVAL, FLAG_ARRIVAL, FLAG_OUTPUT, FLAG_EMPTIED, FLAG_CONTACT_END, FLAG_START, FLAG_END = (
-    1, 2, 4, 8, 16, 32, 64, 128)
-(CNT_STEPS, CNT_REJECTED, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_ROOT, CNT_ROWS, CNT_EMPTIED, CNT_LINESEARCH,
- CNT_ARRIVAL, CNT_OUTPUT, CNT_BADMOBILITY) = range(11)
+# counters beyond the shared ones of reduced.trbdf2
+(CNT_ARRIVAL, CNT_OUTPUT, CNT_BADMOBILITY) = range(8, 11)
 N_COUNTERS = 11
 # persistent state (float array)
 (ST_T, ST_Q, ST_INFLOW, ST_DT, ST_ERR, ST_WET, ST_WET_SINCE, ST_CONTACT_OPEN) = range(8)
 N_STATE = 8
-OK, FAIL_NEWTON, FAIL_STEPS, FAIL_ROWS, FAIL_MOBILITY = 0, 1, 2, 3, 4
+FAIL_MOBILITY = 4  # beyond the shared status codes
 
-NEWTON_MAX_ITER = 30
-NEWTON_TOL = 1e-10  # max |delta J| at convergence, as level 1
-J_FLOOR = 1.0 + 1e-12
 POISSON = 0.5  # the network deforms isochorically at fixed J
 
 
@@ -307,13 +304,13 @@ def refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb):
 @numba.njit(cache=True)
 def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
                  rhs, dx, R, counters, cl, implicit, s_ramp, Jstart):
-    """Solve ``V J - k R(J) = B`` in place. Returns ``(converged, inflow)``.
+    """Solve ``V J - k R(J) = B`` in place, damped by
+    :func:`reduced.trbdf2.newton_update`. Returns ``(converged, inflow)``.
 
     With ``implicit`` the closure (and the wet surface values) is re-evaluated
     from every iterate and frozen for its linear solve (Picard in the closure,
     Newton in ``J``): the step then sees the closure at its own end, which
     removes the step-to-step jumps of a lagged closure."""
-    n = J.size
     for it in range(NEWTON_MAX_ITER):
         if implicit:
             refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb)
@@ -323,27 +320,10 @@ def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
             counters[CNT_BADMOBILITY] += 1
             return False, 0.0
         band_solve(AB, rhs, bw, dx)
-        counters[CNT_NEWTON] += 1
-        scale = 1.0
-        for _ in range(60):
-            ok = True
-            for i in range(n):
-                if not (J[i] + scale * dx[i] > J_FLOOR):
-                    ok = False
-                    break
-            if ok:
-                break
-            scale *= 0.5
-            counters[CNT_LINESEARCH] += 1
-        biggest = 0.0
-        for i in range(n):
-            step = scale * dx[i]
-            J[i] += step
-            if abs(step) > biggest:
-                biggest = abs(step)
-        if not (biggest == biggest):
+        outcome = newton_update(J, dx, counters)
+        if outcome == NEWTON_DIVERGED:
             return False, 0.0
-        if biggest <= NEWTON_TOL and scale == 1.0:
+        if outcome == NEWTON_CONVERGED:
             # the inflow with the closure of the last solve: the discrete
             # balance of this stage holds to the Newton tolerance
             total = net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
@@ -353,70 +333,40 @@ def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
 
 
 @numba.njit(cache=True)
-def ramp_fraction(t, wet_since, ramp):
-    if ramp <= 0.0:
-        return 1.0
-    s = (t - wet_since) / ramp
-    return min(1.0, max(0.0, s))
-
-
-@numba.njit(cache=True)
 def boundary_values(t, wet_since, Jstart, Jwet, ramp, out):
     """Surface values while wet: ``Jwet``, or a linear ramp in ``J`` from the
     cell values at wetting over ``ramp`` seconds (as level 1)."""
-    s = 1.0
-    if ramp > 0.0:
-        s = (t - wet_since) / ramp
-        if s > 1.0:
-            s = 1.0
-        if s < 0.0:
-            s = 0.0
+    s = ramp_fraction(t, wet_since, ramp)
     for b in range(out.size):
         out[b] = Jstart[b] + (Jwet[b] - Jstart[b]) * s
 
 
-@numba.njit(cache=True)
-def stage_combine(yn, dt, Fn, Fg, F1):
-    yg = yn + 0.5 * GAMMA * dt * (Fn + Fg)
-    return BDF_A * yg + BDF_B * yn + BDF_C * dt * F1
+@numba.njit(cache=True, inline="always")
+def _stage_rate(args, J, t, R):
+    (V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since, Jstart, Jwet, ramp, Jb, AB, bw, rhs,
+     dx, R_work, counters, cl, implicit) = args
+    boundary_values(t, wet_since, Jstart, Jwet, ramp, Jb)
+    return net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
+
+
+@numba.njit(cache=True, inline="always")
+def _stage_solve(args, J, B, k, t_stage):
+    (V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since, Jstart, Jwet, ramp, Jb, AB, bw, rhs,
+     dx, R_work, counters, cl, implicit) = args
+    boundary_values(t_stage, wet_since, Jstart, Jwet, ramp, Jb)
+    return newton_stage(J, B, k, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
+                        rhs, dx, R_work, counters, cl, implicit, ramp_fraction(t_stage, wet_since, ramp), Jstart)
 
 
 @numba.njit(cache=True)
 def trbdf2_step(Jn, t, dt, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since,
                 Jstart, Jwet, ramp, Jb, AB, bw, Jg, J1, est, B, fn, R, rhs, dx, counters, cl, implicit):
-    """One TR-BDF2 step (same stages and estimate as level 1). Returns
+    """One TR-BDF2 step (:func:`reduced.trbdf2.step`, as level 1). Returns
     ``(converged, F_n, F_g, F_1)``, the boundary inflow at the stage points.
     On entry the closure arrays hold the closure of ``Jn``."""
-    n = Jn.size
-    boundary_values(t, wet_since, Jstart, Jwet, ramp, Jb)
-    Fn = net_inflow(Jn, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
-    for i in range(n):
-        fn[i] = R[i] / V[i]
-    k1 = 0.5 * GAMMA * dt
-    boundary_values(t + GAMMA * dt, wet_since, Jstart, Jwet, ramp, Jb)
-    for i in range(n):
-        B[i] = V[i] * Jn[i] + k1 * R[i]
-        Jg[i] = Jn[i]
-    ok, Fg = newton_stage(Jg, B, k1, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
-                          rhs, dx, R, counters, cl, implicit, ramp_fraction(t + GAMMA * dt, wet_since, ramp), Jstart)
-    if not ok:
-        return False, Fn, 0.0, 0.0
-    k2 = BDF_C * dt
-    boundary_values(t + dt, wet_since, Jstart, Jwet, ramp, Jb)
-    for i in range(n):
-        B[i] = V[i] * (BDF_A * Jg[i] + BDF_B * Jn[i])
-        J1[i] = Jn[i] + (Jg[i] - Jn[i]) / GAMMA
-        if not (J1[i] > J_FLOOR):
-            J1[i] = Jg[i]
-    ok, F1 = newton_stage(J1, B, k2, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
-                          rhs, dx, R, counters, cl, implicit, ramp_fraction(t + dt, wet_since, ramp), Jstart)
-    if not ok:
-        return False, Fn, Fg, 0.0
-    for i in range(n):
-        fg = 2.0 * (Jg[i] - Jn[i]) / (GAMMA * dt) - fn[i]
-        f1 = (J1[i] - BDF_A * Jg[i] - BDF_B * Jn[i]) / k2
-        est[i] = 2.0 * ERROR_CONSTANT * dt * (fn[i] / GAMMA - fg / (GAMMA * (1.0 - GAMMA)) + f1 / (1.0 - GAMMA))
-    return True, Fn, Fg, F1
+    args = (V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since, Jstart, Jwet, ramp, Jb, AB, bw,
+            rhs, dx, R, counters, cl, implicit)
+    return trbdf2.step(_stage_rate, _stage_solve, args, Jn, t, dt, V, Jg, J1, est, B, fn, R)
 
 
 # ---------------------------------------------------------------------------
@@ -465,14 +415,69 @@ def _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsb
     column_displacement(J, A, kmap, dz, l0, u)
 
 
-@numba.njit(cache=True)
-def _error_norm(est, tol_abs):
-    e = 0.0
-    for i in range(est.size):
-        r = abs(est[i]) / tol_abs
-        if r > e:
-            e = r
-    return e
+# the callbacks of reduced.trbdf2.advance; ``args`` as built in run_segment, in this order.
+# Inlined (numba IR) like advance itself: as separate functions, each would take the
+# 49 arrays of ``args`` as arguments: 40 % more compile time for run_segment
+_ADVANCE_ARGS = ("J V c kmap rc rf W side_free J0 l0 dz fp fq ftr fdir bc btr bdir bw eps epsbar a_r a_t A wall_hoop "
+                 "fa_r fa ba_r ba wet_since Jstart Jwet ramp Jb AB Jg J1 Jtry est B fn R rhs dx u hist counters cl "
+                 "implicit").split()
+_A_J, _A_V, _A_J0, _A_J1, _A_JTRY, _A_U, _A_HIST, _A_COUNTERS, _A_IMPLICIT = (
+    _ADVANCE_ARGS.index(name) for name in ("J", "V", "J0", "J1", "Jtry", "u", "hist", "counters", "implicit"))
+
+
+@numba.njit(cache=True, inline="always")
+def _refresh_state(args):
+    (J, V, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw, eps, epsbar, a_r, a_t, A,
+     wall_hoop, fa_r, fa, ba_r, ba, wet_since, Jstart, Jwet, ramp, Jb, AB, Jg, J1, Jtry, est, B, fn, R, rhs, dx, u,
+     hist, counters, cl, implicit) = args
+    _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
+             fa_r, fa, ba_r, ba, Jwet, u)
+
+
+@numba.njit(cache=True, inline="always")
+def _step_into(args, wet, t, dt, Jout):
+    (J, V, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw, eps, epsbar, a_r, a_t, A,
+     wall_hoop, fa_r, fa, ba_r, ba, wet_since, Jstart, Jwet, ramp, Jb, AB, Jg, J1, Jtry, est, B, fn, R, rhs, dx, u,
+     hist, counters, cl, implicit) = args
+    return trbdf2_step(J, t, dt, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since, Jstart,
+                       Jwet, ramp, Jb, AB, bw, Jg, Jout, est, B, fn, R, rhs, dx, counters, cl, implicit)
+
+
+@numba.njit(cache=True, inline="always")
+def _attempt(args, wet, t, dt):
+    """A step from the closure of ``J`` (refreshed after every accepted or rejected step)."""
+    return _step_into(args, wet, t, dt, args[_A_J1])
+
+
+@numba.njit(cache=True, inline="always")
+def _trial(args, wet, t, s):
+    """A step of the puddle's emptying: from the closure of ``J`` again."""
+    if args[_A_IMPLICIT]:  # the last trial moved the closure
+        _refresh_state(args)
+    return _step_into(args, wet, t, s, args[_A_JTRY])
+
+
+@numba.njit(cache=True, inline="always")
+def _failed(args):
+    if args[_A_IMPLICIT]:
+        _refresh_state(args)
+    if args[_A_COUNTERS][CNT_BADMOBILITY] > 0:
+        return FAIL_MOBILITY
+    return OK
+
+
+@numba.njit(cache=True, inline="always")
+def _rejected(args):
+    if args[_A_IMPLICIT]:
+        _refresh_state(args)
+
+
+@numba.njit(cache=True, inline="always")
+def _record_step(args, t, q, wet, inflow, flag):
+    _refresh_state(args)
+    J, V, J0, u = args[_A_J], args[_A_V], args[_A_J0], args[_A_U]
+    hist, counters = args[_A_HIST], args[_A_COUNTERS]
+    return _record(hist, counters, t, q, wet, inflow, J, V, J0, u, flag)
 
 
 @numba.njit(cache=True)
@@ -502,12 +507,7 @@ def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr
     Jb = np.empty(nb)
     u = np.empty(nr)
     AB = np.empty((n, 2 * bw + 1))
-    Jg = np.empty(n)
-    J1 = np.empty(n)
-    Jtry = np.empty(n)
-    est = np.empty(n)
-    B = np.empty(n)
-    fn = np.empty(n)
+    Jg, J1, Jtry, est, B, fn = trbdf2.stage_arrays(n)
     rhs = np.empty(n)
     dx = np.empty(n)
     qtol = 1e-10 * droplet_volume
@@ -538,8 +538,7 @@ def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr
                     wet_since = t
                     for b in range(nb):
                         Jstart[b] = J[bc[b]]
-                    if fixed_dt <= 0.0:
-                        dt = dt_first
+                    dt = trbdf2.restart_step(dt, fixed_dt, dt_first)
             if not _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_ARRIVAL):
                 status = FAIL_ROWS
                 break
@@ -549,8 +548,7 @@ def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr
         if contact_open and contact_end <= t:
             contact_open = False
             wet = False
-            if fixed_dt <= 0.0:
-                dt = dt_first
+            dt = trbdf2.restart_step(dt, fixed_dt, dt_first)
             if not _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_CONTACT_END):
                 status = FAIL_ROWS
                 break
@@ -561,120 +559,12 @@ def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr
             t_next = arrivals[ka]
         if contact_open and contact_end < t_next:
             t_next = contact_end
-        while t < t_next:
-            if counters[CNT_STEPS] + counters[CNT_REJECTED] >= max_steps:
-                status = FAIL_STEPS
-                break
-            dt_try = min(dt, dt_max)
-            landing = False
-            if t + dt_try >= t_next * (1.0 - 1e-13) or t + 1.05 * dt_try >= t_next:
-                dt_try = t_next - t
-                landing = True
-            ok, Fn, Fg, F1 = trbdf2_step(J, t, dt_try, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba,
-                                         wet, wet_since, Jstart, Jwet, ramp, Jb, AB, bw, Jg, J1, est, B, fn, R,
-                                         rhs, dx, counters, cl, implicit)
-            if not ok:
-                if implicit:
-                    _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A,
-                             wall_hoop, fa_r, fa, ba_r, ba, Jwet, u)
-                if counters[CNT_BADMOBILITY] > 0:
-                    status = FAIL_MOBILITY
-                    break
-                counters[CNT_REJECTED] += 1
-                dt = 0.25 * dt_try
-                if dt < 1e-14 * max(t, 1e-3) or dt < 1e-300:
-                    status = FAIL_NEWTON
-                    break
-                continue
-            err = 0.0
-            if fixed_dt <= 0.0:
-                err = _error_norm(est, tol_abs)
-                if err > 1.0:
-                    counters[CNT_REJECTED] += 1
-                    dt = dt_try * max(0.2, 0.9 * err ** (-1.0 / 3.0))
-                    if implicit:
-                        _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A,
-                                 wall_hoop, fa_r, fa, ba_r, ba, Jwet, u)
-                    continue
-            q1 = q
-            if mode == PUDDLE and wet:
-                q1 = q - stage_combine(0.0, dt_try, Fn, Fg, F1) / J0
-            emptied = False
-            if mode == PUDDLE and wet and q1 <= qtol:
-                emptied = True
-                if q1 < -qtol:
-                    # locate the instant the puddle empties (Illinois false position)
-                    s_lo, q_lo = 0.0, q
-                    s_hi, q_hi = dt_try, q1
-                    side = 0
-                    found = False
-                    for _ in range(100):
-                        counters[CNT_ROOT] += 1
-                        s = s_lo + (s_hi - s_lo) * q_lo / (q_lo - q_hi)
-                        if not (s > s_lo and s < s_hi):
-                            s = 0.5 * (s_lo + s_hi)
-                        if implicit:
-                            _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r,
-                                     a_t, A, wall_hoop, fa_r, fa, ba_r, ba, Jwet, u)
-                        ok, Fn, Fg, F1 = trbdf2_step(J, t, s, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
-                                                     ba_r, ba, wet, wet_since, Jstart, Jwet, ramp, Jb, AB, bw, Jg,
-                                                     Jtry, est, B, fn, R, rhs, dx, counters, cl, implicit)
-                        if not ok:
-                            s_hi = s
-                            continue
-                        qs = q - stage_combine(0.0, s, Fn, Fg, F1) / J0
-                        if abs(qs) <= qtol or (s_hi - s_lo) <= 1e-12 * (t + s):
-                            for i in range(n):
-                                J1[i] = Jtry[i]
-                            dt_try = s
-                            q1 = qs
-                            found = True
-                            break
-                        if qs > 0.0:
-                            s_lo, q_lo = s, qs
-                            if side == 1:
-                                q_hi *= 0.5
-                            side = 1
-                        else:
-                            s_hi, q_hi = s, qs
-                            if side == -1:
-                                q_lo *= 0.5
-                            side = -1
-                    if not found:
-                        status = FAIL_NEWTON
-                        break
-                    landing = False
-            if wet:
-                inflow = stage_combine(inflow, dt_try, Fn / J0, Fg / J0, F1 / J0)
-            t_new = t + dt_try
-            if landing:
-                t_new = t_next
-            for i in range(n):
-                J[i] = J1[i]
-            q = q1
-            t = t_new
-            counters[CNT_STEPS] += 1
-            last_err = err
-            flag = FLAG_STEP
-            if emptied:
-                wet = False
-                counters[CNT_EMPTIED] += 1
-                flag = FLAG_EMPTIED
-            _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A,
-                     wall_hoop, fa_r, fa, ba_r, ba, Jwet, u)
-            if not _record(hist, counters, t, q, wet, inflow, J, V, J0, u, flag):
-                status = FAIL_ROWS
-                break
-            if fixed_dt > 0.0:
-                dt = fixed_dt
-            elif emptied:
-                dt = dt_first
-            else:
-                factor = growth_max if err <= 0.0 else min(growth_max, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
-                new_dt = dt_try * factor
-                if landing and new_dt < dt:
-                    new_dt = dt
-                dt = new_dt
+        args = (J, V, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw, eps, epsbar, a_r,
+                a_t, A, wall_hoop, fa_r, fa, ba_r, ba, wet_since, Jstart, Jwet, ramp, Jb, AB, Jg, J1, Jtry, est, B, fn,
+                R, rhs, dx, u, hist, counters, cl, implicit)
+        status, t, dt, q, wet, inflow, last_err = trbdf2.advance(
+            _attempt, _trial, _failed, _rejected, _record_step, args, J, J1, Jtry, est, counters, t, t_next, dt, q,
+            wet, inflow, last_err, mode, qtol, J0, tol_abs, dt_first, dt_max, fixed_dt, max_steps, growth_max)
         if status != OK:
             break
     if status == OK and t >= t_stop:

@@ -1,0 +1,380 @@
+"""The TR-BDF2 time stepping shared by the compiled models of levels 1 and 2
+(:mod:`reduced.fv1d_kernels`, :mod:`reduced.fv2d_kernels`), compiled by numba.
+
+Written once here: the integrator's constants, the two stages and the embedded
+error estimate (:func:`step`), the damped Newton correction of a stage
+(:func:`newton_update`), the steps between two events with their error
+control (:func:`advance`), the ramp of the wet surface value, the stage
+quadrature of the boundary inflow (:func:`stage_combine`) and the location of
+the instant a puddle empties (:func:`locate_emptying`).
+
+What differs between the models — the residual, its Jacobian and linear
+solve (each model's Newton loop), the boundary values, the closure and the
+history rows — comes in as compiled callbacks (numba
+dispatchers passed as arguments, each with a tuple ``args`` of its model's
+arrays): every model gets its own specialisation, cached with the model's
+kernels. The functions taking callbacks are inlined into their callers at
+numba's IR level (``inline="always"``): a dispatcher that survived as a value
+passed to a compiled call would be a process address, which numba refuses to
+cache.
+
+* TR-BDF2 (gamma = 2 - sqrt 2), L-stable, second order: a trapezoidal stage
+  to ``t + gamma dt``, a BDF2 stage through ``t, t + gamma dt, t + dt``, with
+  the embedded local-error estimate of Bank et al. (1985);
+* Newton on each stage, damped so that every iterate keeps ``J > 1``;
+* error per unit tolerance ``max |est| / tol_abs``; a step is accepted when it
+  is <= 1 and the next one is ``0.9 err^(-1/3)`` times longer (clipped to
+  ``[0.2, growth_max]``); a failed Newton retries at a quarter of the step.
+
+The model kernels embed these functions: a model kernel module passes this
+file to ``invalidate_stale_cache`` so its numba cache is dropped when this
+file changes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+GAMMA = 2.0 - math.sqrt(2.0)
+# local error constant of TR-BDF2: LTE = C h^3 y'''
+ERROR_CONSTANT = (-3.0 * GAMMA ** 2 + 4.0 * GAMMA - 2.0) / (12.0 * (2.0 - GAMMA))
+BDF_A = 1.0 / (GAMMA * (2.0 - GAMMA))
+BDF_B = -((1.0 - GAMMA) ** 2) / (GAMMA * (2.0 - GAMMA))
+BDF_C = (1.0 - GAMMA) / (2.0 - GAMMA)
+
+# contact modes
+PUDDLE, CONTINUOUS, BATH = 0, 1, 2
+# history row flags (bits)
+FLAG_STEP, FLAG_BEFORE_ARRIVAL, FLAG_ARRIVAL, FLAG_OUTPUT, FLAG_EMPTIED, FLAG_CONTACT_END, FLAG_START, FLAG_END = (
+    1, 2, 4, 8, 16, 32, 64, 128)
+# counters (a model may append its own)
+(CNT_STEPS, CNT_REJECTED, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_ROOT, CNT_ROWS, CNT_EMPTIED, CNT_LINESEARCH) = range(8)
+# status (a model may append its own)
+OK, FAIL_NEWTON, FAIL_STEPS, FAIL_ROWS = 0, 1, 2, 3
+
+NEWTON_MAX_ITER = 30
+NEWTON_TOL = 1e-10  # max |delta J| at convergence (absolute; J is O(1))
+NEWTON_DIVERGED, NEWTON_ITERATE, NEWTON_CONVERGED = -1, 0, 1  # outcomes of newton_update
+J_FLOOR = 1.0 + 1e-12  # the dry state J = 1 is a log singularity
+
+
+# ---------------------------------------------------------------------------
+# stages
+# ---------------------------------------------------------------------------
+@numba.njit(cache=True)
+def newton_update(J, dx, counters):
+    """Apply the Newton correction ``dx`` to the iterate ``J`` (in place),
+    halved until every value keeps ``J > 1``.
+
+    Returns ``NEWTON_DIVERGED`` (a NaN), ``NEWTON_CONVERGED`` (a full step of
+    at most ``NEWTON_TOL``) or ``NEWTON_ITERATE``. The loop around it, at most
+    ``NEWTON_MAX_ITER`` corrections, is the model's (its linear solve): a
+    generic loop with the solve as a callback unpacks the model's arrays in
+    every iteration, which made a level-1 step ~8 % slower.
+    """
+    n = J.size
+    counters[CNT_NEWTON] += 1
+    # damping: every iterate keeps J > 1
+    scale = 1.0
+    for _ in range(60):
+        ok = True
+        for i in range(n):
+            if not (J[i] + scale * dx[i] > J_FLOOR):
+                ok = False
+                break
+        if ok:
+            break
+        scale *= 0.5
+        counters[CNT_LINESEARCH] += 1
+    biggest = 0.0
+    for i in range(n):
+        step = scale * dx[i]
+        J[i] += step
+        if abs(step) > biggest:
+            biggest = abs(step)
+    if not (biggest == biggest):  # NaN
+        return NEWTON_DIVERGED
+    if biggest <= NEWTON_TOL and scale == 1.0:
+        return NEWTON_CONVERGED
+    return NEWTON_ITERATE
+
+
+@numba.njit(cache=True, inline="always")
+def step(rate, solve, args, Jn, t, dt, V, Jg, J1, est, B, fn, R):
+    """One TR-BDF2 step of ``V dJ/dt = R(J, t)`` from ``(t, Jn)``. Writes ``Jg``
+    (stage), ``J1`` (end), ``est`` (local error estimate per cell).
+
+    ``rate(args, Jn, t, R)`` writes ``R`` and returns the boundary inflow;
+    ``solve(args, J, B, k, t_stage)`` solves ``V J - k R(J, t_stage) = B`` in
+    place and returns ``(converged, inflow)``. ``B``, ``fn`` are work arrays.
+    Returns ``(converged, F_n, F_g, F_1)``: the boundary inflow at the three
+    stage points, which :func:`stage_combine` integrates like ``J`` itself.
+    """
+    n = Jn.size
+    Fn = rate(args, Jn, t, R)
+    for i in range(n):
+        fn[i] = R[i] / V[i]
+    # stage 1: trapezoidal rule to t + gamma dt
+    k1 = 0.5 * GAMMA * dt
+    for i in range(n):
+        B[i] = V[i] * Jn[i] + k1 * R[i]
+        Jg[i] = Jn[i]
+    ok, Fg = solve(args, Jg, B, k1, t + GAMMA * dt)
+    if not ok:
+        return False, Fn, 0.0, 0.0
+    # stage 2: BDF2 through t, t + gamma dt, t + dt
+    k2 = BDF_C * dt
+    for i in range(n):
+        B[i] = V[i] * (BDF_A * Jg[i] + BDF_B * Jn[i])
+        # predictor: extrapolate through the stage
+        J1[i] = Jn[i] + (Jg[i] - Jn[i]) / GAMMA
+        if not (J1[i] > J_FLOOR):
+            J1[i] = Jg[i]
+    ok, F1 = solve(args, J1, B, k2, t + dt)
+    if not ok:
+        return False, Fn, Fg, 0.0
+    # embedded error estimate (Bank et al. 1985, Hosea & Shampine 1996):
+    # 2 C dt (f_n/gamma - f_g/(gamma(1-gamma)) + f_1/(1-gamma)), with the stage
+    # derivatives taken from the stage equations themselves
+    for i in range(n):
+        fg = 2.0 * (Jg[i] - Jn[i]) / (GAMMA * dt) - fn[i]
+        f1 = (J1[i] - BDF_A * Jg[i] - BDF_B * Jn[i]) / k2
+        est[i] = 2.0 * ERROR_CONSTANT * dt * (
+            fn[i] / GAMMA - fg / (GAMMA * (1.0 - GAMMA)) + f1 / (1.0 - GAMMA))
+    return True, Fn, Fg, F1
+
+
+@numba.njit(cache=True)
+def stage_combine(yn, dt, Fn, Fg, F1):
+    """Apply the TR-BDF2 stages to ``dy/dt = F``: the value at ``t + dt``."""
+    yg = yn + 0.5 * GAMMA * dt * (Fn + Fg)
+    return BDF_A * yg + BDF_B * yn + BDF_C * dt * F1
+
+
+@numba.njit(cache=True)
+def ramp_fraction(t, wet_since, ramp):
+    """How far the wet surface value has come from the value at wetting (0) to
+    the wet value (1): linear over ``ramp`` seconds, 1 without a ramp."""
+    if ramp <= 0.0:
+        return 1.0
+    s = (t - wet_since) / ramp
+    return min(1.0, max(0.0, s))
+
+
+# ---------------------------------------------------------------------------
+# step control
+# ---------------------------------------------------------------------------
+@numba.njit(cache=True)
+def error_norm(est, tol_abs):
+    """Local error per unit tolerance: ``max |est| / tol_abs``."""
+    e = 0.0
+    for i in range(est.size):
+        r = abs(est[i]) / tol_abs
+        if r > e:
+            e = r
+    return e
+
+
+@numba.njit(cache=True)
+def stage_arrays(n):
+    """Work arrays of a run of ``n`` cells: ``Jg, J1, Jtry, est, B, fn``
+    (stage, end of step, the puddle's trial steps, error estimate, stage
+    right-hand side, rate at the start)."""
+    return np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+
+
+@numba.njit(cache=True)
+def restart_step(dt, fixed_dt, dt_first):
+    """The step after the boundary condition switched (wetting, drying):
+    ``dt_first`` again, unless the steps are fixed."""
+    if fixed_dt <= 0.0:
+        return dt_first
+    return dt
+
+
+@numba.njit(cache=True)
+def trial_step(t, dt, dt_max, t_next):
+    """The step to try from ``t``: ``dt`` (at most ``dt_max``), stretched or
+    shortened to land on the next event when close. Returns ``(dt_try, landing)``."""
+    dt_try = min(dt, dt_max)
+    if t + dt_try >= t_next * (1.0 - 1e-13) or t + 1.05 * dt_try >= t_next:
+        return t_next - t, True
+    return dt_try, False
+
+
+@numba.njit(cache=True)
+def retry_step(t, dt_try):
+    """After a failed Newton: a quarter of the step. Returns ``(dt, too_small)``."""
+    dt = 0.25 * dt_try
+    return dt, dt < 1e-14 * max(t, 1e-3) or dt < 1e-300
+
+
+@numba.njit(cache=True)
+def rejected_step(dt_try, err):
+    """The step after one rejected with error ``err > 1``."""
+    return dt_try * max(0.2, 0.9 * err ** (-1.0 / 3.0))
+
+
+@numba.njit(cache=True)
+def next_step(dt, dt_try, err, landing, emptied, fixed_dt, dt_first, growth_max):
+    """The step after an accepted one of ``dt_try`` (``dt``: the step tried before)."""
+    if fixed_dt > 0.0:
+        return fixed_dt
+    if emptied:
+        return dt_first
+    factor = growth_max if err <= 0.0 else min(growth_max, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
+    new_dt = dt_try * factor
+    if landing and new_dt < dt:
+        new_dt = dt  # a step shortened to land on an event says little
+    return new_dt
+
+
+# ---------------------------------------------------------------------------
+# the steps between two events
+# ---------------------------------------------------------------------------
+@numba.njit(cache=True, inline="always")
+def advance(attempt, trial, failed, rejected, record, args, J, J1, Jtry, est, counters, t, t_next, dt, q, wet,
+            inflow, last_err, mode, qtol, J0, tol_abs, dt_first, dt_max, fixed_dt, max_steps, growth_max):
+    """March ``J`` (in place) from ``t`` to the next event at ``t_next``: error
+    controlled TR-BDF2 steps (constant ones with ``fixed_dt > 0``), the last one
+    landing on ``t_next``; a step in which the puddle empties ends there.
+
+    The model's callbacks, each with its tuple ``args``:
+    ``attempt(args, wet, t, dt)``: the step into ``J1`` (and ``est``), returning
+    ``(converged, F_n, F_g, F_1)``; ``trial(args, wet, t, s)``: the same into ``Jtry``
+    (see :func:`locate_emptying`); ``failed(args)``: after a failed Newton,
+    returns the status (``OK``: retry at a quarter of the step);
+    ``rejected(args)``: after a step rejected by the error control;
+    ``record(args, t, q, wet, inflow, flag)``: after every accepted step (False:
+    history full).
+
+    Returns ``(status, t, dt, q, wet, inflow, last accepted error)``.
+    """
+    status = OK
+    while t < t_next:
+        if counters[CNT_STEPS] + counters[CNT_REJECTED] >= max_steps:
+            status = FAIL_STEPS
+            break
+        dt_try, landing = trial_step(t, dt, dt_max, t_next)
+        ok, Fn, Fg, F1 = attempt(args, wet, t, dt_try)
+        if not ok:
+            status = failed(args)
+            if status != OK:
+                break
+            counters[CNT_REJECTED] += 1
+            dt, too_small = retry_step(t, dt_try)
+            if too_small:
+                status = FAIL_NEWTON
+                break
+            continue
+        err = 0.0
+        if fixed_dt <= 0.0:
+            err = error_norm(est, tol_abs)
+            if err > 1.0:
+                counters[CNT_REJECTED] += 1
+                dt = rejected_step(dt_try, err)
+                rejected(args)
+                continue
+        found, emptied, dt_try, landing, q1, Fn, Fg, F1 = puddle_level(
+            trial, args, mode, wet, t, dt_try, landing, q, qtol, J0, Fn, Fg, F1, Jtry, J1, counters)
+        if not found:
+            status = FAIL_NEWTON
+            break
+        t, wet, inflow, flag = accept(J, J1, t, t_next, dt_try, landing, wet, emptied, inflow, Fn, Fg, F1, J0,
+                                      counters)
+        q = q1
+        last_err = err
+        if not record(args, t, q, wet, inflow, flag):
+            status = FAIL_ROWS
+            break
+        dt = next_step(dt, dt_try, err, landing, emptied, fixed_dt, dt_first, growth_max)
+    return status, t, dt, q, wet, inflow, last_err
+
+
+# ---------------------------------------------------------------------------
+# the puddle
+# ---------------------------------------------------------------------------
+@numba.njit(cache=True, inline="always")
+def puddle_level(trial, args, mode, wet, t, dt_try, landing, q, qtol, J0, Fn, Fg, F1, Jtry, J1, counters):
+    """The puddle (volume per area ``q`` before the step) at the end of a step
+    of ``dt_try`` with boundary inflow ``F_n, F_g, F_1``: ``dq/dt = -F / J0``.
+
+    A step that empties the puddle beyond ``qtol`` is shortened to end at the
+    emptying (:func:`locate_emptying`, ``trial`` and ``args`` as there): then
+    ``J1`` holds the state at that instant and ``landing`` is off. Returns
+    ``(found, emptied, dt_try, landing, q1, F_n, F_g, F_1)``; ``found`` False:
+    the emptying could not be located.
+    """
+    if not (mode == PUDDLE and wet):
+        return True, False, dt_try, landing, q, Fn, Fg, F1
+    q1 = q - stage_combine(0.0, dt_try, Fn, Fg, F1) / J0
+    if not (q1 <= qtol):
+        return True, False, dt_try, landing, q1, Fn, Fg, F1
+    if not (q1 < -qtol):
+        return True, True, dt_try, landing, q1, Fn, Fg, F1
+    found, s, qs, Fn, Fg, F1 = locate_emptying(trial, args, wet, t, dt_try, q, q1, qtol, J0, Jtry, J1, counters)
+    return found, True, s, False, qs, Fn, Fg, F1
+
+
+@numba.njit(cache=True)
+def accept(J, J1, t, t_next, dt_try, landing, wet, emptied, inflow, Fn, Fg, F1, J0, counters):
+    """Take the step: ``J`` becomes ``J1``, the inflow integral (volume per
+    reference area) is advanced. Returns ``(t, wet, inflow, history flag)``."""
+    if wet:
+        inflow = stage_combine(inflow, dt_try, Fn / J0, Fg / J0, F1 / J0)
+    t_new = t + dt_try
+    if landing:
+        t_new = t_next
+    for i in range(J.size):
+        J[i] = J1[i]
+    counters[CNT_STEPS] += 1
+    flag = FLAG_STEP
+    if emptied:
+        wet = False
+        counters[CNT_EMPTIED] += 1
+        flag = FLAG_EMPTIED
+    return t_new, wet, inflow, flag
+
+
+@numba.njit(cache=True, inline="always")
+def locate_emptying(trial, args, wet, t, dt_try, q, q1, qtol, J0, Jtry, J1, counters):
+    """The instant the puddle empties within a step that overshot (``q1 < -qtol``):
+    Illinois false position on ``q(t + s)`` over ``s`` in ``(0, dt_try)``.
+
+    ``trial(args, wet, t, s)`` is the TR-BDF2 step of length ``s`` from ``t`` into
+    ``Jtry``, returning ``(converged, F_n, F_g, F_1)``. On success ``J1`` holds
+    the state at the emptying. Returns ``(found, s, q(t + s), F_n, F_g, F_1)``.
+    """
+    n = J1.size
+    s_lo, q_lo = 0.0, q
+    s_hi, q_hi = dt_try, q1
+    side = 0
+    Fn, Fg, F1 = 0.0, 0.0, 0.0
+    for _ in range(100):
+        counters[CNT_ROOT] += 1
+        s = s_lo + (s_hi - s_lo) * q_lo / (q_lo - q_hi)
+        if not (s > s_lo and s < s_hi):
+            s = 0.5 * (s_lo + s_hi)
+        ok, Fn, Fg, F1 = trial(args, wet, t, s)
+        if not ok:
+            s_hi = s  # treat as overshoot; shrink
+            continue
+        qs = q - stage_combine(0.0, s, Fn, Fg, F1) / J0
+        if abs(qs) <= qtol or (s_hi - s_lo) <= 1e-12 * (t + s):
+            for i in range(n):
+                J1[i] = Jtry[i]
+            return True, s, qs, Fn, Fg, F1
+        if qs > 0.0:
+            s_lo, q_lo = s, qs
+            if side == 1:
+                q_hi *= 0.5
+            side = 1
+        else:
+            s_hi, q_hi = s, qs
+            if side == -1:
+                q_lo *= 0.5
+            side = -1
+    return False, dt_try, q1, Fn, Fg, F1
