@@ -1,12 +1,12 @@
 """Benchmark of the level-3 FE (fullfe) on the seed cases, continuous contact.
 
     python benchmarks/bench_fe.py [--resolution 1.0] [--material published|calibrated|both]
-                                  [--cases seed-disc,seed-cylinder] [--refine]
+                                  [--cases seed-disc,seed-cylinder] [--refine | --refine-time-only]
 
 Prints one JSON line per run: wall time, dofs, steps, Newton iterations, the
 split assembly / linear solve / rest, the outputs, or the SolverError (time
 reached, instability) when the run stops. ``--refine`` adds resolution x2 and
-time tolerance / 2 runs and prints the relative changes of the max
+default time tolerance / 2 runs and prints the relative changes of the max
 displacement and the absorbed volume (the refinement study).
 """
 
@@ -19,6 +19,7 @@ import subprocess
 import time
 
 import fullfe
+from fullfe.solver import DEFAULT_TIME_TOLERANCE
 from hierarchy.case import load_case
 from hierarchy.errors import SolverError
 
@@ -55,7 +56,7 @@ def run(name, overrides):
     out.update({
         "case": name, "overrides": overrides, "wall_s": time.perf_counter() - start,
         **{k: d.get(k) for k in ("dofs", "elements", "steps", "rejected_steps", "newton_cuts", "newton_iterations",
-                                 "assembly_s", "linear_solve_s", "rest_s")},
+                                 "factorizations", "assembly_s", "linear_solve_s", "rest_s")},
     })
     print(json.dumps(out, default=float), flush=True)
     return out
@@ -67,6 +68,7 @@ def main():
     parser.add_argument("--material", choices=["published", "calibrated", "both"], default="both")
     parser.add_argument("--cases", default="seed-disc,seed-cylinder")
     parser.add_argument("--refine", action="store_true")
+    parser.add_argument("--refine-time-only", action="store_true", help="only the time-tolerance / 2 refinement")
     args = parser.parse_args()
     print(json.dumps({"machine": machine()}), flush=True)
     materials = ["published", "calibrated"] if args.material == "both" else [args.material]
@@ -74,8 +76,11 @@ def main():
         for material in materials:
             base = [*MATERIALS[material], f"numerics.resolution={args.resolution}"]
             a = run(name, base)
-            if args.refine and a["ok"]:
-                for extra in ([f"numerics.resolution={2 * args.resolution}"], ["numerics.time_tolerance=1.5e-3"]):
+            if (args.refine or args.refine_time_only) and a["ok"]:
+                half_tolerance = f"numerics.time_tolerance={DEFAULT_TIME_TOLERANCE / 2}"
+                refinements = [[half_tolerance]] if args.refine_time_only else \
+                    [[f"numerics.resolution={2 * args.resolution}"], [half_tolerance]]
+                for extra in refinements:
                     b = run(name, [*MATERIALS[material], *([f"numerics.resolution={args.resolution}"]
                                                            if "resolution" not in extra[0] else []), *extra])
                     if b["ok"]:

@@ -3,6 +3,7 @@
     python benchmarks/cross_model.py [--cases seed-disc,case-v] [--materials published,calibrated]
                                      [--contacts continuous,puddle] [--cache DIR]
                                      [--out docs/parts/cross-model-table.md] [--duration SECONDS]
+                                     [--fe-resolution R]
 
 For every (case preset x material preset x contact mode) it runs the models
 (results cached as JSON in ``--cache``, so an interrupted sweep resumes),
@@ -92,7 +93,7 @@ def relative_difference(model: dict, reference: dict, name: str, times) -> float
 
 
 def compare(cases, materials, contacts, cache: Path, duration: float | None, models=MODELS,
-            on_row=None) -> list[dict]:
+            on_row=None, fe_resolution: float | None = None) -> list[dict]:
     """All rows; ``on_row(rows)`` is called after each one (the table is
     rewritten as the sweep goes, so an interrupted sweep still leaves one)."""
     from hierarchy.case import load_case
@@ -103,7 +104,13 @@ def compare(cases, materials, contacts, cache: Path, duration: float | None, mod
             for contact in contacts:
                 case = load_case(name, overrides=overrides_for(material, contact, duration))
                 key = f"{name}--{material}--{contact}" + (f"--{duration:g}s" if duration else "")
-                runs = {m: cached_run(cache, key, m, case) for m in models}
+                fe_case, fe_key = case, key
+                if fe_resolution is not None:
+                    fe_case = load_case(name, overrides=[*overrides_for(material, contact, duration),
+                                                         f"numerics.resolution={fe_resolution}"])
+                    fe_key = f"{key}--res{fe_resolution:g}"
+                runs = {m: cached_run(cache, fe_key if m == "fe" else key, m, fe_case if m == "fe" else case)
+                        for m in models}
                 times = np.array(sorted(set(case.run.output_times) | {case.run.duration}))
                 row = {"case": name, "material": material, "contact": contact, "runs": runs}
                 fe = runs.get("fe")
@@ -119,6 +126,15 @@ def compare(cases, materials, contacts, cache: Path, duration: float | None, mod
                 if on_row is not None:
                     on_row(rows)
     return rows
+
+
+def _instability(fe: dict) -> str:
+    info = fe.get("instability")
+    if not info:
+        return "none"
+    if info.get("negative_eigenvalues"):
+        return f"{info['negative_eigenvalues']} neg. at {info['time_s']:.0f} s"
+    return f"{info.get('kind', 'yes')} at {info.get('time_s', float('nan')):.0f} s"
 
 
 def _pct(x):
@@ -137,8 +153,8 @@ def markdown(rows, info: dict) -> str:
         "(exact only for side = roller with a = R_s), listed for the absorbed volume.",
         "",
         "| case | material | contact | absorbed fv2d | max u fv2d | centre u fv2d | shape fv2d / fe | targets | "
-        "absorbed fv1d | wall fv2d / fe (s) | speed-up |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "absorbed fv1d | wall fv2d / fe (s) | speed-up | fe drained instability |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         runs = row["runs"]
@@ -146,7 +162,7 @@ def markdown(rows, info: dict) -> str:
         if "error" in fe or "error" in f2:
             which = "fe" if "error" in fe else "fv2d"
             lines.append(f"| {row['case']} | {row['material']} | {row['contact']} | {which} failed: "
-                         f"{(fe if which == 'fe' else f2)['error']} | | | | | | | |")
+                         f"{(fe if which == 'fe' else f2)['error']} | | | | | | | | |")
             continue
         d2, d1 = row.get("fv2d", {}), row.get("fv1d", {})
         ok = (d2.get("absorbed", 1) <= TARGETS["absorbed"] and d2.get("max_u", 1) <= TARGETS["max_u"]
@@ -162,7 +178,8 @@ def markdown(rows, info: dict) -> str:
             f"| {row['case']} | {row['material']} | {row['contact']} | {_pct(d2.get('absorbed'))} | "
             f"{_pct(d2.get('max_u'))} | {_pct(d2.get('center_u'))} | {f2['shape']} / {fe['shape']} | "
             f"{'met' if ok else 'missed: ' + ', '.join(misses)} | {_pct(d1.get('absorbed'))} | "
-            f"{f2['wall_time_s']:.2f} / {fe['wall_time_s']:.1f} | {d2.get('speedup', float('nan')):.0f}x |")
+            f"{f2['wall_time_s']:.2f} / {fe['wall_time_s']:.1f} | {d2.get('speedup', float('nan')):.0f}x | "
+            f"{_instability(fe)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -175,6 +192,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=str(REPO / "docs" / "parts" / "cross-model-table.md"))
     parser.add_argument("--duration", type=float, default=None,
                         help="override run.duration (s) for a quick table; outputs at 1/4, 1/2, 1 of it")
+    parser.add_argument("--fe-resolution", type=float, default=None,
+                        help="numerics.resolution of the fe runs only (the reduced models keep the case's)")
     args = parser.parse_args(argv)
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
@@ -190,7 +209,7 @@ def main(argv=None) -> int:
         out.write_text(markdown(rows, info))
 
     rows = compare(args.cases.split(","), args.materials.split(","), args.contacts.split(","), cache, args.duration,
-                   on_row=write)
+                   on_row=write, fe_resolution=args.fe_resolution)
     write(rows)
     print(out.read_text())
     return 0

@@ -9,8 +9,13 @@ Wetted set: ``puddle``/``continuous``: the top dofs with ``r <= a``; ``bath``:
 the top and, if the side is free, the side wall.
 
 Wetting ramp (DESIGN.md section 6, "wetting is a step"): when a surface
-becomes wet at ``t_w`` its prescribed ``mu`` goes linearly from the value it
-had then to 0 over ``wet_ramp_time``; default ``2e-3 R_d^2 / D`` (0.59 s for
+becomes wet at ``t_w`` its prescribed ``mu`` goes from the value it had then
+to 0 over ``wet_ramp_time`` such that the laterally constrained swelling
+``J_lat(mu)`` goes *linearly* from its value then to the wet value — the ramp
+of levels 1 and 2, which ramp ``J`` linearly, so the column is the same
+problem at every level (a ramp linear in ``mu`` would keep ``J`` near its dry
+value until the last instants, since ``J - 1 ~ exp(mu/RT)``, and delay the
+uptake by almost the whole ramp instead of half of it); default ``2e-3 R_d^2 / D`` (0.59 s for
 the 10 uL droplet with D = 6.1e-9 m^2/s), short against the train period
 (15-18 s) and the first output (1 min), and defined in diffusion units so that
 the problem stays exactly scale invariant. Its effect on the outputs is
@@ -20,6 +25,8 @@ measured in tests/test_fe_slow.py and docs/parts/fe.md.
 from __future__ import annotations
 
 import numpy as np
+
+from hierarchy import constitutive as law
 
 DEFAULT_RAMP_FRACTION = 2e-3  # of R_d^2 / D
 
@@ -55,6 +62,35 @@ def wet_mu_dofs(disc, case) -> np.ndarray:
     else:
         wet = top & (r <= sec.footprint * (1.0 + 1e-9) + 1e-12)
     return np.nonzero(wet)[0] + disc.n_u
+
+
+def lateral_swelling(mu, material, upper):
+    """``J`` of the laterally constrained layer at chemical potential(s) ``mu``
+    (inverse of ``hierarchy.constitutive.lateral_chemical_potential``, which is
+    increasing on the admissible range), by bisection on ``(1, upper]``."""
+    m = material
+    mu = np.atleast_1d(np.asarray(mu, dtype=float))
+    lo = np.full(mu.shape, 1.0 + 1e-14)
+    hi = np.full(mu.shape, float(upper))
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        above = law.lateral_chemical_potential(mid, m.chi, m.shear_modulus, m.RT, m.molar_volume,
+                                               m.reference_stretch) > mu
+        hi = np.where(above, mid, hi)
+        lo = np.where(above, lo, mid)
+        if np.all(hi - lo <= 1e-15 * hi):
+            break
+    return 0.5 * (lo + hi)
+
+
+def ramped_potential(J_start, J_wet, fraction, material):
+    """Prescribed ``mu / RT`` on the wet dofs at a ramp ``fraction`` in [0, 1]."""
+    m = material
+    if fraction >= 1.0:
+        return np.zeros_like(J_start)
+    J = J_start + (J_wet - J_start) * fraction
+    return law.lateral_chemical_potential(J, m.chi, m.shear_modulus, m.RT, m.molar_volume,
+                                          m.reference_stretch) / m.RT
 
 
 def ramp_time(case) -> float:

@@ -3,7 +3,8 @@
 Formulation (docs/parts/fe.md has the derivation):
 
 * unknowns: displacement ``u`` relative to the stress-free pre-swollen
-  reference state (Taylor–Hood P2, vector) and ``m = mu / RT`` (P1);
+  reference state (Taylor–Hood Q2, vector) and ``m = mu / RT`` (Q1), on the
+  tensor-product quadrilateral mesh (fullfe.mesh), 3x3 Gauss points;
   lengths are in units of the sample thickness, time ``tau = t D / L^2``,
   stresses in units of ``G``.
 * kinematics: ``F_ref = I + Grad u`` with the axisymmetric components
@@ -27,6 +28,14 @@ function, the weights ``2 pi r dx``) are precomputed; ``F``, ``J``, ``P`` and th
 tangent are computed once per Newton iteration and contracted with einsum into
 element matrices, scattered by a precomputed CSR map.
 
+Why quadrilaterals: the triangles of a split tensor grid (P2/P1, used until
+2026-12-14) break the r-symmetry through their diagonals. On the laterally
+constrained column they gave a ~1% vertex/midside zig-zag of the top, and with
+the published material the element-scale buckling of the wet skin that made
+Newton stall at ~1 s without a viscous regularisation, and a corner fold that
+absorbed 16% more than level 1. Q2/Q1 keeps an r-independent state exactly
+r-independent and runs the published seed cases without regularisation.
+
 Hoop terms: ``v_r / r`` is evaluated at the (interior) quadrature points only,
 never at the axis, and the weight ``2 pi r`` multiplies every integrand, so the
 hoop contribution ``P_tt v_r / r * r`` is regular.
@@ -36,11 +45,13 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from skfem import CellBasis, ElementTriP1, ElementTriP2, ElementVector
+from skfem import CellBasis, ElementQuad1, ElementQuad2, ElementVector
 
 from hierarchy import constitutive as law
 
-INTORDER = 2  # see docs: 3 points per element
+# 3x3 Gauss points: full integration of Q2 (2x2 leaves hourglass modes, which
+# showed as spurious negative drained eigenvalues on the column)
+INTORDER = 5
 IDENTITY5 = np.array([1.0, 0.0, 0.0, 1.0, 1.0])
 
 
@@ -50,8 +61,8 @@ class Discretisation:
     def __init__(self, section, material):
         mesh = section.mesh
         self.section = section
-        self.ubasis = CellBasis(mesh, ElementVector(ElementTriP2()), intorder=INTORDER)
-        self.mbasis = CellBasis(mesh, ElementTriP1(), quadrature=self.ubasis.quadrature)
+        self.ubasis = CellBasis(mesh, ElementVector(ElementQuad2()), intorder=INTORDER)
+        self.mbasis = CellBasis(mesh, ElementQuad1(), quadrature=self.ubasis.quadrature)
         ub, mb = self.ubasis, self.mbasis
         self.n_u = ub.N
         self.n_m = mb.N
@@ -59,17 +70,18 @@ class Discretisation:
         r_q = ub.global_coordinates().value[0]  # (ne, nq), strictly inside the elements
         self.r_q = r_q
         self.weight = 2.0 * np.pi * r_q * ub.dx  # (ne, nq)
-        # dF_ref of every local displacement shape function: (12, 5, ne, nq)
+        # dF_ref of every local displacement shape function: (nu, 5, ne, nq), nu = 18
         B = []
         for phi in ub.basis:
             f = phi[0]
             B.append(np.stack([f.grad[0, 0], f.grad[0, 1], f.grad[1, 0], f.grad[1, 1], f.value[0] / r_q]))
         self.B = np.array(B)
-        self.N = np.array([phi[0].value for phi in mb.basis])  # (3, ne, nq)
-        self.G = np.array([phi[0].grad for phi in mb.basis])  # (3, 2, ne, nq)
-        self.u_dofs = ub.element_dofs  # (12, ne)
-        self.m_dofs = mb.element_dofs + self.n_u  # (3, ne)
-        self.dofs = np.vstack([self.u_dofs, self.m_dofs])  # (15, ne)
+        self.N = np.array([phi[0].value for phi in mb.basis])  # (4, ne, nq)
+        self.G = np.array([phi[0].grad for phi in mb.basis])  # (4, 2, ne, nq)
+        self.u_dofs = ub.element_dofs  # (18, ne)
+        self.m_dofs = mb.element_dofs + self.n_u  # (4, ne)
+        self.dofs = np.vstack([self.u_dofs, self.m_dofs])  # (nu + nm, ne)
+        self.nu_loc, self.nm_loc = self.u_dofs.shape[0], self.m_dofs.shape[0]
         self._build_scatter()
         # dof bookkeeping
         self.u_component = np.empty(self.n_u, dtype=int)
@@ -77,6 +89,9 @@ class Discretisation:
         self.u_component[ub.nodal_dofs[1]] = 1
         self.u_component[ub.facet_dofs[0]] = 0
         self.u_component[ub.facet_dofs[1]] = 1
+        if ub.interior_dofs.size:
+            self.u_component[ub.interior_dofs[0]] = 0
+            self.u_component[ub.interior_dofs[1]] = 1
         self.u_location = ub.doflocs  # (2, n_u)
         self.m_location = mb.doflocs  # (2, n_m)
         # material constants
@@ -104,14 +119,14 @@ class Discretisation:
         self._nnz = unique.size
 
     def _matrix(self, Ke):
-        """CSR from element matrices ``Ke`` of shape (15, 15, ne)."""
+        """CSR from element matrices ``Ke`` of shape (22, 22, ne)."""
         data = np.bincount(self._slot, weights=Ke.ravel(), minlength=self._nnz)
         return sp.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
 
     # --------------------------------------------------------------- kinematics
     def deformation(self, x):
         """Dry-referenced ``F`` components (5, ne, nq) at the quadrature points."""
-        u_loc = x[self.u_dofs]  # (12, ne)
+        u_loc = x[self.u_dofs]  # (18, ne)
         grad = np.einsum("bkeq,be->keq", self.B, u_loc)
         return self.l0 * (IDENTITY5[:, None, None] + grad)
 
@@ -190,9 +205,9 @@ class Discretisation:
         l0 = self.l0
         # ---- K_uu: B^T A B with A/G = I + (1/J^2 + W'') cof x cof + s d2J/dF2
         coef = 1.0 / (J * J) + d2W
-        Bw = self.B * w  # (12, 5, ne, nq)
+        Bw = self.B * w  # (18, 5, ne, nq)
         # A . B_b (without forming A): I B_b + coef (cof . B_b) cof + s H B_b
-        cB = np.einsum("keq,bkeq->beq", cof, self.B)  # cof : dF_b, (12, ne, nq)
+        cB = np.einsum("keq,bkeq->beq", cof, self.B)  # cof : dF_b, (18, ne, nq)
         Bb = self.B
         HB = np.empty_like(Bb)
         HB[:, 0] = F[4] * Bb[:, 3] + F[3] * Bb[:, 4]
@@ -200,23 +215,24 @@ class Discretisation:
         HB[:, 2] = -F[4] * Bb[:, 1] - F[1] * Bb[:, 4]
         HB[:, 3] = F[4] * Bb[:, 0] + F[0] * Bb[:, 4]
         HB[:, 4] = F[3] * Bb[:, 0] - F[2] * Bb[:, 1] - F[1] * Bb[:, 2] + F[0] * Bb[:, 3]
-        AB = l0 * (Bb + (coef * cB)[:, None] * cof[None] + s * HB)  # (12, 5, ne, nq)
-        K = np.zeros((15, 15, ne))
+        AB = l0 * (Bb + (coef * cB)[:, None] * cof[None] + s * HB)  # (18, 5, ne, nq)
+        nu, nl = self.nu_loc, self.nu_loc + self.nm_loc
+        K = np.zeros((nl, nl, ne))
         if viscosity > 0.0:
             AB = AB + viscosity * Bb
-        K[:12, :12] = np.einsum("akeq,bkeq->abe", Bw, AB)
+        K[:nu, :nu] = np.einsum("akeq,bkeq->abe", Bw, AB)
         # ---- K_um: dP/dm = -(1/g) cof
         cBw = cB * w
-        K[:12, 12:] = np.einsum("aeq,jeq->aje", cBw, self.N) * (-1.0 / self.g)
+        K[:nu, nu:] = np.einsum("aeq,jeq->aje", cBw, self.N) * (-1.0 / self.g)
         # ---- K_mm
         Gr, Gz = self.G[:, 0], self.G[:, 1]
-        aR = Ci00 * Gr + Ci01 * Gz  # a_i = C^-1 Grad eta_i, (3, ne, nq)
+        aR = Ci00 * Gr + Ci01 * Gz  # a_i = C^-1 Grad eta_i, (4, ne, nq)
         aZ = Ci01 * Gr + Ci11 * Gz
-        K[12:, 12:] = np.einsum("ieq,jeq->ije", (mob * w) * Gr, aR) + np.einsum("ieq,jeq->ije", (mob * w) * Gz, aZ)
+        K[nu:, nu:] = np.einsum("ieq,jeq->ije", (mob * w) * Gr, aR) + np.einsum("ieq,jeq->ije", (mob * w) * Gz, aZ)
         # ---- K_mu: through J (storage and mobility) and through C^-1
-        dJ_b = l0 * cB  # dJ along the trial displacement, (12, ne, nq)
-        gi = self.N / (self.J0 * dtau) + (flux_r * Gr + flux_z * Gz) / self.J0  # (3, ne, nq)
-        K[12:, :12] = np.einsum("ieq,beq->ibe", gi * w, dJ_b)
+        dJ_b = l0 * cB  # dJ along the trial displacement, (18, ne, nq)
+        gi = self.N / (self.J0 * dtau) + (flux_r * Gr + flux_z * Gz) / self.J0  # (4, ne, nq)
+        K[nu:, :nu] = np.einsum("ieq,beq->ibe", gi * w, dJ_b)
         # T_i[k, l] = -((f bb)_k a_l + (f a_i)_k bb_l), bb = C^-1 Grad m
         fb_r = f[0] * flux_r + f[1] * flux_z
         fb_z = f[2] * flux_r + f[3] * flux_z
@@ -227,8 +243,8 @@ class Discretisation:
             fb_r * aZ + fa_r * flux_z,  # rz
             fb_z * aR + fa_z * flux_r,  # zr
             fb_z * aZ + fa_z * flux_z,  # zz
-        ], axis=1)  # (3, 4, ne, nq)
-        K[12:, :12] += np.einsum("ikeq,bkeq->ibe", T * (mob * w), self.B[:, :4])
+        ], axis=1)  # (4, 4, ne, nq)
+        K[nu:, :nu] += np.einsum("ikeq,bkeq->ibe", T * (mob * w), self.B[:, :4])
         return R, self._matrix(K)
 
     def mechanical_tangent(self, x):

@@ -1,4 +1,4 @@
-"""Graded triangular mesh of the axisymmetric (r, z) section, built from the case.
+"""Graded quadrilateral (tensor-product) mesh of the axisymmetric (r, z) section, built from the case.
 
 Coordinates are non-dimensional: lengths divided by ``length_scale`` (the
 sample thickness). Mesh coordinate 0 is ``r`` (distance from the axis), 1 is
@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from skfem import MeshTri
+from skfem import MeshQuad
 
 # Defaults (justified by the refinement study in docs/parts/fe.md).
 # The smallest elements, at the wetted top and at the wet edge, are a fraction
@@ -60,7 +60,7 @@ def graded_points(length: float, h_min: float, h_max: float, growth: float, towa
 
 @dataclass
 class SectionMesh:
-    mesh: MeshTri
+    mesh: MeshQuad
     radius: float  # non-dimensional sample radius
     height: float  # non-dimensional thickness (1)
     footprint: float  # non-dimensional footprint radius a
@@ -85,5 +85,5 @@ def build_mesh(case, ramp_s: float) -> SectionMesh:
     # radial: graded towards the wet edge r = a (the corner when a = R or in a bath)
     edge = R if train.contact == "bath" else a
     r = graded_points(R, h_min, h_max, growth, toward=edge)
-    mesh = MeshTri.init_tensor(r, z)
+    mesh = MeshQuad.init_tensor(r, z)
     return SectionMesh(mesh=mesh, radius=R, height=H, footprint=a, length_scale=L, r_points=r, z_points=z)

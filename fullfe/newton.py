@@ -1,11 +1,25 @@
-"""Newton's method with the exact Jacobian and an admissibility line search.
+"""Newton's method with an admissibility line search and a reused factorisation.
+
+The Jacobian is exact (``forms.Discretisation.assemble``), but forming and
+factorising it costs ~40 residual evaluations on the seed meshes (measured:
+factorisation 0.22 s, Jacobian 0.055 s, residual 0.005-0.008 s, triangular
+solves 0.008 s for 17.8k dofs), so the factorisation is kept and reused — as
+a chord (simplified Newton) iteration — within a step and across steps, and
+refreshed at the current iterate as soon as the residual stops contracting
+fast (ratio above ``REFRESH_RATIO``), a step is not a descent step, or the
+step length ``dtau`` it was built for changed by more than ``DTAU_DRIFT``.
+A fresh exact Jacobian gives the usual Newton iteration, so a hard step
+degrades to full Newton, never to failure-by-staleness.
 
 The line search first halves the step until ``J > 1`` (and positive in-plane
 and hoop stretches) hold at every quadrature point — the free energy has a log
 singularity at the dry state, so an iterate outside is meaningless — and then
-backtracks while the Euclidean residual norm does not decrease (Armijo-like with the
-Jacobian of the next iteration reused, so an accepted step costs no extra
-assembly). Dirichlet data are condensed: only free dofs are solved for.
+backtracks until the next Newton correction is smaller than this one (natural
+monotonicity test, Deuflhard). A residual-norm test is not used: it mixes
+force rows and solvent rows of very different scales, and the exact Newton step
+— which converges quadratically — often raises the force residual 100-fold in
+its first iteration (measured on seed-disc), so it was backtracked needlessly.
+Dirichlet data are condensed: only free dofs are solved for.
 """
 
 from __future__ import annotations
@@ -16,16 +30,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse.linalg as spla
 
-MAX_ITERATIONS = 14
+MAX_ITERATIONS = 30  # chord iterations are cheap; a fresh Jacobian is taken long before
 STEP_TOLERANCE = 1e-9  # max |update| in non-dimensional u and mu/RT
 MAX_HALVINGS = 12
+REFRESH_RATIO = 0.25  # residual contraction worse than this: refresh the factorisation
+DTAU_DRIFT = 0.3  # relative change of the step length that invalidates the factorisation
 
 
 @dataclass
 class NewtonStats:
     iterations: int = 0
-    assembly_s: float = 0.0
-    solve_s: float = 0.0
     last_update_location: int | None = None  # dof of the largest update when it failed
     converged: bool = False
     reason: str = ""
@@ -37,66 +51,128 @@ class Timers:
     solve_s: float = 0.0
     newton_iterations: int = 0
     failed_solves: int = 0
+    factorizations: int = 0
     extra: dict = field(default_factory=dict)
 
 
-def _norm(R, free):
-    # Euclidean: the exact-Jacobian Newton direction is a descent direction
-    # for ||R||_2 (not for the max norm, where the line search can stall)
-    return float(np.linalg.norm(R[free])) if free.size else 0.0
+class Factorization:
+    """The last LU of the condensed Jacobian and what it was built for."""
+
+    def __init__(self):
+        self.lu = None
+        self.free = None
+        self.dtau = None
+
+    def usable(self, free, dtau):
+        return (self.lu is not None and self.free is free
+                and abs(dtau / self.dtau - 1.0) <= DTAU_DRIFT)
+
+    def drop(self):
+        self.lu = None
 
 
-def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosity=0.0):
+def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosity=0.0, factor=None):
     """Solve ``R(x) = 0`` on the free dofs from ``x_start`` (Dirichlet values
-    already set in ``x_start``). Returns (x, R at x, stats)."""
+    already set in ``x_start``). ``factor`` (a :class:`Factorization`) carries
+    the LU between calls; ``free`` must be the same array object for reuse.
+    Returns (x, R at x, stats)."""
     stats = NewtonStats()
+    factor = factor if factor is not None else Factorization()
     x = x_start.copy()
     if not disc.admissible(x):
         stats.reason = "start outside J > 1"
         return x, None, stats
-    t0 = time.perf_counter()
-    R, K = disc.assemble(x, J_old, dtau, F_old=F_old, viscosity=viscosity)
-    timers.assembly_s += time.perf_counter() - t0
-    norm = _norm(R, free)
-    for it in range(MAX_ITERATIONS):
+
+    def residual(state):
+        t0 = time.perf_counter()
+        R, _ = disc.assemble(state, J_old, dtau, jacobian=False, F_old=F_old, viscosity=viscosity)
+        timers.assembly_s += time.perf_counter() - t0
+        return R
+
+    def refactor(state, why):
+        timers.extra[why] = timers.extra.get(why, 0) + 1
+        t0 = time.perf_counter()
+        _, K = disc.assemble(state, J_old, dtau, F_old=F_old, viscosity=viscosity)
+        timers.assembly_s += time.perf_counter() - t0
         t0 = time.perf_counter()
         try:
-            Kff = K[free][:, free].tocsc()
-            delta_f = spla.spsolve(Kff, -R[free])
+            factor.lu = spla.splu(K[free][:, free].tocsc())
         except RuntimeError as error:  # singular factor
+            factor.lu = None
             stats.reason = f"linear solve failed: {error}"
-            break
+            return False
+        finally:
+            timers.solve_s += time.perf_counter() - t0
+        factor.free, factor.dtau = free, dtau
+        timers.factorizations += 1
+        return True
+
+    def direction(R):
+        t0 = time.perf_counter()
+        d = factor.lu.solve(-R[free])
         timers.solve_s += time.perf_counter() - t0
+        return d
+
+    R = residual(x)
+    fresh = False
+    if not factor.usable(free, dtau):
+        if not refactor(x, "new step length" if factor.lu is not None else "first"):
+            timers.failed_solves += 1
+            return x, None, stats
+        fresh = True
+    delta_f = direction(R)
+    while stats.iterations < MAX_ITERATIONS:
         if not np.all(np.isfinite(delta_f)):
-            stats.reason = "non-finite Newton update"
-            break
-        delta = np.zeros_like(x)
-        delta[free] = delta_f
+            if fresh or not refactor(x, "non-finite"):
+                stats.reason = stats.reason or "non-finite Newton update"
+                break
+            fresh, delta_f = True, direction(R)
+            continue
         stats.iterations += 1
         timers.newton_iterations += 1
-        alpha = 1.0
-        accepted = False
+        size = float(np.linalg.norm(delta_f))
+        alpha, accepted, stale = 1.0, False, False
         for _ in range(MAX_HALVINGS):
-            trial = x + alpha * delta
+            trial = x.copy()
+            trial[free] += alpha * delta_f
             if disc.admissible(trial):
-                t0 = time.perf_counter()
-                R_trial, K_trial = disc.assemble(trial, J_old, dtau, F_old=F_old, viscosity=viscosity)
-                timers.assembly_s += time.perf_counter() - t0
-                norm_trial = _norm(R_trial, free)
-                if norm_trial <= (1.0 - 1e-4 * alpha) * norm or alpha * np.max(np.abs(delta_f)) < STEP_TOLERANCE:
+                R_trial = residual(trial)
+                next_f = direction(R_trial)
+                # natural monotonicity (Deuflhard): the next (simplified) Newton
+                # correction must shrink; affine invariant, unlike a residual
+                # norm that mixes force and solvent-flux rows of different scales
+                theta = float(np.linalg.norm(next_f)) / size if size > 0 else 0.0
+                small = alpha * np.max(np.abs(delta_f)) < STEP_TOLERANCE
+                if theta <= 1.0 - 0.25 * alpha or small:
                     accepted = True
+                    break
+                if not fresh:
+                    stale = True  # a stale chord direction: refresh rather than backtrack
                     break
             alpha *= 0.5
         if not accepted:
+            if stale or not fresh:
+                if not refactor(x, "chord step rejected"):
+                    break
+                fresh, delta_f = True, direction(R)
+                continue
             stats.reason = "line search failed"
             stats.last_update_location = int(free[np.argmax(np.abs(delta_f))])
             break
-        x, R, K, norm = trial, R_trial, K_trial, norm_trial
-        if alpha * np.max(np.abs(delta_f)) < STEP_TOLERANCE:
+        converged = alpha * np.max(np.abs(delta_f)) < STEP_TOLERANCE
+        x, R = trial, R_trial
+        if converged:
             stats.converged = True
             return x, R, stats
+        if theta > REFRESH_RATIO or alpha < 1.0:
+            if not refactor(x, "slow contraction" if alpha == 1.0 else "damped step"):
+                break
+            fresh, delta_f = True, direction(R)
+        else:
+            fresh, delta_f = False, next_f
     else:
         stats.reason = f"no convergence in {MAX_ITERATIONS} iterations"
-        stats.last_update_location = int(free[np.argmax(np.abs(delta_f))])
+        stats.last_update_location = int(free[np.argmax(np.abs(delta_f))]) if delta_f.size else None
+    factor.drop()  # a failed solve: the next attempt (smaller step) starts from a fresh Jacobian
     timers.failed_solves += 1
     return x, None, stats

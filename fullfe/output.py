@@ -13,7 +13,7 @@ from hierarchy.results import Field2D
 
 
 class SurfaceSampler:
-    """P2 displacement at the vertices and edge midpoints of the top and side."""
+    """Q2 displacement at the vertices and edge midpoints of the top and side."""
 
     def __init__(self, disc):
         sec = disc.section
@@ -83,7 +83,7 @@ class FieldSampler:
         return Field2D(
             time=float(t),
             points=sec.mesh.p.T * L,
-            cells={"triangle": sec.mesh.t.T.copy()},
+            cells={"quad": sec.mesh.t.T.copy()},
             point_data={"displacement": disp, "mu": mu, "J": J_v, "solvent_fraction": (J_v - 1.0) / J_v},
         )
 

@@ -10,7 +10,7 @@ from hierarchy.shape import classify_shape
 from .solver import NONUNIFORM_QUANTIZED
 
 MODEL_NOTE = (
-    "level 3: scikit-fem axisymmetric u-mu (Taylor-Hood P2/P1), large deformation, Newton with exact "
+    "level 3: scikit-fem axisymmetric u-mu (Taylor-Hood Q2/Q1), large deformation, Newton with exact "
     "Jacobian, backward Euler with adaptive steps; reference frame = stress-free pre-swollen state J0"
 )
 
@@ -52,6 +52,7 @@ def build_result(problem, integrator, completed=True) -> RunResult:
         "mesh_r_points": int(problem.section.r_points.size), "mesh_z_points": int(problem.section.z_points.size),
         "steps": int(s["steps"]), "rejected_steps": int(s["rejected"]), "newton_cuts": int(s["cuts_total"]),
         "newton_iterations": int(s["newton_iterations"]),
+        "factorizations": int(s.get("factorizations", 0)),
         "assembly_s": float(s["assembly_s"]), "linear_solve_s": float(s["solve_s"]),
         "rest_s": float(loop - s["assembly_s"] - s["solve_s"]),
         "setup_s": float(problem.setup_s),

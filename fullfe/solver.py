@@ -32,12 +32,13 @@ import time
 
 import numpy as np
 
+from hierarchy.equilibrium import equilibrium_swelling
 from hierarchy.errors import SolverError
 
 from . import boundary
 from .forms import Discretisation
 from .mesh import build_mesh
-from .newton import Timers, solve
+from .newton import Factorization, Timers, solve
 from .output import FieldSampler, SurfaceSampler, drained_stability
 
 MAX_CUTS = 8
@@ -48,7 +49,7 @@ MAX_CUTS = 8
 # buckles at the element scale within ~1 s and Newton stalls; its effect on
 # the outputs is measured in docs/parts/fe.md. Set to 0 to switch it off.
 VISCOUS_FRACTION = 1.7e-4
-DEFAULT_TIME_TOLERANCE = 3e-3
+DEFAULT_TIME_TOLERANCE = 1e-3  # backward Euler; the column study in docs/parts/fe.md
 REJECT_ERROR = 3.0
 EMPTY_TOLERANCE = 1e-9  # of V_d, puddle emptying instant
 MAX_EMPTY_ITERATIONS = 40
@@ -68,6 +69,7 @@ class Problem:
         self.T = self.L ** 2 / m.diffusivity  # time scale, s
         self.V = self.L ** 3  # volume scale, m^3
         self.m0 = m.reference_chemical_potential / m.RT
+        self.J_wet = equilibrium_swelling(m, "lateral")  # the ramp's end value (mu = 0)
         self.fixed_u = boundary.displacement_dirichlet(self.disc, case)
         self.wet_dofs = boundary.wet_mu_dofs(self.disc, case)
         n = self.disc.n
@@ -104,6 +106,7 @@ class Integrator:
         self.dt_max = float(num.max_time_step) if num.max_time_step is not None else case.run.duration / 8.0
         self.events = _events(case, problem.ramp_s)
         self.timers = Timers()
+        self.factor = Factorization()  # LU reused across Newton iterations and steps
         self.state = None
 
     # ------------------------------------------------------------ state
@@ -114,12 +117,12 @@ class Integrator:
         s = {
             "t": 0.0, "x": x, "J_q": J_q, "dt": p.ramp_s / 8.0,
             "history": [],  # (t, y) of accepted states since the last wetting, for the error estimate
-            "wet": False, "wet_since": 0.0, "m_start": None,
+            "wet": False, "wet_since": 0.0, "J_start": None,
             "puddle": 0.0, "dispensed": 0.0, "inflow": 0.0,
             "next_arrival": 0, "event_index": 0, "steps": 0, "rejected": 0, "cuts_total": 0,
             "rows": [], "profiles": {}, "fields": [], "emptied": [], "nonuniform_before_arrival": [],
             "train_end_max": None, "instability": None, "stability_checks": [],
-            "newton_iterations": 0, "assembly_s": 0.0, "solve_s": 0.0, "loop_s": 0.0,
+            "newton_iterations": 0, "factorizations": 0, "assembly_s": 0.0, "solve_s": 0.0, "loop_s": 0.0,
             "shape_profile": None, "puddle_emptied_at": [],
         }
         self.state = s
@@ -136,7 +139,9 @@ class Integrator:
         if on and not s["wet"]:
             s["wet"] = True
             s["wet_since"] = s["t"]
-            s["m_start"] = s["x"][self.p.wet_dofs].copy()
+            m = self.case.material
+            mu_start = np.minimum(s["x"][self.p.wet_dofs], 0.0) * m.RT
+            s["J_start"] = boundary.lateral_swelling(mu_start, m, self.p.J_wet)
             s["history"] = []
             s["dt"] = self.p.ramp_s / 8.0
         elif not on and s["wet"]:
@@ -146,7 +151,7 @@ class Integrator:
     def _boundary_values(self, t):
         s = self.state
         frac = boundary.ramp_fraction(t - s["wet_since"], self.p.ramp_s)
-        return s["m_start"] * (1.0 - frac)
+        return boundary.ramped_potential(s["J_start"], self.p.J_wet, frac, self.case.material)
 
     def _regime_sample(self):
         """Before each arrival k >= 1 and at the end of the train: was the
@@ -212,7 +217,8 @@ class Integrator:
             free = p.free_dry
         visc = p.viscous_s / dt if p.viscous_s > 0 else 0.0
         F_old = p.disc.deformation(s["x"]) if visc > 0 else None
-        x, R, stats = solve(p.disc, x0, s["J_q"], dt / p.T, free, self.timers, F_old=F_old, viscosity=visc)
+        x, R, stats = solve(p.disc, x0, s["J_q"], dt / p.T, free, self.timers, F_old=F_old, viscosity=visc,
+                            factor=self.factor)
         if R is None:
             self._last_failure = stats
             return None
@@ -276,6 +282,7 @@ class Integrator:
         loop_before = s["loop_s"]
         timers = self.timers
         timers.assembly_s, timers.solve_s, timers.newton_iterations = s["assembly_s"], s["solve_s"], s["newton_iterations"]
+        timers.factorizations = s.get("factorizations", 0)
         cuts = 0
         while s["t"] < t_end * (1.0 - 1e-12):
             while self.events[s["event_index"]] <= s["t"] * (1.0 + 1e-12):
@@ -331,6 +338,7 @@ class Integrator:
                 self.options.progress(s["t"], t_end)
             s["loop_s"] = loop_before + time.perf_counter() - loop_start
             s["assembly_s"], s["solve_s"], s["newton_iterations"] = timers.assembly_s, timers.solve_s, timers.newton_iterations
+            s["factorizations"] = timers.factorizations
             now = time.perf_counter()
             if self.options.save_checkpoint is not None and now - last_checkpoint >= self.options.checkpoint_interval_s:
                 self.options.save_checkpoint(self.checkpoint())
@@ -396,10 +404,10 @@ class Integrator:
     # --------------------------------------------------------- checkpoints
     def checkpoint(self):
         # a deep copy: the caller may keep the object while the run goes on
-        return copy.deepcopy({"format": "fullfe-1", "case": self.case.to_dict(), "state": self.state})
+        return copy.deepcopy({"format": "fullfe-2", "case": self.case.to_dict(), "state": self.state})
 
     def restore(self, saved):
-        if not isinstance(saved, dict) or saved.get("format") != "fullfe-1":
+        if not isinstance(saved, dict) or saved.get("format") != "fullfe-2":
             return False
         if saved.get("case") != self.case.to_dict():
             return False

@@ -58,7 +58,8 @@ def test_residual_vanishes_in_reference_state():
     scale = np.abs(K).max() * 1e-3
     assert np.max(np.abs(R)) <= 1e-12 * max(scale, 1.0) * 1e3
     assert np.max(np.abs(R[: disc.n_u])) < 1e-10
-    assert np.max(np.abs(R[disc.n_u:])) == 0.0  # no rate, no gradient
+    # no rate, no gradient: only the round-off of the Q1 gradient of a constant mu
+    assert np.max(np.abs(R[disc.n_u:])) < 1e-14
 
 
 def test_jacobian_matches_finite_differences():

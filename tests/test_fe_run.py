@@ -3,9 +3,9 @@
 The laterally constrained column (side roller, whole top wet, continuous
 contact) with the calibrated material (lateral J_s = 2.39, just below the
 creasing threshold ~2.4): level 1 (reduced.fv1d), the early similarity
-solution, the solvent balance, scale invariance, resume. And the published
-material on seed-disc: the solver must stop with a clear SolverError (partial
-state, time reached, the instability) instead of returning a mesh-made result.
+solution, the solvent balance, scale invariance, resume. Solver trouble: a
+clear SolverError (partial state, time reached) after the cut-backs. The
+published material's column is in tests/test_fe_slow.py.
 """
 
 from __future__ import annotations
@@ -25,14 +25,22 @@ CALIBRATED = 'material.preset="pdms33-hexane-calibrated"'
 COLUMN = [CALIBRATED, "sample.side=roller", "numerics.resolution=0.5"]
 
 
-def _column(duration="60 s", outputs=("10 s", "60 s"), extra=()):
+def _column(duration="60 s", outputs=("10 s", "60 s"), extra=(), same_ramp=False):
     out = "[" + ",".join(f"'{t}'" for t in outputs) + "]"
-    return load_case("seed-cylinder", [*COLUMN, f"run.duration={duration}", f"run.output_times={out}", *extra])
+    overrides = [*COLUMN, f"run.duration={duration}", f"run.output_times={out}", *extra]
+    if same_ramp:
+        # the FE's default wetting ramp, written into the case so that level 1
+        # ramps its surface J over the same time (the FE ramps mu so that the
+        # constrained J_lat(mu) is linear in time: the same boundary data)
+        from fullfe.boundary import ramp_time
+
+        overrides.append(f"numerics.wet_ramp_time={ramp_time(load_case('seed-cylinder', overrides))!r} s")
+    return load_case("seed-cylinder", overrides)
 
 
 @pytest.fixture(scope="module")
 def column_run():
-    case = _column()
+    case = _column(outputs=("1 s", "10 s", "60 s"), same_ramp=True)
     return case, fullfe.simulate(case)
 
 
@@ -58,25 +66,27 @@ def test_column_max_displacement_matches_level1(column_run):
 
     case, res = column_run
     ref = fv1d.simulate(case, RunOptions())
-    for t in (10.0, 60.0):
+    for t in (1.0, 10.0, 60.0):
         fe = res.max_displacement[_at(res, t)]
         level1 = ref.center_displacement[_at(ref, t)]
-        # measured 2023-12: -1.3% at 10 s (wetting ramp 0.59 s, fv1d has none), -0.2% at 60 s
-        tolerance = 0.02 if t < 30 else 0.01
+        # measured 2026-12-14 at resolution 0.5: +3.1% at 1 s (two ramp times:
+        # the coarse test mesh), +0.2% at 10 s, -0.2% at 60 s; at the default
+        # resolution 1: +0.7%, -0.4%, -0.5% (docs/parts/fe.md)
+        tolerance = 0.05 if t < 5 else 0.01
         assert fe == pytest.approx(level1, rel=tolerance), t
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known defect: element-scale oscillation of the top displacement on the strongly anisotropic "
-    "graded mesh (P2 vertex/midside zig-zag, ~1%) puts the axis node 1.3% below level 1"))
-def test_column_center_displacement_matches_level1(column_run):
+def test_column_top_stays_flat_and_matches_level1_on_the_axis(column_run):
+    """Q2/Q1 on the tensor-product mesh reproduces the r-independent column
+    (the triangle mesh's diagonal broke the symmetry: a ~1% zig-zag)."""
     from reduced import fv1d
 
     case, res = column_run
     ref = fv1d.simulate(case, RunOptions())
     for t in (10.0, 60.0):
-        assert res.center_displacement[_at(res, t)] == pytest.approx(
-            ref.center_displacement[_at(ref, t)], rel=0.01)
+        i = _at(res, t)
+        assert res.center_displacement[i] == pytest.approx(res.max_displacement[i], rel=1e-9)
+        assert res.center_displacement[i] == pytest.approx(ref.center_displacement[_at(ref, t)], rel=0.01)
 
 
 def test_viscous_regularisation_changes_the_column_little(column_run, monkeypatch):
@@ -87,7 +97,7 @@ def test_viscous_regularisation_changes_the_column_little(column_run, monkeypatc
     plain = fullfe.simulate(case)
     assert plain.diagnostics["viscous_time_s"] == 0.0
     i, j = _at(res, 60.0), _at(plain, 60.0)
-    # measured: max displacement -0.12%, absorbed volume -0.1% at 60 s
+    # measured 2026-12-14 (Q2/Q1): +0.03% on both at 60 s
     assert res.max_displacement[i] == pytest.approx(plain.max_displacement[j], rel=5e-3)
     assert res.absorbed_volume[i] == pytest.approx(plain.absorbed_volume[j], rel=5e-3)
 
@@ -151,24 +161,36 @@ def test_resume_gives_the_same_summary():
     assert set(resumed.profiles) == set(full.profiles)
 
 
-@pytest.mark.slow
-def test_published_disc_without_viscosity_stops_with_solver_error(monkeypatch):
-    # about 140 s on the 2-core machine (Newton cut-backs until MAX_CUTS).
-    # Without the viscous regularisation the compressed wet skin buckles at the
-    # element scale at t ~ 1 s; the run must stop clearly, keeping the last state.
+def test_newton_failure_stops_with_solver_error_and_partial_state(monkeypatch):
+    """Solver trouble: cut back MAX_CUTS times, then SolverError with the time
+    reached and the last good state (forced here by allowing one Newton
+    iteration, after the first accepted steps)."""
+    import fullfe.newton
     import fullfe.solver
 
-    monkeypatch.setattr(fullfe.solver, "VISCOUS_FRACTION", 0.0)
-    case = load_case("seed-disc", ["numerics.resolution=0.5", "run.duration=3 s", "run.output_times=[]"])
+    case = _column(duration="4 s", outputs=("2 s", "4 s"))
+    original = fullfe.solver.solve
+
+    def failing_after_a_while(disc, x, *args, **kwargs):
+        if failing_after_a_while.calls > 20:
+            monkeypatch.setattr(fullfe.newton, "MAX_ITERATIONS", 1)
+            monkeypatch.setattr(fullfe.newton, "STEP_TOLERANCE", 0.0)
+        failing_after_a_while.calls += 1
+        return original(disc, x, *args, **kwargs)
+
+    failing_after_a_while.calls = 0
+    monkeypatch.setattr(fullfe.solver, "solve", failing_after_a_while)
     with pytest.raises(SolverError) as info:
         fullfe.simulate(case)
     error = info.value
-    assert 0 < error.time_reached < 3.0
+    assert 0 < error.time_reached < 4.0
     partial = error.state
     assert partial is not None and not partial.completed
-    assert partial.instability is not None and partial.instability["time_s"] == pytest.approx(error.time_reached)
+    assert partial.instability is not None and partial.instability["kind"] == "Newton stall"
+    assert partial.instability["time_s"] == pytest.approx(error.time_reached)
     assert partial.times[-1] == pytest.approx(error.time_reached)
     assert partial.mass_balance_error < 1e-6
+    assert f"Newton failed {fullfe.solver.MAX_CUTS} times" in str(error)
 
 
 def test_free_swelling_in_a_bath_reaches_closed_form():

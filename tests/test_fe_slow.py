@@ -55,3 +55,53 @@ def test_puddle_mode_balance_and_emptying():
     # the puddle was empty just before the second arrival: it holds exactly one droplet
     assert res.puddle_volume[at_second] == pytest.approx(case.train.droplet_volume, rel=1e-6)
     assert res.temporal_regime == "matched"
+
+
+def _published_column(res):
+    from fullfe.boundary import ramp_time
+
+    overrides = ["sample.side=roller", f"numerics.resolution={res}", "run.duration=600 s",
+                 "run.output_times=['1 s','10 s','60 s','600 s']"]
+    ramp = ramp_time(load_case("seed-cylinder", overrides))
+    return load_case("seed-cylinder", [*overrides, f"numerics.wet_ramp_time={ramp!r} s"])
+
+
+def test_published_column_follows_level1_until_its_skin_instability_grows():
+    """The issue's column for the published material (lateral J_s = 3.84, above
+    the constrained-layer wrinkling threshold ~3.4). The drained tangent of the
+    homogeneous state is indefinite at the wet top (reported as `instability`),
+    so round-off grows into an r-dependent mode. Measured 2026-12-14, default
+    resolution: +0.9% at 1 s and -0.2% at 10 s against level 1 (the
+    symmetric branch); at 60 s +4.3% in displacement and +6.2% in uptake, at
+    600 s +9.4% and +25% (the departed state: it no longer is the 1-D problem).
+    For the calibrated material (J_s = 2.39) the column stays within 1% (the
+    default suite). ~4 min."""
+    from hierarchy.results import RunOptions
+    from reduced import fv1d
+
+    case = _published_column(1)
+    fe = fullfe.simulate(case)
+    ref = fv1d.simulate(case, RunOptions())
+    for t in (1.0, 10.0):
+        i, j = abs(fe.times - t).argmin(), abs(ref.times - t).argmin()
+        assert fe.max_displacement[i] == pytest.approx(ref.center_displacement[j], rel=0.01), t
+        assert fe.center_displacement[i] == pytest.approx(ref.center_displacement[j], rel=0.01), t
+    assert fe.mass_balance_error < 1e-6
+    assert fe.instability is not None and fe.instability["negative_eigenvalues"] > 0
+    assert fe.instability["time_s"] <= 10.0
+
+
+def test_published_disc_runs_without_viscosity_and_viscosity_changes_little(monkeypatch):
+    """With the triangle mesh the published seed-disc stalled at ~1 s without
+    the viscous regularisation (element-scale skin buckling); on Q2/Q1 it runs.
+    Measured 2026-12-14 at resolution 0.5, 60 s: absorbed volume and max
+    displacement within 0.01% of the regularised run."""
+    import fullfe.solver
+
+    case = load_case("seed-disc", ["numerics.resolution=0.5", "run.duration=60 s", "run.output_times=['60 s']"])
+    regularised = fullfe.simulate(case)
+    monkeypatch.setattr(fullfe.solver, "VISCOUS_FRACTION", 0.0)
+    plain = fullfe.simulate(case)
+    assert plain.completed and plain.diagnostics["viscous_time_s"] == 0.0
+    assert plain.absorbed_volume[-1] == pytest.approx(regularised.absorbed_volume[-1], rel=2e-3)
+    assert plain.max_displacement[-1] == pytest.approx(regularised.max_displacement[-1], rel=2e-3)

@@ -34,15 +34,18 @@ def _at(result, times, values):
 def test_constrained_column_fe_equals_fv2d():
     """Roller side, whole top wet (the exact level-1 geometry): the 1-D
     constrained solution solves the full equations, so fe and fv2d should agree
-    to discretisation error (asserted 2%). Measured 2026-12-14 with fullfe
-    31ab68b: fe absorbs 26% more at 120 s and its top is not flat (centre
-    0.20 mm, max 0.48 mm; fv2d = fv1d: 0.44 mm uniform), so this test fails
-    until the FE reproduces the constrained layer (or reports the skin
-    instability, swelling ratio 3.8 > 2.4, that would make it legitimately
-    differ)."""
-    case = load_case("seed-disc", overrides=[
-        'sample.side="roller"', "sample.radius=2 mm", "train.footprint_radius=2 mm", 'train.contact="continuous"',
-        "train.count=4", "run.duration=120 s", 'run.output_times=["30 s", "60 s", "120 s"]'])
+    to discretisation error (asserted 2%). Calibrated material: with the
+    published one (J_s = 3.84 above the wrinkling threshold ~3.4) the
+    homogeneous skin is unstable and the FE departs from it after ~10 s
+    (tests/test_fe_slow.py); until 2026-12-14 the P2/P1 triangles folded the
+    column over its rim (+26% uptake at 120 s)."""
+    from fullfe.boundary import ramp_time
+
+    overrides = ['material.preset="pdms33-hexane-calibrated"',
+                 'sample.side="roller"', "sample.radius=2 mm", "train.footprint_radius=2 mm", 'train.contact="continuous"',
+                 "train.count=4", "run.duration=120 s", 'run.output_times=["30 s", "60 s", "120 s"]']
+    ramp = ramp_time(load_case("seed-disc", overrides))
+    case = load_case("seed-disc", [*overrides, f"numerics.wet_ramp_time={ramp!r} s"])
     fe = fullfe.simulate(case)
     f2 = fv2d.simulate(case)
     times = np.array(case.run.output_times)
