@@ -70,9 +70,11 @@ VALIDITY = (
     "Level 2 (fv2d, local kinematic closure): exact for the laterally constrained column (equals level 1 "
     "step for step, 1e-13) and for the final uniform state (J_n, free isotropic shape); plate-like "
     "(plane-stress) lateral relaxation for thin samples; the side-wall bulge and thick samples rest on a "
-    "heuristic depth window; no stress-assisted diffusion, bending or creasing. First 60-s comparisons with "
-    "level 3 (docs/validation.md, cross-model table): same shape class; absorbed volume within 6% (disc, "
-    "case v) and 17% (cylinder, case iii), max displacement within 12% and 16%."
+    "heuristic depth window; no stress-assisted diffusion, bending or creasing. Against level 3 over whole "
+    "runs (docs/parts/cross-model-table.md: 7 cases x 2 materials, continuous contact): the same shape class "
+    "in all 14; thin wide samples (iv, v, seed-disc) absorbed volume within 2-9%, max displacement within "
+    "8-15% (either side); narrow or thick samples (ii, iii, seed-cylinder, vi) absorb 9-25% less than level 3, max "
+    "displacement 18-27% low."
 )
 
 
