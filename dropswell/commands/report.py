@@ -13,11 +13,12 @@ def add_arguments(parser):
 
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--quick", action="store_true",
-                        help="coarse settings (half resolution, small regime maps): a smoke test in minutes")
+                        help="coarse settings (coarse resolution, small regime maps): a smoke test in minutes")
     parser.add_argument("--model", default="fe", choices=tuple(MODELS),
                         help="model behind the profiles and shapes (default: %(default)s, the reference level)")
     parser.add_argument("--resolution", type=float, default=None,
-                        help="numerics.resolution of those runs (default: the model's; --quick: 0.5)")
+                        help="numerics.resolution of those runs (default: fe 0.5, other models their own; "
+                             "--quick: fe 0.35, others 0.5)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     parser.add_argument("--executor", choices=("local", "dask"), default="local", help="default: %(default)s")
     parser.add_argument("--scheduler", default=None, metavar="ADDR", help="address of a running Dask scheduler")
