@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from hierarchy import constitutive as law
-
 DEFAULT_RAMP_FRACTION = 2e-3  # of R_d^2 / D
 
 
@@ -64,33 +62,12 @@ def wet_mu_dofs(disc, case) -> np.ndarray:
     return np.nonzero(wet)[0] + disc.n_u
 
 
-def lateral_swelling(mu, material, upper):
-    """``J`` of the laterally constrained layer at chemical potential(s) ``mu``
-    (inverse of ``hierarchy.constitutive.lateral_chemical_potential``, which is
-    increasing on the admissible range), by bisection on ``(1, upper]``."""
-    m = material
-    mu = np.atleast_1d(np.asarray(mu, dtype=float))
-    lo = np.full(mu.shape, 1.0 + 1e-14)
-    hi = np.full(mu.shape, float(upper))
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        above = law.lateral_chemical_potential(mid, m.chi, m.shear_modulus, m.RT, m.molar_volume,
-                                               m.reference_stretch) > mu
-        hi = np.where(above, mid, hi)
-        lo = np.where(above, lo, mid)
-        if np.all(hi - lo <= 1e-15 * hi):
-            break
-    return 0.5 * (lo + hi)
-
-
 def ramped_potential(J_start, J_wet, fraction, material):
     """Prescribed ``mu / RT`` on the wet dofs at a ramp ``fraction`` in [0, 1]."""
-    m = material
     if fraction >= 1.0:
         return np.zeros_like(J_start)
     J = J_start + (J_wet - J_start) * fraction
-    return law.lateral_chemical_potential(J, m.chi, m.shear_modulus, m.RT, m.molar_volume,
-                                          m.reference_stretch) / m.RT
+    return material.lateral_chemical_potential(J) / material.RT
 
 
 def ramp_time(case) -> float:

@@ -25,7 +25,7 @@ Dirichlet data are condensed: only free dofs are solved for.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse.linalg as spla
@@ -50,9 +50,7 @@ class Timers:
     assembly_s: float = 0.0
     solve_s: float = 0.0
     newton_iterations: int = 0
-    failed_solves: int = 0
     factorizations: int = 0
-    extra: dict = field(default_factory=dict)
 
 
 class Factorization:
@@ -89,8 +87,7 @@ def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosit
         timers.assembly_s += time.perf_counter() - t0
         return R
 
-    def refactor(state, why):
-        timers.extra[why] = timers.extra.get(why, 0) + 1
+    def refactor(state):
         t0 = time.perf_counter()
         _, K = disc.assemble(state, J_old, dtau, F_old=F_old, viscosity=viscosity)
         timers.assembly_s += time.perf_counter() - t0
@@ -116,14 +113,13 @@ def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosit
     R = residual(x)
     fresh = False
     if not factor.usable(free, dtau):
-        if not refactor(x, "new step length" if factor.lu is not None else "first"):
-            timers.failed_solves += 1
+        if not refactor(x):
             return x, None, stats
         fresh = True
     delta_f = direction(R)
     while stats.iterations < MAX_ITERATIONS:
         if not np.all(np.isfinite(delta_f)):
-            if fresh or not refactor(x, "non-finite"):
+            if fresh or not refactor(x):
                 stats.reason = stats.reason or "non-finite Newton update"
                 break
             fresh, delta_f = True, direction(R)
@@ -131,7 +127,7 @@ def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosit
         stats.iterations += 1
         timers.newton_iterations += 1
         size = float(np.linalg.norm(delta_f))
-        alpha, accepted, stale = 1.0, False, False
+        alpha, accepted = 1.0, False
         for _ in range(MAX_HALVINGS):
             trial = x.copy()
             trial[free] += alpha * delta_f
@@ -147,12 +143,11 @@ def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosit
                     accepted = True
                     break
                 if not fresh:
-                    stale = True  # a stale chord direction: refresh rather than backtrack
-                    break
+                    break  # a stale chord direction: refresh rather than backtrack
             alpha *= 0.5
         if not accepted:
-            if stale or not fresh:
-                if not refactor(x, "chord step rejected"):
+            if not fresh:
+                if not refactor(x):
                     break
                 fresh, delta_f = True, direction(R)
                 continue
@@ -165,7 +160,7 @@ def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosit
             stats.converged = True
             return x, R, stats
         if theta > REFRESH_RATIO or alpha < 1.0:
-            if not refactor(x, "slow contraction" if alpha == 1.0 else "damped step"):
+            if not refactor(x):
                 break
             fresh, delta_f = True, direction(R)
         else:
@@ -174,5 +169,4 @@ def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosit
         stats.reason = f"no convergence in {MAX_ITERATIONS} iterations"
         stats.last_update_location = int(free[np.argmax(np.abs(delta_f))]) if delta_f.size else None
     factor.drop()  # a failed solve: the next attempt (smaller step) starts from a fresh Jacobian
-    timers.failed_solves += 1
     return x, None, stats

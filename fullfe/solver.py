@@ -140,8 +140,9 @@ class Integrator:
             s["wet"] = True
             s["wet_since"] = s["t"]
             m = self.case.material
+            # where the ramp starts, in J: the constrained layer's equilibrium at each dof's mu
             mu_start = np.minimum(s["x"][self.p.wet_dofs], 0.0) * m.RT
-            s["J_start"] = boundary.lateral_swelling(mu_start, m, self.p.J_wet)
+            s["J_start"] = np.array([equilibrium_swelling(m, "lateral", mu) for mu in mu_start])
             s["history"] = []
             s["dt"] = self.p.ramp_s / 8.0
         elif not on and s["wet"]:
