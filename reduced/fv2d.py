@@ -8,16 +8,18 @@ finite volumes, mass balance ``dJ/dt = l0^2 Div_ref((J - 1) D/RT C^-1 Grad_ref m
 full mechanics, every cell's deformation is *closed* locally:
 ``F = diag(a_r, a_theta, lam)`` with ``lam = J/(a_r a_theta)`` and ``P_zz = 0``,
 so that ``mu`` is a local function of ``J`` and of the cell's area stretch
-``A = a_r a_theta``; the lateral stretches come from an axisymmetric
-plane-stress (incompressible) eigenstrain solution driven by the
-depth-averaged free swelling strain (docs/parts/fv2d.md has the derivation,
-the limits it reproduces and its domain of validity):
+``A = a_r a_theta``; the lateral stretches come from the linear elastic
+response of the sample (incompressible at fixed ``J``, its real geometry and
+supports) to the swelling eigenstrain ``ln(J/J0)/3``, precomputed once per
+grid as an influence matrix (:mod:`reduced.fv2d_elastic`; docs/parts/fv2d.md
+has the derivation, the limits it reproduces and its domain of validity):
 
 * the laterally constrained column (side = roller, footprint = whole top):
   ``a_r = a_theta = l0`` identically, and the model *is* level 1;
 * a uniformly swollen sample with a free side: free isotropic swelling;
-* a swollen skin on dry material: laterally constrained;
-* a swollen disc inside a dry annulus: the plane-stress inclusion.
+* a swollen skin on a wide dry body: laterally constrained, relaxed at a free
+  side wall; on a narrow sample the top bends under the skin (mushroom);
+* a swollen disc inside a dry annulus of a thin sample: the plane-stress inclusion.
 
 The top surface is the integral of the axial stretch up each column, the side
 wall the hoop stretch at ``r = R_s``.
@@ -109,8 +111,7 @@ class Problem:
     fixed_step: float = 0.0
     max_steps: int = MAX_STEPS
     J_scale: float | None = None  # error-tolerance unit (default: lateral J_s - J0)
-    window_length: float | None = None  # closure depth window (default: footprint radius)
-    closure: str = "plate"  # "plate" (the level-2 closure) | "constrained" (a_r = a_theta = l0 everywhere)
+    closure: str = "elastic"  # "elastic" (the level-2 closure) | "constrained" (a_r = a_theta = l0 everywhere)
     implicit_closure: bool = True  # closure re-evaluated in every Newton iterate (False: lagged by one step)
     top_cell: float | None = None  # largest top cell at resolution 1 (m)
     axial_widths: np.ndarray | None = None  # explicit axial cell heights, top first (overrides the above)
@@ -118,8 +119,8 @@ class Problem:
     def closure_code(self) -> int:
         if self.closure == "constrained":
             return kernels.CONSTRAINED
-        if self.closure != "plate":
-            raise InputError("closure", self.closure, "plate | constrained")
+        if self.closure != "elastic":
+            raise InputError("closure", self.closure, "elastic | constrained")
         return kernels.SIDE_FREE if self.side == "free" else kernels.SIDE_ROLLER
 
     def wet_parts(self) -> str:
@@ -155,7 +156,7 @@ def make_grid(problem: Problem) -> Grid:
         problem.radius, problem.thickness, problem.footprint, float(problem.constants[4]), problem.wet_parts(),
         resolution=problem.resolution, base_axial=problem.base_axial, axial_ratio=problem.axial_ratio,
         base_inner=problem.base_inner, base_outer=problem.base_outer, radial_ratio=problem.radial_ratio,
-        window_length=problem.window_length, bonded=problem.bottom == "bonded", top_cell=problem.top_cell,
+        side=problem.side, bottom=problem.bottom, top_cell=problem.top_cell,
         axial_widths=problem.axial_widths,
     )
 
@@ -531,7 +532,7 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
         "first_step_s": float(FIRST_STEP_FRACTION * min(grid.dz[0], np.min(np.diff(grid.rf))) ** 2
                               / problem.constants[5]) if problem.first_step is None else problem.first_step,
         "regime": regime_details,
-        "closure_window_m": float(problem.window_length or problem.footprint),
+        "closure": problem.closure,
         "final_wet_surface_J": [float(solution.Jwet.min()), float(solution.Jwet.max())] if solution.Jwet.size else [],
         "final_side_hoop_strain_top": float(math.exp(kin.wall_hoop[0]) - 1.0),
         "linear_solver": "banded LU without pivoting inside numba",

@@ -24,6 +24,8 @@ import numpy as np
 
 from hierarchy.errors import InputError
 
+from .fv2d_elastic import influence_matrix
+
 
 def graded_widths(length: float, cells: int, ratio: float) -> np.ndarray:
     """``cells`` widths growing by ``ratio`` from the first, summing to ``length``."""
@@ -90,7 +92,20 @@ class Grid:
     btr: np.ndarray
     bdir: np.ndarray
     barea: np.ndarray
-    W: np.ndarray  # (nz, nz) closure window (rows: cells, weights sum to <= 1)
+    W: np.ndarray  # (cells, nr * nz) closure influence matrix (reduced.fv2d_elastic)
+    side: str = "free"  # the supports W was computed for
+    bottom: str = "roller"
+
+    def __getstate__(self):
+        # checkpoints leave out W (10 MB on case-vi): it is rebuilt from the grid on load
+        state = dict(self.__dict__)
+        state["W"] = None
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        if self.W is None:
+            self.W = influence_matrix(self.rf, self.Zf, self.kmap, self.side, self.bottom)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -101,25 +116,15 @@ class Grid:
         return int(self.V.size)
 
 
-def closure_window(Zc: np.ndarray, dz: np.ndarray, thickness: float, length: float, bonded: bool) -> np.ndarray:
-    """Weights of the depth average of the closure: ``exp(-|Z - Z'|/length)``
-    normalised over the column; a bonded bottom (no lateral motion at
-    ``Z = H``) scales row ``j`` by ``1 - exp(-(H - Z_j)/length)``."""
-    W = np.exp(-np.abs(Zc[:, None] - Zc[None, :]) / length) * dz[None, :]
-    W /= W.sum(axis=1, keepdims=True)
-    if bonded:
-        W *= (1.0 - np.exp(-(thickness - Zc) / length))[:, None]
-    return np.ascontiguousarray(W)
-
-
 def build_grid(radius: float, thickness: float, footprint: float, l0: float, wet_parts: str, *,
                resolution: float = 1.0, base_axial: int = 20, axial_ratio: float = 1.2,
                base_inner: int = 16, base_outer: int = 16, radial_ratio: float = 1.15,
-               window_length: float | None = None, bonded: bool = False, top_cell: float | None = None,
+               side: str = "free", bottom: str = "roller", top_cell: float | None = None,
                axial_widths: np.ndarray | None = None) -> Grid:
-    """Grid and face lists. ``wet_parts``: ``"footprint"`` (top faces with
-    ``r <= a``), ``"top+side"`` (bath with a free side), ``"top"`` (bath with a
-    roller side)."""
+    """Grid, face lists and the closure's influence matrix. ``wet_parts``:
+    ``"footprint"`` (top faces with ``r <= a``), ``"top+side"`` (bath with a
+    free side), ``"top"`` (bath with a roller side); ``side`` (free | roller)
+    and ``bottom`` (roller | bonded) are the mechanical supports."""
     rf = radial_faces(radius, footprint, resolution, base_inner, base_outer, radial_ratio)
     if axial_widths is not None:
         Zf = np.concatenate([[0.0], np.cumsum(np.asarray(axial_widths, dtype=np.float64))])
@@ -160,10 +165,9 @@ def build_grid(radius: float, thickness: float, footprint: float, l0: float, wet
     fp = np.array(fp, dtype=np.int64)
     fq = np.array(fq, dtype=np.int64)
     bandwidth = int(np.max(np.abs(fp - fq))) if fp.size else 0
-    length = window_length if window_length is not None else footprint
     return Grid(
         rf=rf, Zf=Zf, rc=rc, Zc=Zc, dz=dz, kmap=kmap, bandwidth=max(bandwidth, 1), V=V,
         fp=fp, fq=fq, ftr=np.array(ftr), fdir=np.array(fdir, dtype=np.int64),
         bc=np.array(bc, dtype=np.int64), btr=np.array(btr), bdir=np.array(bdir, dtype=np.int64),
-        barea=np.array(barea), W=closure_window(Zc, dz, thickness, length, bonded),
+        barea=np.array(barea), W=influence_matrix(rf, Zf, kmap, side, bottom), side=side, bottom=bottom,
     )

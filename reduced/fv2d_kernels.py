@@ -75,66 +75,62 @@ N_COUNTERS = 11
 N_STATE = 8
 FAIL_MOBILITY = 4  # beyond the shared status codes
 
-POISSON = 0.5  # the network deforms isochorically at fixed J
+# swelling strains below this are left out of the closure's sum (a dry cell has exactly 0);
+# their effect on a strain is below 1e-13 x the largest influence coefficient, O(1)
+NEGLIGIBLE_STRAIN = 1e-13
 
 
 # ---------------------------------------------------------------------------
 # closure
 # ---------------------------------------------------------------------------
 @numba.njit(cache=True)
-def update_closure(J, kmap, rc, rf, W, side_code, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop):
+def update_closure(J, kmap, rc, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, wall_hoop):
     """Lateral stretches of every cell from the swelling field (docs/parts/fv2d.md).
 
-    ``eps = ln(J/J0)/3`` is the free (isotropic) swelling strain; ``epsbar`` its
-    average over each column with the window ``W`` (rows = cells, top first);
-    then the axisymmetric plane-stress (incompressible) Lame solution of a
-    layer with eigenstrain ``epsbar``: hoop ``(1+nu)/r^2 int_0^r epsbar s ds + C``,
-    radial ``(1+nu) epsbar - (1+nu)/r^2 int_0^r epsbar s ds + C``, with ``C``
-    from a traction-free (``side_code = SIDE_FREE``) or a roller side wall
-    (``SIDE_ROLLER``); ``CONSTRAINED`` gives ``a_r = a_theta = l0`` everywhere.
+    ``eps = ln(J/J0)/3`` is the free (isotropic) swelling strain. ``W`` is the
+    influence matrix of :mod:`reduced.fv2d_elastic` (row ``k``: the radial
+    displacements of the outer faces of all cells, entry ``i * nz + j`` for
+    cell ``(i, j)``, per unit ``eps`` in cell ``k``: the linear incompressible
+    response of the sample with its supports); ``u_out`` receives those
+    displacements (in ``(i, j)`` order). A cell's hoop strain is
+    ``(u_in + u_out)/(r_in + r_out)``, its radial strain
+    ``(u_out - u_in)/(r_out - r_in)``, both log strains relative to ``l0``
+    (``a = l0 e^strain``). ``CONSTRAINED`` gives ``a_r = a_theta = l0`` everywhere.
     """
     nr, nz = kmap.shape
     if side_code == CONSTRAINED:
         for k in range(J.size):
             eps[k] = 0.0
-            epsbar[k] = 0.0
+            u_out[k] = 0.0
             a_r[k] = l0
             a_t[k] = l0
             A[k] = l0 * l0
         for j in range(nz):
             wall_hoop[j] = 0.0
         return
-    for k in range(J.size):
-        eps[k] = math.log(J[k] / J0) / 3.0
-    for i in range(nr):
-        for j in range(nz):
-            s = 0.0
-            for jj in range(nz):
-                s += W[j, jj] * eps[kmap[i, jj]]
-            epsbar[kmap[i, j]] = s
-    R2 = rf[nr] * rf[nr]
-    nu1 = 1.0 + POISSON
+    n = J.size
+    for row in range(n):
+        u_out[row] = 0.0
+    for k in range(n):
+        e = math.log(J[k] / J0) / 3.0
+        eps[k] = e
+        # dry cells (e = 0 exactly, or below round-off of the strains) contribute nothing;
+        # skipping them makes the closure cost proportional to the swollen volume
+        if abs(e) > NEGLIGIBLE_STRAIN:
+            for row in range(n):
+                u_out[row] += W[k, row] * e
     for j in range(nz):
-        integral = 0.0
+        u_in = 0.0
         for i in range(nr):
             k = kmap[i, j]
-            e = epsbar[k]
-            inner = integral + 0.5 * e * (rc[i] * rc[i] - rf[i] * rf[i])
-            a_t[k] = inner  # temporarily: int_0^rc epsbar s ds
-            integral += 0.5 * e * (rf[i + 1] * rf[i + 1] - rf[i] * rf[i])
-        if side_code == SIDE_FREE:
-            C = (1.0 - POISSON) * integral / R2
-        else:
-            C = -nu1 * integral / R2
-        wall_hoop[j] = nu1 * integral / R2 + C
-        for i in range(nr):
-            k = kmap[i, j]
-            mean_inner = a_t[k] / (rc[i] * rc[i])
-            hoop = nu1 * mean_inner + C
-            radial = nu1 * epsbar[k] - nu1 * mean_inner + C
+            u = u_out[i * nz + j]
+            hoop = (u_in + u) / (rf[i] + rf[i + 1])
+            radial = (u - u_in) / (rf[i + 1] - rf[i])
             a_t[k] = l0 * math.exp(hoop)
             a_r[k] = l0 * math.exp(radial)
             A[k] = a_r[k] * a_t[k]
+            u_in = u
+        wall_hoop[j] = u_in / rf[nr]
 
 
 @numba.njit(cache=True)

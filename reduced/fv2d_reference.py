@@ -14,29 +14,25 @@ from hierarchy import constitutive as law
 from .fv2d_grid import Grid
 from .fv2d_law import radial_kirchhoff_potential, radial_mobility
 
-POISSON = 0.5
-
 
 def closure(J: np.ndarray, grid: Grid, side_free: bool, J0: float, l0: float):
-    """``(a_r, a_theta, A)`` per cell (flat, cell numbering) and the wall hoop strain."""
-    Jc = J[grid.kmap]  # (nr, nz)
-    eps = np.log(Jc / J0) / 3.0
-    epsbar = eps @ grid.W.T  # depth average per column
-    rf, rc = grid.rf, grid.rc
-    ring = 0.5 * (rf[1:] ** 2 - rf[:-1] ** 2)  # int s ds over each cell
-    below = np.vstack([np.zeros((1, epsbar.shape[1])), np.cumsum(epsbar * ring[:, None], axis=0)[:-1]])
-    inner = below + 0.5 * epsbar * (rc ** 2 - rf[:-1] ** 2)[:, None]
-    total = np.sum(epsbar * ring[:, None], axis=0)
-    R2 = rf[-1] ** 2
-    C = (1.0 - POISSON) * total / R2 if side_free else -(1.0 + POISSON) * total / R2
-    mean_inner = inner / (rc ** 2)[:, None]
-    hoop = (1.0 + POISSON) * mean_inner + C[None, :]
-    radial = (1.0 + POISSON) * (epsbar - mean_inner) + C[None, :]
+    """``(a_r, a_theta, A)`` per cell (flat, cell numbering) and the wall hoop strain.
+
+    ``side_free`` is not used: the support is inside ``grid.W`` (the influence
+    matrix of :mod:`reduced.fv2d_elastic`); the argument keeps the call of the
+    tests symmetric with the compiled kernel's ``side_code``."""
+    nr, nz = grid.shape
+    eps = np.log(J / J0) / 3.0
+    u_out = (eps @ grid.W).reshape(nr, nz)  # entry i * nz + j: outer face of cell (i, j)
+    u_in = np.vstack([np.zeros((1, nz)), u_out[:-1]])
+    rf = grid.rf[:, None]
+    hoop = (u_in + u_out) / (rf[:-1] + rf[1:])
+    radial = (u_out - u_in) / (rf[1:] - rf[:-1])
     a_t = np.empty(J.size)
     a_r = np.empty(J.size)
     a_t[grid.kmap] = l0 * np.exp(hoop)
     a_r[grid.kmap] = l0 * np.exp(radial)
-    wall = (1.0 + POISSON) * total / R2 + C
+    wall = u_out[-1] / grid.rf[-1]
     return a_r, a_t, a_r * a_t, wall
 
 

@@ -87,51 +87,72 @@ def test_closure_limits_and_numpy_reference(material):
     J0, l0 = material.reference_swelling, material.reference_stretch
     grid = build_grid(12.5e-3, 1e-3, 5e-3, l0, "footprint", base_axial=10, base_inner=12, base_outer=12)
     n = grid.cells
-    # uniform swelling, free side: free isotropic swelling (a = J^(1/3), lam = J^(1/3))
+    # uniform swelling, free side: free isotropic swelling (a = J^(1/3), lam = J^(1/3)); the
+    # influence matrix reproduces u = eps r exactly (a linear field is in the Q2 space), so only
+    # the round-off of the FE solve (condition ~1e4) remains
     J = np.full(n, 1.8)
     cl, wall, ref = closure_both(grid, J, kernels.SIDE_FREE, J0, l0)
     free = 1.8 ** (1 / 3)
-    np.testing.assert_allclose(cl[2], free, rtol=1e-12)  # exact up to round-off of the sums
-    np.testing.assert_allclose(cl[3], free, rtol=1e-12)
-    np.testing.assert_allclose(J / cl[4], free, rtol=1e-12)
+    np.testing.assert_allclose(cl[2], free, rtol=1e-10)
+    np.testing.assert_allclose(cl[3], free, rtol=1e-10)
+    np.testing.assert_allclose(J / cl[4], free, rtol=1e-10)
     # r-independent field, roller side: laterally constrained, a = l0 (the level-1 kinematics)
-    Jc = np.empty(n)
-    Jc[grid.kmap] = np.linspace(3.8, 1.003, grid.shape[1])[None, :]
-    cl, wall, ref = closure_both(grid, Jc, kernels.SIDE_ROLLER, J0, l0)
-    np.testing.assert_allclose(cl[2], l0, rtol=1e-14)
-    np.testing.assert_allclose(cl[3], l0, rtol=1e-14)
-    # a swollen disc r < a through the thickness in a dry annulus (plane-stress inclusion):
-    # hoop strain inside = (1+nu)/2 eps + (1-nu)/2 eps a^2/R^2 with nu = 1/2
-    Jd = np.full(n, J0)
-    inside = grid.rc < 5e-3
-    Jd[grid.kmap[inside, :]] = 2.0
-    cl, wall, ref = closure_both(grid, Jd, kernels.SIDE_FREE, J0, l0)
+    roller = build_grid(12.5e-3, 1e-3, 12.5e-3, l0, "footprint", base_axial=10, base_inner=12, side="roller")
+    Jc = np.empty(roller.cells)
+    Jc[roller.kmap] = np.linspace(3.8, 1.003, roller.shape[1])[None, :]
+    cl, wall, ref = closure_both(roller, Jc, kernels.SIDE_ROLLER, J0, l0)
+    np.testing.assert_allclose(cl[2], l0, rtol=1e-12)
+    np.testing.assert_allclose(cl[3], l0, rtol=1e-12)
+    # a swollen disc r < a through a thin sample (delta = a/50) in a dry annulus: the plane-stress
+    # inclusion, hoop strain (1+nu)/2 eps + (1-nu)/2 eps a^2/R^2 with nu = 1/2, wall u/R = eps a^2/R^2.
+    # Plane stress is the thin-plate limit: the 3-D solution differs near r = a (over ~delta),
+    # so compare on r < a/2 and at the wall (measured: 1e-6 and 3e-9; asserted 1e-4)
+    thin = build_grid(12.5e-3, 0.1e-3, 5e-3, l0, "footprint", base_axial=6, base_inner=12, base_outer=12)
+    Jd = np.full(thin.cells, J0)
+    inside = thin.rc < 5e-3
+    Jd[thin.kmap[inside, :]] = 2.0
+    cl, wall, ref = closure_both(thin, Jd, kernels.SIDE_FREE, J0, l0)
     eps = math.log(2.0 / J0) / 3
     expected = 0.75 * eps + 0.25 * eps * (5e-3 / 12.5e-3) ** 2
-    hoop = np.log(cl[3][grid.kmap[inside, :]] / l0)
-    np.testing.assert_allclose(hoop, expected, rtol=1e-12)  # piecewise-constant eps is integrated exactly
-    assert wall[0] == pytest.approx(eps * (5e-3 / 12.5e-3) ** 2, rel=1e-12)  # u(R)/R = 2 I / R^2
-    # compiled against numpy on a random field, free and roller side
+    hoop = np.log(cl[3][thin.kmap[thin.rc < 2.5e-3, :]] / l0)
+    np.testing.assert_allclose(hoop, expected, rtol=1e-4)
+    assert wall[0] == pytest.approx(eps * (5e-3 / 12.5e-3) ** 2, rel=1e-4)
+    # compiled against numpy on a random field
     rng = np.random.default_rng(3)
     Jr = 1.003 + 2.5 * rng.random(n)
-    for code in (kernels.SIDE_FREE, kernels.SIDE_ROLLER):
-        cl, wall, (a_r, a_t, A, wall_ref) = closure_both(grid, Jr, code, J0, l0)
-        np.testing.assert_allclose(cl[2], a_r, rtol=1e-13)
-        np.testing.assert_allclose(cl[3], a_t, rtol=1e-13)
-        np.testing.assert_allclose(wall, wall_ref, rtol=1e-12, atol=1e-15)
+    cl, wall, (a_r, a_t, A, wall_ref) = closure_both(grid, Jr, kernels.SIDE_FREE, J0, l0)
+    np.testing.assert_allclose(cl[2], a_r, rtol=1e-13)
+    np.testing.assert_allclose(cl[3], a_t, rtol=1e-13)
+    np.testing.assert_allclose(wall, wall_ref, rtol=1e-12, atol=1e-15)
 
 
-def test_thin_skin_on_thick_sample_is_nearly_constrained(material):
-    """A swollen top cell (J = 3.8) on a 12.5 mm dry sample: the depth window of
-    length a = 5 mm sees mostly dry polymer, so the skin's lateral strain is a
-    small fraction of free swelling (< 5%)."""
+def test_influence_matrix_scales_with_the_sample():
+    """Strains are dimensionless: lengths x 2 give displacements x 2 (the cache key is
+    the non-dimensional grid, so this also checks the key)."""
+    small = build_grid(3e-3, 2e-3, 1.5e-3, 1.001, "footprint", base_axial=6, base_inner=5, base_outer=5)
+    large = build_grid(6e-3, 4e-3, 3e-3, 1.001, "footprint", base_axial=6, base_inner=5, base_outer=5)
+    np.testing.assert_allclose(large.W, 2.0 * small.W, rtol=1e-12, atol=1e-12 * np.abs(large.W).max())
+    bonded = build_grid(3e-3, 2e-3, 1.5e-3, 1.001, "footprint", base_axial=6, base_inner=5, base_outer=5,
+                        bottom="bonded")
+    assert np.abs(bonded.W - small.W).max() > 0.01 * np.abs(small.W).max()  # the support is in the key
+
+
+def test_thin_skin_on_a_wide_thick_sample_is_nearly_constrained_and_relaxes_at_a_free_edge(material):
+    """A swollen top cell (J = 3.8) over the whole top of a dry cylinder R = 25 mm,
+    delta = 12.5 mm: far from the side the skin is held by the dry body (lateral
+    strain < 5% of free on r < R/2; measured 0.6-2.3%), at the free side wall it
+    expands (> 30% of free; measured 40%) --
+    the edge relaxation of a film on a substrate, over a length of the order of
+    the film thickness (Freund & Suresh, Thin film materials, ch. 2)."""
     J0, l0 = material.reference_swelling, material.reference_stretch
-    grid = build_grid(12.5e-3, 12.5e-3, 5e-3, l0, "footprint", base_axial=20, base_inner=8, base_outer=8)
+    grid = build_grid(25e-3, 12.5e-3, 25e-3, l0, "footprint", base_axial=20, base_inner=16, base_outer=8)
     J = np.full(grid.cells, J0)
     J[grid.kmap[:, 0]] = 3.8
     cl, wall, ref = closure_both(grid, J, kernels.SIDE_FREE, J0, l0)
+    free = math.log(3.8 / J0) / 3
     lateral = np.log(cl[4][grid.kmap[:, 0]] / l0 ** 2) / 2
-    assert np.all(lateral < 0.05 * math.log(3.8 / J0) / 3)
+    assert np.all(lateral[grid.rc < 12.5e-3] < 0.05 * free)
+    assert lateral[-1] > 0.3 * free
 
 
 # ---------------------------------------------------------------------------

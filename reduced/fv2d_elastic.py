@@ -1,0 +1,145 @@
+"""The level-2 closure operator: linear incompressible response to a swelling eigenstrain.
+
+The closure of :mod:`reduced.fv2d` needs the lateral stretches of every cell
+from the swelling field. It takes them from the *linear* elastic response of the
+sample (its real geometry and supports) to the isotropic swelling eigenstrain
+``eps = ln(J/J0)/3`` of every cell, with an incompressible network at fixed
+``J`` (the instantaneous, undrained response). An isotropic eigenstrain of an
+incompressible solid is a pure volume source: the displacement ``u`` relative
+to the reference solves the axisymmetric Stokes problem
+
+    -Div(2 G sym Grad u) + Grad p = 0,      Div u = 3 eps        in the section,
+
+with ``u_r = 0`` on the axis, ``u_z = 0`` at the bottom (``roller``; ``bonded``
+also ``u_r = 0``), ``u_r = 0`` on a ``roller`` side, the other surfaces
+traction-free (``G`` drops out). The response is linear in ``eps``, so it is
+computed once per grid: an influence matrix ``M`` with ``M[k, i * nz + j]`` the
+radial displacement at the outer radial face ``r = rf[i + 1]`` of cell
+``(i, j)`` (depth ``Zc[j]``) per unit ``eps`` in cell ``k``. The kernel turns
+face displacements into the cell's hoop strain ``(u_in + u_out)/(r_in + r_out)``
+and radial strain ``(u_out - u_in)/(r_out - r_in)`` (compatible: a uniform
+``eps`` with a free side gives exactly ``u = eps r``).
+
+Why linear and why this problem: against level 3 (fullfe, large deformation)
+with level 3's own ``J`` field fed in, the hoop strain of the wet skin of
+seed-cylinder (calibrated, 10 min) comes out at 0.90-0.98 of level 3's, the side
+wall at 0.98-1.01, and case-ii / case-vi at 0.97-1.02 (docs/parts/fv2d.md,
+section 2); the membrane-plus-window closure it replaces gave 0.3 on the
+cylinder, because it had no bending of the sample's top under its swollen skin.
+
+Discretisation: scikit-fem Taylor–Hood Q2/Q1 on the finite-volume grid itself
+(one element per cell, so the graded top is resolved and the target points
+``(rf[i], Zc[j])`` are Q2 edge nodes), every integrand weighted by ``2 pi r``.
+The matrices are cached per (non-dimensional) grid and support: sweeps over
+droplets and materials on one geometry build it once.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from skfem import Basis, BilinearForm, ElementQuad0, ElementQuad1, ElementQuad2, ElementVector, MeshQuad
+
+INTORDER = 4  # 3x3 Gauss points on Q2 (as fullfe.forms)
+# right-hand sides per SuperLU solve, in Fortran order: measured on case-vi (9094 dofs,
+# 1188 right-hand sides) 0.9 s in blocks of 128 against 2.1 s in one call and 4x more in C order
+SOLVE_CHUNK = 128
+
+
+@BilinearForm
+def _viscous(u, v, w):
+    r = w.x[0]
+    (urr, urz), (uzr, uzz) = u.grad
+    (vrr, vrz), (vzr, vzz) = v.grad
+    hoop_u, hoop_v = u[0] / r, v[0] / r
+    return 2.0 * (urr * vrr + uzz * vzz + 0.5 * (urz + uzr) * (vrz + vzr) + hoop_u * hoop_v) * 2.0 * np.pi * r
+
+
+@BilinearForm
+def _divergence(u, q, w):
+    r = w.x[0]
+    return (u.grad[0][0] + u[0] / r + u.grad[1][1]) * q * 2.0 * np.pi * r
+
+
+@BilinearForm
+def _source(chi, q, w):
+    # chi: the indicator of one element (Q0); the continuity row of a unit eps is 3 int q 2 pi r
+    return 3.0 * chi * q * 2.0 * np.pi * w.x[0]
+
+
+def influence_matrix(rf: np.ndarray, Zf: np.ndarray, kmap: np.ndarray, side: str, bottom: str) -> np.ndarray:
+    """``M`` (one row per cell in the grid's numbering; column ``i * nz + j`` the
+    radial displacement at the outer face of cell ``(i, j)``), SI lengths."""
+    scale = float(Zf[-1])
+    key = (np.round(rf / scale, 12).tobytes(), np.round(Zf / scale, 12).tobytes(), side, bottom)
+    nondimensional = _cached(key, rf.size - 1, Zf.size - 1)
+    # columns are in (i, j) order; the grid numbers cell (i, j) as kmap[i, j]
+    M = np.empty_like(nondimensional)
+    M[kmap.ravel(), :] = nondimensional
+    return M * scale
+
+
+@lru_cache(maxsize=32)
+def _cached(key, nr: int, nz: int) -> np.ndarray:
+    rf = np.frombuffer(key[0]).copy()
+    Zf = np.frombuffer(key[1]).copy()
+    side, bottom = key[2], key[3]
+    return _solve(rf, Zf, nr, nz, side, bottom)
+
+
+def _solve(rf, Zf, nr, nz, side, bottom) -> np.ndarray:
+    height = Zf[-1]
+    z_faces = np.sort(height - Zf)  # heights above the bottom, increasing
+    mesh = MeshQuad.init_tensor(rf, z_faces)
+    u_basis = Basis(mesh, ElementVector(ElementQuad2()), intorder=INTORDER)
+    p_basis = Basis(mesh, ElementQuad1(), intorder=INTORDER)
+    cell_basis = Basis(mesh, ElementQuad0(), intorder=INTORDER)
+    A = _viscous.assemble(u_basis)
+    B = _divergence.assemble(u_basis, p_basis)
+    S = _source.assemble(cell_basis, p_basis)  # (pressure dofs) x (elements)
+    fixed = [u_basis.get_dofs(lambda x: np.isclose(x[0], 0.0)).nodal["u^1"],
+             u_basis.get_dofs(lambda x: np.isclose(x[0], 0.0)).facet["u^1"]]
+    bottom_dofs = u_basis.get_dofs(lambda x: np.isclose(x[1], 0.0))
+    fixed += [bottom_dofs.nodal["u^2"], bottom_dofs.facet["u^2"]]
+    if bottom == "bonded":
+        fixed += [bottom_dofs.nodal["u^1"], bottom_dofs.facet["u^1"]]
+    if side == "roller":
+        wall = u_basis.get_dofs(lambda x: np.isclose(x[0], rf[-1]))
+        fixed += [wall.nodal["u^1"], wall.facet["u^1"]]
+    free = np.setdiff1d(np.arange(A.shape[0]), np.concatenate(fixed))
+    # Schur complement on the pressure (few dofs): with X = A^-1 B^T and
+    # Sigma = B X, a source s (continuity right-hand side) gives
+    # p = -Sigma^-1 s and u = -X p = X Sigma^-1 s.
+    A_free = A[free][:, free].tocsc()
+    Bt_free = B.T.tocsr()[free].toarray()
+    factor = spla.splu(A_free, permc_spec="MMD_AT_PLUS_A")
+    X = np.empty_like(Bt_free)
+    for start in range(0, X.shape[1], SOLVE_CHUNK):
+        block = slice(start, start + SOLVE_CHUNK)
+        X[:, block] = factor.solve(np.asfortranarray(Bt_free[:, block]))
+    sigma = B.tocsc()[:, free] @ X
+    sources = np.linalg.solve(sigma, S.toarray())  # Sigma^-1 S: (pressure dofs) x (elements)
+    position = np.full(A.shape[0], -1)
+    position[free] = np.arange(free.size)
+    # target points (rf[i + 1], depth Zc[j]): midpoints of vertical element edges, u_r dofs
+    Zc = 0.5 * (Zf[:-1] + Zf[1:])
+    targets = np.array([[rf[i + 1], height - Zc[j]] for i in range(nr) for j in range(nz)])
+    ur_dofs = u_basis.facet_dofs[0]
+    midpoints = mesh.p[:, mesh.facets].mean(axis=1).T  # (facets, 2)
+    lookup = {(round(x / height, 9), round(y / height, 9)): k for k, (x, y) in enumerate(midpoints)}
+    dofs = np.array([ur_dofs[lookup[(round(x / height, 9), round(y / height, 9))]] for x, y in targets])
+    rows = position[dofs]
+    # columns: mesh elements -> cell (i, j) in (i, j) order
+    centres = mesh.p[:, mesh.t].mean(axis=1)
+    i_of = np.searchsorted(rf, centres[0]) - 1
+    j_of = np.searchsorted(Zf, height - centres[1]) - 1
+    order = np.empty(mesh.t.shape[1], dtype=np.int64)
+    order[i_of * nz + j_of] = np.arange(mesh.t.shape[1])
+    response = np.zeros((rows.size, sources.shape[1]))
+    inside = rows >= 0  # the axis (never a target) and a roller side wall stay at u_r = 0
+    response[inside] = X[rows[inside]] @ sources
+    # row k: the response to a unit eps in cell k (contiguous, for the kernel's sum over swollen cells)
+    return np.ascontiguousarray(response[:, order].T)
