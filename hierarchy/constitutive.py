@@ -62,6 +62,20 @@ def lateral_pressure(J, G, l0):
     return G * (lam - 1.0 / lam) / (l0 * l0)
 
 
+def lateral_nominal_stress(J, G, a):
+    """Lateral nominal stress (per dry area) of a layer with ``F = diag(a, a, lam)``,
+    ``lam = J / a^2``, at ``P_zz = 0``: ``G (a - J^2 / a^5)`` (the ``rr``/``tt``
+    entry of :func:`nominal_stress` with :func:`lateral_pressure`); zero at the
+    free state ``a = J^(1/3)``, negative when the layer is held narrower."""
+    return G * (a - J * J / a ** 5)
+
+
+def lateral_nominal_stress_dlna(J, G, a):
+    """``d(lateral_nominal_stress)/d(ln a)`` at fixed ``J``: ``G (a + 5 J^2 / a^5)``
+    (``6 G J^(1/3)`` at the free state: a swollen layer is stiffer in log strain)."""
+    return G * (a + 5.0 * J * J / a ** 5)
+
+
 def free_chemical_potential(J, chi, G, RT, omega):
     """Chemical potential of a stress-free, freely swollen element."""
     return chemical_potential(J, free_swelling_pressure(J, G), chi, RT, omega)

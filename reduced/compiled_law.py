@@ -33,6 +33,8 @@ _ORDER = (
     "mixing_potential_dJ",
     "chemical_potential",
     "lateral_pressure",
+    "lateral_nominal_stress",
+    "lateral_nominal_stress_dlna",
     "lateral_chemical_potential",
     "lateral_chemical_potential_dJ",
     "lateral_effective_diffusivity",

@@ -11,8 +11,10 @@ so that ``mu`` is a local function of ``J`` and of the cell's area stretch
 ``A = a_r a_theta``; the lateral stretches come from the linear elastic
 response of the sample (incompressible at fixed ``J``, its real geometry and
 supports) to the swelling eigenstrain ``ln(J/J0)/3``, precomputed once per
-grid as an influence matrix (:mod:`reduced.fv2d_elastic`; docs/parts/fv2d.md
-has the derivation, the limits it reproduces and its domain of validity):
+grid as an influence matrix (:mod:`reduced.fv2d_elastic`), with swollen cells
+given the equivalent eigenstrain that reproduces their neo-Hookean lateral
+stress (docs/parts/fv2d.md has the derivation, the limits it reproduces and
+its domain of validity):
 
 * the laterally constrained column (side = roller, footprint = whole top):
   ``a_r = a_theta = l0`` identically, and the model *is* level 1;
@@ -306,7 +308,7 @@ def kinematics(problem: Problem, grid: Grid, J: np.ndarray) -> Kinematics:
     J = np.ascontiguousarray(J, dtype=np.float64)
     l0 = float(problem.constants[4])
     kernels.update_closure(J, grid.kmap, grid.rc, grid.rf, grid.W, problem.closure_code(), float(problem.J0), l0,
-                           closure[0], closure[1], closure[2], closure[3], closure[4], wall)
+                           closure[0], closure[1], closure[2], closure[3], closure[4], wall, closure[6:9])
     a_r = closure[2][grid.kmap]
     a_t = closure[3][grid.kmap]
     A = closure[4][grid.kmap]
@@ -524,6 +526,8 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
                  "bandwidth": int(grid.bandwidth), "resolution": problem.resolution},
         "rejected_steps": int(c[kernels.CNT_REJECTED]),
         "newton_iterations": int(c[kernels.CNT_NEWTON]),
+        "closure_evaluations": int(c[kernels.CNT_CLOSURE]),
+        "closure_iterations": int(c[kernels.CNT_CLOSURE_ITER]),
         "puddle_emptied": int(c[kernels.CNT_EMPTIED]),
         "root_iterations": int(c[kernels.CNT_ROOT]),
         "line_search_halvings": int(c[kernels.CNT_LINESEARCH]),

@@ -20,12 +20,15 @@ face displacements into the cell's hoop strain ``(u_in + u_out)/(r_in + r_out)``
 and radial strain ``(u_out - u_in)/(r_out - r_in)`` (compatible: a uniform
 ``eps`` with a free side gives exactly ``u = eps r``).
 
-Why linear and why this problem: against level 3 (fullfe, large deformation)
-with level 3's own ``J`` field fed in, the hoop strain of the wet skin of
-seed-cylinder (calibrated, 10 min) comes out at 0.90-0.98 of level 3's, the side
-wall at 0.98-1.01, and case-ii / case-vi at 0.97-1.02 (docs/parts/fv2d.md,
-section 2); the membrane-plus-window closure it replaces gave 0.3 on the
-cylinder, because it had no bending of the sample's top under its swollen skin.
+Why this problem: against level 3 (fullfe, large deformation) with level 3's
+own ``J`` field fed in, the linear response gives the hoop strain of the wet
+skin of seed-cylinder (calibrated, 10 min) at 0.90-0.98 of level 3's, the side
+wall at 0.98-1.01 (docs/parts/fv2d.md, section 2); the membrane-plus-window
+closure it replaces gave 0.3 on the cylinder, because it had no bending of the
+sample's top under its swollen skin. Early, thin, strongly swollen skins relax
+more than the linear response says (0.72-0.87): the kernel
+(:func:`reduced.fv2d_kernels.update_closure`) adds the large-strain correction
+through an equivalent eigenstrain, using this same matrix.
 
 Discretisation: scikit-fem Taylor–Hood Q2/Q1 on the finite-volume grid itself
 (one element per cell, so the graded top is resolved and the target points

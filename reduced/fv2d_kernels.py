@@ -42,6 +42,8 @@ import numba
 import numpy as np
 
 from .fv2d_law import (
+    c_lateral_nominal_stress as lat_stress,
+    c_lateral_nominal_stress_dlna as lat_stress_dlna,
     c_lateral_chemical_potential as lat_mu,
     c_lateral_chemical_potential_dJ as lat_mu_dJ,
     c_lateral_effective_diffusivity as axial_mobility,
@@ -68,8 +70,8 @@ RADIAL, AXIAL = 0, 1
 (COL_T, COL_V, COL_Q, COL_WET, COL_INFLOW, COL_UC, COL_UMAX, COL_JMIN, COL_JMAX, COL_JMEAN, COL_FLAG) = range(11)
 N_COLUMNS = 11
 # counters beyond the shared ones of reduced.trbdf2
-(CNT_ARRIVAL, CNT_OUTPUT, CNT_BADMOBILITY) = range(8, 11)
-N_COUNTERS = 11
+(CNT_ARRIVAL, CNT_OUTPUT, CNT_BADMOBILITY, CNT_CLOSURE, CNT_CLOSURE_ITER) = range(8, 13)
+N_COUNTERS = 13
 # persistent state (float array)
 (ST_T, ST_Q, ST_INFLOW, ST_DT, ST_ERR, ST_WET, ST_WET_SINCE, ST_CONTACT_OPEN) = range(8)
 N_STATE = 8
@@ -78,47 +80,21 @@ FAIL_MOBILITY = 4  # beyond the shared status codes
 # swelling strains below this are left out of the closure's sum (a dry cell has exactly 0);
 # their effect on a strain is below 1e-13 x the largest influence coefficient, O(1)
 NEGLIGIBLE_STRAIN = 1e-13
+# the large-strain correction of the closure acts on cells swollen by more than this free
+# strain (blended in from half of it): below, the correction is second order, < 1e-6
+SWOLLEN_STRAIN = 1e-3
+CLOSURE_TOL = 1e-12  # max change of the eigenstrain correction at convergence (strain)
+MAX_CLOSURE_ITER = 200
+ANDERSON_DEPTH = 3
 
 
 # ---------------------------------------------------------------------------
 # closure
 # ---------------------------------------------------------------------------
 @numba.njit(cache=True)
-def update_closure(J, kmap, rc, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, wall_hoop):
-    """Lateral stretches of every cell from the swelling field (docs/parts/fv2d.md).
-
-    ``eps = ln(J/J0)/3`` is the free (isotropic) swelling strain. ``W`` is the
-    influence matrix of :mod:`reduced.fv2d_elastic` (row ``k``: the radial
-    displacements of the outer faces of all cells, entry ``i * nz + j`` for
-    cell ``(i, j)``, per unit ``eps`` in cell ``k``: the linear incompressible
-    response of the sample with its supports); ``u_out`` receives those
-    displacements (in ``(i, j)`` order). A cell's hoop strain is
-    ``(u_in + u_out)/(r_in + r_out)``, its radial strain
-    ``(u_out - u_in)/(r_out - r_in)``, both log strains relative to ``l0``
-    (``a = l0 e^strain``). ``CONSTRAINED`` gives ``a_r = a_theta = l0`` everywhere.
-    """
+def _face_strains(u_out, kmap, rf, l0, a_r, a_t, A, wall_hoop):
+    """Cell stretches from the radial displacements of the outer cell faces."""
     nr, nz = kmap.shape
-    if side_code == CONSTRAINED:
-        for k in range(J.size):
-            eps[k] = 0.0
-            u_out[k] = 0.0
-            a_r[k] = l0
-            a_t[k] = l0
-            A[k] = l0 * l0
-        for j in range(nz):
-            wall_hoop[j] = 0.0
-        return
-    n = J.size
-    for row in range(n):
-        u_out[row] = 0.0
-    for k in range(n):
-        e = math.log(J[k] / J0) / 3.0
-        eps[k] = e
-        # dry cells (e = 0 exactly, or below round-off of the strains) contribute nothing;
-        # skipping them makes the closure cost proportional to the swollen volume
-        if abs(e) > NEGLIGIBLE_STRAIN:
-            for row in range(n):
-                u_out[row] += W[k, row] * e
     for j in range(nz):
         u_in = 0.0
         for i in range(nr):
@@ -131,6 +107,161 @@ def update_closure(J, kmap, rc, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, 
             A[k] = a_r[k] * a_t[k]
             u_in = u
         wall_hoop[j] = u_in / rf[nr]
+
+
+@numba.njit(cache=True)
+def _blend(e):
+    """0 below SWOLLEN_STRAIN/2, 1 above SWOLLEN_STRAIN, smooth (C1) between."""
+    x = (e - 0.5 * SWOLLEN_STRAIN) / (0.5 * SWOLLEN_STRAIN)
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    return x * x * (3.0 - 2.0 * x)
+
+
+@numba.njit(cache=True)
+def update_closure(J, kmap, rc, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, wall_hoop, nl, tol=CLOSURE_TOL):
+    """Lateral stretches of every cell from the swelling field (docs/parts/fv2d.md).
+
+    ``eps = ln(J/J0)/3`` is the free (isotropic) swelling strain. ``W`` is the
+    influence matrix of :mod:`reduced.fv2d_elastic` (row ``k``: the radial
+    displacements of the outer faces of all cells, entry ``i * nz + j`` for
+    cell ``(i, j)``, per unit eigenstrain in cell ``k``: the linear
+    incompressible response of the sample with its supports); ``u_out``
+    receives the displacements (in ``(i, j)`` order). A cell's hoop strain is
+    ``(u_in + u_out)/(r_in + r_out)``, its radial strain
+    ``(u_out - u_in)/(r_out - r_in)``, both log strains relative to ``l0``
+    (``a = l0 e^strain``).
+
+    Large strain (the equivalent eigenstrain of Eshelby): a swollen cell's
+    lateral nominal stress is the neo-Hookean ``P(a, J)`` of
+    :func:`hierarchy.constitutive.lateral_nominal_stress`, not the linear
+    ``6 G (e - eps)``. The linear model reproduces it when the cell's
+    eigenstrain is ``eps* = e - P(a, J)/(6 G)`` (``e = ln(a/l0)``,
+    ``a = sqrt(A)``), so ``eps* = eps + delta`` is found by a fixed-point
+    iteration on ``delta`` (``nl[0]``, kept between calls as the warm start),
+    preconditioned per cell by ``1/(1 + c (kappa - 1))`` (``kappa`` the tangent
+    over the linear stiffness, ``c = e_lin/eps`` how far the linear response
+    lets the cell relax), to ``tol`` (``CLOSURE_TOL``; inside Newton a looser
+    one while ``J`` is still far from converged). ``nl[1]`` holds the linear
+    displacements, ``nl[2]`` the ratios ``c``. The free state (``P = 0``) and
+    the constrained column are unchanged. ``CONSTRAINED`` gives
+    ``a_r = a_theta = l0`` everywhere. Returns the number of iterations.
+    """
+    nr, nz = kmap.shape
+    delta, u_lin, ratio = nl[0], nl[1], nl[2]
+    n = J.size
+    if side_code == CONSTRAINED:
+        for k in range(n):
+            eps[k] = 0.0
+            u_out[k] = 0.0
+            delta[k] = 0.0
+            a_r[k] = l0
+            a_t[k] = l0
+            A[k] = l0 * l0
+        for j in range(nz):
+            wall_hoop[j] = 0.0
+        return 0
+    for row in range(n):
+        u_lin[row] = 0.0
+    for k in range(n):
+        e = math.log(J[k] / J0) / 3.0
+        eps[k] = e
+        # dry cells (e = 0 exactly, or below round-off of the strains) contribute nothing;
+        # skipping them makes the closure cost proportional to the swollen volume
+        if abs(e) > NEGLIGIBLE_STRAIN:
+            for row in range(n):
+                u_lin[row] += W[k, row] * e
+    _face_strains(u_lin, kmap, rf, l0, a_r, a_t, A, wall_hoop)
+    for k in range(n):
+        if _blend(eps[k]) > 0.0:
+            ratio[k] = min(max(0.5 * math.log(A[k] / (l0 * l0)) / eps[k], 0.0), 1.0)
+        else:
+            delta[k] = 0.0
+    # fixed point delta = g(delta), accelerated by Anderson mixing (depth ANDERSON_DEPTH, restarted
+    # when a residual grows): 7-8 plain iterations per evaluation become ~4 (docs/parts/fv2d.md)
+    m = ANDERSON_DEPTH
+    f = np.zeros(n)
+    f_old = np.zeros(n)
+    x_old = np.zeros(n)
+    dF = np.zeros((m, n))
+    dX = np.zeros((m, n))
+    stored = 0
+    newest = 0
+    last_norm = np.inf
+    iterations = 0
+    for it in range(MAX_CLOSURE_ITER):
+        for row in range(n):
+            u_out[row] = u_lin[row]
+        for k in range(n):
+            d = delta[k]
+            if d != 0.0:
+                for row in range(n):
+                    u_out[row] += W[k, row] * d
+        _face_strains(u_out, kmap, rf, l0, a_r, a_t, A, wall_hoop)
+        iterations = it + 1
+        biggest = 0.0
+        norm = 0.0
+        for k in range(n):
+            w = _blend(eps[k])
+            if w == 0.0:
+                f[k] = 0.0
+                continue
+            a = math.sqrt(A[k])
+            e = math.log(a / l0)
+            target = w * (e - lat_stress(J[k], 1.0, a) / 6.0 - eps[k])
+            kappa = lat_stress_dlna(J[k], 1.0, a) / 6.0
+            f[k] = (target - delta[k]) / (1.0 + ratio[k] * max(kappa - 1.0, 0.0))
+            biggest = max(biggest, abs(f[k]))
+            norm += f[k] * f[k]
+        if biggest < tol:
+            break
+        if it > 0 and norm > 4.0 * last_norm:
+            stored = 0  # the mixing made it worse: restart the history
+        elif it > 0:
+            slot = newest
+            for k in range(n):
+                dF[slot, k] = f[k] - f_old[k]
+                dX[slot, k] = delta[k] - x_old[k]
+            newest = (newest + 1) % m
+            stored = min(stored + 1, m)
+        last_norm = norm
+        for k in range(n):
+            f_old[k] = f[k]
+            x_old[k] = delta[k]
+        if stored == 0:
+            for k in range(n):
+                delta[k] += f[k]
+            continue
+        # least squares min |f - dF^T gamma| by the (regularised) normal equations
+        G = np.zeros((stored, stored))
+        b = np.zeros(stored)
+        for p_ in range(stored):
+            for q_ in range(p_, stored):
+                acc = 0.0
+                for k in range(n):
+                    acc += dF[p_, k] * dF[q_, k]
+                G[p_, q_] = acc
+                G[q_, p_] = acc
+            acc = 0.0
+            for k in range(n):
+                acc += dF[p_, k] * f[k]
+            b[p_] = acc
+        trace = 0.0
+        for p_ in range(stored):
+            trace += G[p_, p_]
+        for p_ in range(stored):
+            G[p_, p_] += 1e-10 * trace + 1e-300
+        gamma = np.linalg.solve(G, b)
+        for k in range(n):
+            if f[k] == 0.0 and delta[k] == 0.0:
+                continue
+            mixed = delta[k] + f[k]
+            for p_ in range(stored):
+                mixed -= gamma[p_] * (dX[p_, k] + dF[p_, k])
+            delta[k] = mixed
+    return iterations
 
 
 @numba.njit(cache=True)
@@ -284,12 +415,14 @@ def band_solve(AB, rhs, bw, x):
 
 
 @numba.njit(cache=True)
-def refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb):
+def refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol):
     """Closure of the iterate ``J`` frozen on the faces, and the wet surface
     values that go with it (``cl`` is the closure context tuple of run_segment)."""
     (kmap, rc, rf, W, code, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, fp, fq, bc, fa_r, fa, ba_r, ba,
-     Jwet) = cl
-    update_closure(J, kmap, rc, rf, W, code, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop)
+     Jwet, nl) = cl
+    counters[CNT_CLOSURE] += 1
+    counters[CNT_CLOSURE_ITER] += update_closure(J, kmap, rc, rf, W, code, J0, l0, eps, epsbar, a_r, a_t, A,
+                                                 wall_hoop, nl, tol)
     face_closure(a_r, A, fp, fq, bc, fa_r, fa, ba_r, ba)
     if wet:
         for b in range(bc.size):
@@ -307,15 +440,22 @@ def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
     from every iterate and frozen for its linear solve (Picard in the closure,
     Newton in ``J``): the step then sees the closure at its own end, which
     removes the step-to-step jumps of a lagged closure."""
+    last_correction = 1.0
     for it in range(NEWTON_MAX_ITER):
         if implicit:
-            refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb)
+            # inexact inner solve: the closure's fixed point to 1e-3 of the last Newton correction
+            # (never looser than 1e-6), so the closure is converged to CLOSURE_TOL by the time J is
+            tol = min(1e-6, max(CLOSURE_TOL, 1e-3 * last_correction))
+            refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol)
         smallest = assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb,
                             AB, rhs, bw)
         if not (smallest > 0.0):
             counters[CNT_BADMOBILITY] += 1
             return False, 0.0
         band_solve(AB, rhs, bw, dx)
+        last_correction = 0.0
+        for i in range(dx.size):
+            last_correction = max(last_correction, abs(dx[i]))
         outcome = newton_update(J, dx, counters)
         if outcome == NEWTON_DIVERGED:
             return False, 0.0
@@ -402,9 +542,9 @@ def _record(hist, counters, t, q, wet, inflow, J, V, J0, u, flag):
 
 @numba.njit(cache=True)
 def _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
-             fa_r, fa, ba_r, ba, Jwet, u):
+             fa_r, fa, ba_r, ba, Jwet, u, nl):
     """Update the closure, its face values, the wet surface values and the top displacement."""
-    update_closure(J, kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop)
+    update_closure(J, kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, nl)
     face_closure(a_r, A, fp, fq, bc, fa_r, fa, ba_r, ba)
     for b in range(bc.size):
         Jwet[b] = wet_value(ba[b], c, Jwet[b])
@@ -427,7 +567,7 @@ def _refresh_state(args):
      wall_hoop, fa_r, fa, ba_r, ba, wet_since, Jstart, Jwet, ramp, Jb, AB, Jg, J1, Jtry, est, B, fn, R, rhs, dx, u,
      hist, counters, cl, implicit) = args
     _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
-             fa_r, fa, ba_r, ba, Jwet, u)
+             fa_r, fa, ba_r, ba, Jwet, u, cl[21])
 
 
 @numba.njit(cache=True, inline="always")
@@ -484,8 +624,9 @@ def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr
     ``Jstart``, ``hist``, ``counters`` and ``state`` are updated in place, so
     consecutive calls continue the same run (the runner stops at output times).
 
-    ``closure`` is a (9, n) work/result array: rows eps, epsbar, a_r, a_theta,
-    A, R, and scratch. Returns the status code.
+    ``closure`` is a (9, n) work/result array: rows eps, face displacements,
+    a_r, a_theta, A, R, and the closure's large-strain state (rows 6-8, see
+    :func:`update_closure`). Returns the status code.
     """
     n = J.size
     l0 = c[4]
@@ -518,10 +659,11 @@ def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr
     ka = counters[CNT_ARRIVAL]
     n_arr = arrivals.size
     status = OK
+    nl = closure[6:9]  # the large-strain state of the closure (warm start between calls)
     cl = (kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, fp, fq, bc, fa_r, fa, ba_r, ba,
-          Jwet)
+          Jwet, nl)
     _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
-             fa_r, fa, ba_r, ba, Jwet, u)
+             fa_r, fa, ba_r, ba, Jwet, u, nl)
     if counters[CNT_ROWS] == 0:
         _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_START)
     while True:

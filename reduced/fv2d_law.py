@@ -72,6 +72,8 @@ lateral_chemical_potential_dJ = _law.lateral_chemical_potential_dJ
 COMPILED = _compile()
 
 c_lateral_chemical_potential = COMPILED["lateral_chemical_potential"]
+c_lateral_nominal_stress = COMPILED["lateral_nominal_stress"]
+c_lateral_nominal_stress_dlna = COMPILED["lateral_nominal_stress_dlna"]
 c_lateral_chemical_potential_dJ = COMPILED["lateral_chemical_potential_dJ"]
 c_lateral_effective_diffusivity = COMPILED["lateral_effective_diffusivity"]
 c_lateral_kirchhoff_potential = COMPILED["lateral_kirchhoff_potential"]

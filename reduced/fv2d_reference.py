@@ -15,24 +15,53 @@ from .fv2d_grid import Grid
 from .fv2d_law import radial_kirchhoff_potential, radial_mobility
 
 
-def closure(J: np.ndarray, grid: Grid, side_free: bool, J0: float, l0: float):
+def _blend(e, swollen):
+    x = np.clip((e - 0.5 * swollen) / (0.5 * swollen), 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def closure(J: np.ndarray, grid: Grid, side_free: bool, J0: float, l0: float, swollen: float = 1e-3):
     """``(a_r, a_theta, A)`` per cell (flat, cell numbering) and the wall hoop strain.
 
-    ``side_free`` is not used: the support is inside ``grid.W`` (the influence
-    matrix of :mod:`reduced.fv2d_elastic`); the argument keeps the call of the
-    tests symmetric with the compiled kernel's ``side_code``."""
+    The large-strain correction is solved here by ``scipy.optimize.root``
+    (Powell hybrid, dense) on ``delta = w (e - P(a, J)/(6G) - eps)``, not by
+    the kernel's preconditioned fixed point. ``side_free`` is not used: the
+    support is inside ``grid.W`` (the influence matrix of
+    :mod:`reduced.fv2d_elastic`)."""
+    from scipy.optimize import root
+
     nr, nz = grid.shape
     eps = np.log(J / J0) / 3.0
-    u_out = (eps @ grid.W).reshape(nr, nz)  # entry i * nz + j: outer face of cell (i, j)
-    u_in = np.vstack([np.zeros((1, nz)), u_out[:-1]])
     rf = grid.rf[:, None]
-    hoop = (u_in + u_out) / (rf[:-1] + rf[1:])
-    radial = (u_out - u_in) / (rf[1:] - rf[:-1])
-    a_t = np.empty(J.size)
-    a_r = np.empty(J.size)
-    a_t[grid.kmap] = l0 * np.exp(hoop)
-    a_r[grid.kmap] = l0 * np.exp(radial)
-    wall = u_out[-1] / grid.rf[-1]
+
+    def strains(eigen):
+        u_out = (eigen @ grid.W).reshape(nr, nz)  # entry i * nz + j: outer face of cell (i, j)
+        u_in = np.vstack([np.zeros((1, nz)), u_out[:-1]])
+        hoop = (u_in + u_out) / (rf[:-1] + rf[1:])
+        radial = (u_out - u_in) / (rf[1:] - rf[:-1])
+        a_t = np.empty(J.size)
+        a_r = np.empty(J.size)
+        a_t[grid.kmap] = l0 * np.exp(hoop)
+        a_r[grid.kmap] = l0 * np.exp(radial)
+        return a_r, a_t, u_out[-1] / grid.rf[-1]
+
+    w = _blend(eps, swollen)
+    active = w > 0
+
+    def residual(d):
+        delta = np.zeros(J.size)
+        delta[active] = d
+        a_r, a_t, _ = strains(eps + delta)
+        a = np.sqrt(a_r * a_t)[active]
+        e = np.log(a / l0)
+        target = w[active] * (e - law.lateral_nominal_stress(J[active], 1.0, a) / 6.0 - eps[active])
+        return d - target
+
+    delta = np.zeros(J.size)
+    if active.any():
+        solution = root(residual, np.zeros(int(active.sum())), method="hybr", tol=1e-14)
+        delta[active] = solution.x
+    a_r, a_t, wall = strains(eps + delta)
     return a_r, a_t, a_r * a_t, wall
 
 

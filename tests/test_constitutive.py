@@ -137,3 +137,20 @@ def test_equilibria_against_independent_two_unknown_solve(chi, log_G, J0):
         J_ind, ok = independent(m, guess)
         if ok:
             assert J_ind == pytest.approx(J, rel=1e-8)
+
+
+def test_lateral_nominal_stress_is_the_nominal_stress_of_the_layer():
+    """The closure's lateral stress equals the rr entry of the general nominal
+    stress with the P_zz = 0 pressure (round-off), vanishes at free swelling,
+    and its log-strain derivative matches a central difference (h^2 ~ 1e-12)."""
+    G = 75e3
+    for J, a in ((1.003, 1.001), (2.4, 1.05), (3.84, 1.0), (6.0, 1.6)):
+        lam = J / (a * a)
+        F = np.diag([a, lam, a])  # components (r, z, theta)
+        P = law.nominal_stress(F, law.lateral_pressure(J, G, a), G)
+        assert law.lateral_nominal_stress(J, G, a) == pytest.approx(P[0, 0], rel=1e-12, abs=1e-9 * G)
+        assert abs(P[1, 1]) < 1e-9 * G
+        h = 1e-6
+        fd = (law.lateral_nominal_stress(J, G, a * np.exp(h)) - law.lateral_nominal_stress(J, G, a * np.exp(-h))) / (2 * h)
+        assert law.lateral_nominal_stress_dlna(J, G, a) == pytest.approx(fd, rel=1e-7)
+        assert law.lateral_nominal_stress(J, G, J ** (1 / 3)) == pytest.approx(0.0, abs=1e-12 * G)

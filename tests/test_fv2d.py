@@ -78,7 +78,7 @@ def closure_both(grid, J, side_code, J0, l0):
     cl = np.zeros((9, n))
     wall = np.zeros(grid.shape[1])
     kernels.update_closure(J, grid.kmap, grid.rc, grid.rf, grid.W, side_code, J0, l0, cl[0], cl[1], cl[2], cl[3],
-                           cl[4], wall)
+                           cl[4], wall, cl[6:9])
     ref = reference.closure(J, grid, side_code == kernels.SIDE_FREE, J0, l0)
     return cl, wall, ref
 
@@ -106,24 +106,27 @@ def test_closure_limits_and_numpy_reference(material):
     # a swollen disc r < a through a thin sample (delta = a/50) in a dry annulus: the plane-stress
     # inclusion, hoop strain (1+nu)/2 eps + (1-nu)/2 eps a^2/R^2 with nu = 1/2, wall u/R = eps a^2/R^2.
     # Plane stress is the thin-plate limit: the 3-D solution differs near r = a (over ~delta),
-    # so compare on r < a/2 and at the wall (measured: 1e-6 and 3e-9; asserted 1e-4)
+    # so compare on r < a/2 and at the wall (linear closure: 1e-6 and 3e-9). The large-strain
+    # correction of the closure changes the linear answer by O(eps) relative: measured 1.2e-3 at
+    # eps = 3.3e-3, asserted 3e-3
     thin = build_grid(12.5e-3, 0.1e-3, 5e-3, l0, "footprint", base_axial=6, base_inner=12, base_outer=12)
     Jd = np.full(thin.cells, J0)
     inside = thin.rc < 5e-3
-    Jd[thin.kmap[inside, :]] = 2.0
+    Jd[thin.kmap[inside, :]] = 1.01 * J0  # small strain: the large-strain correction is O(eps^2)
     cl, wall, ref = closure_both(thin, Jd, kernels.SIDE_FREE, J0, l0)
-    eps = math.log(2.0 / J0) / 3
+    eps = math.log(1.01) / 3
     expected = 0.75 * eps + 0.25 * eps * (5e-3 / 12.5e-3) ** 2
     hoop = np.log(cl[3][thin.kmap[thin.rc < 2.5e-3, :]] / l0)
-    np.testing.assert_allclose(hoop, expected, rtol=1e-4)
-    assert wall[0] == pytest.approx(eps * (5e-3 / 12.5e-3) ** 2, rel=1e-4)
-    # compiled against numpy on a random field
+    np.testing.assert_allclose(hoop, expected, rtol=3e-3)
+    assert wall[0] == pytest.approx(eps * (5e-3 / 12.5e-3) ** 2, rel=3e-3)
+    # compiled against numpy on a random field: two solvers of the same large-strain fixed point
+    # (kernel: preconditioned iteration stopped at 1e-12 changes; numpy: scipy root), so 1e-11
     rng = np.random.default_rng(3)
     Jr = 1.003 + 2.5 * rng.random(n)
     cl, wall, (a_r, a_t, A, wall_ref) = closure_both(grid, Jr, kernels.SIDE_FREE, J0, l0)
-    np.testing.assert_allclose(cl[2], a_r, rtol=1e-13)
-    np.testing.assert_allclose(cl[3], a_t, rtol=1e-13)
-    np.testing.assert_allclose(wall, wall_ref, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(cl[2], a_r, rtol=1e-11)
+    np.testing.assert_allclose(cl[3], a_t, rtol=1e-11)
+    np.testing.assert_allclose(wall, wall_ref, rtol=1e-11, atol=1e-15)
 
 
 def test_influence_matrix_scales_with_the_sample():
@@ -140,8 +143,9 @@ def test_influence_matrix_scales_with_the_sample():
 def test_thin_skin_on_a_wide_thick_sample_is_nearly_constrained_and_relaxes_at_a_free_edge(material):
     """A swollen top cell (J = 3.8) over the whole top of a dry cylinder R = 25 mm,
     delta = 12.5 mm: far from the side the skin is held by the dry body (lateral
-    strain < 5% of free on r < R/2; measured 0.6-2.3%), at the free side wall it
-    expands (> 30% of free; measured 40%) --
+    strain < 5% of free on r < R/2; measured 2.9-4.1% with the large-strain
+    correction, 0.6-2.3% linear), at the free side wall it expands (> 30% of
+    free; measured 62%, linear 40%) --
     the edge relaxation of a film on a substrate, over a length of the order of
     the film thickness (Freund & Suresh, Thin film materials, ch. 2)."""
     J0, l0 = material.reference_swelling, material.reference_stretch

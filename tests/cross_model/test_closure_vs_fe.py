@@ -32,13 +32,13 @@ def _grid_field(field, values):
 
 @pytest.mark.parametrize("name, limits", [
     # (case, (lowest, highest) ratio closure/FE of the skin hoop strain). Measured (FE resolution
-    # 0.35, 90 s, calibrated): seed-cylinder 0.76-0.93, case-vi 0.71-0.82. The linear response
-    # under-predicts the large-strain relaxation of a thin, strongly swollen skin (on level 3's own
-    # mesh at resolution 0.5: 0.84 at 2 min, 0.90-0.98 at 10 min, docs/parts/fv2d.md); the coarse
-    # FE field interpolated onto the level-2 grid adds a few per cent. The depth-window closure
-    # used before 2026-12-14 gave 0.3 on seed-cylinder: the bounds catch a closure without bending.
-    ("seed-cylinder", (0.65, 1.0)),
-    pytest.param("case-vi", (0.65, 1.0), marks=pytest.mark.slow),
+    # 0.35, 90 s, calibrated): seed-cylinder 0.89-1.02, case-vi 0.92-0.99 with the large-strain
+    # correction of the closure; the linear response alone gave 0.76-0.93 and 0.71-0.82 (it
+    # under-predicts the relaxation of a thin, strongly swollen skin), the depth-window closure
+    # used before 2026-12-14 0.3 on seed-cylinder. The coarse FE field interpolated onto the
+    # level-2 grid adds a few per cent, hence the bounds.
+    ("seed-cylinder", (0.85, 1.10)),
+    pytest.param("case-vi", (0.85, 1.10), marks=pytest.mark.slow),
 ])
 def test_closure_hoop_strain_matches_fe_on_fe_swelling_field(name, limits):
     overrides = ['material.preset="pdms33-hexane-calibrated"', "numerics.resolution=0.35",
