@@ -71,14 +71,13 @@ MODES = {"puddle": kernels.PUDDLE, "continuous": kernels.CONTINUOUS, "bath": ker
 
 # one-paragraph validity statement (printed on the regime map by dropswell.regime_map)
 VALIDITY = (
-    "Level 2 (fv2d, local kinematic closure): exact for the laterally constrained column (equals level 1 "
-    "step for step, 1e-13) and for the final uniform state (J_n, free isotropic shape); plate-like "
-    "(plane-stress) lateral relaxation for thin samples; the side-wall bulge and thick samples rest on a "
-    "heuristic depth window; no stress-assisted diffusion, bending or creasing. Against level 3 over whole "
-    "runs (docs/parts/cross-model-table.md: 7 cases x 2 materials, continuous contact): the same shape class "
-    "in all 14; thin wide samples (iv, v, seed-disc) absorbed volume within 2-9%, max displacement within "
-    "8-15% (either side); narrow or thick samples (ii, iii, seed-cylinder, vi) absorb 9-25% less than level 3, max "
-    "displacement 18-27% low."
+    "Level 2 (fv2d, kinematic closure from the linear incompressible response of the sample to the swelling "
+    "eigenstrain, with a neo-Hookean equivalent-eigenstrain correction for swollen cells): exact for the "
+    "laterally constrained column (equals level 1 step for step, 1e-13) and for the final uniform state (J_n, "
+    "free isotropic shape). Against level 3 over whole runs (docs/parts/cross-model-table.md: 7 case presets x "
+    "2 materials x continuous and puddle contact, fe at resolution 0.5): the same shape class in all 28, "
+    "absorbed volume within 2.1%, max displacement within 5.2%. Not modelled: stress-assisted diffusion, "
+    "shear of the top profile (a mushroom's rim does not curl down), creasing of the compressed skin."
 )
 
 
@@ -412,8 +411,8 @@ def problem_from_case(case: Case) -> Problem:
 
 def model_note(case: Case) -> str:
     note = ("fv2d: axisymmetric finite-volume large-strain diffusion on the reference (r, z) section with a local "
-            "kinematic closure (lateral stretches from a plane-stress eigenstrain solution of the depth-averaged "
-            "free swelling strain; P_zz = 0 in every cell); ")
+            "kinematic closure (lateral stretches from the linear incompressible response of the sample to the "
+            "swelling eigenstrain, neo-Hookean equivalent eigenstrain in swollen cells; P_zz = 0 in every cell); ")
     if case.sample.side == "roller" and abs(case.train.footprint_radius - case.sample.radius) <= 1e-12 * case.sample.radius:
         return note + "side = roller and a = R_s: the closure is exact (a laterally constrained column = level 1)."
     return note + "shapes from the closure, not from full mechanics (see docs: domain of validity)."

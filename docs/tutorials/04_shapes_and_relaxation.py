@@ -31,7 +31,7 @@
 # The shapes below come from level 3 (`fe`, the large-deformation reference)
 # at a coarse resolution (0.4: about 15-20 s per case on 2 cores; the
 # default resolution 1.0 changes the maximum displacement by ~1%, see
-# docs/parts/fe.md), with level 2 (`fv2d`, a fraction of a second per case)
+# docs/parts/fe.md), with level 2 (`fv2d`, 0.5-5 s per case)
 # alongside as dashed lines — the cross-model table in docs/validation.md
 # says how far level 2 can be trusted.
 
