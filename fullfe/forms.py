@@ -53,6 +53,10 @@ from hierarchy import constitutive as law
 # showed as spurious negative drained eigenvalues on the column)
 INTORDER = 5
 IDENTITY5 = np.array([1.0, 0.0, 0.0, 1.0, 1.0])
+# the non-zero entries (k, l, component of F, sign) of d2J/dF2 for J = (F_rr F_zz - F_rz F_zr) F_tt,
+# components [rr, rz, zr, zz, tt] = 0..4
+HESSIAN_J = [(0, 3, 4, 1), (0, 4, 3, 1), (1, 2, 4, -1), (1, 4, 2, -1), (2, 1, 4, -1), (2, 4, 1, -1),
+             (3, 0, 4, 1), (3, 4, 0, 1), (4, 0, 3, 1), (4, 1, 2, -1), (4, 2, 1, -1), (4, 3, 0, 1)]
 
 
 class Discretisation:
@@ -76,6 +80,10 @@ class Discretisation:
             f = phi[0]
             B.append(np.stack([f.grad[0, 0], f.grad[0, 1], f.grad[1, 0], f.grad[1, 1], f.value[0] / r_q]))
         self.B = np.array(B)
+        ne, nq = r_q.shape
+        # layouts for the batched K_uu product: B as (ne, nq, 5, 18), (B w)^T as (ne, 18, nq*5)
+        self._Bt = np.ascontiguousarray(self.B.transpose(2, 3, 1, 0))
+        self._BwT = np.ascontiguousarray((self.B * self.weight).transpose(2, 0, 3, 1).reshape(ne, len(B), nq * 5))
         self.N = np.array([phi[0].value for phi in mb.basis])  # (4, ne, nq)
         self.G = np.array([phi[0].grad for phi in mb.basis])  # (4, 2, ne, nq)
         self.u_dofs = ub.element_dofs  # (18, ne)
@@ -203,24 +211,23 @@ class Discretisation:
 
         ne = F.shape[1]
         l0 = self.l0
-        # ---- K_uu: B^T A B with A/G = I + (1/J^2 + W'') cof x cof + s d2J/dF2
-        coef = 1.0 / (J * J) + d2W
-        Bw = self.B * w  # (18, 5, ne, nq)
-        # A . B_b (without forming A): I B_b + coef (cof . B_b) cof + s H B_b
+        # ---- K_uu: B^T A B with A/G = l0 [I + (1/J^2 + W'') cof x cof + s d2J/dF2]
+        # (+ the viscous I), the 5x5 A formed per quadrature point and contracted
+        # by batched matmul with the precomputed layouts of B (5x faster than
+        # forming A B_b for all 18 shape functions elementwise and einsum)
+        coef = l0 * (1.0 / (J * J) + d2W)
+        ct = cof.transpose(1, 2, 0)  # (ne, nq, 5)
+        A = (coef[..., None, None] * ct[..., :, None]) * ct[..., None, :]
+        ls = l0 * s
+        for k, l, comp, sign in HESSIAN_J:
+            A[..., k, l] += sign * ls * F[comp]
+        diag = np.arange(5)
+        A[..., diag, diag] += l0 + viscosity
+        AB = np.matmul(A, self._Bt).reshape(ne, -1, self.nu_loc)  # (ne, nq*5, 18)
         cB = np.einsum("keq,bkeq->beq", cof, self.B)  # cof : dF_b, (18, ne, nq)
-        Bb = self.B
-        HB = np.empty_like(Bb)
-        HB[:, 0] = F[4] * Bb[:, 3] + F[3] * Bb[:, 4]
-        HB[:, 1] = -F[4] * Bb[:, 2] - F[2] * Bb[:, 4]
-        HB[:, 2] = -F[4] * Bb[:, 1] - F[1] * Bb[:, 4]
-        HB[:, 3] = F[4] * Bb[:, 0] + F[0] * Bb[:, 4]
-        HB[:, 4] = F[3] * Bb[:, 0] - F[2] * Bb[:, 1] - F[1] * Bb[:, 2] + F[0] * Bb[:, 3]
-        AB = l0 * (Bb + (coef * cB)[:, None] * cof[None] + s * HB)  # (18, 5, ne, nq)
         nu, nl = self.nu_loc, self.nu_loc + self.nm_loc
         K = np.zeros((nl, nl, ne))
-        if viscosity > 0.0:
-            AB = AB + viscosity * Bb
-        K[:nu, :nu] = np.einsum("akeq,bkeq->abe", Bw, AB)
+        K[:nu, :nu] = np.matmul(self._BwT, AB).transpose(1, 2, 0)
         # ---- K_um: dP/dm = -(1/g) cof
         cBw = cB * w
         K[:nu, nu:] = np.einsum("aeq,jeq->aje", cBw, self.N) * (-1.0 / self.g)

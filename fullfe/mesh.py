@@ -11,6 +11,23 @@ top is wet) is a singular line. Element sizes grow geometrically away from the
 top and from the wet edge, from ``h_min`` to ``h_max``; ``numerics.resolution``
 divides every size and the growth exponent, so refinement is uniform in the
 graded index space (the refinement study uses it).
+
+Coarsest size per direction (why): ``H_MAX`` (0.12) of that direction's
+extent, but at most ``ASPECT`` (4) times ``H_MAX min(R, delta)``. Far from the
+wet edge the fields vary slowly along the longer direction: under the
+footprint of a wide disc the sample is a laterally constrained column (no
+radial variation at all), and beyond the edge the swollen zone reaches
+``sqrt(D t)`` (1.6 mm in 7 min) and the edge's mechanical disturbance decays
+over the thickness; both are resolved by the grading from the edge, whose
+elements grow from ``h_min`` through ``H_MAX min(R, delta)`` to the coarsest
+size over ~2 thicknesses. Until 2026-12-14 one size ``H_MAX min(R, delta)``
+was used in both directions: 119 radial elements of 0.12 mm on the 12.5 mm
+seed-disc. With the cap: 53 radial elements (7980 dofs instead of 17814) and
+max / axis displacement +0.008% / +0.002%, absorbed volume -0.000%
+(seed-cylinder, whose longer direction is the axis: 27 axial elements
+instead of 35, max +0.000%, absorbed -0.003%); a cap of 6: +0.010% /
++0.007% / +0.001%. The coarsest elements have an
+aspect ratio of at most 4 (the top-layer elements already had ~13).
 """
 
 from __future__ import annotations
@@ -27,7 +44,8 @@ from skfem import MeshQuad
 # point, and a sorption front spread over fewer than a few elements produces
 # pressures of order RT/Omega (250 G) and a spuriously indefinite tangent.
 FRONT_H_MIN = 0.15  # of sqrt(D t_ramp)
-H_MAX = 0.12  # coarsest element, fraction of min(R, delta)
+H_MAX = 0.12  # coarsest element, fraction of the extent in that direction ...
+ASPECT = 4.0  # ... but at most ASPECT x H_MAX x min(R, delta) (the longer direction)
 GROWTH = 1.25  # geometric growth of neighbouring element sizes
 
 
@@ -78,12 +96,14 @@ def build_mesh(case, ramp_s: float) -> SectionMesh:
     a = min(train.footprint_radius / L, R)
     smaller = min(R, H)
     growth = GROWTH ** (1.0 / res)
-    h_max = H_MAX * smaller / res
+    cap = ASPECT * H_MAX * smaller
+    h_max_z = min(H_MAX * H, cap) / res
+    h_max_r = min(H_MAX * R, cap) / res
     # axial: graded towards the wetted top (bath also wets the side: graded radially below)
     h_min = FRONT_H_MIN * np.sqrt(case.material.diffusivity * ramp_s) / L / res
-    z = graded_points(H, h_min, h_max, growth, toward=H)
+    z = graded_points(H, h_min, h_max_z, growth, toward=H)
     # radial: graded towards the wet edge r = a (the corner when a = R or in a bath)
     edge = R if train.contact == "bath" else a
-    r = graded_points(R, h_min, h_max, growth, toward=edge)
+    r = graded_points(R, h_min, h_max_r, growth, toward=edge)
     mesh = MeshQuad.init_tensor(r, z)
     return SectionMesh(mesh=mesh, radius=R, height=H, footprint=a, length_scale=L, r_points=r, z_points=z)

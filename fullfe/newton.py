@@ -1,9 +1,10 @@
 """Newton's method with an admissibility line search and a reused factorisation.
 
 The Jacobian is exact (``forms.Discretisation.assemble``), but forming and
-factorising it costs ~40 residual evaluations on the seed meshes (measured:
-factorisation 0.22 s, Jacobian 0.055 s, residual 0.005-0.008 s, triangular
-solves 0.008 s for 17.8k dofs), so the factorisation is kept and reused — as
+factorising it costs ~20 residual evaluations on the seed meshes (measured
+on seed-disc, 7980 dofs, 2026-12-14: factorisation 0.029 s with
+``LU_OPTIONS``, 0.075 s with scipy's defaults; Jacobian 0.013 s, residual
+0.002 s, triangular solves 0.001 s), so the factorisation is kept and reused — as
 a chord (simplified Newton) iteration — within a step and across steps, and
 refreshed at the current iterate as soon as the residual stops contracting
 fast (ratio above ``REFRESH_RATIO``), a step is not a descent step, or the
@@ -35,6 +36,16 @@ STEP_TOLERANCE = 1e-9  # max |update| in non-dimensional u and mu/RT
 MAX_HALVINGS = 12
 REFRESH_RATIO = 0.25  # residual contraction worse than this: refresh the factorisation
 DTAU_DRIFT = 0.3  # relative change of the step length that invalidates the factorisation
+# SuperLU: minimum-degree ordering of A + A^T with diagonal pivots preferred
+# (a pivot is swapped only if it is < 1e-6 of its column's largest entry).
+# Why diagonal pivots are safe: the u-mu couplings are skew up to a positive
+# factor (K_um = -cof N / g, storage part of K_mu = -(g l0/(J0 dtau)) K_um^T), so
+# after a diagonal similarity the symmetric part is the mechanical tangent
+# (SPD while the drained tangent is stable) and the diffusion block (SPD), plus
+# the small mobility-derivative terms. scipy's default (COLAMD, threshold 1.0)
+# pivots across the coupling: 2.4x the fill and 2.6x the time on seed-disc
+# (docs/parts/fe.md). A zero pivot falls back to the default.
+LU_OPTIONS = {"permc_spec": "MMD_AT_PLUS_A", "diag_pivot_thresh": 1e-6, "options": {"SymmetricMode": True}}
 
 
 @dataclass
@@ -69,6 +80,13 @@ class Factorization:
         self.lu = None
 
 
+def _factorize(A):
+    try:
+        return spla.splu(A, **LU_OPTIONS)
+    except RuntimeError:  # a zero diagonal pivot: scipy's default partial pivoting
+        return spla.splu(A)
+
+
 def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosity=0.0, factor=None):
     """Solve ``R(x) = 0`` on the free dofs from ``x_start`` (Dirichlet values
     already set in ``x_start``). ``factor`` (a :class:`Factorization`) carries
@@ -93,7 +111,7 @@ def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosit
         timers.assembly_s += time.perf_counter() - t0
         t0 = time.perf_counter()
         try:
-            factor.lu = spla.splu(K[free][:, free].tocsc())
+            factor.lu = _factorize(K[free][:, free].tocsc())
         except RuntimeError as error:  # singular factor
             factor.lu = None
             stats.reason = f"linear solve failed: {error}"
