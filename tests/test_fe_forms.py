@@ -162,3 +162,24 @@ def test_graded_points_sizes():
     assert np.all(h[:-1] / h[1:] <= 1.2 * 1.3)  # geometric growth (after rescaling)
     assert h.max() <= 0.1 * 1.3
     assert math.isclose(h.sum(), 1.0)
+
+
+@pytest.mark.parametrize("name", ["seed-disc", "seed-cylinder"])
+def test_coarsest_size_capped_along_the_longer_direction(name):
+    """fullfe.mesh: the coarsest element is H_MAX of the shorter extent in the
+    shorter direction and at most ASPECT times that in the longer one, and the
+    grading still reaches the finest size at the wet edge and the top."""
+    from fullfe import mesh as fm
+
+    case = load_case(name, [])
+    section = build_mesh(case, 0.5)
+    hr, hz = np.diff(section.r_points), np.diff(section.z_points)
+    R, H = section.radius, section.height
+    shorter = min(R, H)
+    base = fm.H_MAX * shorter
+    tol = 1.3  # the remainder is spread over the elements (graded_points)
+    assert max(hr.max(), hz.max()) <= fm.ASPECT * base * tol
+    assert (hz if H <= R else hr).max() <= base * tol
+    assert (hr if H <= R else hz).max() >= 2 * base  # the cap, not H_MAX x shorter, bounds the longer direction
+    i = int(np.argmin(np.abs(section.r_points - section.footprint)))
+    assert min(hr[max(i - 1, 0)], hr[min(i, hr.size - 1)]) == pytest.approx(hz[-1], rel=0.3)
