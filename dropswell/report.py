@@ -624,6 +624,22 @@ def _resolution_text(options: ReportOptions) -> str:
     return "the model's default resolution" if resolution is None else f"resolution {resolution:g}"
 
 
+def _cross_model_table(out_dir: Path) -> list[str]:
+    """The generated level-2/level-3 table (benchmarks/cross_model.py), quoted as it is,
+    when it sits next to the report: the hierarchy's validity statement."""
+    path = Path(out_dir) / "parts" / "cross-model-table.md"
+    if not path.exists():
+        return []
+    text = path.read_text().splitlines()
+    generated = [line for line in text if line.startswith("Generated ")]
+    rows = [line for line in text if line.startswith("|")]
+    if not rows:
+        return []
+    return (["### Level 2 against level 3 (quoted from parts/cross-model-table.md)", ""] + generated
+            + ["Absorbed volume and displacements: largest relative difference of fv2d from fe over the output "
+               "times; targets: absorbed within 5%, max displacement within 15%, same shape.", ""] + rows + [""])
+
+
 def render_markdown(result: dict, options: ReportOptions, out_dir: Path) -> str:
     figure = lambda key, caption: f"![{caption}](figures/{Path(result['figures'][key]).name})\n\n*{caption}*\n"  # noqa: E731
     lines = [
@@ -686,6 +702,7 @@ def render_markdown(result: dict, options: ReportOptions, out_dir: Path) -> str:
         "`python benchmarks/cross_model.py` into [parts/cross-model-table.md](parts/cross-model-table.md).",
         "",
     ]
+    lines += _cross_model_table(out_dir)
     if result["failed_runs"]:
         lines += ["## Runs that failed", ""] + [f"* {line}" for line in result["failed_runs"]] + [""]
     return "\n".join(lines) + "\n"
