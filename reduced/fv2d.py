@@ -205,7 +205,7 @@ class _Run:
         start = time.perf_counter()
         status = kernels.run_segment(
             self.J, float(t_stop), g.V, np.ascontiguousarray(p.constants, dtype=np.float64), float(p.J0), g.kmap,
-            g.rc, g.rf, g.W, p.closure_code(), g.dz, g.fp, g.fq, g.ftr, g.fdir, g.bc, g.btr, g.bdir,
+            g.rf, g.W, p.closure_code(), g.dz, g.fp, g.fq, g.ftr, g.fdir, g.bc, g.btr, g.bdir,
             int(g.bandwidth), int(MODES[p.mode]), self.arrivals, float(p.droplet_volume), float(p.contact_end),
             float(p.t_end), float(p.ramp_time), self.tol_abs, self.first, float(p.max_step), float(p.fixed_step),
             int(p.max_steps), float(GROWTH_MAX), self.closure, self.Jwet, self.Jstart, self.hist,
@@ -306,7 +306,7 @@ def kinematics(problem: Problem, grid: Grid, J: np.ndarray) -> Kinematics:
     wall = np.zeros(nz)
     J = np.ascontiguousarray(J, dtype=np.float64)
     l0 = float(problem.constants[4])
-    kernels.update_closure(J, grid.kmap, grid.rc, grid.rf, grid.W, problem.closure_code(), float(problem.J0), l0,
+    kernels.update_closure(J, grid.kmap, grid.rf, grid.W, problem.closure_code(), float(problem.J0), l0,
                            closure[0], closure[1], closure[2], closure[3], closure[4], wall, closure[6:9])
     a_r = closure[2][grid.kmap]
     a_t = closure[3][grid.kmap]

@@ -78,7 +78,7 @@ def influence_matrix(rf: np.ndarray, Zf: np.ndarray, kmap: np.ndarray, side: str
     radial displacement at the outer face of cell ``(i, j)``), SI lengths."""
     scale = float(Zf[-1])
     key = (np.round(rf / scale, 12).tobytes(), np.round(Zf / scale, 12).tobytes(), side, bottom)
-    nondimensional = _cached(key, rf.size - 1, Zf.size - 1)
+    nondimensional = _cached(key)
     # columns are in (i, j) order; the grid numbers cell (i, j) as kmap[i, j]
     M = np.empty_like(nondimensional)
     M[kmap.ravel(), :] = nondimensional
@@ -86,14 +86,14 @@ def influence_matrix(rf: np.ndarray, Zf: np.ndarray, kmap: np.ndarray, side: str
 
 
 @lru_cache(maxsize=32)
-def _cached(key, nr: int, nz: int) -> np.ndarray:
+def _cached(key) -> np.ndarray:
     rf = np.frombuffer(key[0]).copy()
     Zf = np.frombuffer(key[1]).copy()
-    side, bottom = key[2], key[3]
-    return _solve(rf, Zf, nr, nz, side, bottom)
+    return _solve(rf, Zf, side=key[2], bottom=key[3])
 
 
-def _solve(rf, Zf, nr, nz, side, bottom) -> np.ndarray:
+def _solve(rf, Zf, side, bottom) -> np.ndarray:
+    nr, nz = rf.size - 1, Zf.size - 1
     height = Zf[-1]
     z_faces = np.sort(height - Zf)  # heights above the bottom, increasing
     mesh = MeshQuad.init_tensor(rf, z_faces)
@@ -103,8 +103,8 @@ def _solve(rf, Zf, nr, nz, side, bottom) -> np.ndarray:
     A = _viscous.assemble(u_basis)
     B = _divergence.assemble(u_basis, p_basis)
     S = _source.assemble(cell_basis, p_basis)  # (pressure dofs) x (elements)
-    fixed = [u_basis.get_dofs(lambda x: np.isclose(x[0], 0.0)).nodal["u^1"],
-             u_basis.get_dofs(lambda x: np.isclose(x[0], 0.0)).facet["u^1"]]
+    axis = u_basis.get_dofs(lambda x: np.isclose(x[0], 0.0))
+    fixed = [axis.nodal["u^1"], axis.facet["u^1"]]
     bottom_dofs = u_basis.get_dofs(lambda x: np.isclose(x[1], 0.0))
     fixed += [bottom_dofs.nodal["u^2"], bottom_dofs.facet["u^2"]]
     if bottom == "bonded":

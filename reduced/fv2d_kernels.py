@@ -63,7 +63,8 @@ from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counte
 # kernels inline the law and the shared stepping: drop them when either changes
 invalidate_stale_cache(__file__, trbdf2.__file__)
 
-# closure variants (argument ``side_code`` of update_closure, ``side_free`` of run_segment)
+# closure variants (argument ``side_code`` of update_closure, ``side_free`` of run_segment): the kernel
+# only tells CONSTRAINED apart; a free or roller side enters through the influence matrix W
 SIDE_ROLLER, SIDE_FREE, CONSTRAINED = 0, 1, 2
 RADIAL, AXIAL = 0, 1
 # history columns
@@ -121,7 +122,7 @@ def _blend(e):
 
 
 @numba.njit(cache=True)
-def update_closure(J, kmap, rc, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, wall_hoop, nl, tol=CLOSURE_TOL):
+def update_closure(J, kmap, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, wall_hoop, nl, tol=CLOSURE_TOL):
     """Lateral stretches of every cell from the swelling field (docs/parts/fv2d.md).
 
     ``eps = ln(J/J0)/3`` is the free (isotropic) swelling strain. ``W`` is the
@@ -418,10 +419,10 @@ def band_solve(AB, rhs, bw, x):
 def refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol):
     """Closure of the iterate ``J`` frozen on the faces, and the wet surface
     values that go with it (``cl`` is the closure context tuple of run_segment)."""
-    (kmap, rc, rf, W, code, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, fp, fq, bc, fa_r, fa, ba_r, ba,
+    (kmap, rf, W, code, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, fp, fq, bc, fa_r, fa, ba_r, ba,
      Jwet, nl) = cl
     counters[CNT_CLOSURE] += 1
-    counters[CNT_CLOSURE_ITER] += update_closure(J, kmap, rc, rf, W, code, J0, l0, eps, epsbar, a_r, a_t, A,
+    counters[CNT_CLOSURE_ITER] += update_closure(J, kmap, rf, W, code, J0, l0, eps, epsbar, a_r, a_t, A,
                                                  wall_hoop, nl, tol)
     face_closure(a_r, A, fp, fq, bc, fa_r, fa, ba_r, ba)
     if wet:
@@ -541,10 +542,10 @@ def _record(hist, counters, t, q, wet, inflow, J, V, J0, u, flag):
 
 
 @numba.njit(cache=True)
-def _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
+def _refresh(J, c, kmap, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
              fa_r, fa, ba_r, ba, Jwet, u, nl):
     """Update the closure, its face values, the wet surface values and the top displacement."""
-    update_closure(J, kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, nl)
+    update_closure(J, kmap, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, nl)
     face_closure(a_r, A, fp, fq, bc, fa_r, fa, ba_r, ba)
     for b in range(bc.size):
         Jwet[b] = wet_value(ba[b], c, Jwet[b])
@@ -554,7 +555,7 @@ def _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsb
 # the callbacks of reduced.trbdf2.advance; ``args`` as built in run_segment, in this order.
 # Inlined (numba IR) like advance itself: as separate functions, each would take the
 # 49 arrays of ``args`` as arguments: 40 % more compile time for run_segment
-_ADVANCE_ARGS = ("J V c kmap rc rf W side_free J0 l0 dz fp fq ftr fdir bc btr bdir bw eps epsbar a_r a_t A wall_hoop "
+_ADVANCE_ARGS = ("J V c kmap rf W side_free J0 l0 dz fp fq ftr fdir bc btr bdir bw eps epsbar a_r a_t A wall_hoop "
                  "fa_r fa ba_r ba wet_since Jstart Jwet ramp Jb AB Jg J1 Jtry est B fn R rhs dx u hist counters cl "
                  "implicit").split()
 _A_J, _A_V, _A_J0, _A_J1, _A_JTRY, _A_U, _A_HIST, _A_COUNTERS, _A_IMPLICIT = (
@@ -563,16 +564,16 @@ _A_J, _A_V, _A_J0, _A_J1, _A_JTRY, _A_U, _A_HIST, _A_COUNTERS, _A_IMPLICIT = (
 
 @numba.njit(cache=True, inline="always")
 def _refresh_state(args):
-    (J, V, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw, eps, epsbar, a_r, a_t, A,
+    (J, V, c, kmap, rf, W, side_free, J0, l0, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw, eps, epsbar, a_r, a_t, A,
      wall_hoop, fa_r, fa, ba_r, ba, wet_since, Jstart, Jwet, ramp, Jb, AB, Jg, J1, Jtry, est, B, fn, R, rhs, dx, u,
      hist, counters, cl, implicit) = args
-    _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
-             fa_r, fa, ba_r, ba, Jwet, u, cl[21])
+    _refresh(J, c, kmap, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
+             fa_r, fa, ba_r, ba, Jwet, u, cl[20])  # cl[20]: nl, the closure's large-strain state
 
 
 @numba.njit(cache=True, inline="always")
 def _step_into(args, wet, t, dt, Jout):
-    (J, V, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw, eps, epsbar, a_r, a_t, A,
+    (J, V, c, kmap, rf, W, side_free, J0, l0, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw, eps, epsbar, a_r, a_t, A,
      wall_hoop, fa_r, fa, ba_r, ba, wet_since, Jstart, Jwet, ramp, Jb, AB, Jg, J1, Jtry, est, B, fn, R, rhs, dx, u,
      hist, counters, cl, implicit) = args
     return trbdf2_step(J, t, dt, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since, Jstart,
@@ -617,7 +618,7 @@ def _record_step(args, t, q, wet, inflow, flag):
 
 
 @numba.njit(cache=True)
-def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw,
+def run_segment(J, t_stop, V, c, J0, kmap, rf, W, side_free, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw,
                 mode, arrivals, droplet_volume, contact_end, t_end, ramp, tol_abs, dt_first, dt_max, fixed_dt,
                 max_steps, growth_max, closure, Jwet, Jstart, hist, counters, state, implicit):
     """March from ``state[ST_T]`` to ``t_stop``; ``J``, ``closure``, ``Jwet``,
@@ -660,9 +661,9 @@ def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr
     n_arr = arrivals.size
     status = OK
     nl = closure[6:9]  # the large-strain state of the closure (warm start between calls)
-    cl = (kmap, rc, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, fp, fq, bc, fa_r, fa, ba_r, ba,
+    cl = (kmap, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, fp, fq, bc, fa_r, fa, ba_r, ba,
           Jwet, nl)
-    _refresh(J, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
+    _refresh(J, c, kmap, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
              fa_r, fa, ba_r, ba, Jwet, u, nl)
     if counters[CNT_ROWS] == 0:
         _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_START)
@@ -697,7 +698,7 @@ def run_segment(J, t_stop, V, c, J0, kmap, rc, rf, W, side_free, dz, fp, fq, ftr
             t_next = arrivals[ka]
         if contact_open and contact_end < t_next:
             t_next = contact_end
-        args = (J, V, c, kmap, rc, rf, W, side_free, J0, l0, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw, eps, epsbar, a_r,
+        args = (J, V, c, kmap, rf, W, side_free, J0, l0, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw, eps, epsbar, a_r,
                 a_t, A, wall_hoop, fa_r, fa, ba_r, ba, wet_since, Jstart, Jwet, ramp, Jb, AB, Jg, J1, Jtry, est, B, fn,
                 R, rhs, dx, u, hist, counters, cl, implicit)
         status, t, dt, q, wet, inflow, last_err = trbdf2.advance(

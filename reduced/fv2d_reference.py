@@ -12,6 +12,7 @@ import numpy as np
 from hierarchy import constitutive as law
 
 from .fv2d_grid import Grid
+from .fv2d_kernels import SWOLLEN_STRAIN
 from .fv2d_law import radial_kirchhoff_potential, radial_mobility
 
 
@@ -20,7 +21,7 @@ def _blend(e, swollen):
     return x * x * (3.0 - 2.0 * x)
 
 
-def closure(J: np.ndarray, grid: Grid, side_free: bool, J0: float, l0: float, swollen: float = 1e-3):
+def closure(J: np.ndarray, grid: Grid, side_free: bool, J0: float, l0: float, swollen: float = SWOLLEN_STRAIN):
     """``(a_r, a_theta, A)`` per cell (flat, cell numbering) and the wall hoop strain.
 
     The large-strain correction is solved here by ``scipy.optimize.root``

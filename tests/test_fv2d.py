@@ -77,7 +77,7 @@ def closure_both(grid, J, side_code, J0, l0):
     n = J.size
     cl = np.zeros((9, n))
     wall = np.zeros(grid.shape[1])
-    kernels.update_closure(J, grid.kmap, grid.rc, grid.rf, grid.W, side_code, J0, l0, cl[0], cl[1], cl[2], cl[3],
+    kernels.update_closure(J, grid.kmap, grid.rf, grid.W, side_code, J0, l0, cl[0], cl[1], cl[2], cl[3],
                            cl[4], wall, cl[6:9])
     ref = reference.closure(J, grid, side_code == kernels.SIDE_FREE, J0, l0)
     return cl, wall, ref

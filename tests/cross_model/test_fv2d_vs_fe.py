@@ -69,13 +69,8 @@ def test_final_uniform_state_is_quantized_in_both():
         assert result.final_max_J - result.final_min_J < 0.01 * (Jn - J0), result.model
 
 
-# Issue-5 targets: absorbed volume 5%, max displacement 15%, the same shape. Met by every preset
-# with the calibrated material (docs/parts/cross-model-table.md, fe resolution 0.5). With the
-# published material the linear closure under-predicts the lateral relaxation of the strongly
-# swollen skin and fv2d absorbs 3.5-8.7% less than fe (docs/parts/fv2d.md): those rows assert the
-# measured limit (absorbed within 10%), which catches a regression, and are marked in the table.
-PUBLISHED_ABSORBED_LIMIT = {"seed-cylinder": 0.05, "case-ii": 0.05, "case-iii": 0.05,
-                            "seed-disc": 0.10, "case-iv": 0.10, "case-v": 0.10, "case-vi": 0.10}
+# Issue-5 targets: absorbed volume 5%, max displacement 15%, the same shape; met by every preset with
+# both materials (docs/parts/cross-model-table.md, fe resolution 0.5: absorbed <= 2.1%, max u <= 5.2%).
 
 
 @pytest.mark.parametrize("material", ["pdms33-hexane-calibrated", "pdms33-hexane"])
@@ -88,7 +83,6 @@ def test_case_preset_targets(name, material):
     times = np.array(sorted(set(case.run.output_times) | {case.run.duration}))
     absorbed = np.abs(_at(f2, times, f2.absorbed_volume) / _at(fe, times, fe.absorbed_volume) - 1)
     umax = np.abs(_at(f2, times, f2.max_displacement) / _at(fe, times, fe.max_displacement) - 1)
-    limit = 0.05 if material.endswith("calibrated") else PUBLISHED_ABSORBED_LIMIT[name]
-    assert absorbed.max() < limit, absorbed
+    assert absorbed.max() < 0.05, absorbed
     assert umax.max() < 0.15, umax
     assert f2.shape == fe.shape
