@@ -140,8 +140,10 @@ _MATERIAL_FIELDS = {
     "reference_swelling": "dimensionless",
     "surface_tension": "surface_tension",
     "calibrate_chi_to_free_swelling": "dimensionless",
+    "mobility_exponent": "dimensionless",
+    "surface_permeance": "velocity",
 }
-_MATERIAL_TEXT = ("description", "name")
+_MATERIAL_TEXT = ("description", "name", "mobility_law")
 _SAMPLE_FIELDS = {"radius": "length", "thickness": "length"}
 _SAMPLE_CHOICES = {"bottom": BOTTOMS, "side": SIDES}
 _TRAIN_FIELDS = {"droplet_volume": "volume", "period": "time", "footprint_radius": "length"}
@@ -204,6 +206,11 @@ def _expand_material(raw: dict, seen=()) -> dict:
     return base
 
 
+def _means_infinity(value) -> bool:
+    return isinstance(value, str) and value.strip().lower() in ("inf", "infinity", "drained") or (
+        isinstance(value, float) and math.isinf(value) and value > 0)
+
+
 def build_material(raw: dict) -> Material:
     table = _expand_material(raw)
     unknown = set(table) - _KNOWN_KEYS["material"]
@@ -212,7 +219,9 @@ def build_material(raw: dict) -> Material:
         raise InputError(f"material.{key}", table[key], "a known key: " + ", ".join(sorted(_KNOWN_KEYS["material"])))
     values = {}
     for key, dimension in _MATERIAL_FIELDS.items():
-        if key in table:
+        if key == "surface_permeance" and _means_infinity(table.get(key)):
+            values[key] = math.inf  # "inf" (or absent) = drained surface
+        elif key in table:
             values[key] = parse_quantity(table[key], dimension, f"material.{key}")
     for key in ("shear_modulus", "diffusivity", "molar_mass", "temperature"):
         if key not in values:
@@ -231,6 +240,8 @@ def build_material(raw: dict) -> Material:
     for text_key in _MATERIAL_TEXT:
         if text_key in table and not isinstance(table[text_key], str):
             raise InputError(f"material.{text_key}", table[text_key], "a string")
+    if "mobility_law" in table:
+        values["mobility_law"] = table["mobility_law"]
     name = table.get("name", "custom")
     description = table.get("description", "")
     if target is not None:

@@ -113,6 +113,17 @@ def reference_concentration(J0, omega):
 
 
 # --------------------------------------------------------------------------
+# mobility laws (docs/theory.md, "Mobility laws")
+# --------------------------------------------------------------------------
+def mobility_factor(J, beta):
+    """Factor on the Hong mobility ``c D / RT``: ``exp(beta * phi)`` with
+    ``phi = 1 - 1/J`` the solvent volume fraction (free-volume behaviour of
+    alkanes in silicone). ``beta = 0`` is the Hong law with constant ``D``
+    (``D`` is then the dilute-limit value either way)."""
+    return np.exp(beta * (1.0 - 1.0 / J))
+
+
+# --------------------------------------------------------------------------
 # transport in the laterally constrained layer
 # --------------------------------------------------------------------------
 def lateral_effective_diffusivity(J, chi, G, RT, omega, l0, D):

@@ -7,6 +7,7 @@ numbers to those functions so callers need not pass six scalars around.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -20,6 +21,9 @@ from .errors import InputError
 CHI_RANGE = (-1.0, 1.5)
 # J0 must exceed 1 (the dry state is a log singularity) and stay "nearly dry".
 REFERENCE_SWELLING_RANGE = (1.0, 1.5)
+# Mobility laws: "hong" (constant D, the published model) or "exponential"
+# (Hong mobility times exp(beta * phi)); docs/theory.md, "Mobility laws".
+MOBILITY_LAWS = ("hong", "exponential")
 
 
 @dataclass(frozen=True)
@@ -34,6 +38,9 @@ class Material:
     temperature: float  # K
     reference_swelling: float  # J0 of the stress-free pre-swollen state
     surface_tension: float = 0.0179  # solvent, N/m (spreading-time estimate only)
+    mobility_law: str = "hong"  # "hong" | "exponential"
+    mobility_exponent: float = 0.0  # beta of the exponential law (dimensionless, >= 0)
+    surface_permeance: float = math.inf  # k_s of the wetted surface, m/s (inf = drained, mu = 0)
     name: str = "custom"
     description: str = field(default="", compare=False)
 
@@ -58,8 +65,29 @@ class Material:
                 "material.reference_swelling", self.reference_swelling,
                 f"J0 with {lo} < J0 <= {hi} (the dry state J = 1 is singular)",
             )
+        if self.mobility_law not in MOBILITY_LAWS:
+            raise InputError("material.mobility_law", self.mobility_law, "one of: " + ", ".join(MOBILITY_LAWS))
+        if not (np.isfinite(self.mobility_exponent) and self.mobility_exponent >= 0):
+            raise InputError("material.mobility_exponent", self.mobility_exponent, "a finite number >= 0")
+        if self.mobility_law == "hong" and self.mobility_exponent != 0:
+            raise InputError(
+                "material.mobility_exponent", self.mobility_exponent,
+                "0 with mobility_law = \"hong\" (set mobility_law = \"exponential\" to use beta)",
+            )
+        if not (self.surface_permeance > 0 and not np.isnan(self.surface_permeance)):
+            raise InputError("material.surface_permeance", self.surface_permeance, "a positive value in m/s, or inf (drained)")
 
     # ---- derived constants -------------------------------------------------
+    @property
+    def mobility_beta(self) -> float:
+        """The exponent ``beta`` in force (0 for the Hong law)."""
+        return self.mobility_exponent if self.mobility_law == "exponential" else 0.0
+
+    @property
+    def drained_surface(self) -> bool:
+        """True when the wetted surface is held at ``mu = mu_ext`` (``k_s = inf``)."""
+        return math.isinf(self.surface_permeance)
+
     @property
     def RT(self) -> float:
         return law.GAS_CONSTANT * self.temperature
@@ -114,6 +142,10 @@ class Material:
 
     def lateral_kirchhoff_potential(self, J):
         return law.lateral_kirchhoff_potential(J, *self.constants())
+
+    def mobility_factor(self, J):
+        """``exp(beta phi)``: the factor on the Hong mobility (1 for the Hong law)."""
+        return law.mobility_factor(J, self.mobility_beta)
 
     def with_changes(self, **changes) -> "Material":
         values = asdict(self)

@@ -26,6 +26,7 @@ DIMENSIONS = {
     "density": ("[mass] / [length] ** 3", "kg / m ** 3"),
     "mass": ("[mass]", "kg"),
     "chemical_potential": ("[mass] * [length] ** 2 / [time] ** 2 / [substance]", "J / mol"),
+    "velocity": ("[length] / [time]", "m / s"),
     "dimensionless": ("", ""),
 }
 
@@ -72,7 +73,7 @@ def _example_unit(dimension: str) -> str:
         "length": "mm", "volume": "uL", "time": "s", "pressure": "kPa",
         "diffusivity": "m^2/s", "molar_volume": "cm^3/mol", "molar_mass": "g/mol",
         "temperature": "K", "surface_tension": "mN/m", "density": "g/cm^3", "mass": "g",
-        "chemical_potential": "J/mol",
+        "chemical_potential": "J/mol", "velocity": "m/s",
     }[dimension]
 
 
