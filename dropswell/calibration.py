@@ -74,14 +74,14 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from hierarchy.case import Case
 from hierarchy.equilibrium import equilibrium_swelling, fit_chi
-from hierarchy.errors import InputError
+from hierarchy.errors import InputError, SolverError
 from hierarchy.material import Material
 
 GEOMETRIES = ("bonded-film", "free-sheet", "sphere", "cylinder")
@@ -188,6 +188,7 @@ class UptakeFamily:
     tau: np.ndarray  # > 0, increasing
     fraction: np.ndarray
     model: str
+    resolution: dict = field(default_factory=dict)  # cells / steps or fv1d resolution / tolerance of the run
 
     def __post_init__(self):
         self._table = _Tabulated(self.tau, self.fraction)
@@ -216,13 +217,37 @@ def _equilibrium_volume(case: Case, material: Material, geometry: str):
     return reference_volume * (J_eq - J0) / J0, J_eq
 
 
+def bath_resolution(cells: int | None, refinement: int) -> dict:
+    """Cells and BDF2 steps per decade of a :mod:`reduced.bath_uptake` forward
+    run at ``refinement`` (0: ``cells`` or the model's 60 cells and 40 steps per
+    decade; each level doubles both, each level below halves them)."""
+    from reduced import bath_uptake
+
+    base = bath_uptake.DEFAULT_CELLS if cells is None else int(cells)
+    factor = 2.0 ** refinement
+    return {"cells": max(4, int(round(base * factor))),
+            "steps_per_decade": max(5, int(round(bath_uptake.DEFAULT_STEPS_PER_DECADE * factor)))}
+
+
+def fv1d_resolution(case: Case, refinement: int) -> tuple[float, float]:
+    """``(numerics.resolution, time tolerance)`` of the bonded film's
+    ``reduced.fv1d`` run at ``refinement``: each level doubles the cells and
+    divides the TR-BDF2 tolerance by 4 (both errors are second order)."""
+    from reduced import fv1d
+
+    tolerance = float(case.numerics.time_tolerance or fv1d.DEFAULT_TOLERANCE)
+    return float(case.numerics.resolution) * 2.0 ** refinement, tolerance / 4.0 ** refinement
+
+
 def forward_family(case: Case, geometry: str, tau_max: float, material: Material | None = None, cells: int | None = None,
-                   cylinder_bottom: str = "wetted") -> UptakeFamily:
+                   cylinder_bottom: str = "wetted", refinement: int = 0) -> UptakeFamily:
     """One forward run covering ``0 < tau <= tau_max``; see the module docstring.
 
     ``cylinder_bottom``: ``"wetted"`` (immersed sample, all faces wet) or
     ``"substrate"`` (the bottom rests on a roller substrate and stays dry, as
-    in ``contact = "bath"`` of the run models)."""
+    in ``contact = "bath"`` of the run models). ``refinement``: the level of
+    :func:`bath_resolution` / :func:`fv1d_resolution` (0 = the default
+    resolution; -1 is the coarse run of the discretisation-error estimate)."""
     from reduced import bath_uptake
 
     material = case.material if material is None else material
@@ -230,26 +255,29 @@ def forward_family(case: Case, geometry: str, tau_max: float, material: Material
         raise InputError("--geometry", geometry, "one of: " + ", ".join(GEOMETRIES))
     length = _sample_length(case, geometry)
     volume_eq, J_eq = _equilibrium_volume(case, material, geometry)
+    resolution = bath_resolution(cells, refinement)
     if geometry == "bonded-film":
-        tau, fraction = _fv1d_bath_fraction(case, material, length, volume_eq, tau_max)
+        fv_resolution, tolerance = fv1d_resolution(case, refinement)
+        tau, fraction = _fv1d_bath_fraction(case, material, length, volume_eq, tau_max, fv_resolution, tolerance)
         model = "reduced.fv1d.simulate (contact = bath)"
+        resolution = {"numerics.resolution": fv_resolution, "time_tolerance": tolerance}
     elif geometry == "cylinder":
         if cylinder_bottom not in CYLINDER_BOTTOMS:
             raise InputError("--cylinder-bottom", cylinder_bottom, "one of: " + ", ".join(CYLINDER_BOTTOMS))
-        tau, fraction = _product_rule_fraction(case, material, tau_max, cells, cylinder_bottom == "wetted")
+        tau, fraction = _product_rule_fraction(case, material, tau_max, resolution, cylinder_bottom == "wetted")
         model = (f"product-rule surrogate (bottom {cylinder_bottom}): free sheet x long cylinder (R_s), "
                  "reduced.bath_uptake; exact in the linear limit, checked against the level-3 FE only for one case")
     else:
         unit = material.with_changes(diffusivity=1.0)
-        kwargs = {} if cells is None else {"cells": cells}
-        solution = bath_uptake.simulate_uptake(unit, geometry, 1.0, tau_max, **kwargs)
+        solution = bath_uptake.simulate_uptake(unit, geometry, 1.0, tau_max, **resolution)
         tau, fraction = solution.times, solution.fraction
         model = f"reduced.bath_uptake ({geometry})"
     return UptakeFamily(geometry=geometry, material=material, length=length, volume_eq=volume_eq, J_eq=J_eq,
-                        tau=np.asarray(tau, float), fraction=np.asarray(fraction, float), model=model)
+                        tau=np.asarray(tau, float), fraction=np.asarray(fraction, float), model=model,
+                        resolution=resolution)
 
 
-def _product_rule_fraction(case, material, tau_max, cells, bottom_wetted=True):
+def _product_rule_fraction(case, material, tau_max, resolution, bottom_wetted=True):
     """``f(tau) = 1 - (1 - f_sheet(tau s)) (1 - f_long(tau delta^2 / R_s^2))``, ``tau = D t / delta^2``.
 
     The sheet factor is the free sheet of thickness ``delta`` wetted on both
@@ -259,16 +287,36 @@ def _product_rule_fraction(case, material, tau_max, cells, bottom_wetted=True):
     from reduced import bath_uptake
 
     unit = material.with_changes(diffusivity=1.0)
-    kwargs = {} if cells is None else {"cells": cells}
     ratio = (case.sample.thickness / case.sample.radius) ** 2
     sheet_scale = 1.0 if bottom_wetted else 0.25
-    sheet = bath_uptake.simulate_uptake(unit, "free-sheet", 1.0, tau_max * sheet_scale, **kwargs)
-    long_cylinder = bath_uptake.simulate_uptake(unit, "long-cylinder", 1.0, tau_max * ratio, **kwargs)
+    sheet = bath_uptake.simulate_uptake(unit, "free-sheet", 1.0, tau_max * sheet_scale, **resolution)
+    long_cylinder = bath_uptake.simulate_uptake(unit, "long-cylinder", 1.0, tau_max * ratio, **resolution)
     sheet_f = _Tabulated(sheet.times, sheet.fraction)
     cylinder_f = _Tabulated(long_cylinder.times, long_cylinder.fraction)
     tau = np.unique(np.concatenate([sheet.times / sheet_scale, long_cylinder.times / ratio]))
     tau = tau[(tau > 0) & (tau <= tau_max)]
     return tau, 1.0 - (1.0 - sheet_f(tau * sheet_scale)) * (1.0 - cylinder_f(tau * ratio))
+
+
+TABLE_RELATIVE_SPACING = 1e-9  # tau points closer than this (relative) are one point
+
+
+def _strictly_increasing(tau, fraction):
+    """Positive ``tau`` with points closer than :data:`TABLE_RELATIVE_SPACING`
+    merged (the first kept): two output times one rounding apart (e.g. a
+    geometric grid's last point and the run's end) must not reach PCHIP, which
+    needs strictly increasing abscissae and would take their ulp difference
+    as a slope."""
+    tau, fraction = np.asarray(tau, float), np.asarray(fraction, float)
+    keep = np.isfinite(tau) & np.isfinite(fraction) & (tau > 0)
+    tau, fraction = tau[keep], fraction[keep]
+    order = np.argsort(tau, kind="stable")
+    tau, fraction = tau[order], fraction[order]
+    kept = [0] if tau.size else []
+    for k in range(1, tau.size):
+        if tau[k] > tau[kept[-1]] * (1.0 + TABLE_RELATIVE_SPACING):
+            kept.append(k)
+    return tau[kept], fraction[kept]
 
 
 class _Tabulated:
@@ -277,8 +325,9 @@ class _Tabulated:
     def __init__(self, tau, fraction):
         from scipy.interpolate import PchipInterpolator
 
-        keep = tau > 0
-        self.tau, self.fraction = np.asarray(tau)[keep], np.asarray(fraction)[keep]
+        self.tau, self.fraction = _strictly_increasing(tau, fraction)
+        if self.tau.size < 2:
+            raise SolverError(f"forward model: {self.tau.size} usable output time(s), need at least 2")
         self._interp = PchipInterpolator(np.log(self.tau), self.fraction, extrapolate=False)
 
     def __call__(self, tau):
@@ -292,29 +341,48 @@ class _Tabulated:
         return out
 
 
-def _fv1d_bath_fraction(case, material, length, volume_eq, tau_max):
+def _fv1d_bath_fraction(case, material, length, volume_eq, tau_max, resolution=None, tolerance=None):
     """Fractional uptake of the bonded film from ``reduced.fv1d`` (contact = bath)
-    with output times on a geometric tau grid, 40 per decade."""
+    with output times on a geometric tau grid, 40 per decade (``resolution``,
+    ``tolerance``: ``numerics.resolution`` and ``numerics.time_tolerance`` of the
+    run, default the case's).
+
+    The geometric grid stops short of ``t_end`` (fv1d always outputs its
+    duration): ``10**log10(t_end)`` differs from ``t_end`` by a rounding, and
+    the two times became one ``tau`` after scaling, which PCHIP refused."""
     from hierarchy.case import Run
     from reduced import fv1d
 
     D = material.diffusivity
     t_end = tau_max * length ** 2 / D
     t_first = 1e-8 * length ** 2 / D
-    outputs = tuple(float(t) for t in np.logspace(math.log10(t_first), math.log10(t_end), int(TAU_PER_DECADE * math.log10(t_end / t_first)) + 1))
-    outputs = tuple(t for t in outputs if 0 < t <= t_end)
-    run_case = replace(case, material=material, train=replace(case.train, contact="bath"),
+    outputs = np.logspace(math.log10(t_first), math.log10(t_end), int(TAU_PER_DECADE * math.log10(t_end / t_first)) + 1)
+    outputs = tuple(float(t) for t in outputs if 0 < t < t_end * (1.0 - 1e-6))
+    numerics = case.numerics
+    if resolution is not None:
+        numerics = replace(numerics, resolution=float(resolution))
+    if tolerance is not None:
+        numerics = replace(numerics, time_tolerance=float(tolerance))
+    run_case = replace(case, material=material, train=replace(case.train, contact="bath"), numerics=numerics,
                        run=Run(duration=t_end, output_times=outputs))
     result = fv1d.simulate(run_case)
     times = np.asarray(result.times, float)
     volumes = np.asarray(result.absorbed_volume, float)
-    keep = np.concatenate([[True], np.diff(times) > 0])
-    return times[keep] * D / length ** 2, volumes[keep] / volume_eq
+    return _strictly_increasing(times * D / length ** 2, volumes / volume_eq)
 
 
 # --------------------------------------------------------------------------
 # the fit
 # --------------------------------------------------------------------------
+STATUSES = ("ok", "at bound", "not converged", "not identifiable")
+BOUND_TOLERANCE = 1e-3  # |ln D - ln bound| below this: the optimum is on the search edge
+IDENTIFIABLE_HALF_WIDTH = math.log(10.0)  # a 95 % interval wider than a factor 10 either way says nothing
+RICHARDSON_RATIO = 4.0  # error ratio of one refinement level (second order in space and time)
+RICHARDSON_SAFETY = 1.25  # the safety factor of Roache's grid-convergence index
+NEGLIGIBLE_FRACTION = 1.0 / 3.0  # refine until the discretisation error is below this part of the half-width
+MAX_REFINEMENT = {"bonded-film": 3, "free-sheet": 1, "sphere": 1, "cylinder": 1}  # fv1d is cheap, bath_uptake O(N^3)
+
+
 def _student_t(dof: int) -> float:
     from scipy.stats import t as student
 
@@ -322,7 +390,8 @@ def _student_t(dof: int) -> float:
 
 
 def fit_family(family: UptakeFamily, times, volumes, D0: float) -> dict:
-    """Least-squares ``ln D`` for one family (p = 1); Gauss–Newton interval."""
+    """Least-squares ``ln D`` for one family (p = 1); Gauss–Newton interval
+    (statistical only) and a ``status`` (see :func:`fit_status`)."""
     from scipy.optimize import least_squares
 
     times, volumes = np.asarray(times, float), np.asarray(volumes, float)
@@ -339,6 +408,7 @@ def fit_family(family: UptakeFamily, times, volumes, D0: float) -> dict:
     scan = np.linspace(lo, hi, 121)
     ssr = [float(np.sum(residuals([th]) ** 2)) for th in scan]
     start = float(scan[int(np.argmin(ssr))])
+
     def jacobian(theta):
         return _jacobian_ln_d(family, times, theta[0])[:, None] / scale
 
@@ -347,7 +417,43 @@ def fit_family(family: UptakeFamily, times, volumes, D0: float) -> dict:
     theta = float(solution.x[0])
     res = residuals([theta]) * scale
     jac = _jacobian_ln_d(family, times, theta)
-    return _gauss_newton_summary(theta, res, jac[:, None], n, 1, lo, hi)
+    summary = _gauss_newton_summary(theta, res, jac[:, None], n, 1)
+    summary["optimizer_converged"] = bool(solution.success)
+    summary["status"], summary["status_reason"] = fit_status(summary, lo, hi, solution.success, family.volume_eq, volumes)
+    return summary
+
+
+def fit_status(summary: dict, lo: float, hi: float, converged: bool, volume_eq: float | None = None,
+               volumes=None) -> tuple[str, str]:
+    """``(status, reason)`` of a fit of ``ln D`` searched on ``[lo, hi]``:
+
+    * ``"at bound"``: the optimum is within :data:`BOUND_TOLERANCE` of the edge
+      of the searched range (the data want a D outside ``D0 * 10^[-3, 3]``, or
+      no D fits them: negative uptake, data above the model's equilibrium);
+    * ``"not converged"``: the optimiser stopped without meeting its tolerances;
+    * ``"not identifiable"``: the 95 % interval of D spans more than a factor
+      10 either way (or ``J^T J`` is singular: the model does not change with D
+      at these times);
+    * ``"ok"`` otherwise. ``reason`` says why in one sentence ("" for ok)."""
+    theta = summary["ln_D"]
+    hint = ""
+    if volumes is not None and volume_eq:
+        volumes = np.asarray(volumes, float)
+        if volumes.size and float(np.max(volumes)) > 1.05 * volume_eq:
+            hint = (f"; the data reach {float(np.max(volumes)) / volume_eq:.3g} x the model's equilibrium uptake "
+                    f"{volume_eq:.4g} m^3 (check the sample size, geometry and chi / --J-eq)")
+        elif volumes.size and float(np.median(volumes)) <= 0:
+            hint = "; the uptake data are mostly zero or negative"
+    if abs(theta - lo) < BOUND_TOLERANCE or abs(theta - hi) < BOUND_TOLERANCE:
+        return "at bound", ("the best D is at the edge of the searched range D0 * 10^[-3, 3] "
+                            f"(D0 = {math.exp(0.5 * (lo + hi)):.4g} m^2/s): no D in it fits the data" + hint)
+    if not converged:
+        return "not converged", "the least-squares optimiser stopped before meeting its tolerances" + hint
+    half_width = summary.get("ln_D_half_width", summary["student_t_0975"] * summary["ln_D_standard_error"])
+    if not math.isfinite(half_width) or half_width > IDENTIFIABLE_HALF_WIDTH:
+        return "not identifiable", ("the data do not determine D: the 95 % interval spans more than a factor 10 "
+                                    "either way" + hint)
+    return "ok", ""
 
 
 def _jacobian_ln_d(family, times, theta, step=1e-5):
@@ -356,31 +462,67 @@ def _jacobian_ln_d(family, times, theta, step=1e-5):
     return (plus - minus) / (2 * step)
 
 
-def _gauss_newton_summary(theta, res, jac, n, p, lo=None, hi=None, index=0):
+def _gauss_newton_summary(theta, res, jac, n, p, index=0):
     dof = n - p
     ssr = float(np.sum(res ** 2))
     s2 = ssr / dof
     JTJ = jac.T @ jac
     try:
         cov = s2 * np.linalg.inv(JTJ)
-    except np.linalg.LinAlgError:
-        raise InputError("DATA.csv", "(data)", "data that constrain D (the model does not change with D at these times)") from None
+        if not np.all(np.isfinite(cov)):
+            raise np.linalg.LinAlgError
+    except np.linalg.LinAlgError:  # the model does not change with D here: reported as "not identifiable"
+        cov = np.full(JTJ.shape, math.inf)
     se = math.sqrt(max(cov[index, index], 0.0))
     tq = _student_t(dof)
-    warnings = []
-    if lo is not None and (abs(theta - lo) < 1e-6 or abs(theta - hi) < 1e-6):
-        warnings.append("the best D is at the edge of the searched range D0 * 10^[-3, 3]: check the data and the case")
     return {
         "ln_D": theta, "ln_D_standard_error": se, "D": math.exp(theta),
-        "ci95": [math.exp(theta - tq * se), math.exp(theta + tq * se)],
+        "ci95": _interval(theta, tq * se), "ln_D_half_width": tq * se,
         "student_t_0975": tq, "degrees_of_freedom": dof, "residual_rms": math.sqrt(ssr / n),
-        "residual_std": math.sqrt(s2), "residuals": res.tolist(), "covariance": cov.tolist(), "warnings": warnings,
+        "residual_std": math.sqrt(s2), "residuals": res.tolist(), "covariance": cov.tolist(), "warnings": [],
     }
 
 
+def _interval(theta, half_width):
+    if not math.isfinite(half_width):
+        return [0.0, math.inf]
+    return [math.exp(theta - half_width), math.exp(theta + half_width)]
+
+
+def discretisation_error(ln_D_fine: float, ln_D_coarse: float) -> float:
+    """Richardson estimate of the error in ``ln D`` of the fit with the finer
+    forward run, from the same data fitted with the run one level coarser
+    (half the cells and steps): ``safety |ln D_fine - ln D_coarse| / (ratio - 1)``
+    with the second-order ratio 4 and the safety factor 1.25 (Roache's GCI)."""
+    return RICHARDSON_SAFETY * abs(ln_D_fine - ln_D_coarse) / (RICHARDSON_RATIO - 1.0)
+
+
+def add_discretisation_error(summary: dict, error: float, resolutions: list) -> dict:
+    """Widen the statistical 95 % interval of ``ln D`` by the estimated
+    discretisation ``error`` (added to the half-width: a bias, not a random
+    error, so not in quadrature) and record both parts."""
+    theta, statistical = summary["ln_D"], summary["ln_D_half_width"]
+    summary["ci95_statistical"] = summary["ci95"]
+    summary["ln_D_statistical_half_width"] = statistical
+    summary["ln_D_discretisation_error"] = error
+    summary["ln_D_half_width"] = statistical + error
+    summary["ci95"] = _interval(theta, statistical + error)
+    summary["forward_resolutions"] = resolutions
+    return summary
+
+
 def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | None = None, fit_chi_too: bool = False,
-               cells: int | None = None, cylinder_bottom: str = "wetted") -> dict:
-    """Fit ``D`` (and optionally ``chi``) to an uptake curve; see the module docstring."""
+               cells: int | None = None, cylinder_bottom: str = "wetted", max_refinement: int | None = None) -> dict:
+    """Fit ``D`` (and optionally ``chi``) to an uptake curve; see the module docstring.
+
+    The forward family is refined (``refinement`` 0, 1, ... of
+    :func:`forward_family`, at most ``max_refinement``, default
+    :data:`MAX_REFINEMENT`) until the Richardson estimate of its error in
+    ``ln D`` (:func:`discretisation_error`) is below a third of the statistical
+    half-width; the estimate left is added to the interval
+    (:func:`add_discretisation_error`). ``result["status"]`` is one of
+    :data:`STATUSES`; when it is not ``"ok"`` the reason is also the first
+    warning."""
     material = case.material
     chi_source = "case"
     if J_eq is not None:
@@ -396,13 +538,44 @@ def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | Non
     p = 2 if fit_chi_too else 1
     if n <= p:
         raise InputError("DATA.csv", f"{n} points", f"more data points than fitted parameters ({p}), to estimate the noise")
+    top = MAX_REFINEMENT.get(geometry, 0) if max_refinement is None else int(max_refinement)
+
+    def family_at(level, chosen=material):
+        return forward_family(case, geometry, tau_max, chosen, cells, cylinder_bottom, refinement=level)
+
     if not fit_chi_too:
-        family = forward_family(case, geometry, tau_max, material, cells, cylinder_bottom)
+        level = 0
+        family = family_at(0)
         summary = fit_family(family, data.times, data.volumes, D0)
+        coarse = fit_family(family_at(-1), data.times, data.volumes, D0)
+        error = discretisation_error(summary["ln_D"], coarse["ln_D"])
+        resolutions = [family_at_resolution(geometry, case, cells, -1), family.resolution]
+        while summary["status"] == "ok" and error > NEGLIGIBLE_FRACTION * summary["ln_D_half_width"] and level < top:
+            level += 1
+            previous = summary
+            family = family_at(level)
+            summary = fit_family(family, data.times, data.volumes, D0)
+            error = discretisation_error(summary["ln_D"], previous["ln_D"])
+            resolutions.append(family.resolution)
     else:
         family, summary = _fit_with_chi(case, data, geometry, material, tau_max, cells, cylinder_bottom)
         chi_source = "fitted together with D"
+        # Richardson on D at the fitted chi: the same data, the family one level coarser, chi held
+        fixed = fit_family(family, data.times, data.volumes, D0)
+        coarse = fit_family(family_at(-1, family.material), data.times, data.volumes, D0)
+        error = discretisation_error(fixed["ln_D"], coarse["ln_D"])
+        resolutions = [family_at_resolution(geometry, case, cells, -1), family.resolution]
+    if summary["status"] == "ok":
+        add_discretisation_error(summary, error, resolutions)
+        summary["status"], summary["status_reason"] = fit_status(summary, -math.inf, math.inf, True)
+        if error > NEGLIGIBLE_FRACTION * summary["ln_D_statistical_half_width"]:
+            summary["warnings"].append(
+                f"the forward model's estimated discretisation error in D ({math.expm1(error):.2%}) is not negligible "
+                f"against the statistical half-width ({math.expm1(summary['ln_D_statistical_half_width']):.2%}); it is "
+                "added to the interval (a finer --cells, or numerics.resolution for bonded-film, shrinks it)")
     material = family.material
+    if summary["status"] != "ok":
+        summary["warnings"].insert(0, f"fit status '{summary['status']}': {summary['status_reason']}")
     if geometry == "cylinder":
         summary["warnings"].append(
             "cylinder: product-rule surrogate (sheet x long cylinder), exact only in the linear limit; checked "
@@ -411,15 +584,25 @@ def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | Non
     J_free = equilibrium_swelling(material, "free")
     J_lateral = equilibrium_swelling(material, "lateral")
     summary.update({
-        "geometry": geometry, "forward_model": family.model, "n_points": int(n), "parameters": p,
+        "geometry": geometry, "forward_model": family.model, "forward_resolution": family.resolution,
+        "n_points": int(n), "parameters": p,
         "chi": material.chi, "chi_source": chi_source, "J_eq_free_implied": J_free, "J_eq_lateral_implied": J_lateral,
         "equilibrium_volume_m3": family.volume_eq, "length_m": family.length, "data_column": data.column,
         "times_s": data.times.tolist(), "data_volume_m3": data.volumes.tolist(),
         "fitted_volume_m3": family.volume(data.times, summary["D"]).tolist(),
-        "ci_method": "Gauss-Newton covariance of ln D, s^2 = SSR/(n-p), Student t(0.975, n-p); interval mapped to D",
+        "ci_method": ("Gauss-Newton covariance of ln D, s^2 = SSR/(n-p), Student t(0.975, n-p), plus the Richardson "
+                      "estimate of the forward model's discretisation error; interval mapped to D"),
     })
     summary["_family"] = family
     return summary
+
+
+def family_at_resolution(geometry: str, case: Case, cells: int | None, refinement: int) -> dict:
+    """The resolution :func:`forward_family` uses at ``refinement`` (for the report)."""
+    if geometry == "bonded-film":
+        resolution, tolerance = fv1d_resolution(case, refinement)
+        return {"numerics.resolution": resolution, "time_tolerance": tolerance}
+    return bath_resolution(cells, refinement)
 
 
 def _fit_with_chi(case, data, geometry, material, tau_max, cells, cylinder_bottom="wetted"):
@@ -458,6 +641,11 @@ def _fit_with_chi(case, data, geometry, material, tau_max, cells, cylinder_botto
     summary["chi_standard_error"] = math.sqrt(max(cov[1, 1], 0.0))
     summary["chi_ci95"] = [chi - tq * summary["chi_standard_error"], chi + tq * summary["chi_standard_error"]]
     summary["forward_runs"] = len(cache)
+    summary["optimizer_converged"] = bool(solution.success)
+    summary["status"], summary["status_reason"] = fit_status(summary, lo, hi, solution.success, scale, data.volumes)
+    if summary["status"] == "ok" and (abs(chi - lo_chi) < 1e-6 or abs(chi - hi_chi) < 1e-6):
+        summary["status"] = "at bound"
+        summary["status_reason"] = f"the best chi is at the edge of the searched range chi0 +- 0.3 ({chi:.4g})"
     return family_for(chi), summary
 
 
@@ -546,8 +734,9 @@ def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FR
 # --------------------------------------------------------------------------
 # figure
 # --------------------------------------------------------------------------
-def fit_figure(result: dict, path) -> None:
-    """Data against the fitted curve, with the curves at the interval's ends."""
+def fit_figure(result: dict, path, file_format: str | None = None) -> None:
+    """Data against the fitted curve, with the curves at the interval's ends
+    (``file_format``: matplotlib's format name when ``path`` has no telling suffix)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -571,7 +760,8 @@ def fit_figure(result: dict, path) -> None:
         tt = np.linspace(0, t.max() * 1.05, 300)
         for D, style, label in ((result["D"], "-", f"fit D = {result['D']:.3g} m^2/s"),
                                 (result["ci95"][0], ":", "95 % interval"), (result["ci95"][1], ":", None)):
-            ax.plot(tt, family.volume(tt, D) * 1e9, style, color="tab:blue", label=label)
+            if 0 < D < math.inf:  # a not-identifiable fit has no finite interval end
+                ax.plot(tt, family.volume(tt, D) * 1e9, style, color="tab:blue", label=label)
         ax.plot(t, np.asarray(result["data_volume_m3"]) * 1e9, "o", ms=4, color="tab:red", label="data")
         ax_res.plot(t, np.asarray(result["residuals"]) * 1e9, "o", ms=4, color="tab:red")
         ax_res.set_xlabel("time (s)")
@@ -581,5 +771,7 @@ def fit_figure(result: dict, path) -> None:
     ax.set_title(f"{result['geometry']}: D = {result['D']:.3g} [{result['ci95'][0]:.3g}, {result['ci95'][1]:.3g}] m^2/s", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        fig.savefig(path, dpi=110, format=file_format)
+    finally:
+        plt.close(fig)

@@ -35,7 +35,10 @@ def _write_uptake(path, times, volumes, column="absorbed_volume_m3", factor=1.0)
 
 def _args(case, data, geometry, tmp_path, **kw):
     base = dict(case=case, data=str(data), geometry=geometry, J_eq=None, fit_chi=False, onset_fraction=None,
-                figure=str(tmp_path / "fit.png"), cells=None, cylinder_bottom="wetted", onset_uncertainty=None)
+                figure=str(tmp_path / "fit.png"), cells=None, cylinder_bottom="wetted", onset_uncertainty=None,
+                # data made by the forward family itself: no refinement (it would see the family's own
+                # discretisation error as a bias); the Richardson estimate is still added to the interval
+                max_refinement=0)
     base.update(kw)
     return argparse.Namespace(**base)
 
@@ -55,7 +58,7 @@ def test_noisy_synthetic_data_recover_the_true_D_within_the_interval(geometry, t
     volumes = family.volume(times, D_TRUE) + 0.01 * family.volume_eq * rng.standard_normal(times.size)
     data = tmp_path / "uptake.csv"
     _write_uptake(data, times, volumes)
-    result = command.execute(_args(case, data, geometry, tmp_path))
+    result = command.run(_args(case, data, geometry, tmp_path))
     lo, hi = result["ci95"]
     assert lo < D_TRUE < hi
     assert lo < result["D"] < hi
@@ -72,7 +75,7 @@ def test_noise_free_data_give_the_true_D(case, tmp_path):
     times = np.linspace(60.0, 1200.0, 10)
     data = tmp_path / "uptake.csv"
     _write_uptake(data, times, family.volume(times, D_TRUE))
-    result = command.execute(_args(case, data, "sphere", tmp_path))
+    result = command.run(_args(case, data, "sphere", tmp_path))
     assert result["D"] == pytest.approx(D_TRUE, rel=1e-6)
 
 
@@ -82,7 +85,7 @@ def test_mass_gain_column_is_converted_with_the_solvent_density(case, tmp_path):
     grams = family.volume(times, D_TRUE) * case.material.solvent_density * 1e3  # m^3 -> g
     data = tmp_path / "mass.csv"
     _write_uptake(data, times, grams, column="mass_gain_g")
-    result = command.execute(_args(case, data, "free-sheet", tmp_path))
+    result = command.run(_args(case, data, "free-sheet", tmp_path))
     assert result["D"] == pytest.approx(D_TRUE, rel=1e-6)
     assert result["data_column"] == "mass_gain_g"
 
@@ -94,7 +97,7 @@ def test_measured_J_eq_calibrates_chi_first(case, tmp_path):
     times = np.linspace(0.0, 600.0, 12)
     data = tmp_path / "uptake.csv"
     _write_uptake(data, times, family.volume(times, D_TRUE))
-    result = command.execute(_args(case, data, "free-sheet", tmp_path, J_eq=2.71))
+    result = command.run(_args(case, data, "free-sheet", tmp_path, J_eq=2.71))
     assert result["J_eq_free_implied"] == pytest.approx(2.71, rel=1e-9)
     assert result["chi"] == pytest.approx(calibrated.material.chi, rel=1e-9)
     assert result["D"] == pytest.approx(D_TRUE, rel=1e-6)
@@ -113,7 +116,7 @@ def test_chi_fitted_together_with_D(tmp_path):
     volumes = family.volume(times, D_TRUE) + 0.005 * family.volume_eq * rng.standard_normal(times.size)
     data = tmp_path / "uptake.csv"
     _write_uptake(data, times, volumes)
-    result = command.execute(_args(load_case("seed-disc", sphere), data, "sphere", tmp_path, fit_chi=True, cells=24))
+    result = command.run(_args(load_case("seed-disc", sphere), data, "sphere", tmp_path, fit_chi=True, cells=24))
     assert result["parameters"] == 2
     assert result["ci95"][0] < D_TRUE < result["ci95"][1]
     assert result["chi_ci95"][0] < 0.45 < result["chi_ci95"][1]
@@ -158,7 +161,7 @@ def test_atr_onsets_recover_D(case, tmp_path):
     onset = tau_on * h ** 2 / D_TRUE * np.exp(0.05 * rng.standard_normal(h.size))
     data = tmp_path / "atr.csv"
     data.write_text("thickness_m,onset_time_s\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(h, onset)))
-    result = command.execute(_args(case, data, "bonded-film", tmp_path))
+    result = command.run(_args(case, data, "bonded-film", tmp_path))
     assert result["ci95"][0] < D_TRUE < result["ci95"][1]
     assert result["tau_onset"] == pytest.approx(tau_on)
     assert result["degrees_of_freedom"] == 3
@@ -172,7 +175,7 @@ def test_single_atr_onset_with_a_known_timing_uncertainty(case, tmp_path):
     h = 0.5e-3
     data = tmp_path / "atr1.csv"
     data.write_text(f"thickness_m,onset_time_s\n{h!r},{tau_on * h ** 2 / D_TRUE * 1.05!r}\n")
-    result = command.execute(_args(case, data, "bonded-film", tmp_path, onset_uncertainty=0.1))
+    result = command.run(_args(case, data, "bonded-film", tmp_path, onset_uncertainty=0.1))
     lo, hi = result["ci95"]
     assert lo < D_TRUE < hi
     assert math.log(hi / lo) == pytest.approx(2 * 1.959963984540054 * 0.1, rel=1e-9)
@@ -219,14 +222,14 @@ def test_bad_data_files(content, match, case, tmp_path):
     data = tmp_path / "bad.csv"
     data.write_text(content)
     with pytest.raises(InputError, match=match):
-        command.execute(_args(case, data, "bonded-film", tmp_path))
+        command.run(_args(case, data, "bonded-film", tmp_path))
 
 
 def test_two_points_are_too_few_for_two_parameters(case, tmp_path):
     data = tmp_path / "two.csv"
     data.write_text("time_s,absorbed_volume_m3\n10,1e-9\n20,2e-9\n")
     with pytest.raises(InputError, match=r"fitted parameters \(2\)"):
-        command.execute(_args(case, data, "sphere", tmp_path, fit_chi=True))
+        command.run(_args(case, data, "sphere", tmp_path, fit_chi=True))
 
 
 def test_cylinder_surrogate_limits_and_recovery(case, tmp_path):
@@ -253,7 +256,7 @@ def test_cylinder_surrogate_limits_and_recovery(case, tmp_path):
     rng = np.random.default_rng(8)
     data = tmp_path / "cyl.csv"
     _write_uptake(data, times, family.volume(times, D_TRUE) + 0.01 * family.volume_eq * rng.standard_normal(times.size))
-    result = command.execute(_args(case, data, "cylinder", tmp_path, cells=30))
+    result = command.run(_args(case, data, "cylinder", tmp_path, cells=30))
     assert result["ci95"][0] < D_TRUE < result["ci95"][1]
     assert any("checked against the level-3 FE for one case only" in w for w in result["warnings"])
 
@@ -273,7 +276,7 @@ def test_cli_json_output(tmp_path, case):
     data = tmp_path / "uptake.csv"
     _write_uptake(data, times, family.volume(times, D_TRUE))
     proc = subprocess.run([sys.executable, "-m", "dropswell.cli", "fit-diffusivity", str(data), "--geometry", "bonded-film",
-                           "--set", "sample.thickness=0.5 mm", "--set", "sample.radius=5 mm", "--json"],
+                           "--set", "sample.thickness=0.5 mm", "--set", "sample.radius=5 mm", "--json", "--max-refinement", "0"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)
@@ -294,7 +297,7 @@ def test_bonded_film_fit_is_model_independent(case, tmp_path):
     volumes = np.interp(times, film.times, film.absorbed_volume)
     data = tmp_path / "film.csv"
     _write_uptake(data, times, volumes)
-    result = command.execute(_args(case, data, "bonded-film", tmp_path))
+    result = command.run(_args(case, data, "bonded-film", tmp_path))
     assert result["D"] == pytest.approx(D_TRUE, rel=3e-3)
     assert result["forward_model"].startswith("reduced.fv1d")
 
