@@ -374,6 +374,7 @@ def _fv1d_bath_fraction(case, material, length, volume_eq, tau_max, resolution=N
 # --------------------------------------------------------------------------
 # the fit
 # --------------------------------------------------------------------------
+PLAUSIBLE_UPTAKE = 1e3  # |volume| above this many V_eq is a unit or sample-size error (bad input), not a fit
 STATUSES = ("ok", "at bound", "not converged", "not identifiable")
 BOUND_TOLERANCE = 1e-3  # |ln D - ln bound| below this: the optimum is on the search edge
 IDENTIFIABLE_HALF_WIDTH = math.log(10.0)  # a 95 % interval wider than a factor 10 either way says nothing
@@ -484,7 +485,7 @@ def _gauss_newton_summary(theta, res, jac, n, p, index=0):
 
 
 def _interval(theta, half_width):
-    if not math.isfinite(half_width):
+    if not math.isfinite(half_width) or half_width > 700.0:  # exp overflows: no finite interval
         return [0.0, math.inf]
     return [math.exp(theta - half_width), math.exp(theta + half_width)]
 
@@ -539,6 +540,13 @@ def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | Non
     if n <= p:
         raise InputError("DATA.csv", f"{n} points", f"more data points than fitted parameters ({p}), to estimate the noise")
     top = MAX_REFINEMENT.get(geometry, 0) if max_refinement is None else int(max_refinement)
+    if geometry in GEOMETRIES:
+        volume_eq, _ = _equilibrium_volume(case, material, geometry)
+        largest = float(np.max(np.abs(data.volumes)))
+        if largest > PLAUSIBLE_UPTAKE * volume_eq:
+            raise InputError(f"DATA.csv:{data.column}", f"{largest:.4g} m^3",
+                             f"uptake volumes up to {PLAUSIBLE_UPTAKE:g} x the equilibrium uptake {volume_eq:.4g} m^3 of "
+                             "this sample (wrong unit or sample size?)")
 
     def family_at(level, chosen=material):
         return forward_family(case, geometry, tau_max, chosen, cells, cylinder_bottom, refinement=level)

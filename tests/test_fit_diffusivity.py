@@ -325,3 +325,255 @@ def test_cylinder_surrogate_against_the_fe_bath():
     for t in (10.0, 30.0, 60.0):
         k = int(np.argmin(abs(np.asarray(fe.times) - t)))
         assert family.volume(np.array([t]), D)[0] == pytest.approx(fe.absorbed_volume[k], rel=0.03)
+
+
+# ---------------------------------------------------------------- issue 14: defect 7 (the forward family's tau grid)
+def test_tables_merge_points_one_rounding_apart():
+    """Two output times one ulp apart (a geometric grid's last point and the
+    run's end) were two tau values one rounding apart, or equal: PCHIP refused
+    them ('x must be strictly increasing')."""
+    t_end = 73932.0
+    tau = np.array([1.0, 2.0, np.nextafter(t_end, 0.0), t_end, t_end])
+    table = cal._Tabulated(tau, np.array([0.1, 0.2, 0.9, 0.9, 0.9]))
+    assert table.tau.tolist() == [1.0, 2.0, tau[2]]  # the first of the near-equal points kept
+    assert table(np.array([1.5]))[0] == pytest.approx(0.15, abs=0.02)  # PCHIP between 0.1 and 0.2 in ln tau
+
+
+def _film_case():
+    # the issue's bonded film: R = 5.64 mm, 0.5 mm thick
+    return load_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5.64 mm"'])
+
+
+@pytest.mark.parametrize("t_cut", [55.0, 800.0, 3000.0])
+def test_bonded_film_fit_on_the_issues_time_ranges(t_cut):
+    """The issue's data (25 points at geometric times 5 .. 3000 s) cut at 55 s,
+    800 s or kept whole crashed in calibration._Tabulated on main; fitted data
+    from the fv1d family (refinement 2) give a D within 1 % of the truth (the
+    families' discretisation difference is ~0.1 %)."""
+    case = _film_case()
+    times = np.geomspace(5.0, 3000.0, 25)
+    times = times[times <= t_cut]
+    family = cal.forward_family(case, "bonded-film", 4.3e-9 * 3000.0 / 0.5e-3 ** 2 * 1.01, refinement=2)
+    data = cal.UptakeData(times=times, volumes=family.volume(times, 4.3e-9), column="absorbed_volume_m3", path="-")
+    result = cal.fit_uptake(case, data, "bonded-film", max_refinement=0)
+    assert result["status"] == "ok"
+    assert result["D"] == pytest.approx(4.3e-9, rel=0.01)
+
+
+@pytest.mark.parametrize("geometry", ["bonded-film", "free-sheet", "sphere", "cylinder"])
+def test_forward_family_tables_over_random_time_ranges(geometry):
+    """Random data ranges (5 per geometry, t_max 1 s .. 1e5 s as in fit_uptake's
+    tau_max) at the coarsest resolution: every family builds a strictly
+    increasing table (merged points at least 1e-9 apart) whose fractions stay
+    in [0, 1.001] (1 + the closed form's 1e-4 agreement, and interpolation)."""
+    case = load_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5 mm"'])
+    L = case.sample.radius if geometry == "sphere" else case.sample.thickness
+    rng = np.random.default_rng(14)
+    for t_max in 10 ** rng.uniform(0.0, 5.0, 5):
+        tau_max = 10 ** cal.SCAN_DECADES * case.material.diffusivity * t_max / L ** 2 * 1.01
+        family = cal.forward_family(case, geometry, tau_max, cells=8, refinement=-1)
+        assert np.all(family.tau[1:] > family.tau[:-1] * (1 + 1e-9)), t_max
+        values = family.fraction_at(np.geomspace(family.tau[0] / 10, family.tau[-1], 50))
+        assert np.all((values >= 0) & (values <= 1.001)), t_max
+
+
+# ---------------------------------------------------------------- issue 14: defect 6 (status of a fit)
+def test_negative_uptake_is_not_an_ok_fit(case):
+    """Negative uptake volumes: on main D went to the search edge with exit 0;
+    now status 'at bound' with the reason as the first warning."""
+    times = np.linspace(10.0, 600.0, 10)
+    data = cal.UptakeData(times=times, volumes=-1e-9 * np.ones(10), column="absorbed_volume_m3", path="-")
+    result = cal.fit_uptake(case, data, "bonded-film", max_refinement=0)
+    assert result["status"] == "at bound"
+    assert result["warnings"][0].startswith("fit status 'at bound'") and "negative" in result["warnings"][0]
+
+
+def test_sphere_data_far_above_the_equilibrium_is_not_an_ok_fit(case):
+    """A sphere fit on data 60x above its equilibrium uptake: status 'at bound'
+    and the reason names the ratio to V_eq."""
+    family = _family(case, "sphere", 1200.0, cells=12)
+    times = np.linspace(60.0, 1200.0, 10)
+    data = cal.UptakeData(times=times, volumes=60 * family.volume(times, D_TRUE), column="absorbed_volume_m3", path="-")
+    result = cal.fit_uptake(case, data, "sphere", cells=12, max_refinement=0)
+    assert result["status"] == "at bound"
+    assert "x the model's equilibrium uptake" in result["status_reason"]
+
+
+def test_fit_status_rules():
+    """The rules of calibration.fit_status on hand-made summaries: an interval
+    wider than a factor 10 either way is 'not identifiable', an infinite one
+    (singular J^T J) too, an optimiser that stopped early 'not converged'."""
+    base = {"ln_D": 0.0, "student_t_0975": 2.0, "ln_D_standard_error": 0.01}
+    assert cal.fit_status(base, -5.0, 5.0, True) == ("ok", "")
+    assert cal.fit_status({**base, "ln_D_standard_error": 1.2}, -5.0, 5.0, True)[0] == "not identifiable"  # 2.4 > ln 10
+    assert cal.fit_status({**base, "ln_D_standard_error": math.inf}, -5.0, 5.0, True)[0] == "not identifiable"
+    assert cal.fit_status(base, -5.0, 5.0, False)[0] == "not converged"
+    assert cal.fit_status({**base, "ln_D": 5.0 - 1e-4}, -5.0, 5.0, True)[0] == "at bound"
+
+
+def _cli(*argv):
+    return subprocess.run([sys.executable, "-m", "dropswell.cli", "fit-diffusivity", *map(str, argv)],
+                          capture_output=True, text=True)
+
+
+def test_cli_not_ok_fit_exits_3_after_printing_the_result(tmp_path):
+    data = tmp_path / "negative.csv"
+    _write_uptake(data, np.linspace(10.0, 600.0, 10), -1e-9 * np.ones(10))
+    proc = _cli(data, "--geometry", "bonded-film", "--json", "--figure", tmp_path / "f.png")
+    assert proc.returncode == 3, proc.stderr
+    assert json.loads(proc.stdout)["status"] == "at bound"
+    assert len(proc.stderr.strip().splitlines()) == 1 and "fit status 'at bound'" in proc.stderr
+    assert (tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"  # the figure still helps to see why
+
+
+# ---------------------------------------------------------------- issue 14: defect 5 (unwritable figure path)
+@pytest.mark.parametrize("json_flag", [False, True])
+def test_unwritable_figure_exits_2_with_the_fit_printed(tmp_path, json_flag, case):
+    family = _family(case, "bonded-film", 600.0)
+    data = tmp_path / "uptake.csv"
+    times = np.linspace(0.0, 600.0, 8)
+    _write_uptake(data, times, family.volume(times, D_TRUE))
+    proc = _cli(data, "--geometry", "bonded-film", "--set", "sample.thickness=0.5 mm", "--set", "sample.radius=5 mm",
+                "--max-refinement", "0", "--figure", "/proc/x.png", *(["--json"] if json_flag else []))
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--figure" in lines[0] and "Traceback" not in proc.stderr
+    if json_flag:
+        assert json.loads(proc.stdout)["D"] == pytest.approx(D_TRUE, rel=1e-4)
+    else:
+        assert "D = 4e-09 m^2/s" in proc.stdout
+
+
+# ---------------------------------------------------------------- issue 14: defect 8 (honest intervals)
+def _converged_film(case, D, times):
+    """An independent, converged reference: reduced.fv1d at 8x the cells and a
+    time tolerance of 1e-9 (the fit's family: 1x .. 4x and 2e-4 .. 3e-6),
+    absorbed volume at exactly the data times."""
+    from dataclasses import replace
+
+    from hierarchy.case import Run
+    from reduced import fv1d
+
+    run_case = replace(case, material=case.material.with_changes(diffusivity=D),
+                       train=replace(case.train, contact="bath"),
+                       numerics=replace(case.numerics, resolution=8.0, time_tolerance=1e-9),
+                       run=Run(duration=float(times[-1]), output_times=tuple(float(t) for t in times)))
+    result = fv1d.simulate(run_case)
+    return np.interp(times, result.times, result.absorbed_volume)
+
+
+def test_interval_covers_data_from_an_independent_converged_solver():
+    """The issue's case (bonded film, D = 4.3e-9, 25 points at geometric times
+    5 .. 200 s, 0.5 % noise): on main the forward bias (0.5 %) exceeded the
+    half-width (0.37 %) and the interval missed the truth. Now the fit of the
+    noise-free converged data is off by less than a third of the interval's
+    half-width (measured: bias 0.03 %, half-width 0.6 %), and 4 noisy draws all cover."""
+    case = _film_case()
+    times = np.geomspace(5.0, 3000.0, 25)
+    times = times[times <= 200.0]
+    clean = _converged_film(case, 4.3e-9, times)
+    exact = cal.fit_uptake(case, cal.UptakeData(times, clean, "absorbed_volume_m3", "-"), "bonded-film")
+    rng = np.random.default_rng(2026)
+    for _ in range(4):
+        noisy = clean * (1 + 0.005 * rng.standard_normal(times.size))
+        result = cal.fit_uptake(case, cal.UptakeData(times, noisy, "absorbed_volume_m3", "-"), "bonded-film")
+        assert result["status"] == "ok"
+        assert result["ci95"][0] < 4.3e-9 < result["ci95"][1], result["ci95"]
+        assert abs(exact["ln_D"] - math.log(4.3e-9)) < result["ln_D_half_width"] / 3
+        assert result["ln_D_discretisation_error"] < result["ln_D_statistical_half_width"] / 3 + 1e-12
+
+
+# ---------------------------------------------------------------- issue 14: mutated data CSVs (hypothesis)
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_VALID_ROWS = [(0.0, 0.0), (30.0, 2.1e-9), (60.0, 3.0e-9), (120.0, 4.2e-9), (240.0, 5.9e-9), (480.0, 8.1e-9)]
+_CELLS = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True).map(repr), st.integers(-10 ** 30, 10 ** 30).map(str),
+    st.sampled_from(["", " ", "abc", "nan", "-inf", "1e999", "0x10", "1,5", '"3"', "\x00", "é", "1e-300", "-0"]),
+    st.text(max_size=6),
+)
+_HEADERS = st.sampled_from(["time_s", "absorbed_volume_m3", "mass_gain_g", "thickness_m", "onset_time_s", "t", "", "time_s "])
+
+
+@st.composite
+def _mutated_csv(draw):
+    header = ["time_s", "absorbed_volume_m3"]
+    rows = [[repr(t), repr(v)] for t, v in _VALID_ROWS]
+    for _ in range(draw(st.integers(0, 4))):
+        kind = draw(st.sampled_from(["cell", "header", "drop_row", "dup_row", "swap", "extra_col", "truncate", "blank"]))
+        if kind == "cell" and rows:
+            row = rows[draw(st.integers(0, len(rows) - 1))]
+            if row:
+                row[draw(st.integers(0, len(row) - 1))] = draw(_CELLS)
+        elif kind == "header":
+            header[draw(st.integers(0, len(header) - 1))] = draw(_HEADERS)
+        elif kind == "drop_row" and rows:
+            rows.pop(draw(st.integers(0, len(rows) - 1)))
+        elif kind == "dup_row" and rows:
+            rows.append(list(rows[draw(st.integers(0, len(rows) - 1))]))
+        elif kind == "swap" and len(rows) > 1:
+            i, j = draw(st.integers(0, len(rows) - 1)), draw(st.integers(0, len(rows) - 1))
+            rows[i], rows[j] = rows[j], rows[i]
+        elif kind == "extra_col":
+            header.append(draw(_HEADERS))
+            rows = [r + [draw(_CELLS)] for r in rows]
+        elif kind == "truncate" and rows:
+            rows[-1] = rows[-1][:1]
+        elif kind == "blank":
+            rows.insert(draw(st.integers(0, len(rows))), [])
+    text = ",".join(header) + "\n" + "".join(",".join(r) + "\n" for r in rows)
+    if draw(st.booleans()) and draw(st.booleans()):
+        text = "\ufeff" + text
+    scale = draw(st.sampled_from([1.0, -1.0, 60.0, 1e-6, 0.0]))  # negative, far above V_eq, tiny, zero uptake
+    return text, scale
+
+
+def _fuzz_once(tmp_path, text, scale):
+    import contextlib
+    import io
+
+    from dropswell import cli
+
+    if scale != 1.0:  # rescale the volume column of the intact rows (nonsense data that parse)
+        lines = text.splitlines()
+        for k, line in enumerate(lines[1:], 1):
+            parts = line.split(",")
+            try:
+                parts[1] = repr(float(parts[1]) * scale)
+            except (IndexError, ValueError):
+                continue
+            lines[k] = ",".join(parts)
+        text = "\n".join(lines) + "\n"
+    data = tmp_path / "fuzz.csv"
+    data.write_bytes(text.encode("utf-8", "surrogatepass"))
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = cli.main(["fit-diffusivity", str(data), "--geometry", "free-sheet", "--cells", "8", "--max-refinement", "0",
+                       "--set", "sample.thickness=0.5 mm", "--json", "--figure", str(tmp_path / "fuzz.png")])
+    assert rc in (0, 2, 3), (rc, text, err.getvalue())
+    assert "Traceback" not in err.getvalue()
+    if rc == 2:
+        assert len(err.getvalue().strip().splitlines()) == 1, err.getvalue()
+    else:  # a fit: printed, with a documented status; 3 only for a status other than ok
+        result = json.loads(out.getvalue())
+        assert result["status"] in cal.STATUSES
+        assert (rc == 3) == (result["status"] != "ok"), (rc, result["status"])
+        assert result["D"] > 0
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(_mutated_csv())
+def test_mutated_uptake_csv_never_tracebacks(tmp_path, sample):
+    """40 mutated uptake CSVs (1500 in the slow version) (bad cells, headers, rows, BOM, and data scaled
+    to negative, zero, tiny or 60x the equilibrium) through the real CLI entry
+    point: exit 0, 2 (one stderr line) or 3 (a non-ok status, result printed);
+    never a traceback or exit 1."""
+    _fuzz_once(tmp_path, *sample)
+
+
+@pytest.mark.slow
+@settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(_mutated_csv())
+def test_mutated_uptake_csv_never_tracebacks_long(tmp_path, sample):
+    _fuzz_once(tmp_path, *sample)
