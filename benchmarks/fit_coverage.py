@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import math
 import time
 from dataclasses import replace
@@ -32,9 +31,9 @@ from dropswell import calibration as cal
 from hierarchy.case import Run, load_case
 
 GEOMETRIES = {  # times (s), noise as a fraction of V_eq
-    "bonded-film": (np.geomspace(5.0, 600.0, 20), 0.005),
-    "free-sheet": (np.geomspace(5.0, 600.0, 20), 0.005),
-    "sphere": (np.geomspace(30.0, 6000.0, 20), 0.005),
+    "bonded-film": (np.geomspace(5.0, 600.0, 20), 0.001),
+    "free-sheet": (np.geomspace(5.0, 600.0, 20), 0.001),
+    "sphere": (np.geomspace(30.0, 6000.0, 20), 0.001),
 }
 D_VALUES = (2.0e-9, 8.0e-9)
 
@@ -78,24 +77,32 @@ def main(argv=None):
             clean = reference_volumes(case, geometry, D, times)
             reference_s = time.perf_counter() - start
             volume_eq, _ = cal._equilibrium_volume(case, case.material, geometry)
-            exact = cal.fit_uptake(case, cal.UptakeData(times, clean, "absorbed_volume_m3", "-"), geometry)
-            bias = exact["ln_D"] - math.log(D)  # the forward model's error, seen in ln D
-            covered, half_widths, errors = 0, [], []
+            covered, half_widths, errors, statistical, levels = 0, [], [], [], []
             for _ in range(args.draws):
                 noisy = clean + noise * volume_eq * rng.standard_normal(times.size)
                 result = cal.fit_uptake(case, cal.UptakeData(times, noisy, "absorbed_volume_m3", "-"), geometry)
                 inside = result["status"] == "ok" and result["ci95"][0] < D < result["ci95"][1]
                 covered += inside
+                covered_statistical = result["ci95_statistical"][0] < D < result["ci95_statistical"][1]
+                statistical.append(bool(covered_statistical))
                 half_widths.append(result["ln_D_half_width"])
                 errors.append(result.get("ln_D_discretisation_error", math.nan))
+                levels.append(len(result["forward_resolutions"]) - 2)  # refinements used
+            # the forward model's own error at the resolution the draws used: the fit of the noise-free data
+            level = int(np.median(levels))
+            exact = cal.fit_uptake(case, cal.UptakeData(times, clean, "absorbed_volume_m3", "-"), geometry,
+                                   max_refinement=level)
+            bias = exact["ln_D"] - math.log(D)
             hits, total = hits + covered, total + args.draws
             row = {"geometry": geometry, "D": D, "draws": args.draws, "covered": covered,
+                   "covered_without_discretisation_term": int(sum(statistical)), "refinements": levels,
                    "forward_bias_ln_D": bias, "median_half_width_ln_D": float(np.median(half_widths)),
                    "median_estimated_discretisation_error_ln_D": float(np.median(errors)),
                    "bias_over_half_width": abs(bias) / float(np.median(half_widths)),
                    "forward_resolution": exact["forward_resolution"], "reference_s": reference_s}
             rows.append(row)
-            print(f"{geometry:12s} D={D:.1e}: {covered}/{args.draws} covered; bias {bias:+.2e} in ln D, "
+            print(f"{geometry:12s} D={D:.1e}: {covered}/{args.draws} covered ({sum(statistical)} by the statistical "
+                  f"part alone), refinements {levels}; bias {bias:+.2e} in ln D, "
                   f"half-width {row['median_half_width_ln_D']:.2e} (ratio {row['bias_over_half_width']:.2f}), "
                   f"estimated error {row['median_estimated_discretisation_error_ln_D']:.2e}; "
                   f"resolution {exact['forward_resolution']}", flush=True)

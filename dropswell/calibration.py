@@ -40,11 +40,26 @@ Least squares and the interval
 Unweighted least squares in the data's unit (m^3) for ``theta = ln D``
 (positive ``D``, and the model is closer to linear in ``ln D``): a coarse
 scan over ``D0 * 10^[-3, 3]`` (``D0`` the case's value), then
-``scipy.optimize.least_squares``. The 95 % interval is the Gauss–Newton one:
-``s^2 = SSR / (n - p)``, ``cov = s^2 (J^T J)^-1`` with ``J = dV/dtheta`` at the
-optimum, ``theta +- t_{0.975, n-p} sqrt(cov)``, mapped back to ``D`` (so the
-interval is asymmetric about ``D``). Its coverage is checked by repeated
-noisy draws (tests/test_fit_diffusivity.py).
+``scipy.optimize.least_squares``. The statistical 95 % half-width is the
+Gauss–Newton one: ``s^2 = SSR / (n - p)``, ``cov = s^2 (J^T J)^-1`` with
+``J = dV/dtheta`` at the optimum, ``h = t_{0.975, n-p} sqrt(cov)``.
+
+Discretisation error (:func:`discretisation_error`). The forward family is
+a numerical solution; its error shifts ``theta`` by a bias the statistical
+interval does not see. The same data are fitted with the family one level
+coarser (half the cells and steps; for fv1d half the resolution and 4x the
+time tolerance): ``e = 1.25 |theta_fine - theta_coarse| / 3`` (Richardson for
+second order, the safety factor of Roache's GCI). While ``e > h / 3`` the
+family is refined (:data:`MAX_REFINEMENT` levels at most), and the interval
+is ``theta +- (h + e)`` mapped back to ``D`` (asymmetric;
+:func:`add_discretisation_error`, ``ci95_statistical`` is without ``e``).
+Checked by coverage on data from an independent converged solver
+(``benchmarks/fit_coverage.py``, docs/parts/calibration.md).
+
+Status (:func:`fit_status`): ``ok``, ``at bound`` (optimum on the edge of the
+searched range), ``not converged``, ``not identifiable`` (interval wider than a
+factor 10 either way, or ``J^T J`` singular); the command prints the result
+and exits 3 when it is not ``ok``.
 
 ``chi``: the fit uses the case's ``chi``; ``--J-eq X`` first sets
 ``chi = fit_chi(material, X, "free")`` (closed form), so that the model's
@@ -225,8 +240,8 @@ def bath_resolution(cells: int | None, refinement: int) -> dict:
 
     base = bath_uptake.DEFAULT_CELLS if cells is None else int(cells)
     factor = 2.0 ** refinement
-    return {"cells": max(4, int(round(base * factor))),
-            "steps_per_decade": max(5, int(round(bath_uptake.DEFAULT_STEPS_PER_DECADE * factor)))}
+    return {"cells": max(4, round(base * factor)),
+            "steps_per_decade": max(5, round(bath_uptake.DEFAULT_STEPS_PER_DECADE * factor))}
 
 
 def fv1d_resolution(case: Case, refinement: int) -> tuple[float, float]:
@@ -735,8 +750,14 @@ def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FR
         "J_eq_free_implied": equilibrium_swelling(material, "free"),
         "J_eq_lateral_implied": equilibrium_swelling(material, "lateral"),
         "ci_method": ci_method, "onset_uncertainty": onset_uncertainty,
-        "warnings": [],
+        "warnings": [], **_onset_status(theta, tq * se),
     }
+
+
+def _onset_status(theta, half_width):
+    summary = {"ln_D": theta, "ln_D_half_width": half_width, "student_t_0975": 1.0, "ln_D_standard_error": half_width}
+    status, reason = fit_status(summary, -math.inf, math.inf, True)
+    return {"status": status, "status_reason": reason}
 
 
 # --------------------------------------------------------------------------

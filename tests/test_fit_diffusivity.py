@@ -11,6 +11,8 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from dropswell import calibration as cal
 from dropswell.commands import fit_diffusivity as command
@@ -484,9 +486,6 @@ def test_interval_covers_data_from_an_independent_converged_solver():
 
 
 # ---------------------------------------------------------------- issue 14: mutated data CSVs (hypothesis)
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
 _VALID_ROWS = [(0.0, 0.0), (30.0, 2.1e-9), (60.0, 3.0e-9), (120.0, 4.2e-9), (240.0, 5.9e-9), (480.0, 8.1e-9)]
 _CELLS = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True).map(repr), st.integers(-10 ** 30, 10 ** 30).map(str),

@@ -44,9 +44,8 @@ def fit(args) -> dict:
     """The fit, no files written (``result["_family"]`` holds the uptake forward family)."""
     from pathlib import Path
 
-    from hierarchy.errors import InputError
-
     from dropswell import calibration
+    from hierarchy.errors import InputError
 
     case = args.case
     if args.J_eq is not None and args.fit_chi:
@@ -93,10 +92,9 @@ def write_figure(result: dict) -> None:
     input (``--figure``), reported after the fit was printed."""
     from pathlib import Path
 
-    from hierarchy.errors import InputError
-
     from dropswell import calibration
     from dropswell.safe_io import atomic_path
+    from hierarchy.errors import InputError
 
     path = Path(result["figure"])
     file_format = path.suffix.lstrip(".").lower() or "png"
@@ -124,9 +122,8 @@ def execute(args) -> None:
     import json
     import sys
 
-    from hierarchy.errors import SolverError
-
     from dropswell.safe_io import json_safe
+    from hierarchy.errors import SolverError
 
     result = fit(args)
     printed = json_safe({k: v for k, v in result.items() if not k.startswith("_")})
@@ -138,7 +135,6 @@ def execute(args) -> None:
     if result["status"] != "ok":
         raise SolverError(f"fit status '{result['status']}': {result.get('status_reason', '')} "
                           "(the result is printed on stdout; exit status 3)")
-    return None
 
 
 def render(result: dict) -> str:
@@ -149,10 +145,18 @@ def render(result: dict) -> str:
         f"  chi = {result['chi']:.4g} ({result['chi_source']}); implied J_eq free = {result['J_eq_free_implied']:.4g}, "
         f"lateral = {result['J_eq_lateral_implied']:.4g}",
         f"  residual RMS = {result['residual_rms']:.4g}; interval: {result['ci_method']}",
-        *([f"  discretisation error of the forward model in D: {math.expm1(result['ln_D_discretisation_error']):.3%} "
-           f"(statistical half-width {math.expm1(result['ln_D_statistical_half_width']):.3%})"]
-          if result.get("ln_D_discretisation_error") is not None else []),
+        *_discretisation_line(result),
         f"  forward model: {result['forward_model']}; figure: {result['figure']}",
     ]
     lines += [f"  warning: {w}" for w in result.get("warnings", [])]
     return "\n".join(lines)
+
+
+def _discretisation_line(result: dict) -> list:
+    error = result.get("ln_D_discretisation_error")
+    if error is None:
+        return []
+    statistical = math.expm1(result["ln_D_statistical_half_width"])
+    text = (f"  forward model's estimated discretisation error in D: {math.expm1(error):.3%} (added to the "
+            f"statistical half-width {statistical:.3%})")
+    return [text]
