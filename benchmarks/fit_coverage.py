@@ -2,7 +2,7 @@
 independent converged solver (issue 14, defect 8; results in
 docs/parts/calibration.md, "Coverage on independent data").
 
-Data: bonded film from ``reduced.fv1d`` at 8x the cells and a time tolerance
+Data (``calibration.converged_uptake``): bonded film from ``reduced.fv1d`` at 8x the cells and a time tolerance
 of 1e-9 (the fit's family runs 0.5x .. 8x and 8e-4 .. 3e-6); free sheet and
 sphere from ``reduced.bath_uptake`` at 2.7x the cells and 3x the steps per
 decade (160 cells, 120 steps per decade, first step 1e-10 diffusion times;
@@ -23,12 +23,11 @@ import argparse
 import functools
 import math
 import time
-from dataclasses import replace
 
 import numpy as np
 
 from dropswell import calibration as cal
-from hierarchy.case import Run, load_case
+from hierarchy.case import load_case
 
 GEOMETRIES = {  # times (s), noise as a fraction of V_eq
     "bonded-film": (np.geomspace(5.0, 600.0, 20), 0.001),
@@ -36,27 +35,6 @@ GEOMETRIES = {  # times (s), noise as a fraction of V_eq
     "sphere": (np.geomspace(30.0, 6000.0, 20), 0.001),
 }
 D_VALUES = (2.0e-9, 8.0e-9)
-
-
-def reference_volumes(case, geometry, D, times):
-    """Converged absorbed volume at ``times`` (m^3) for diffusivity ``D``."""
-    from reduced import bath_uptake, fv1d
-
-    if geometry == "bonded-film":
-        run_case = replace(case, material=case.material.with_changes(diffusivity=D),
-                           train=replace(case.train, contact="bath"),
-                           numerics=replace(case.numerics, resolution=8.0, time_tolerance=1e-9),
-                           run=Run(duration=float(times[-1]), output_times=tuple(float(t) for t in times)))
-        result = fv1d.simulate(run_case)
-        return np.interp(times, result.times, result.absorbed_volume)
-    L = case.sample.radius if geometry == "sphere" else case.sample.thickness
-    tau = D * times / L ** 2
-    unit = case.material.with_changes(diffusivity=1.0)
-    solution = bath_uptake.simulate_uptake(unit, geometry, 1.0, float(tau[-1]), cells=160, steps_per_decade=120,
-                                           first_step=1e-10, output_times=tau)
-    volume_eq, _ = cal._equilibrium_volume(case, case.material, geometry)
-    fraction = np.interp(tau, solution.times, solution.fraction)  # exact: tau are grid points
-    return volume_eq * fraction
 
 
 def main(argv=None):
@@ -74,7 +52,7 @@ def main(argv=None):
     for geometry, (times, noise) in GEOMETRIES.items():
         for D in D_VALUES:
             start = time.perf_counter()
-            clean = reference_volumes(case, geometry, D, times)
+            clean = cal.converged_uptake(case, geometry, D, times)
             reference_s = time.perf_counter() - start
             volume_eq, _ = cal._equilibrium_volume(case, case.material, geometry)
             covered, half_widths, errors, statistical, levels = 0, [], [], [], []

@@ -672,6 +672,36 @@ def _fit_with_chi(case, data, geometry, material, tau_max, cells, cylinder_botto
     return family_for(chi), summary
 
 
+def converged_uptake(case: Case, geometry: str, D: float, times, *, cells: int = 160, steps_per_decade: int = 120) -> np.ndarray:
+    """A converged absorbed volume (m^3) at ``times`` for diffusivity ``D``,
+    independent of the fit's forward family at its working resolution: for
+    checking fits (tests, ``benchmarks/fit_coverage.py``), not used by them.
+
+    bonded-film: ``reduced.fv1d`` at 8x the case's ``numerics.resolution`` and a
+    time tolerance of 1e-9; free-sheet, sphere: ``reduced.bath_uptake`` at
+    ``cells`` and ``steps_per_decade`` with a first step of 1e-10 diffusion
+    times, output exactly at the data's ``tau`` (no interpolation)."""
+    from hierarchy.case import Run
+    from reduced import bath_uptake, fv1d
+
+    times = np.asarray(times, float)
+    if geometry == "bonded-film":
+        numerics = replace(case.numerics, resolution=8.0 * float(case.numerics.resolution), time_tolerance=1e-9)
+        run_case = replace(case, material=case.material.with_changes(diffusivity=D), numerics=numerics,
+                           train=replace(case.train, contact="bath"),
+                           run=Run(duration=float(times[-1]), output_times=tuple(float(t) for t in times)))
+        result = fv1d.simulate(run_case)
+        return np.interp(times, result.times, result.absorbed_volume)
+    if geometry not in ("free-sheet", "sphere"):
+        raise InputError("geometry", geometry, "bonded-film, free-sheet or sphere")
+    tau = D * times / _sample_length(case, geometry) ** 2
+    unit = case.material.with_changes(diffusivity=1.0)
+    solution = bath_uptake.simulate_uptake(unit, geometry, 1.0, float(tau[-1]), cells=cells,
+                                           steps_per_decade=steps_per_decade, first_step=1e-10, output_times=tau)
+    volume_eq, _ = _equilibrium_volume(case, case.material, geometry)
+    return volume_eq * np.interp(tau, solution.times, solution.fraction)  # tau are grid points: exact
+
+
 # --------------------------------------------------------------------------
 # ATR onset
 # --------------------------------------------------------------------------

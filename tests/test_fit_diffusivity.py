@@ -447,23 +447,6 @@ def test_unwritable_figure_exits_2_with_the_fit_printed(tmp_path, json_flag, cas
 
 
 # ---------------------------------------------------------------- issue 14: defect 8 (honest intervals)
-def _converged_film(case, D, times):
-    """An independent, converged reference: reduced.fv1d at 8x the cells and a
-    time tolerance of 1e-9 (the fit's family: 1x .. 4x and 2e-4 .. 3e-6),
-    absorbed volume at exactly the data times."""
-    from dataclasses import replace
-
-    from hierarchy.case import Run
-    from reduced import fv1d
-
-    run_case = replace(case, material=case.material.with_changes(diffusivity=D),
-                       train=replace(case.train, contact="bath"),
-                       numerics=replace(case.numerics, resolution=8.0, time_tolerance=1e-9),
-                       run=Run(duration=float(times[-1]), output_times=tuple(float(t) for t in times)))
-    result = fv1d.simulate(run_case)
-    return np.interp(times, result.times, result.absorbed_volume)
-
-
 def test_interval_covers_data_from_an_independent_converged_solver():
     """The issue's case (bonded film, D = 4.3e-9, 25 points at geometric times
     5 .. 200 s, 0.5 % noise): on main the forward bias (0.5 %) exceeded the
@@ -473,7 +456,7 @@ def test_interval_covers_data_from_an_independent_converged_solver():
     case = _film_case()
     times = np.geomspace(5.0, 3000.0, 25)
     times = times[times <= 200.0]
-    clean = _converged_film(case, 4.3e-9, times)
+    clean = cal.converged_uptake(case, "bonded-film", 4.3e-9, times)  # fv1d at 8x cells, tolerance 1e-9
     exact = cal.fit_uptake(case, cal.UptakeData(times, clean, "absorbed_volume_m3", "-"), "bonded-film")
     rng = np.random.default_rng(2026)
     for _ in range(4):
