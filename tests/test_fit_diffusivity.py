@@ -559,3 +559,17 @@ def test_mutated_uptake_csv_never_tracebacks(tmp_path, sample):
 @given(_mutated_csv())
 def test_mutated_uptake_csv_never_tracebacks_long(tmp_path, sample):
     _fuzz_once(tmp_path, *sample)
+
+
+@pytest.mark.slow
+def test_coverage_study_on_independent_data():
+    """benchmarks/fit_coverage.py (42 draws: bonded film, free sheet, sphere at
+    D = 2e-9 and 8e-9, noise 0.1 % of V_eq, converged independent data; ~15 min
+    on the loaded 2-core machine). Recorded: see docs/parts/calibration.md. With
+    42 draws the binomial sd at 0.95 is 0.034: the bound 0.85 is 3 sd below."""
+    import runpy
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "benchmarks" / "fit_coverage.py"
+    rate = runpy.run_path(str(script), run_name="fit_coverage")["main"]([])
+    assert 0.85 <= rate <= 1.0, rate
