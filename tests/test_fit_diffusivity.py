@@ -414,8 +414,17 @@ def test_fit_status_rules():
 
 
 def _cli(*argv):
-    return subprocess.run([sys.executable, "-m", "dropswell.cli", "fit-diffusivity", *map(str, argv)],
-                          capture_output=True, text=True)
+    """``dropswell fit-diffusivity ARGV`` through the CLI's entry point in this
+    process (the same main() as the console script; no interpreter start-up)."""
+    import contextlib
+    import io
+
+    from dropswell import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = cli.main(["fit-diffusivity", *map(str, argv)])
+    return subprocess.CompletedProcess(argv, code, out.getvalue(), err.getvalue())
 
 
 def test_cli_not_ok_fit_exits_3_after_printing_the_result(tmp_path):
