@@ -1,44 +1,49 @@
-"""``dropswell regime-map``: the paper's two regime maps, with simulations behind them.
+"""``dropswell regime-map``: the paper's two regime maps, dense, with simulations behind them.
 
-Both maps are sweeps (:mod:`dropswell.sweep`), computed in one pool of workers
-and kept in one results store (``DIR/points``), so a re-run with the same
-``--out`` reuses every finished point and a Dask cluster runs them the same way.
+(a) **Temporal map** — level 1 (``fv1d``, puddle contact) on a dense grid
+    (default 48 x 48) of train periods ``t_dt`` and droplet volumes ``V_d`` on a
+    laterally constrained layer (default: ``delta = 1 mm``, footprint 5 mm,
+    ``count`` droplets, run to ``2 count t_dt``). All points of a block run in
+    one compiled call (:mod:`reduced.fv1d_batch`: ``prange`` over points, one
+    result array per quantity, no per-point files). Each point is drawn at
+    (``t_dt``, ``t_a``), ``t_a`` level 0's first-droplet absorption time (grows
+    as ``V_d^2``), coloured by the regime the *simulation* shows (rule of
+    :func:`reduced.fv1d.simulated_regime`); the regions' boundaries are contour
+    lines, level 0's lines ``t_a = t_dt`` and ``t_a = 0.1 t_dt`` are drawn over
+    them, and the paper's experiments (seed-cylinder, seed-disc) are marked at
+    their ``t_a`` for the material of the map (``--material``, ``--set``).
 
-(a) **Temporal map** — level-1 runs (``fv1d``, puddle contact) over a grid of
-    train periods ``t_dt`` and droplet volumes ``V_d`` on a laterally
-    constrained layer (default: the seed-disc sample, ``delta = 1 mm``,
-    footprint 5 mm, ``count`` droplets, run to ``2 count t_dt``). Each point is
-    drawn at (``t_dt``, ``t_a``) with ``t_a`` level 0's first-droplet absorption
-    time (sorptivity of the similarity solution; ``t_a`` grows as ``V_d^2``) and
-    coloured by the regime the *simulation* shows (rule of
-    :func:`reduced.fv1d.simulated_regime`: flooding when the puddle never empties
-    during the train, quantized when every droplet is absorbed before the next
-    and the layer is then uniform to a tenth of one droplet's quantum of J,
-    matched otherwise). Level 0's boundaries ``t_a = t_dt`` and
-    ``t_a = 0.1 t_dt`` (:class:`hierarchy.classify.Thresholds`) are drawn over it,
-    and the paper's experiments (seed-cylinder, seed-disc) are marked.
+(b) **Geometric map** — ``delta/R_d`` against ``L/R_d`` (log axes, ``L = 2 R_s``),
+    refined adaptively: a coarse grid of level-2 runs (``fv2d``, continuous
+    contact as in the paper's FE model, footprint ``min(5 mm, R_s)``), then
+    quadtree refinement of every cell whose four corners disagree in the
+    simulated shape class or in level 0's case (i)-(vi), ``refine_levels``
+    times (default: 5 x 5 coarse nodes, 3 levels: effective 32 x 32 cells).
+    Shape regions are filled, their boundaries drawn, level 0's case lines
+    overlaid, the max displacement labelled at the coarse nodes, and every
+    run whose shape differs from level 0's expected class for its case marked.
 
-(b) **Geometric map** — ``delta/R_d`` against ``L/R_d`` (log axes, ``R_d`` the
-    radius of the droplet before impact, ``L = 2 R_s``) with the case (i)–(vi)
-    regions of level 0, and in each cell of the grid a level-2 run (``fv2d``,
-    ``contact = "continuous"`` as in the paper's FE model, footprint
-    ``min(5 mm, R_s)``) giving the shape class and the max displacement at the
-    end of the train. The level-2 validity statement (from the cross-model
-    table) is printed on the figure. When level 2 cannot run, the figure says so
-    and shows the level-0 regions only.
+Store (``DIR/store``): one dataset per map, named by the content hash of its
+grid, base case, model and model version; the temporal map is saved after
+every block of points and the geometric map after every refinement round, so
+an interrupted map resumes where it stopped and a finished one is reused.
 
 Outputs in ``DIR``: ``temporal_map.png``, ``geometric_map.png``,
-``regime_map.nc`` (one Dataset holding both grids), ``regime_map.csv`` (one row
-per point), and the two sweeps' own datasets in ``DIR/temporal/sweep.nc`` and
-``DIR/geometric/sweep.nc`` (with time series).
+``regime_map.nc`` (both maps: the temporal grid, the geometric runs and the
+refined raster), ``regime_map.csv`` (one row per temporal point and per
+level-2 run). Rule, run counts and resolution: attributes of the Dataset and
+the summary (``--json``): ``temporal_points``, ``geometric_runs``,
+``geometric_effective_resolution``.
 """
 
 from __future__ import annotations
 
 import csv
-import functools
+import hashlib
 import json
 import math
+import os
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -47,24 +52,13 @@ import numpy as np
 
 from hierarchy.errors import InputError
 
-# ---------------------------------------------------------------------------
-# LEVEL-2 VALIDITY STATEMENT — to be provided by the lead from the cross-model
-# table (docs/validation.md). Replace the string below (or let reduced.fv2d
-# expose VALIDITY, which takes precedence). It is printed on the geometric map.
-# ---------------------------------------------------------------------------
 LEVEL2_VALIDITY_PLACEHOLDER = (
     "Level-2 validity against level 3 (cross-model table, docs/validation.md): [statement pending]"
 )
-
-REGIME_COLOURS = {"flooding": "#4477aa", "matched": "#ee9944", "quantized": "#44aa66"}
-FAILED_COLOUR = "#bbbbbb"
-CASE_COLOURS = {"i": "#f2e6ff", "ii": "#e6f0ff", "iii": "#e6fff0", "iv": "#fff5e6", "v": "#ffe6e6", "vi": "#f5f5dc"}
-SHAPE_MARKERS = {"mushroom": ("^", "#7b3294"), "mesa": ("s", "#d95f02"), "cap": ("o", "#1b9e77"),
-                 "uniform": ("D", "#666666")}
-CASE_WORDS = {
-    "i": "R_d >> δ, R_d ~ L", "ii": "R_d ~ δ, R_d ~ L", "iii": "R_d << δ, R_d ~ L",
-    "iv": "R_d >> δ, R_d << L", "v": "R_d ~ δ, R_d << L", "vi": "R_d << δ, R_d << L",
-}
+# bumped when the map's own rules change (refinement, block layout, stored variables)
+MAP_VERSION = 2
+REFINEMENT_RULE = ("quadtree: split every cell whose four corner runs disagree in simulated shape class "
+                   "(a failed run counts as its own class) or in level 0's geometric case (i)-(vi)")
 
 
 @dataclass
@@ -75,23 +69,25 @@ class RegimeMapOptions:
     overrides: tuple[str, ...] = ()  # extra --set overrides for both base cases (e.g. material.chi=0.5)
     droplet_volume: str = "10 uL"  # geometric map's droplet; the temporal map sweeps V_d
     footprint: str = "5 mm"  # temporal map's footprint radius
-    # temporal map (level 1)
+    # temporal map (level 1, batch)
     temporal_model: str = "fv1d"
     layer_thickness: str = "1 mm"
     temporal_count: int = 6
-    periods: tuple = ("0.3 s", "30000 s", 11)  # start, stop, num (log spacing): two per decade
-    volumes: tuple = ("1 uL", "100 uL", 5)  # start, stop, num (log spacing): 1, 3.2, 10, 32, 100 uL
-    # geometric map (level 2)
+    periods: tuple = ("0.3 s", "30000 s", 48)  # start, stop, num (log spacing)
+    volumes: tuple = ("1 uL", "100 uL", 48)  # start, stop, num (log spacing)
+    # half resolution: 3x cheaper, no regime changed on a 24 x 24 grid, train-end
+    # displacement within 0.8% (docs/parts/regime-map.md)
+    temporal_resolution: float | None = 0.5
+    block_size: int = 256  # temporal points per compiled call and per store save
+    # geometric map (level 2, adaptive)
     geometric_model: str = "fv2d"  # or "fe", or "none" for level-0 regions only
-    # default cells sit inside the level-0 regions (thin < 0.2 < comparable < 5 < thick; narrow < 10 < wide)
-    thickness_ratios: tuple = (0.07, 11.0, 4)  # delta / R_d: start, stop, num (log): 0.07, 0.38, 2.0, 11
-    width_ratios: tuple = (3.0, 35.0, 4)  # L / R_d: start, stop, num (log): 3, 6.8, 15.5, 35
+    thickness_ratios: tuple = (0.07, 11.0, 5)  # delta / R_d: start, stop, coarse nodes (log)
+    width_ratios: tuple = (3.0, 35.0, 5)  # L / R_d: start, stop, coarse nodes (log)
+    refine_levels: int = 3  # quadtree levels below the coarse grid
     geometric_count: int = 10
     geometric_period: str = "15 s"
     geometric_contact: str = "continuous"
-    temporal_resolution: float | None = None  # numerics.resolution of the level-1 runs (None: model default)
-    # level 2 at half resolution: 5-20x faster; measured effect in docs/parts/sweeps.md
-    geometric_resolution: float | None = 0.5
+    geometric_resolution: float | None = 0.3  # accuracy traded: docs/parts/regime-map.md
     # execution
     executor: str = "local"
     workers: int | None = None
@@ -106,29 +102,44 @@ class RegimeMapOptions:
         return d
 
 
-def _range(option: str, spec) -> dict:
+# ---------------------------------------------------------------------------
+# options -> grids and base cases
+# ---------------------------------------------------------------------------
+def _range_spec(option: str, spec) -> tuple:
     if not (isinstance(spec, (list, tuple)) and len(spec) == 3):
         raise InputError(option, spec, "START STOP NUM")
-    start, stop, num = spec
     try:
-        num = int(num)
+        num = int(spec[2])
     except (TypeError, ValueError):
         raise InputError(option, spec, "START STOP NUM with NUM a whole number") from None
-    return {"start": start, "stop": stop, "num": num, "spacing": "log"}
+    return spec[0], spec[1], num
+
+
+def _quantity_range(option: str, spec, dimension: str) -> np.ndarray:
+    """START STOP NUM with units, log spaced (START <= STOP)."""
+    from hierarchy.units import parse_quantity
+
+    start, stop, num = _range_spec(option, spec)
+    lo = parse_quantity(start, dimension, f"{option} START")
+    hi = parse_quantity(stop, dimension, f"{option} STOP")
+    return _geomspace(option, spec, lo, hi, num)
+
+
+def _geomspace(option, spec, lo, hi, num) -> np.ndarray:
+    if num < 1:
+        raise InputError(option, spec, "NUM >= 1 (this range is empty)")
+    if not (0 < lo <= hi) or (num > 1 and lo == hi):
+        raise InputError(option, spec, "0 < START < STOP (or START = STOP with NUM = 1)")
+    return np.geomspace(lo, hi, num)
 
 
 def _ratio_range(option: str, spec) -> np.ndarray:
-    if not (isinstance(spec, (list, tuple)) and len(spec) == 3):
-        raise InputError(option, spec, "START STOP NUM")
+    start, stop, num = _range_spec(option, spec)
     try:
-        start, stop, num = float(spec[0]), float(spec[1]), int(spec[2])
+        lo, hi = float(start), float(stop)
     except (TypeError, ValueError):
         raise InputError(option, spec, "three numbers START STOP NUM") from None
-    if num < 1:
-        raise InputError(option, spec, "NUM >= 1 (this range is empty)")
-    if not (0 < start <= stop) or (num > 1 and start == stop):
-        raise InputError(option, spec, "0 < START < STOP (or START = STOP with NUM = 1)")
-    return np.geomspace(start, stop, num)
+    return _geomspace(option, spec, lo, hi, num)
 
 
 def _material_table(options: RegimeMapOptions) -> dict:
@@ -137,6 +148,14 @@ def _material_table(options: RegimeMapOptions) -> dict:
     if options.material not in presets.MATERIAL_PRESETS:
         raise InputError("--material", options.material, "a material preset: " + ", ".join(presets.MATERIAL_PRESETS))
     return {"preset": options.material}
+
+
+def _numerics(option: str, resolution: float | None) -> list[str]:
+    if resolution is None:
+        return []
+    if not (isinstance(resolution, (int, float)) and math.isfinite(resolution) and resolution > 0):
+        raise InputError(option, resolution, "a positive refinement factor")
+    return [f"numerics.resolution={float(resolution)!r}"]
 
 
 def temporal_base(options: RegimeMapOptions) -> dict:
@@ -151,13 +170,26 @@ def temporal_base(options: RegimeMapOptions) -> dict:
     }
 
 
-def temporal_base_case(options: RegimeMapOptions):
-    """The temporal map's base as a resolved :class:`Case` (period and volume at their base values)."""
+def _build(raw: dict, overrides):
     from hierarchy.case import apply_overrides, build_case
 
-    raw = temporal_base(options)
-    raw.pop("name")
-    return build_case(apply_overrides(raw, list(options.overrides)))
+    raw = dict(raw)
+    name = raw.pop("name")
+    return build_case(apply_overrides(raw, list(overrides)), name=name)
+
+
+def temporal_base_case(options: RegimeMapOptions):
+    """The temporal map's base as a resolved :class:`Case` (period and volume at their base values)."""
+    return _build(temporal_base(options), tuple(options.overrides)
+                  + tuple(_numerics("--temporal-resolution", options.temporal_resolution)))
+
+
+def _fixed_duration(options: RegimeMapOptions, base) -> float | None:
+    """``run.duration`` set by --set applies to every point; otherwise each point runs to 2 count t_dt."""
+    from hierarchy.case import parse_override
+
+    keys = [parse_override(text)[0] for text in options.overrides]
+    return base.run.duration if ["run", "duration"] in keys else None
 
 
 def geometric_base(options: RegimeMapOptions) -> dict:
@@ -175,47 +207,37 @@ def geometric_base(options: RegimeMapOptions) -> dict:
     }
 
 
-def experiment_sweeps(options: RegimeMapOptions) -> dict:
-    """The paper's two experiments as they are (material, sample, 28 or 34 droplets) but with
-    puddle contact, run with the temporal model: their simulated regime colours their markers."""
-    from .sweep import make_sweep
-
-    overrides = tuple(options.overrides) + tuple(_numerics(options.temporal_resolution)) + (f"material.preset={json.dumps(options.material)}",)
-    return {name: make_sweep(name, options.temporal_model, {"train.contact": ["puddle"]}, base_overrides=overrides)
-            for name in ("seed-cylinder", "seed-disc")}
+def geometric_case_at(options: RegimeMapOptions, width_ratio: float, thickness_ratio: float, droplet_radius: float):
+    """The level-2 case of one node of the geometric map."""
+    return _build(geometric_base(options), tuple(options.overrides) + (
+        f"sample.thickness={thickness_ratio * droplet_radius!r}",
+        f"sample.radius={width_ratio * droplet_radius / 2.0!r}")
+        + tuple(_numerics("--geometric-resolution", options.geometric_resolution)))
 
 
-def _numerics(resolution: float | None) -> list[str]:
-    if resolution is None:
-        return []
-    if not (isinstance(resolution, (int, float)) and math.isfinite(resolution) and resolution > 0):
-        raise InputError("--resolution", resolution, "a positive refinement factor")
-    return [f"numerics.resolution={float(resolution)!r}"]
+def experiment_cases(options: RegimeMapOptions) -> dict:
+    """The paper's two experiments as they are (sample, 28 or 34 droplets) with the map's material
+    and ``--set`` overrides, and puddle contact (their markers' regime is simulated by level 1)."""
+    from hierarchy.case import load_case
+
+    overrides = [f"material.preset={json.dumps(options.material)}", *options.overrides, "train.contact=puddle"]
+    overrides += _numerics("--temporal-resolution", options.temporal_resolution)
+    return {name: load_case(name, overrides) for name in ("seed-cylinder", "seed-disc")}
 
 
-def build_sweeps(options: RegimeMapOptions):
-    """The temporal sweep and the geometric sweep (``None`` when ``geometric_model == "none"``)."""
-    from hierarchy.case import build_case
+def experiment_marks(options: RegimeMapOptions, thresholds) -> tuple:
+    """Where the paper's experiments sit on both maps (level 0) for the map's material."""
+    from hierarchy.classify import classify
 
-    from .sweep import make_sweep
-
-    overrides = tuple(options.overrides)
-    temporal = make_sweep(temporal_base(options), options.temporal_model, {
-        "train.period": _range("--periods", options.periods),
-        "train.droplet_volume": _range("--volumes", options.volumes),
-    }, base_overrides=overrides + tuple(_numerics(options.temporal_resolution)), description="regime map (a): temporal regimes, level-1 runs with the puddle condition")
-    raw = geometric_base(options)
-    raw.pop("name")
-    droplet_radius = build_case(raw).train.droplet_radius
-    thickness = _ratio_range("--thickness-ratios", options.thickness_ratios) * droplet_radius
-    radius = _ratio_range("--width-ratios", options.width_ratios) * droplet_radius / 2.0
-    geometric = None
-    if options.geometric_model != "none":
-        geometric = make_sweep(geometric_base(options), options.geometric_model, {
-            "sample.thickness": [float(v) for v in thickness],
-            "sample.radius": [float(v) for v in radius],
-        }, base_overrides=overrides + tuple(_numerics(options.geometric_resolution)), description="regime map (b): geometric cases and shapes, level-2 runs")
-    return temporal, geometric, droplet_radius, thickness, radius
+    labels = {"seed-cylinder": "seed-cylinder (case iii)", "seed-disc": "seed-disc (case v)"}
+    marks = []
+    for name, case in experiment_cases(options).items():
+        info = classify(case, thresholds)
+        marks.append({"name": name, "label": labels[name], "period_s": info["timescales"]["period_s"],
+                      "absorption_s": info["timescales"]["absorption_s"],
+                      "thickness_ratio": info["ratios"]["thickness_over_droplet_radius"],
+                      "width_ratio": info["ratios"]["width_over_droplet_radius"]})
+    return tuple(marks)
 
 
 def _level2_status(model: str) -> tuple[bool, str]:
@@ -251,417 +273,664 @@ def validity_statement(model: str) -> str:
     return LEVEL2_VALIDITY_PLACEHOLDER
 
 
+def _content_hash(payload: dict) -> str:
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+# ---------------------------------------------------------------------------
+# tasks (run in the pool's workers, or in this process with one worker)
+# ---------------------------------------------------------------------------
+def _temporal_block(base, periods, volumes, fixed_duration, threads):
+    """One block of temporal points: arrays of the batch result."""
+    import numba
+
+    from reduced import fv1d_batch
+
+    if threads:
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    result = fv1d_batch.run_batch(base, periods, volumes, fixed_duration)
+    return {name: getattr(result, name) for name in TEMPORAL_FIELDS}
+
+
+def _level2_run(case, model):
+    """One node of the geometric map: shape, displacements, status (never raises for the model)."""
+    from hierarchy.errors import SolverError
+
+    from .runner import simulate
+
+    started = time.perf_counter()
+    record = {"status": "ok", "error": "", "shape": "", "train_end_max_displacement_m": math.nan,
+              "temporal_regime": ""}
+    try:
+        result = simulate(case, model)
+        record.update(shape=str(result.shape), train_end_max_displacement_m=float(result.train_end_max_displacement))
+    except SolverError as error:
+        record.update(status="solver_error", error=str(error))
+    except InputError as error:
+        record.update(status="input_error", error=str(error))
+    except Exception as error:  # noqa: BLE001 (one broken node must not kill the map; recorded)
+        record.update(status="error", error=f"{type(error).__name__}: {error}")
+    record["elapsed_s"] = time.perf_counter() - started
+    return record
+
+
+def _experiment_run(case):
+    from reduced import fv1d
+
+    try:
+        return fv1d.simulate(case).temporal_regime
+    except Exception as error:  # noqa: BLE001 (a marker without its simulated colour, reported)
+        return f"failed: {error}"
+
+
+def _exit_with_parent(parent_pid):
+    from .sweep import _exit_with_parent as watch
+
+    watch(parent_pid)
+
+
+class _InlineTask:
+    """A task of the one-worker pool: run when it is waited for."""
+
+    def __init__(self, fn, args):
+        self.fn, self.args = fn, args
+
+
+class _Pool:
+    """Submit/wait over local processes (forked before any numba thread starts in this process),
+    a Dask cluster, or this process (one worker)."""
+
+    def __init__(self, executor: str, workers: int, scheduler: str | None, dask_processes: bool):
+        self.kind, self.client, self.cluster, self.pool = executor, None, None, None
+        if executor == "dask":
+            import logging
+
+            from distributed import Client, LocalCluster
+
+            from .sweep import SCHEDULER_TIMEOUT_S
+
+            if scheduler:
+                try:
+                    self.client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
+                except (OSError, TimeoutError) as error:
+                    raise InputError("--scheduler", scheduler, f"the address of a running Dask scheduler ({error})") from None
+            else:
+                self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=dask_processes,
+                                            dashboard_address=None, silence_logs=logging.CRITICAL)
+                self.client = Client(self.cluster)
+        elif workers > 1:
+            import concurrent.futures
+            import multiprocessing
+
+            methods = multiprocessing.get_all_start_methods()
+            context = multiprocessing.get_context(
+                "fork" if "fork" in methods and sys.platform.startswith("linux") else None)
+            self.pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=workers, mp_context=context, initializer=_exit_with_parent, initargs=(os.getpid(),))
+        else:
+            self.kind = "inline"
+        self.queue = []  # inline: tasks run when waited for
+
+    def submit(self, fn, *args):
+        if self.client is not None:
+            return self.client.submit(fn, *args, pure=False)
+        if self.pool is not None:
+            return self.pool.submit(fn, *args)
+        task = _InlineTask(fn, args)
+        self.queue.append(task)
+        return task
+
+    def wait_some(self, pending):
+        """Some finished futures among ``pending`` and their results: list of (future, result)."""
+        if self.kind == "inline":
+            task = next(t for t in self.queue if any(t is p for p in pending))
+            self.queue.remove(task)
+            return [(task, task.fn(*task.args))]
+        if self.client is not None:
+            from distributed import wait
+        else:
+            from concurrent.futures import wait
+        done, _ = wait(list(pending), return_when="FIRST_COMPLETED")
+        return [(f, f.result()) for f in done]
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+# ---------------------------------------------------------------------------
+# the temporal map's store
+# ---------------------------------------------------------------------------
+TEMPORAL_FIELDS = ("regime", "train_end_displacement", "final_displacement", "max_displacement", "final_min_J",
+                   "final_max_J", "final_mean_J", "max_spread_over_quantum", "steps", "status", "fallback")
+
+
+class TemporalStore:
+    """One dataset per temporal map: the grid's points (C order, period slowest) in blocks."""
+
+    def __init__(self, store_dir: Path, base, periods, volumes, fixed_duration, block_size: int):
+        from .runner import MODEL_VERSIONS
+
+        self.base, self.periods, self.volumes, self.fixed_duration = base, periods, volumes, fixed_duration
+        self.block_size = int(block_size)
+        self.key = _content_hash({"base": base.to_dict(), "periods": periods.tolist(), "volumes": volumes.tolist(),
+                                  "fixed_duration": fixed_duration, "model": "fv1d_batch",
+                                  "model_version": MODEL_VERSIONS.get("fv1d", 0), "map_version": MAP_VERSION,
+                                  "block_size": self.block_size})
+        self.path = Path(store_dir) / f"temporal-{self.key}.nc"
+        n = periods.size * volumes.size
+        grid_p, grid_v = np.meshgrid(periods, volumes, indexing="ij")
+        self.flat_periods, self.flat_volumes = grid_p.ravel(), grid_v.ravel()
+        self.blocks = [(start, min(start + self.block_size, n)) for start in range(0, n, self.block_size)]
+        self.arrays = {name: np.full(n, -1 if name in ("regime", "steps", "status") else np.nan,
+                                     dtype=np.int64 if name in ("regime", "steps", "status") else np.float64)
+                       for name in TEMPORAL_FIELDS}
+        self.arrays["fallback"] = np.zeros(n, dtype=bool)
+        self.done = np.zeros(len(self.blocks), dtype=bool)
+        self._load()
+
+    def _load(self):
+        if not self.path.exists():
+            return
+        import xarray as xr
+
+        try:
+            with xr.open_dataset(self.path) as ds:
+                if ds.attrs.get("content_hash") != self.key:
+                    return
+                done = ds["block_done"].values.astype(bool)
+                arrays = {name: ds[name].values.copy() for name in TEMPORAL_FIELDS}
+        except (OSError, KeyError, ValueError):  # unreadable: recompute (the file is replaced atomically)
+            return
+        self.done = done
+        for name, values in arrays.items():
+            self.arrays[name] = values.astype(self.arrays[name].dtype)
+
+    def pending_blocks(self) -> list[int]:
+        return [k for k in range(len(self.blocks)) if not self.done[k]]
+
+    def block_points(self, k: int):
+        start, stop = self.blocks[k]
+        return self.flat_periods[start:stop], self.flat_volumes[start:stop]
+
+    def put(self, k: int, values: dict):
+        start, stop = self.blocks[k]
+        for name in TEMPORAL_FIELDS:
+            self.arrays[name][start:stop] = values[name]
+        self.done[k] = True
+
+    def save(self):
+        import xarray as xr
+
+        from .safe_io import atomic_path
+
+        data = {name: ("point", values.astype(np.int8) if values.dtype == bool else values)
+                for name, values in self.arrays.items()}
+        data["block_done"] = ("block", self.done.astype(np.int8))
+        ds = xr.Dataset(data, coords={"period_s": ("point", self.flat_periods),
+                                      "droplet_volume_m3": ("point", self.flat_volumes)})
+        ds.attrs = {"content_hash": self.key, "block_size": self.block_size,
+                    "base_case_json": json.dumps(self.base.to_dict(), default=str)}
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(self.path) as tmp:
+            ds.to_netcdf(tmp)
+
+    def grid(self, name):
+        return self.arrays[name].reshape(self.periods.size, self.volumes.size)
+
+
+# ---------------------------------------------------------------------------
+# the geometric map: quadtree over the coarse grid
+# ---------------------------------------------------------------------------
+class QuadTree:
+    """Nodes on a lattice of ``(n - 1) 2^levels + 1`` points per axis (log spaced); cells
+    ``(i, j, size)`` in lattice units, coarse cells of size ``2^levels``."""
+
+    def __init__(self, x_coarse: np.ndarray, y_coarse: np.ndarray, levels: int):
+        self.levels = int(levels)
+        self.step = 2 ** self.levels
+        self.nx = (x_coarse.size - 1) * self.step + 1
+        self.ny = (y_coarse.size - 1) * self.step + 1
+        self.x = self._lattice(x_coarse, self.nx)
+        self.y = self._lattice(y_coarse, self.ny)
+        self.cells = [(i, j, self.step) for i in range(0, self.nx - 1, self.step)
+                      for j in range(0, self.ny - 1, self.step)]
+        self.leaves = []  # cells that were not split
+        self.round = 0
+
+    @staticmethod
+    def _lattice(coarse, n):
+        if coarse.size == 1:
+            return coarse.copy()
+        return np.exp(np.linspace(math.log(coarse[0]), math.log(coarse[-1]), n))
+
+    def coarse_nodes(self):
+        return sorted({(i, j) for i in range(0, self.nx, self.step) for j in range(0, self.ny, self.step)})
+
+    @staticmethod
+    def corners(cell):
+        i, j, s = cell
+        return ((i, j), (i + s, j), (i, j + s), (i + s, j + s))
+
+    def refine(self, label) -> list:
+        """Split the current cells whose corners disagree (``label(node)``); return the new nodes."""
+        split, new = [], set()
+        for cell in self.cells:
+            i, j, s = cell
+            if s > 1 and len({label(c) for c in self.corners(cell)}) > 1:
+                h = s // 2
+                for di in (0, h):
+                    for dj in (0, h):
+                        child = (i + di, j + dj, h)
+                        split.append(child)
+                        new.update(self.corners(child))
+            else:
+                self.leaves.append(cell)
+        self.cells = split
+        if split:
+            self.round += 1
+        return sorted(new)
+
+    def effective_resolution(self) -> int:
+        """Cells per axis of the finest level reached (the coarse cell count when nothing was split)."""
+        finest = min([s for _, _, s in self.leaves + self.cells], default=self.step)
+        return int(max(self.nx - 1, self.ny - 1) // finest)
+
+    def raster(self, label) -> np.ndarray:
+        """A class per lattice node: a leaf whose corners agree fills its area with their class,
+        a leaf that could not be split more gives each node its nearest corner's class."""
+        out = np.full((self.nx, self.ny), "", dtype=object)
+        for cell in self.leaves + self.cells:
+            i, j, s = cell
+            corners = self.corners(cell)
+            classes = {label(c) for c in corners}
+            if len(classes) == 1:
+                out[i:i + s + 1, j:j + s + 1] = classes.pop()
+                continue
+            for a in range(i, i + s + 1):
+                for b in range(j, j + s + 1):
+                    if out[a, b] == "":
+                        nearest = min(corners, key=lambda c: (c[0] - a) ** 2 + (c[1] - b) ** 2)
+                        out[a, b] = label(nearest)
+        return out
+
+
+class GeometricStore:
+    """One dataset per geometric map: every level-2 run by lattice node, saved per round."""
+
+    def __init__(self, store_dir: Path, payload: dict):
+        self.key = _content_hash(payload)
+        self.path = Path(store_dir) / f"geometric-{self.key}.nc"
+        self.runs: dict = {}
+        if self.path.exists():
+            import xarray as xr
+
+            try:
+                with xr.open_dataset(self.path) as ds:
+                    if ds.attrs.get("content_hash") == self.key:
+                        for k in range(ds.sizes["run"]):
+                            record = {name: ds[name].values[k].item() for name in RUN_FIELDS}
+                            self.runs[(int(ds["i"].values[k]), int(ds["j"].values[k]))] = record
+            except (OSError, KeyError, ValueError):
+                self.runs = {}
+
+    def save(self, attrs: dict):
+        import xarray as xr
+
+        from .safe_io import atomic_path
+
+        nodes = sorted(self.runs)
+        data = {"i": ("run", np.array([n[0] for n in nodes], dtype=np.int64)),
+                "j": ("run", np.array([n[1] for n in nodes], dtype=np.int64))}
+        for name in RUN_FIELDS:
+            values = [self.runs[n][name] for n in nodes]
+            data[name] = ("run", np.array(values, dtype=float if name in FLOAT_RUN_FIELDS else str))
+        ds = xr.Dataset(data)
+        ds.attrs = {"content_hash": self.key, **attrs}
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(self.path) as tmp:
+            ds.to_netcdf(tmp)
+
+
+RUN_FIELDS = ("shape", "train_end_max_displacement_m", "status", "error", "elapsed_s")
+FLOAT_RUN_FIELDS = ("train_end_max_displacement_m", "elapsed_s")
+
+
 # ---------------------------------------------------------------------------
 # run
 # ---------------------------------------------------------------------------
-def regime_map(out_dir: Path | str, options: RegimeMapOptions = RegimeMapOptions()) -> dict:
-    """Compute both maps, write PNGs, the Dataset and the CSV; return a summary."""
+def _check_options(options: RegimeMapOptions):
     from hierarchy.classify import Thresholds
 
-    from .sweep import Store, collect, compute, write_netcdf
+    from .sweep import _check_executor
 
-    started = time.perf_counter()
-    out_dir = Path(out_dir)
     try:
         thresholds = Thresholds(**options.thresholds)
     except TypeError as error:
         raise InputError("thresholds", options.thresholds, f"fields of hierarchy.classify.Thresholds ({error})") from None
-    temporal, geometric, droplet_radius, thickness, radius = build_sweeps(options)
+    if options.temporal_model != "fv1d":
+        raise InputError("--temporal-model", options.temporal_model, "fv1d (the dense map runs level 1 in batches)")
+    for name, value, low in (("--refine-levels", options.refine_levels, 0), ("block_size", options.block_size, 1),
+                             ("--count", options.temporal_count, 1), ("--geometric-count", options.geometric_count, 1)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise InputError(name, value, f"a whole number >= {low}")
+    executor, workers = _check_executor(options.executor, options.workers, options.scheduler)
+    return thresholds, executor, workers
+
+
+def regime_map(out_dir: Path | str, options: RegimeMapOptions = RegimeMapOptions(), max_temporal_blocks=None) -> dict:
+    """Compute both maps, write PNGs, the Dataset and the CSV; return a summary.
+
+    ``max_temporal_blocks``: compute at most this many new temporal blocks and stop before
+    the figures (an interrupted map, for the resume test); the summary then has ``complete: False``.
+    """
+    from hierarchy.classify import SHAPES, geometric_case
+
+    from .runner import MODEL_VERSIONS
+
+    started = time.perf_counter()
+    out_dir = Path(out_dir)
+    thresholds, executor, workers = _check_options(options)
+    # temporal grid
+    periods = _quantity_range("--periods", options.periods, "time")
+    volumes = _quantity_range("--volumes", options.volumes, "volume")
+    t_base = temporal_base_case(options)
+    fixed_duration = _fixed_duration(options, t_base)
+    marks = experiment_marks(options, thresholds)
+    experiments = experiment_cases(options)
+    # geometric grid
+    g_raw = dict(geometric_base(options))
+    g_base = _build(g_raw, options.overrides)
+    droplet_radius = g_base.train.droplet_radius
+    x_coarse = _ratio_range("--width-ratios", options.width_ratios)
+    y_coarse = _ratio_range("--thickness-ratios", options.thickness_ratios)
+    tree = QuadTree(x_coarse, y_coarse, options.refine_levels)
     level2_ok, level2_reason = _level2_status(options.geometric_model)
-    store = Store(out_dir)
-    experiments = experiment_sweeps(options)
-    temporal_points = temporal.points()
-    jobs = []
-    if geometric is not None and level2_ok:  # the long level-2 runs first, so no core idles at the end
-        jobs.append((geometric, geometric.points()))
-    jobs += [(sweep, sweep.points()) for sweep in experiments.values()]
-    jobs.append((temporal, temporal_points))
-    counts = compute(jobs, store, options.executor, options.workers, options.scheduler, options.progress,
-                     dask_processes=options.dask_processes, desc="regime map")
-    temporal_ds = collect(temporal, store, temporal_points)
-    (out_dir / "temporal").mkdir(exist_ok=True)
-    write_netcdf(temporal_ds, out_dir / "temporal" / "sweep.nc")
-    geometric_ds = None
-    if geometric is not None and level2_ok:
-        geometric_ds = collect(geometric, store, jobs[0][1])
-        if np.all(geometric_ds["status"].values != "ok"):
-            level2_ok = False
-            level2_reason = "every level-2 run failed: " + str(geometric_ds["error"].values.flat[0])
-        (out_dir / "geometric").mkdir(exist_ok=True)
-        write_netcdf(geometric_ds, out_dir / "geometric" / "sweep.nc")
+    store_dir = out_dir / "store"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    temporal = TemporalStore(store_dir, t_base, periods, volumes, fixed_duration, options.block_size)
+    g_payload = {"base": g_base.to_dict(), "x": x_coarse.tolist(), "y": y_coarse.tolist(),
+                 "levels": options.refine_levels, "model": options.geometric_model,
+                 "model_version": MODEL_VERSIONS.get(options.geometric_model, 0), "map_version": MAP_VERSION,
+                 "overrides": list(options.overrides), "resolution": options.geometric_resolution,
+                 "thresholds": asdict(thresholds)}
+    geometric = GeometricStore(store_dir, g_payload)
+
+    def case_label(node):
+        return geometric_case(droplet_radius, tree.y[node[1]] * droplet_radius, tree.x[node[0]] * droplet_radius,
+                              thresholds)
+
+    def shape_label(node):
+        run = geometric.runs[node]
+        return run["shape"] if run["status"] == "ok" else "failed"
+
+    def label(node):
+        return (case_label(node), shape_label(node) if level2_ok else "")
+
+    pool = _Pool(executor, workers, options.scheduler, options.dask_processes)
+    bar = _bar(options.progress)
+    pending = {}  # future -> (kind, key)
+    computed = {"temporal_blocks": 0, "geometric_runs": 0}
+    experiment_regimes = {}
+    threads = 1 if pool.kind != "inline" else None  # one numba thread per worker: the pool is the parallelism
+
+    def submit_nodes(nodes):
+        for node in nodes:
+            if node in geometric.runs or any(key == node for kind, key in pending.values() if kind == "level2"):
+                continue
+            case = geometric_case_at(options, tree.x[node[0]], tree.y[node[1]], droplet_radius)
+            pending[pool.submit(_level2_run, case, options.geometric_model)] = ("level2", node)
+            _grow(bar, 1)
+
+    def advance_tree():
+        """Refine as far as the finished runs allow; submit the next round's new nodes."""
+        if any(kind == "level2" for kind, _ in pending.values()):
+            return
+        while tree.cells:
+            new = [n for n in tree.refine(label) if n not in geometric.runs]
+            if new:
+                submit_nodes(new)
+                return
+
+    try:
+        if level2_ok:
+            submit_nodes(tree.coarse_nodes())  # the long runs first, so no core idles at the end
+        for name, case in experiments.items():
+            pending[pool.submit(_experiment_run, case)] = ("experiment", name)
+        blocks = temporal.pending_blocks()
+        if max_temporal_blocks is not None:
+            blocks = blocks[:max_temporal_blocks]
+        for k in blocks:
+            p, v = temporal.block_points(k)
+            pending[pool.submit(_temporal_block, t_base, p, v, fixed_duration, threads)] = ("temporal", k)
+            _grow(bar, 1)
+        if not level2_ok:
+            while tree.cells:
+                tree.refine(lambda node: (case_label(node), ""))
+        else:
+            advance_tree()
+        while pending:
+            round_done = False
+            for future, result in pool.wait_some(list(pending)):
+                kind, key = pending.pop(future)
+                if kind == "temporal":
+                    temporal.put(key, result)
+                    temporal.save()
+                    computed["temporal_blocks"] += 1
+                elif kind == "level2":
+                    geometric.runs[key] = result
+                    computed["geometric_runs"] += 1
+                    round_done = not any(kind == "level2" for kind, _ in pending.values())
+                else:
+                    experiment_regimes[key] = result
+                if bar is not None and kind != "experiment":
+                    bar.update(1)
+            if level2_ok and round_done:
+                geometric.save({"refinement_rule": REFINEMENT_RULE})
+                advance_tree()
+    finally:
+        pool.close()
+        if bar is not None:
+            bar.close()
+    if max_temporal_blocks is not None and temporal.pending_blocks():
+        return {"out": str(out_dir), "complete": False, "temporal_blocks_done": int(temporal.done.sum()),
+                "temporal_blocks": len(temporal.blocks)}
+    if level2_ok and geometric.runs and all(r["status"] != "ok" for r in geometric.runs.values()):
+        level2_ok = False
+        level2_reason = "every level-2 run failed: " + next(iter(geometric.runs.values()))["error"]
     validity = validity_statement(options.geometric_model) if level2_ok else ""
-    dataset = combine(temporal_ds, geometric_ds, options, thresholds, droplet_radius, thickness, radius,
-                      level2_ok, level2_reason, validity)
-    for name, sweep in experiments.items():
-        record = collect(sweep, store)
-        regime = str(record["temporal_regime"].values.flat[0]) if "temporal_regime" in record else ""
-        dataset.attrs[f"experiment_{name}_temporal_regime"] = regime
-    nc_path = write_netcdf(dataset, out_dir / "regime_map.nc")
+    dataset = combine(options, thresholds, temporal, tree, geometric if level2_ok else None, case_label,
+                      shape_label if level2_ok else None, droplet_radius, g_base, level2_ok, level2_reason, validity,
+                      experiment_regimes, SHAPES)
+    from . import regime_map_plot as plots
+
+    nc_path = out_dir / "regime_map.nc"
+    from .safe_io import atomic_path
+
+    with atomic_path(nc_path) as tmp:
+        dataset.to_netcdf(tmp)
     csv_path = write_csv(dataset, out_dir / "regime_map.csv")
-    figures = [plot_temporal(dataset, out_dir / "temporal_map.png", options, thresholds),
-               plot_geometric(dataset, out_dir / "geometric_map.png", options, thresholds)]
+    figures = [plots.plot_temporal(dataset, out_dir / "temporal_map.png", thresholds, marks),
+               plots.plot_geometric(dataset, out_dir / "geometric_map.png", thresholds, marks)]
     regimes = sorted({str(v) for v in dataset["temporal_regime"].values.ravel()} - {""})
-    cases = sorted({str(v) for v in dataset["geometric_case"].values.ravel()} - {""})
-    shapes = sorted({str(v) for v in dataset["shape"].values.ravel()} - {""}) if "shape" in dataset else []
+    cases = sorted({str(v) for v in dataset["raster_case"].values.ravel()} - {""})
+    shapes = sorted({str(v) for v in dataset["run_shape"].values} - {"", "failed"}) if level2_ok else []
+    failed_t = int(np.sum(dataset["temporal_status"].values != "ok"))
+    failed_g = int(np.sum(dataset["run_status"].values != "ok")) if level2_ok else 0
     return {
-        "out": str(out_dir),
+        "out": str(out_dir), "complete": True,
         "dataset": str(nc_path), "csv": str(csv_path), "figures": [str(p) for p in figures],
-        "temporal_points": int(temporal_ds["status"].size),
-        "geometric_points": int(geometric_ds["status"].size) if geometric_ds is not None else 0,
-        "computed": counts["computed"], "failed": int(np.sum(dataset["temporal_status"].values != "ok"))
-        + (int(np.sum(dataset["geometric_status"].values != "ok")) if "geometric_status" in dataset else 0),
+        "temporal_points": int(periods.size * volumes.size),
+        "temporal_grid": [int(periods.size), int(volumes.size)],
+        "geometric_runs": int(dataset.attrs["geometric_runs"]),
+        "geometric_effective_resolution": int(dataset.attrs["geometric_effective_resolution"]),
+        "geometric_refinement_rule": REFINEMENT_RULE,
+        "geometric_points": int(dataset.attrs["geometric_runs"]),
+        "computed": computed["temporal_blocks"] + computed["geometric_runs"],
+        "computed_temporal_blocks": computed["temporal_blocks"], "computed_geometric_runs": computed["geometric_runs"],
+        "failed": failed_t + failed_g,
         "temporal_regimes_found": regimes, "geometric_cases_found": cases, "shapes_found": shapes,
         "level2": "ok" if level2_ok else f"not available: {level2_reason}",
-        "executor": counts["executor"], "workers": counts["workers"],
+        "executor": pool.kind if pool.kind != "inline" else "local", "workers": workers,
         "wall_time_s": time.perf_counter() - started,
     }
+
+
+def _bar(show):
+    if show is None:
+        show = sys.stderr.isatty()
+    if not show:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=0, desc="regime map", unit="task", file=sys.stderr, leave=False)
+
+
+def _grow(bar, n):
+    if bar is not None:
+        bar.total += n
+        bar.refresh()
 
 
 # ---------------------------------------------------------------------------
 # the combined Dataset and the CSV
 # ---------------------------------------------------------------------------
-TEMPORAL_VARIABLES = {
-    "temporal_regime": "temporal_regime",  # simulated (level 1)
-    "temporal_regime_level0": "temporal_regime_level0",
-    "timescales_absorption_s": "absorption_s",
-    "timescales_equilibration_s": "equilibration_s",
-    "max_displacement_m": "temporal_max_displacement_m",
-    "absorbed_volume_m3": "temporal_absorbed_volume_m3",
-    "mass_balance_error": "temporal_mass_balance_error",
-    "status": "temporal_status",
-    "error": "temporal_error",
-}
-GEOMETRIC_VARIABLES = {
-    "shape": "shape",
-    "train_end_max_displacement_m": "train_end_max_displacement_m",
-    "max_displacement_m": "max_displacement_m",
-    "center_displacement_m": "center_displacement_m",
-    "absorbed_volume_m3": "geometric_absorbed_volume_m3",
-    "temporal_regime": "geometric_temporal_regime",
-    "mass_balance_error": "geometric_mass_balance_error",
-    "status": "geometric_status",
-    "error": "geometric_error",
-}
-COORD_NAMES = {"train.period": "period_s", "train.droplet_volume": "droplet_volume_m3",
-               "sample.thickness": "thickness_m", "sample.radius": "radius_m"}
-
-
-def combine(temporal_ds, geometric_ds, options, thresholds, droplet_radius, thickness, radius,
-            level2_ok, level2_reason, validity):
-    """One Dataset: dims (period_s, droplet_volume_m3) for map (a), (thickness_m, radius_m) for map (b)."""
+def combine(options, thresholds, temporal: TemporalStore, tree: QuadTree, geometric, case_label, shape_label,
+            droplet_radius, g_base, level2_ok, level2_reason, validity, experiment_regimes, expected_shapes):
+    """One Dataset: dims (period_s, droplet_volume_m3) for map (a); ``run`` (the level-2 runs) and
+    (width_node, thickness_node) (the refined lattice) for map (b)."""
     import xarray as xr
 
-    from hierarchy.classify import geometric_case
+    from hierarchy.classify import REGIMES, classify, temporal_regime
+    from hierarchy.equilibrium import equilibrium_swelling
 
     from . import __version__
 
-    t = temporal_ds.rename({k: v for k, v in COORD_NAMES.items() if k in temporal_ds.dims})
-    data = {}
-    for source, target in TEMPORAL_VARIABLES.items():
-        if source in t:
-            data[target] = t[source]
-        elif source in ("temporal_regime", "temporal_regime_level0"):
-            data[target] = xr.full_like(t["status"], "", dtype=object).astype(str)
-    # how much of the layer's equilibrium capacity the whole train dispenses (> 1: the layer
-    # cannot take it all, the puddle must stay: flooding by capacity rather than by rate)
-    base = temporal_base_case(options)
+    base = temporal.base
+    periods, volumes = temporal.periods, temporal.volumes
+    # level 0's t_a of the first droplet: (V_d / (pi a^2 S sqrt D))^2, one value per volume
+    t_a0 = classify(base, thresholds)["timescales"]["absorption_s"]
+    t_a = t_a0 * (volumes / base.train.droplet_volume) ** 2
+    tdims = ("period_s", "droplet_volume_m3")
+    regime_code = temporal.grid("regime")
+    status_code = temporal.grid("status")
+    fallback = temporal.grid("fallback").astype(bool)
+    regime = np.where(regime_code >= 0, np.array(REGIMES + ("",))[np.where(regime_code >= 0, regime_code, 3)], "")
+    status = np.where(regime_code >= 0, "ok", "solver_error")
+    level0 = np.array([[temporal_regime(ta, p, thresholds) for ta in t_a] for p in periods])
     J0 = base.material.reference_swelling
-    from hierarchy.equilibrium import equilibrium_swelling
-
     capacity_per_area = base.sample.thickness * (equilibrium_swelling(base.material, "lateral") - J0) / J0
-    dispensed_per_area = base.train.count * t["droplet_volume_m3"] / base.train.footprint_area
-    data["capacity_fraction"] = (dispensed_per_area / capacity_per_area).broadcast_like(t["status"])
-    data["capacity_fraction"].attrs["long_name"] = (
-        "count V_d / (pi a^2 delta (J_lateral_eq - J0)/J0): train volume over what the column absorbs at equilibrium")
-    dims = ("thickness_m", "radius_m")
-    cases = np.array([[geometric_case(droplet_radius, h, 2.0 * r, thresholds) for r in radius] for h in thickness])
-    data["geometric_case"] = (dims, cases)
-    if geometric_ds is not None and level2_ok:
-        g = geometric_ds.rename({k: v for k, v in COORD_NAMES.items() if k in geometric_ds.dims})
-        for source, target in GEOMETRIC_VARIABLES.items():
-            if source in g:
-                data[target] = g[source]
+    capacity = base.train.count * volumes / base.train.footprint_area / capacity_per_area
+    data = {
+        "temporal_regime": (tdims, regime.astype(str)),
+        "temporal_regime_level0": (tdims, level0.astype(str)),
+        "absorption_s": (tdims, np.broadcast_to(t_a, regime.shape).copy(), {"units": "s"}),
+        "temporal_train_end_displacement_m": (tdims, temporal.grid("train_end_displacement"), {"units": "m"}),
+        "temporal_max_displacement_m": (tdims, temporal.grid("max_displacement"), {"units": "m"}),
+        "temporal_final_mean_J": (tdims, temporal.grid("final_mean_J")),
+        "temporal_max_spread_over_quantum": (tdims, temporal.grid("max_spread_over_quantum")),
+        "temporal_steps": (tdims, temporal.grid("steps")),
+        "temporal_kernel_status": (tdims, status_code),
+        "temporal_fallback": (tdims, fallback.astype(np.int8)),
+        "temporal_status": (tdims, status.astype(str)),
+        "capacity_fraction": (tdims, np.broadcast_to(capacity, regime.shape).copy(), {"long_name": (
+            "count V_d / (pi a^2 delta (J_lateral_eq - J0)/J0): train volume over what the column absorbs at "
+            "equilibrium")}),
+    }
+    # geometric: the runs
+    nodes = sorted(geometric.runs) if geometric is not None else []
+    xr_, yr_ = tree.x, tree.y
+    data["run_width_over_droplet_radius"] = ("run", np.array([xr_[n[0]] for n in nodes], dtype=float))
+    data["run_thickness_over_droplet_radius"] = ("run", np.array([yr_[n[1]] for n in nodes], dtype=float))
+    data["run_i"] = ("run", np.array([n[0] for n in nodes], dtype=np.int64))
+    data["run_j"] = ("run", np.array([n[1] for n in nodes], dtype=np.int64))
+    data["run_case"] = ("run", np.array([case_label(n) for n in nodes], dtype=str))
+    data["run_expected_shape"] = ("run", np.array([expected_shapes[case_label(n)] for n in nodes], dtype=str))
+    for name in RUN_FIELDS:
+        values = [geometric.runs[n][name] for n in nodes]
+        data["run_" + name] = ("run", np.array(values, dtype=float if name in FLOAT_RUN_FIELDS else str))
+    data["run_coarse"] = ("run", np.array([n[0] % tree.step == 0 and n[1] % tree.step == 0 for n in nodes],
+                                          dtype=np.int8))
+    gdims = ("width_node", "thickness_node")
+    data["raster_case"] = (gdims, tree.raster(case_label).astype(str))
+    if shape_label is not None:
+        data["raster_shape"] = (gdims, tree.raster(shape_label).astype(str))
     coords = {
-        "period_s": ("period_s", t["period_s"].values, {"units": "s", "long_name": "train period t_dt"}),
-        "droplet_volume_m3": ("droplet_volume_m3", t["droplet_volume_m3"].values,
-                              {"units": "m^3", "long_name": "droplet volume V_d"}),
-        "thickness_m": ("thickness_m", thickness, {"units": "m", "long_name": "sample thickness delta"}),
-        "radius_m": ("radius_m", radius, {"units": "m", "long_name": "sample radius R_s"}),
-        "thickness_over_droplet_radius": ("thickness_m", thickness / droplet_radius),
-        "width_over_droplet_radius": ("radius_m", 2.0 * radius / droplet_radius),
+        "period_s": ("period_s", periods, {"units": "s", "long_name": "train period t_dt"}),
+        "droplet_volume_m3": ("droplet_volume_m3", volumes, {"units": "m^3", "long_name": "droplet volume V_d"}),
+        "width_over_droplet_radius": ("width_node", tree.x, {"long_name": "L / R_d (refined lattice)"}),
+        "thickness_over_droplet_radius": ("thickness_node", tree.y, {"long_name": "delta / R_d (refined lattice)"}),
     }
     dataset = xr.Dataset(data, coords=coords)
-    dataset = dataset.drop_vars([c for c in ("time",) if c in dataset.coords])
     dataset.attrs = {
         "title": "dropswell regime maps: (a) temporal regimes from level-1 runs, (b) geometric cases and shapes",
         "software": "dropswell", "software_version": __version__,
         "options_json": json.dumps(options.to_dict()),
         "thresholds_json": json.dumps(asdict(thresholds)),
         "droplet_radius_m": float(droplet_radius),
-        "temporal_model": options.temporal_model,
-        "temporal_base_case_json": temporal_ds.attrs["base_case_json"],
+        "temporal_model": "fv1d (reduced.fv1d_batch)",
+        "temporal_points": int(periods.size * volumes.size),
+        "temporal_store": str(temporal.path.name),
+        "temporal_base_case_json": json.dumps(base.to_dict(), default=str),
         "geometric_model": options.geometric_model,
-        "geometric_base_case_json": geometric_ds.attrs["base_case_json"] if geometric_ds is not None else "",
+        "geometric_base_case_json": json.dumps(g_base.to_dict(), default=str),
+        "geometric_store": geometric.path.name if geometric is not None else "",
+        "geometric_refinement_rule": REFINEMENT_RULE,
+        "geometric_coarse_grid": f"{tree.x.size if tree.levels == 0 else (tree.nx - 1) // tree.step + 1} x "
+                                 f"{(tree.ny - 1) // tree.step + 1} nodes",
+        "geometric_refine_levels": tree.levels,
+        "geometric_refinement_rounds": tree.round,
+        "geometric_runs": len(nodes),
+        "geometric_effective_resolution": tree.effective_resolution(),
+        "geometric_resolution": -1.0 if options.geometric_resolution is None else float(options.geometric_resolution),
         "level2_available": int(bool(level2_ok)),
         "level2_note": "" if level2_ok else f"level 2 not available: {level2_reason}; geometric map shows level-0 regions only",
         "level2_validity": validity,
-        "temporal_regime_rule": ("simulated (reduced.fv1d.simulated_regime): flooding when the puddle never empties "
-                                 "during the train; quantized when every droplet is absorbed before the next and the "
-                                 "layer is then uniform to 0.1 of one droplet's quantum of J; matched otherwise"),
+        "temporal_regime_rule": ("simulated (reduced.fv1d.simulated_regime, compiled in reduced.fv1d_batch): flooding "
+                                 "when the puddle never empties during the train; quantized when every droplet is "
+                                 "absorbed before the next and the layer is then uniform to 0.1 of one droplet's "
+                                 "quantum of J; matched otherwise"),
         "absorption_time_note": "absorption_s: level 0's first-droplet absorption time (sorptivity), not simulated",
     }
+    for name, regime_name in experiment_regimes.items():
+        dataset.attrs[f"experiment_{name}_temporal_regime"] = str(regime_name)
     return dataset
 
 
 def write_csv(dataset, path: Path) -> Path:
-    """One row per point of either map (the other map's columns empty)."""
+    """One row per temporal point and per level-2 run (the other map's columns empty)."""
+    from .safe_io import atomic_path
+
     columns = ["map", "period_s", "droplet_volume_m3", "absorption_s", "temporal_regime", "temporal_regime_level0",
-               "thickness_m", "radius_m", "thickness_over_droplet_radius", "width_over_droplet_radius",
-               "geometric_case", "shape", "train_end_max_displacement_m", "status", "error"]
+               "thickness_over_droplet_radius", "width_over_droplet_radius", "geometric_case", "expected_shape",
+               "shape", "train_end_max_displacement_m", "status", "error"]
     rows = []
+    regime = dataset["temporal_regime"].values
+    level0 = dataset["temporal_regime_level0"].values
+    t_a = dataset["absorption_s"].values
+    status = dataset["temporal_status"].values
     for i, period in enumerate(dataset["period_s"].values):
         for j, volume in enumerate(dataset["droplet_volume_m3"].values):
-            sel = {"period_s": i, "droplet_volume_m3": j}
-            rows.append({"map": "temporal", "period_s": period, "droplet_volume_m3": volume,
-                         "absorption_s": _value(dataset, "absorption_s", sel),
-                         "temporal_regime": _value(dataset, "temporal_regime", sel),
-                         "temporal_regime_level0": _value(dataset, "temporal_regime_level0", sel),
-                         "status": _value(dataset, "temporal_status", sel),
-                         "error": _value(dataset, "temporal_error", sel)})
-    for i, h in enumerate(dataset["thickness_m"].values):
-        for j, r in enumerate(dataset["radius_m"].values):
-            sel = {"thickness_m": i, "radius_m": j}
-            rows.append({"map": "geometric", "thickness_m": h, "radius_m": r,
-                         "thickness_over_droplet_radius": float(dataset["thickness_over_droplet_radius"].values[i]),
-                         "width_over_droplet_radius": float(dataset["width_over_droplet_radius"].values[j]),
-                         "geometric_case": _value(dataset, "geometric_case", sel),
-                         "shape": _value(dataset, "shape", sel),
-                         "train_end_max_displacement_m": _value(dataset, "train_end_max_displacement_m", sel),
-                         "status": _value(dataset, "geometric_status", sel) or "level-0 only",
-                         "error": _value(dataset, "geometric_error", sel)})
-    with open(path, "w", newline="", encoding="utf-8") as handle:
+            rows.append({"map": "temporal", "period_s": period, "droplet_volume_m3": volume, "absorption_s": t_a[i, j],
+                         "temporal_regime": regime[i, j], "temporal_regime_level0": level0[i, j],
+                         "status": status[i, j]})
+    for k in range(dataset.sizes.get("run", 0)):
+        rows.append({"map": "geometric",
+                     "thickness_over_droplet_radius": float(dataset["run_thickness_over_droplet_radius"].values[k]),
+                     "width_over_droplet_radius": float(dataset["run_width_over_droplet_radius"].values[k]),
+                     "geometric_case": str(dataset["run_case"].values[k]),
+                     "expected_shape": str(dataset["run_expected_shape"].values[k]),
+                     "shape": str(dataset["run_shape"].values[k]),
+                     "train_end_max_displacement_m": float(dataset["run_train_end_max_displacement_m"].values[k]),
+                     "status": str(dataset["run_status"].values[k]), "error": str(dataset["run_error"].values[k])})
+    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as handle:
         writer = csv.DictWriter(handle, fieldnames=columns)
         writer.writeheader()
         for row in rows:
             writer.writerow({k: ("" if v is None or (isinstance(v, float) and math.isnan(v)) else v)
                              for k, v in row.items()})
-    return path
-
-
-def _value(dataset, name, sel):
-    if name not in dataset:
-        return None
-    value = dataset[name].isel(sel).values.item()
-    return value
-
-
-# ---------------------------------------------------------------------------
-# figures
-# ---------------------------------------------------------------------------
-def _edges(values: np.ndarray) -> np.ndarray:
-    """Cell edges of a log-spaced grid (geometric midpoints)."""
-    logv = np.log(np.asarray(values, float))
-    if logv.size == 1:
-        return np.exp(np.array([logv[0] - 0.5, logv[0] + 0.5]))
-    mid = 0.5 * (logv[1:] + logv[:-1])
-    return np.exp(np.concatenate([[2 * logv[0] - mid[0]], mid, [2 * logv[-1] - mid[-1]]]))
-
-
-@functools.lru_cache(maxsize=1)
-def _experiments():
-    """Where the paper's two experiments sit on both maps (level 0; computed once per process)."""
-    from hierarchy.case import load_case
-    from hierarchy.classify import classify
-
-    marks = []
-    for name, label in (("seed-cylinder", "seed-cylinder (case iii)"), ("seed-disc", "seed-disc (case v)")):
-        info = classify(load_case(name))
-        marks.append({"name": name, "label": label, "period_s": info["timescales"]["period_s"],
-                      "absorption_s": info["timescales"]["absorption_s"],
-                      "thickness_ratio": info["ratios"]["thickness_over_droplet_radius"],
-                      "width_ratio": info["ratios"]["width_over_droplet_radius"]})
-    return tuple(marks)
-
-
-def _plain_log_ticks(ax) -> None:
-    """Log axes labelled 0.1, 1, 10 (not 10^-1) with 2 and 5 in between when a decade is wide."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-
-    for axis in (ax.xaxis, ax.yaxis):
-        lo, hi = axis.get_view_interval()
-        decades = math.log10(hi / lo)
-        axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0) if decades < 3 else (1.0,)))
-        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-        axis.set_minor_formatter(NullFormatter())
-
-
-def plot_temporal(dataset, path: Path, options: RegimeMapOptions, thresholds) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
-    from matplotlib.patches import Patch
-
-    periods = dataset["period_s"].values
-    volumes = dataset["droplet_volume_m3"].values
-    t_a = dataset["absorption_s"].transpose("period_s", "droplet_volume_m3").values  # (period, volume)
-    regime = dataset["temporal_regime"].transpose("period_s", "droplet_volume_m3").values
-    status = dataset["temporal_status"].transpose("period_s", "droplet_volume_m3").values
-    # t_a depends on V_d only (fixed footprint and material): one value per volume
-    ta_row = np.nanmean(t_a, axis=0)
-    order = ["flooding", "matched", "quantized"]
-    codes = np.full(regime.shape, 3.0)
-    for k, name in enumerate(order):
-        codes[(regime == name) & (status == "ok")] = k
-    cmap = ListedColormap([REGIME_COLOURS[n] for n in order] + [FAILED_COLOUR])
-
-    fig, ax = plt.subplots(figsize=(8.6, 7.6), layout="constrained")
-    x_edges, y_edges = _edges(periods), _edges(ta_row)
-    ax.pcolormesh(x_edges, y_edges, codes.T, cmap=cmap, vmin=-0.5, vmax=3.5, shading="flat",
-                  edgecolors="white", linewidth=0.6)
-    if "capacity_fraction" in dataset:
-        over = dataset["capacity_fraction"].transpose("period_s", "droplet_volume_m3").values > 1.0
-        from matplotlib.patches import Rectangle
-
-        for i, j in zip(*np.nonzero(over)):
-            ax.add_patch(Rectangle((x_edges[i], y_edges[j]), x_edges[i + 1] - x_edges[i], y_edges[j + 1] - y_edges[j],
-                                   facecolor="none", edgecolor="#222222", hatch="///", lw=0, zorder=2))
-    x_line = np.geomspace(x_edges[0], x_edges[-1], 50)
-    ax.plot(x_line, thresholds.flooding_ratio * x_line, color="black", lw=1.6,
-            label=f"level 0: t_a = {thresholds.flooding_ratio:g} t_dt (flooding above)")
-    ax.plot(x_line, thresholds.quantized_ratio * x_line, color="black", lw=1.6, ls="--",
-            label=f"level 0: t_a = {thresholds.quantized_ratio:g} t_dt (quantized below)")
-    for mark, style in zip(_experiments(), ("*", "P")):
-        simulated = dataset.attrs.get(f"experiment_{mark['name']}_temporal_regime", "")
-        face = REGIME_COLOURS.get(simulated, "white")
-        note = f": simulated {simulated} (its own train, puddle contact)" if simulated else ""
-        ax.plot(mark["period_s"], mark["absorption_s"], marker=style, ms=16, color=face, mec="black", mew=1.5,
-                ls="none", label=f"paper: {mark['label']}, t_dt = {mark['period_s']:.3g} s{note}")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlim(x_edges[0], x_edges[-1])
-    ax.set_ylim(y_edges[0], y_edges[-1])
-    ax.set_xlabel("train period t_dt (s)")
-    ax.set_ylabel("absorption time of one droplet t_a (s, level 0)")
-    factor = ta_row[0] / volumes[0] ** 2  # t_a = factor V_d^2 exactly (fixed footprint, material)
-    secondary = ax.secondary_yaxis("right", functions=(lambda ta: np.sqrt(np.maximum(ta, 1e-300) / factor) * 1e9,
-                                                       lambda v: factor * (v * 1e-9) ** 2))
-    secondary.set_ylabel("droplet volume V_d (uL)")
-    from matplotlib.ticker import FuncFormatter
-
-    secondary.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-    base = json.loads(dataset.attrs["temporal_base_case_json"])
-    ax.set_title(
-        f"(a) Temporal regimes simulated by level 1 ({options.temporal_model}, puddle contact)\n"
-        f"{base['train']['count']} droplets on a laterally constrained {base['sample']['thickness'] * 1e3:g} mm layer, "
-        f"footprint {base['train']['footprint_radius'] * 1e3:g} mm, material {base['material']['name']}",
-        fontsize=10)
-    handles, labels = ax.get_legend_handles_labels()
-    handles = [Patch(color=REGIME_COLOURS[n], label=f"simulated: {n}") for n in order] + handles
-    if np.any(codes == 3):
-        handles.append(Patch(color=FAILED_COLOUR, label="run failed (see regime_map.csv)"))
-    if "capacity_fraction" in dataset and np.any(dataset["capacity_fraction"].values > 1.0):
-        handles.append(Patch(facecolor="white", edgecolor="black", hatch="///",
-                             label="hatched: the train exceeds the layer's equilibrium capacity"))
-    _plain_log_ticks(ax)
-    fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=8, title_fontsize=8,
-               title="simulated regime (colour): flooding = the puddle never empties during the train; quantized = "
-                     "every droplet absorbed\nand the layer uniform (to 0.1 of one droplet's J quantum) before the "
-                     "next lands; matched = otherwise. Lines: level 0's estimate from t_a / t_dt")
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
-
-
-def plot_geometric(dataset, path: Path, options: RegimeMapOptions, thresholds) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
-
-    x = dataset["width_over_droplet_radius"].values
-    y = dataset["thickness_over_droplet_radius"].values
-    x_edges, y_edges = _edges(x), _edges(y)
-    marks = _experiments()
-    x_lo = min(x_edges[0], *(m["width_ratio"] / 1.3 for m in marks))
-    x_hi = max(x_edges[-1], *(m["width_ratio"] * 1.3 for m in marks))
-    y_lo, y_hi = min(y_edges[0], thresholds.thin_ratio / 2), max(y_edges[-1], thresholds.thick_ratio * 2)
-
-    fig, ax = plt.subplots(figsize=(8.6, 7.8), layout="constrained")
-    x_bands = [(x_lo, thresholds.wide_ratio, 0), (thresholds.wide_ratio, x_hi, 3)]
-    y_bands = [(y_lo, thresholds.thin_ratio, 0), (thresholds.thin_ratio, thresholds.thick_ratio, 1),
-               (thresholds.thick_ratio, y_hi, 2)]
-    names = ("i", "ii", "iii", "iv", "v", "vi")
-    from hierarchy.classify import SHAPES
-
-    for x0, x1, offset in x_bands:
-        for y0, y1, k in y_bands:
-            name = names[k + offset]
-            ax.fill_between([x0, x1], y0, y1, color=CASE_COLOURS[name], lw=0, zorder=0)
-            ax.text(math.sqrt(x0 * x1), y1 / 1.12, f"({name}) {CASE_WORDS[name]}\nlevel 0 expects: {SHAPES[name]}",
-                    ha="center", va="top", fontsize=7.5, color="#333333", zorder=1)
-    ax.axvline(thresholds.wide_ratio, color="#555555", lw=1.0)
-    for level in (thresholds.thin_ratio, thresholds.thick_ratio):
-        ax.axhline(level, color="#555555", lw=1.0)
-    handles = []
-    level2 = bool(dataset.attrs.get("level2_available", 0)) and "shape" in dataset
-    if level2:
-        shape = dataset["shape"].transpose("thickness_m", "radius_m").values
-        status = dataset["geometric_status"].transpose("thickness_m", "radius_m").values
-        u_max = dataset["train_end_max_displacement_m"].transpose("thickness_m", "radius_m").values
-        for i, yi in enumerate(y):
-            for j, xj in enumerate(x):
-                if status[i, j] != "ok":
-                    ax.plot(xj, yi, marker="x", color="#aa0000", ms=9, mew=2, zorder=3)
-                    continue
-                marker, colour = SHAPE_MARKERS.get(shape[i, j], ("o", "black"))
-                ax.plot(xj, yi, marker=marker, color=colour, ms=10, mec="black", mew=0.6, zorder=3)
-                ax.annotate(f"{u_max[i, j] * 1e3:.2g} mm", (xj, yi), xytext=(0, -13), textcoords="offset points",
-                            ha="center", va="top", fontsize=7, zorder=4)
-        for name, (marker, colour) in SHAPE_MARKERS.items():
-            if np.any(shape == name):
-                handles.append(Line2D([], [], marker=marker, color=colour, mec="black", ls="none", ms=9,
-                                      label=f"level 2 shape: {name}"))
-        if np.any(status != "ok"):
-            handles.append(Line2D([], [], marker="x", color="#aa0000", ls="none", ms=9, mew=2, label="run failed"))
-        base = json.loads(dataset.attrs["geometric_base_case_json"])
-        subtitle = (f"level-2 runs ({options.geometric_model}): shape class (marker) and max displacement (label) "
-                    f"at the end of the train\n{base['train']['count']} droplets of "
-                    f"{base['train']['droplet_volume'] * 1e9:.3g} uL every {base['train']['period']:g} s, "
-                    f"{base['train']['contact']} contact, footprint min(5 mm, R_s), material {base['material']['name']}")
-        note = dataset.attrs.get("level2_validity", "")
-    else:
-        ax.plot(x, np.full_like(x, np.nan), alpha=0)
-        xx, yy = np.meshgrid(x, y)
-        ax.plot(xx.ravel(), yy.ravel(), ls="none", marker=".", color="#999999", ms=4, zorder=2)
-        handles.append(Line2D([], [], ls="none", marker=".", color="#999999", ms=6,
-                              label="grid of level-2 runs (not computed)"))
-        subtitle = "LEVEL 2 NOT AVAILABLE: level-0 case regions only, no simulated shapes"
-        note = dataset.attrs.get("level2_note", "")
-        ax.text(math.sqrt(x_lo * x_hi), math.sqrt(y_lo * y_hi), "level-2 model not available:\nno simulated shapes",
-                ha="center", va="center", fontsize=14, color="#aa0000", alpha=0.8, zorder=5,
-                bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "#aa0000"})
-    for mark, style in zip(marks, ("*", "P")):
-        handles.append(Line2D([], [], marker=style, color="white", mec="black", mew=1.3, ms=14, ls="none",
-                              label=f"paper: {mark['label']}"))
-        ax.plot(mark["width_ratio"], mark["thickness_ratio"], marker=style, ms=14, color="white", mec="black",
-                mew=1.3, zorder=5)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlim(x_lo, x_hi)
-    ax.set_ylim(y_lo, y_hi)
-    ax.set_xlabel("sample width over droplet radius  L / R_d  (L = 2 R_s)")
-    ax.set_ylabel("sample thickness over droplet radius  δ / R_d")
-    r_d = dataset.attrs["droplet_radius_m"]
-    ax.set_title(f"(b) Geometric cases (level 0 regions, R_d = {r_d * 1e3:.3g} mm) and shapes\n{subtitle}",
-                 fontsize=9.5)
-    _plain_log_ticks(ax)
-    import textwrap
-
-    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8, title_fontsize=7.5,
-               title="\n".join(textwrap.wrap(note, 130)) if note else None)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
     return path

@@ -2,13 +2,17 @@
 
 HELP = "compute and draw the temporal-regime map (level 1) and the geometric-case/shape map (level 2)"
 DESCRIPTION = (
-    "The main job. (a) Temporal map: level-1 (fv1d) runs with the puddle condition over a grid of train "
-    "periods and droplet volumes, drawn as absorption time t_a (level 0) against period t_dt and coloured by "
-    "the simulated regime (flooding / matched / quantized), with level 0's boundaries and the paper's two "
-    "experiments. (b) Geometric map: delta/R_d against L/R_d with the case (i)-(vi) regions of level 0 and, "
-    "in each cell, the shape class and max displacement from a level-2 (fv2d) run. Writes temporal_map.png, "
-    "geometric_map.png, regime_map.nc, regime_map.csv in --out (finished runs are kept in DIR/points and "
-    "reused by a re-run). Ranges are START STOP NUM, spaced logarithmically."
+    "The main job. (a) Temporal map: level-1 (fv1d) runs with the puddle condition on a dense grid of train "
+    "periods and droplet volumes (default 48 x 48, run in batches in compiled code), drawn as absorption "
+    "time t_a (level 0) against period t_dt, regions coloured by the simulated regime (flooding / matched / "
+    "quantized) with their boundaries as contour lines, level 0's lines and the paper's two experiments at "
+    "the map's material. (b) Geometric map: delta/R_d against L/R_d, level-2 (fv2d) runs on a coarse grid "
+    "refined (quadtree) wherever a cell's corners disagree in shape class or level-0 case (default 5 x 5 "
+    "nodes, 3 levels: effective 32 x 32): shape regions and boundaries, level 0's case lines, max "
+    "displacement at the coarse nodes, and the runs whose shape differs from level 0's expected class. "
+    "Writes temporal_map.png, geometric_map.png, regime_map.nc, regime_map.csv in --out; both maps are "
+    "kept in DIR/store (one dataset per map, by content hash) and resumed by a re-run. Ranges are "
+    "START STOP NUM, spaced logarithmically."
 )
 
 
@@ -35,14 +39,18 @@ def add_arguments(parser):
     temporal.add_argument("--count", type=int, default=d.temporal_count,
                           help="droplets per train (default: %(default)s)")
     temporal.add_argument("--temporal-model", default=d.temporal_model,
-                          help="model of the temporal map (default: %(default)s)")
+                          help="model of the temporal map: fv1d, run in batches (default: %(default)s)")
     temporal.add_argument("--temporal-resolution", type=float, default=d.temporal_resolution,
-                          help="numerics.resolution of its runs (default: the model's)")
+                          help="numerics.resolution of its runs (default: %(default)s; see docs)")
     geometric = parser.add_argument_group("geometric map (b)")
     geometric.add_argument("--thickness-ratios", nargs=3, default=list(d.thickness_ratios),
-                           metavar=("START", "STOP", "NUM"), help="delta/R_d values (default: %(default)s)")
+                           metavar=("START", "STOP", "NUM"),
+                           help="delta/R_d of the coarse grid (default: %(default)s)")
     geometric.add_argument("--width-ratios", nargs=3, default=list(d.width_ratios),
-                           metavar=("START", "STOP", "NUM"), help="L/R_d values, L = 2 R_s (default: %(default)s)")
+                           metavar=("START", "STOP", "NUM"),
+                           help="L/R_d of the coarse grid, L = 2 R_s (default: %(default)s)")
+    geometric.add_argument("--refine-levels", type=int, default=d.refine_levels, metavar="N",
+                           help="quadtree levels below the coarse grid (default: %(default)s)")
     geometric.add_argument("--geometric-count", type=int, default=d.geometric_count,
                            help="droplets per train (default: %(default)s)")
     geometric.add_argument("--geometric-period", default=d.geometric_period, help="train period (default: %(default)s)")
@@ -64,8 +72,6 @@ def execute(args):
     from dropswell.runner import MODELS
     from hierarchy.errors import InputError
 
-    if args.temporal_model not in MODELS:
-        raise InputError("--temporal-model", args.temporal_model, "one of: " + ", ".join(MODELS))
     if args.geometric_model not in tuple(MODELS) + ("none",):
         raise InputError("--geometric-model", args.geometric_model, "one of: " + ", ".join(MODELS) + ", none")
     options = RegimeMapOptions(
@@ -73,7 +79,7 @@ def execute(args):
         footprint=args.footprint, temporal_model=args.temporal_model, layer_thickness=args.layer_thickness,
         temporal_count=args.count, periods=tuple(args.periods), volumes=tuple(args.volumes),
         geometric_model=args.geometric_model, thickness_ratios=tuple(args.thickness_ratios),
-        width_ratios=tuple(args.width_ratios), geometric_count=args.geometric_count,
+        width_ratios=tuple(args.width_ratios), refine_levels=args.refine_levels, geometric_count=args.geometric_count,
         geometric_period=args.geometric_period, geometric_contact=args.contact,
         temporal_resolution=args.temporal_resolution, geometric_resolution=args.geometric_resolution,
         executor=args.executor, workers=args.workers, scheduler=args.scheduler,

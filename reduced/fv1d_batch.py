@@ -1,0 +1,293 @@
+"""Many level-1 trains in one compiled call (the dense temporal regime map).
+
+A map point differs from the map's base case only in its train (period,
+droplet volume): the material, the wet surface value ``J_s`` and the layer
+are shared. :func:`column_problems` derives each point's
+:class:`reduced.fv1d.ColumnProblem` from the base problem exactly as
+:func:`reduced.fv1d.problem_from_case` would from the point's own case (the
+test checks this), without the ~25 ms per point that recomputing ``J_s`` and
+the diffusivity check costs.
+
+:func:`run_batch` packs the problems into flat arrays and runs them all in
+one numba call (``prange`` over points): each point is the single-run kernel
+:func:`reduced.fv1d_kernels.run_column` itself (same mesh, same steps, so the
+same numbers to round-off), followed by the simulated-regime rule of
+:func:`reduced.fv1d.simulated_regime` applied to its history in compiled code.
+Only one value per quantity and point comes back (regime, displacements,
+``J`` range, step count, status); histories live in per-point scratch buffers
+inside the compiled call. A point the kernel cannot finish (solver failure,
+or more history rows than the scratch buffer holds) is reported with its
+status; :func:`run_batch` then re-runs it through :func:`reduced.fv1d.simulate`
+(with its retry), so a batch never returns less than single runs would.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numba
+import numpy as np
+
+from hierarchy.case import Case
+from hierarchy.errors import InputError, SolverError
+
+from . import fv1d
+from . import fv1d_kernels as kernels
+
+# regime codes of the result array (REGIME_NAMES[code])
+FLOODING, MATCHED, QUANTIZED = 0, 1, 2
+REGIME_NAMES = ("flooding", "matched", "quantized")
+# history rows a point may use inside the compiled call (a 6-droplet puddle train
+# needs ~400; more than this sends the point to the single-run fallback)
+SCRATCH_ROWS = 20_000
+# result columns of the float array
+(R_TRAIN_END_U, R_FINAL_U, R_MAX_U, R_JMIN, R_JMAX, R_JMEAN, R_SPREAD) = range(7)
+N_RESULTS = 7
+
+_SPREAD_FLAGS = kernels.FLAG_BEFORE_ARRIVAL | kernels.FLAG_OUTPUT | kernels.FLAG_STEP | kernels.FLAG_EMPTIED
+
+
+@dataclasses.dataclass
+class BatchResult:
+    """One array per quantity, one entry per point (in the order of the problems)."""
+
+    regime: np.ndarray  # int codes, REGIME_NAMES
+    train_end_displacement: np.ndarray  # m, top displacement at the end of the train
+    final_displacement: np.ndarray  # m, at the end of the run
+    max_displacement: np.ndarray  # m, max over the run (>= 0)
+    final_min_J: np.ndarray
+    final_max_J: np.ndarray
+    final_mean_J: np.ndarray
+    max_spread_over_quantum: np.ndarray  # max (J_max - J_min) / quantum before the next droplet
+    steps: np.ndarray
+    status: np.ndarray  # fv1d_kernels status codes of the compiled call (OK = 0)
+    fallback: np.ndarray  # bool: re-run through reduced.fv1d.simulate
+
+    @property
+    def regime_names(self) -> np.ndarray:
+        return np.array([REGIME_NAMES[k] for k in self.regime])
+
+
+# ---------------------------------------------------------------------------
+# problems
+# ---------------------------------------------------------------------------
+def point_case(base: Case, period: float, droplet_volume: float, fixed_duration: float | None = None) -> Case:
+    """The base case with this point's train (duration: the case default ``2 count period``
+    unless the base fixes one)."""
+    train = dataclasses.replace(base.train, period=float(period), droplet_volume=float(droplet_volume))
+    duration = 2.0 * train.end_time if fixed_duration is None else float(fixed_duration)
+    return dataclasses.replace(base, train=train, run=dataclasses.replace(base.run, duration=duration))
+
+
+def column_problems(base: Case, periods, volumes, fixed_duration: float | None = None) -> list:
+    """``ColumnProblem`` of every (period, volume) pair (the two sequences zipped): those
+    :func:`reduced.fv1d.problem_from_case` gives for :func:`point_case`, with ``J_s`` and the
+    material checks computed once. Puddle contact only (the temporal map's)."""
+    if base.train.contact != "puddle":
+        raise ValueError("fv1d_batch runs puddle trains only (the temporal map's contact)")
+    if base.run.output_times:
+        raise ValueError("fv1d_batch: the base case must not set run.output_times")
+    template = fv1d.problem_from_case(base)
+    fv1d.check_diffusivity(template)
+    area = fv1d.column_area(base)
+    problems = []
+    for period, volume in zip(periods, volumes):
+        case = point_case(base, period, volume, fixed_duration)
+        train, t_end = case.train, case.run.duration
+        outputs = {float(t_end)}
+        if train.end_time <= t_end:
+            outputs.add(float(train.end_time))
+        height = train.droplet_volume / area
+        problems.append(dataclasses.replace(
+            template, t_end=t_end, arrivals=np.array(train.arrival_times, dtype=np.float64), droplet_height=height,
+            top_cell=fv1d.droplet_top_cell(height, template.J0, template.J_wet),
+            output_times=np.array(sorted(outputs))))
+    return problems
+
+
+# ---------------------------------------------------------------------------
+# compiled part
+# ---------------------------------------------------------------------------
+@numba.njit(cache=True)
+def regime_from_history(hist, rows, arrivals, train_end, quantum, uniform_fraction):
+    """The rule of :func:`reduced.fv1d.simulated_regime` (puddle contact) on a kernel history.
+
+    Returns ``(regime code, max spread before the next droplet / quantum)``."""
+    n_arr = arrivals.size
+    emptied_any = False
+    for r in range(rows):
+        if (int(hist[r, kernels.COL_FLAG]) & kernels.FLAG_EMPTIED) != 0 and hist[r, kernels.COL_T] < train_end:
+            emptied_any = True
+            break
+    all_absorbed = True
+    all_uniform = True
+    worst = -1.0
+    any_spread = False
+    for k in range(n_arr):
+        t_k = arrivals[k]
+        t_next = arrivals[k + 1] if k + 1 < n_arr else train_end
+        absorbed = False
+        spread = np.nan
+        atol = 1e-12 * max(t_next, 1.0)
+        found = False
+        for r in range(rows):
+            t = hist[r, kernels.COL_T]
+            flag = int(hist[r, kernels.COL_FLAG])
+            if (flag & kernels.FLAG_EMPTIED) != 0 and t > t_k and t <= t_next:
+                absorbed = True
+            if not found and abs(t - t_next) <= atol and (flag & _SPREAD_FLAGS) != 0:
+                spread = (hist[r, kernels.COL_JMAX] - hist[r, kernels.COL_JMIN]) / quantum
+                found = True
+        if not absorbed:
+            all_absorbed = False
+        if not (spread <= uniform_fraction):  # NaN (no row at the instant) counts as not uniform
+            all_uniform = False
+        if spread == spread:
+            any_spread = True
+            if spread > worst:
+                worst = spread
+    if not any_spread:
+        worst = np.nan
+    if not emptied_any:
+        return FLOODING, worst
+    if all_absorbed and all_uniform:
+        return QUANTIZED, worst
+    return MATCHED, worst
+
+
+@numba.njit(cache=True, parallel=True)
+def _run_points(cell_start, widths, distances, arr_start, arrivals, out_start, outputs, scalars, c, J0, J_wet,
+                tol_abs, growth_max, uniform_fraction, scratch_rows, results, regime, steps, status):
+    """Every point's ``run_column`` and regime (``scalars`` per point: droplet height, t_end,
+    first step, max step, max steps, train end, quantum, ramp)."""
+    n_points = cell_start.size - 1
+    for p in numba.prange(n_points):
+        c0, c1 = cell_start[p], cell_start[p + 1]
+        n = c1 - c0
+        h = widths[c0:c1]
+        dist = distances[c0 - p:c1 - p - 1]  # n - 1 distances per point
+        arr = arrivals[arr_start[p]:arr_start[p + 1]]
+        outs = outputs[out_start[p]:out_start[p + 1]]
+        height, t_end, dt_first, dt_max = scalars[p, 0], scalars[p, 1], scalars[p, 2], scalars[p, 3]
+        max_steps, train_end, quantum, ramp = int(scalars[p, 4]), scalars[p, 5], scalars[p, 6], scalars[p, 7]
+        J = np.full(n, J0)
+        hist = np.empty((scratch_rows, kernels.N_COLUMNS))
+        profiles = np.zeros((outs.size, n))
+        counters = np.zeros(kernels.N_COUNTERS, dtype=np.int64)
+        state = np.zeros(5)
+        code = kernels.run_column(J, h, dist, c, J0, J_wet, kernels.PUDDLE, arr, height, math.inf, outs, t_end,
+                                  ramp, tol_abs, dt_first, dt_max, 0.0, max_steps, growth_max, hist, profiles,
+                                  counters, state)
+        rows = counters[kernels.CNT_ROWS]
+        status[p] = code
+        steps[p] = counters[kernels.CNT_STEPS]
+        if code != kernels.OK:
+            continue
+        # the train-end value: the last history row at the train end (as fv1d._result)
+        u_end = np.nan
+        u_max = 0.0
+        atol = 1e-12 * max(train_end, 1.0)
+        for r in range(rows):
+            u = hist[r, kernels.COL_V]
+            if abs(hist[r, kernels.COL_T] - train_end) <= atol:
+                u_end = u
+            if u > u_max:
+                u_max = u
+        results[p, R_TRAIN_END_U] = max(u_end, 0.0)
+        results[p, R_FINAL_U] = hist[rows - 1, kernels.COL_V]
+        results[p, R_MAX_U] = u_max
+        jmin, jmax, s = J[0], J[0], 0.0
+        for i in range(n):
+            jmin = min(jmin, J[i])
+            jmax = max(jmax, J[i])
+            s += h[i] * J[i]
+        results[p, R_JMIN] = jmin
+        results[p, R_JMAX] = jmax
+        results[p, R_JMEAN] = s / np.sum(h)
+        regime[p], results[p, R_SPREAD] = regime_from_history(hist, rows, arr, train_end, quantum, uniform_fraction)
+
+
+_COMPILED = False
+
+
+def compile_batch() -> None:
+    """Compile (or load from the cache) the batch kernel with a two-point problem."""
+    global _COMPILED
+    if not _COMPILED:
+        from hierarchy.case import load_case
+
+        base = load_case("seed-disc", ["train.contact=puddle", "train.count=2"])
+        base = dataclasses.replace(base, run=dataclasses.replace(base.run, output_times=()))
+        _run_compiled(column_problems(base, [1.0, 2.0], [1e-9, 2e-9]), [2.0, 4.0], base, SCRATCH_ROWS)
+        _COMPILED = True
+
+
+def _run_compiled(problems, train_ends, base: Case, scratch_rows: int):
+    count = len(problems)
+    meshes = [fv1d.problem_mesh(p) for p in problems]
+    cell_start = np.zeros(count + 1, dtype=np.int64)
+    cell_start[1:] = np.cumsum([m.widths.size for m in meshes])
+    widths = np.concatenate([m.widths for m in meshes])
+    distances = np.concatenate([m.distances for m in meshes])
+    arr_start = np.zeros(count + 1, dtype=np.int64)
+    arr_list = [np.sort(p.arrivals[p.arrivals <= p.t_end]) for p in problems]
+    arr_start[1:] = np.cumsum([a.size for a in arr_list])
+    out_start = np.zeros(count + 1, dtype=np.int64)
+    out_list = [np.sort(np.asarray(p.output_times, dtype=np.float64)) for p in problems]
+    out_start[1:] = np.cumsum([o.size for o in out_list])
+    first = problems[0]
+    D = float(first.constants[5])
+    J0 = base.material.reference_swelling
+    scalars = np.empty((count, 8))
+    for k, (p, m) in enumerate(zip(problems, meshes)):
+        # the quantum of J of one droplet on the column (reduced.fv1d.simulated_regime)
+        quantum = p.droplet_height * J0 / p.thickness
+        scalars[k] = (p.droplet_height, p.t_end,
+                      p.first_step if p.first_step is not None else fv1d.FIRST_STEP_FRACTION * m.widths[0] ** 2 / D,
+                      p.max_step, p.max_steps, min(train_ends[k], p.t_end), quantum, p.ramp_time)
+    results = np.full((count, N_RESULTS), np.nan)
+    regime = np.full(count, -1, dtype=np.int64)
+    steps = np.zeros(count, dtype=np.int64)
+    status = np.zeros(count, dtype=np.int64)
+    tol_abs = float(first.tolerance) * (float(first.J_wet) - float(first.J0))
+    _run_points(cell_start, widths, distances, arr_start,
+                np.concatenate(arr_list) if arr_list else np.zeros(0), out_start,
+                np.concatenate(out_list) if out_list else np.zeros(0), scalars,
+                np.ascontiguousarray(first.constants, dtype=np.float64), float(first.J0), float(first.J_wet),
+                tol_abs, float(fv1d.GROWTH_MAX), float(fv1d.UNIFORM_FRACTION), int(scratch_rows),
+                results, regime, steps, status)
+    return results, regime, steps, status
+
+
+def run_batch(base: Case, periods, volumes, fixed_duration: float | None = None,
+              scratch_rows: int = SCRATCH_ROWS) -> BatchResult:
+    """Level 1 at every (period, volume) pair of the two sequences (zipped) in one compiled call.
+
+    ``base`` is the map's resolved base case (puddle contact, no output times); a point is
+    :func:`point_case`. The train period must be the same for all droplets of a point
+    (``Train.arrival_times``: ``k * period``)."""
+    periods = np.asarray(periods, dtype=np.float64).ravel()
+    volumes = np.asarray(volumes, dtype=np.float64).ravel()
+    if periods.shape != volumes.shape:
+        raise ValueError("periods and volumes must have the same length")
+    fv1d.compile_kernels()
+    problems = column_problems(base, periods, volumes, fixed_duration)
+    results, regime, steps, status = _run_compiled(problems, periods * base.train.count, base, scratch_rows)
+    fallback = status != kernels.OK
+    for k in np.nonzero(fallback)[0]:  # rare: the single-run path with its retry
+        try:
+            result = fv1d.simulate(point_case(base, periods[k], volumes[k], fixed_duration))
+        except (SolverError, InputError):
+            continue  # regime stays -1: a failed point (its kernel status is kept)
+        regime[k] = REGIME_NAMES.index(result.temporal_regime)
+        u = result.center_displacement
+        results[k] = (result.train_end_max_displacement, u[-1], float(np.max(result.max_displacement)),
+                      result.final_min_J, result.final_max_J, result.final_mean_J,
+                      result.diagnostics["regime"]["max_spread_before_next_over_quantum"])
+        steps[k] = result.steps
+    return BatchResult(regime=regime, train_end_displacement=results[:, R_TRAIN_END_U],
+                       final_displacement=results[:, R_FINAL_U], max_displacement=results[:, R_MAX_U],
+                       final_min_J=results[:, R_JMIN], final_max_J=results[:, R_JMAX],
+                       final_mean_J=results[:, R_JMEAN], max_spread_over_quantum=results[:, R_SPREAD],
+                       steps=steps, status=status, fallback=fallback)
