@@ -87,7 +87,7 @@ class RegimeMapOptions:
     geometric_count: int = 10
     geometric_period: str = "15 s"
     geometric_contact: str = "continuous"
-    geometric_resolution: float | None = 0.3  # accuracy traded: docs/parts/regime-map.md
+    geometric_resolution: float | None = 0.25  # accuracy traded: docs/parts/regime-map.md
     # execution
     executor: str = "local"
     workers: int | None = None
@@ -210,8 +210,8 @@ def geometric_base(options: RegimeMapOptions) -> dict:
 def geometric_case_at(options: RegimeMapOptions, width_ratio: float, thickness_ratio: float, droplet_radius: float):
     """The level-2 case of one node of the geometric map."""
     return _build(geometric_base(options), tuple(options.overrides) + (
-        f"sample.thickness={thickness_ratio * droplet_radius!r}",
-        f"sample.radius={width_ratio * droplet_radius / 2.0!r}")
+        f"sample.thickness={float(thickness_ratio * droplet_radius)!r}",
+        f"sample.radius={float(width_ratio * droplet_radius / 2.0)!r}")
         + tuple(_numerics("--geometric-resolution", options.geometric_resolution)))
 
 
