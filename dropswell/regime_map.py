@@ -746,6 +746,9 @@ def regime_map(out_dir: Path | str, options: RegimeMapOptions = RegimeMapOptions
     dataset = combine(options, thresholds, temporal, tree, geometric if level2_ok else None, case_label,
                       shape_label if level2_ok else None, droplet_radius, g_base, level2_ok, level2_reason, validity,
                       experiment_regimes, SHAPES)
+    for mark in marks:  # where the markers are drawn: level 0 of the map's material
+        dataset.attrs[f"experiment_{mark['name']}_absorption_s"] = float(mark["absorption_s"])
+        dataset.attrs[f"experiment_{mark['name']}_period_s"] = float(mark["period_s"])
     from . import regime_map_plot as plots
 
     nc_path = out_dir / "regime_map.nc"

@@ -1,142 +1,286 @@
-"""The regime map: the default run's data, monotonic regimes, level-2 fallback, CLI.
+"""The regime map: batch level 1 against single runs, the store and its resume, the quadtree,
+the experiments' markers at the map's material, monotonic regimes, the CLI.
 
-The default map (55 level-1 runs, 16 level-2 runs, the two experiments) is
-computed once for the module (about 15 s of CPU on 2 cores); everything is
-asserted on the Dataset and the CSV, not on pixels.
+Small grids via options keep the default suite fast (the default 48 x 48 map and its
+adaptive geometric map are the slow tests and benchmarks/bench_regime_map.py).
 """
 
 from __future__ import annotations
 
-import csv
 import json
+import math
 
 import numpy as np
 import pytest
 import xarray as xr
 
-from dropswell.regime_map import RegimeMapOptions, regime_map
-from hierarchy.classify import GEOMETRIC_CASES, REGIMES, Thresholds, geometric_case
+from dropswell.regime_map import QuadTree, RegimeMapOptions, experiment_marks, regime_map, temporal_base
+from hierarchy.classify import GEOMETRIC_CASES, REGIMES, Thresholds, classify, geometric_case
 from hierarchy.errors import InputError
 
 ORDER = {"flooding": 0, "matched": 1, "quantized": 2}
 
 
+def small_options(**changes):
+    base = dict(periods=("1 s", "3000 s", 8), volumes=("1 uL", "100 uL", 6), geometric_model="none", progress=False,
+                workers=1, block_size=16)
+    base.update(changes)
+    return RegimeMapOptions(**base)
+
+
+# ---------------------------------------------------------------------------
+# batch level 1
+# ---------------------------------------------------------------------------
+POINTS = [(0.3, 1e-9), (3.0, 1e-8), (30.0, 3e-8), (300.0, 1e-7), (3000.0, 5e-9), (30000.0, 1e-8), (17.0, 1.2e-8)]
+
+
+@pytest.mark.parametrize("overrides", [(), ("numerics.resolution=0.5", "material.diffusivity=3e-9 m^2/s")])
+def test_batch_equals_single_runs(overrides):
+    """Same kernel, same mesh, same steps: the batch must reproduce ``reduced.fv1d.simulate`` of
+    each point's own case (built by the case parser, as a sweep would) to round-off (1e-12)."""
+    from hierarchy.case import apply_overrides, build_case
+    from reduced import fv1d, fv1d_batch
+
+    options = RegimeMapOptions(overrides=overrides)
+    raw = temporal_base(options)
+    raw.pop("name")
+    base = build_case(apply_overrides(raw, list(overrides)))
+    batch = fv1d_batch.run_batch(base, [p for p, _ in POINTS], [v for _, v in POINTS])
+    assert not batch.fallback.any() and np.all(batch.status == 0)
+    regimes = set()
+    for k, (period, volume) in enumerate(POINTS):
+        case = build_case(apply_overrides(raw, [*overrides, f"train.period={period}", f"train.droplet_volume={volume}"]))
+        single = fv1d.simulate(case)
+        assert batch.regime_names[k] == single.temporal_regime
+        assert batch.steps[k] == single.steps
+        regimes.add(single.temporal_regime)
+        for got, expected in ((batch.train_end_displacement[k], single.train_end_max_displacement),
+                              (batch.final_displacement[k], single.center_displacement[-1]),
+                              (batch.max_displacement[k], float(np.max(single.max_displacement))),
+                              (batch.final_mean_J[k], single.final_mean_J), (batch.final_min_J[k], single.final_min_J),
+                              (batch.final_max_J[k], single.final_max_J),
+                              (batch.max_spread_over_quantum[k],
+                               single.diagnostics["regime"]["max_spread_before_next_over_quantum"])):
+            assert got == pytest.approx(expected, rel=1e-12, abs=0)
+    assert regimes == set(REGIMES)  # the points exercise all three branches of the regime rule
+
+
+def test_batch_falls_back_to_single_runs_when_its_scratch_is_too_small():
+    """A point whose history does not fit the scratch buffer is re-run by reduced.fv1d.simulate."""
+    from reduced import fv1d_batch
+
+    base = RegimeMapOptions()
+    from dropswell.regime_map import temporal_base_case
+
+    case = temporal_base_case(base)
+    full = fv1d_batch.run_batch(case, [3.0, 300.0], [1e-8, 1e-8])
+    tiny = fv1d_batch.run_batch(case, [3.0, 300.0], [1e-8, 1e-8], scratch_rows=20)
+    assert tiny.fallback.all() and not full.fallback.any()
+    np.testing.assert_array_equal(tiny.regime, full.regime)
+    np.testing.assert_allclose(tiny.train_end_displacement, full.train_end_displacement, rtol=1e-12)
+
+
+# ---------------------------------------------------------------------------
+# the temporal map, its store and resume
+# ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def default_map(tmp_path_factory):
+def small_map(tmp_path_factory):
     out = tmp_path_factory.mktemp("regime-map")
-    summary = regime_map(out, RegimeMapOptions(progress=False))
+    summary = regime_map(out, small_options())
     with xr.open_dataset(out / "regime_map.nc") as ds:
         dataset = ds.load()
     return out, summary, dataset
 
 
-def test_default_map_has_all_three_temporal_regimes(default_map):
-    _, summary, ds = default_map
-    assert np.all(ds["temporal_status"].values == "ok"), ds["temporal_error"].values
-    assert set(np.unique(ds["temporal_regime"].values)) == set(REGIMES)
-    assert summary["temporal_regimes_found"] == sorted(REGIMES)
-
-
-def test_simulated_regime_is_monotonic_in_the_period(default_map):
-    """Along each droplet volume, a longer period can only move flooding -> matched -> quantized,
-    and a larger droplet at fixed period only the other way."""
-    _, _, ds = default_map
-    codes = np.vectorize(ORDER.get)(ds["temporal_regime"].transpose("period_s", "droplet_volume_m3").values)
+def test_small_map_has_three_regimes_ordered_in_period_and_volume(small_map):
+    """Along each droplet volume a longer period can only move flooding -> matched -> quantized,
+    a larger droplet at fixed period only the other way; the corners agree with level 0."""
+    _, summary, ds = small_map
+    assert np.all(ds["temporal_status"].values == "ok")
+    codes = np.vectorize(ORDER.get)(ds["temporal_regime"].values)
     assert np.all(np.diff(codes, axis=0) >= 0), codes
     assert np.all(np.diff(codes, axis=1) <= 0), codes
-    # the corners agree with level 0's estimate (far from its boundaries)
-    level0 = ds["temporal_regime_level0"].transpose("period_s", "droplet_volume_m3").values
-    assert level0[0, -1] == ds["temporal_regime"].transpose("period_s", "droplet_volume_m3").values[0, -1] == "flooding"
-    assert level0[-1, 0] == ds["temporal_regime"].transpose("period_s", "droplet_volume_m3").values[-1, 0] == "quantized"
+    level0 = ds["temporal_regime_level0"].values
+    assert level0[0, -1] == ds["temporal_regime"].values[0, -1] == "flooding"
+    assert level0[-1, 0] == ds["temporal_regime"].values[-1, 0] == "quantized"
+    assert summary["temporal_regimes_found"] == sorted(REGIMES)
+    assert summary["temporal_points"] == 48 and ds.attrs["temporal_points"] == 48
 
 
-def test_absorption_time_grows_as_the_droplet_volume_squared(default_map):
-    """The y axis of the temporal map: level 0's t_a = (V_d / (pi a^2 S sqrt(D)))^2."""
-    _, _, ds = default_map
-    t_a = ds["absorption_s"].isel(period_s=0).values
-    volumes = ds["droplet_volume_m3"].values
-    np.testing.assert_allclose(t_a / volumes ** 2, t_a[0] / volumes[0] ** 2, rtol=1e-9)
-    assert float(ds["absorption_s"].std("period_s").max()) <= 1e-9 * float(t_a.max())
+def test_absorption_time_is_level0s_at_every_volume(small_map):
+    """The y axis: level 0's t_a of each volume's own case (grows as V_d^2)."""
+    from dropswell.regime_map import temporal_base_case
+
+    _, _, ds = small_map
+    base = temporal_base_case(small_options())
+    for j in (0, 3, 5):
+        volume = float(ds["droplet_volume_m3"].values[j])
+        import dataclasses
+
+        case = dataclasses.replace(base, train=dataclasses.replace(base.train, droplet_volume=volume))
+        assert ds["absorption_s"].values[0, j] == pytest.approx(classify(case)["timescales"]["absorption_s"], rel=1e-12)
 
 
-def test_a_train_beyond_the_layer_capacity_is_never_quantized(default_map):
+def test_a_train_beyond_the_layer_capacity_is_never_quantized(small_map):
     """capacity_fraction = count V_d / (pi a^2 delta (J_lat - J0)/J0); above 1 the layer cannot
     absorb every droplet, so the simulation must not report quantized growth there."""
     from hierarchy.case import load_case
     from hierarchy.equilibrium import equilibrium_swelling
 
-    _, _, ds = default_map
+    _, _, ds = small_map
     material = load_case("seed-disc").material
     J0 = material.reference_swelling
     capacity = 1e-3 * (equilibrium_swelling(material, "lateral") - J0) / J0
-    expected = 6 * ds["droplet_volume_m3"] / (np.pi * 5e-3 ** 2) / capacity
-    np.testing.assert_allclose(ds["capacity_fraction"].isel(period_s=0).values, expected.values, rtol=1e-12)
+    expected = 6 * ds["droplet_volume_m3"].values / (np.pi * 5e-3 ** 2) / capacity
+    np.testing.assert_allclose(ds["capacity_fraction"].values[0], expected, rtol=1e-12)
     over = ds["capacity_fraction"].values > 1.0
     assert over.any() and not over.all()
     assert not np.any(ds["temporal_regime"].values[over] == "quantized")
 
 
-def test_default_map_has_every_geometric_case_with_a_level2_shape(default_map):
-    _, summary, ds = default_map
-    assert ds.attrs["level2_available"] == 1
-    assert set(np.unique(ds["geometric_case"].values)) == set(GEOMETRIC_CASES)
-    assert np.all(ds["geometric_status"].values == "ok"), ds["geometric_error"].values
-    assert set(np.unique(ds["shape"].values)) <= {"mushroom", "mesa", "cap", "uniform"}
-    assert np.all(ds["train_end_max_displacement_m"].values > 0)
-    # each cell's case is level 0's classification of that cell's own geometry
-    r_d = ds.attrs["droplet_radius_m"]
-    for h in ds["thickness_m"].values:
-        for r in ds["radius_m"].values:
-            cell = ds["geometric_case"].sel(thickness_m=h, radius_m=r).item()
-            assert cell == geometric_case(r_d, h, 2 * r, Thresholds())
-    assert summary["geometric_cases_found"] == sorted(GEOMETRIC_CASES)
-
-
-def test_default_outputs_are_complete(default_map):
-    out, summary, ds = default_map
-    for name in ("temporal_map.png", "geometric_map.png", "regime_map.nc", "regime_map.csv",
-                 "temporal/sweep.nc", "geometric/sweep.nc"):
+def test_outputs_and_one_store_dataset_per_map(small_map):
+    out, summary, ds = small_map
+    for name in ("temporal_map.png", "geometric_map.png", "regime_map.nc", "regime_map.csv"):
         assert (out / name).stat().st_size > 1000, name
-    with open(out / "regime_map.csv", newline="") as handle:
-        rows = list(csv.DictReader(handle))
-    assert len(rows) == ds.sizes["period_s"] * ds.sizes["droplet_volume_m3"] + ds.sizes["thickness_m"] * ds.sizes["radius_m"]
-    assert {r["temporal_regime"] for r in rows if r["map"] == "temporal"} == set(REGIMES)
-    options = json.loads(ds.attrs["options_json"])
-    assert options["temporal_model"] == "fv1d" and options["geometric_model"] == "fv2d"
-    assert ds.attrs["software_version"] and "pdms33-hexane" in ds.attrs["temporal_base_case_json"]
-    assert ds.attrs["experiment_seed-disc_temporal_regime"] in REGIMES
-    assert summary["workers"] >= 1 and summary["failed"] == 0
+    assert [p.name for p in (out / "store").iterdir()] == [ds.attrs["temporal_store"]]  # no per-point files
+    assert not (out / "points").exists()
+    lines = (out / "regime_map.csv").read_text().splitlines()
+    assert len(lines) == 1 + 48  # header + one row per temporal point (no level-2 runs)
+    assert summary["failed"] == 0 and summary["level2"].startswith("not available")
 
 
-def test_a_rerun_reuses_every_point(default_map):
-    out, _, ds = default_map
-    again = regime_map(out, RegimeMapOptions(progress=False))
+def test_a_rerun_reuses_the_stored_map(small_map):
+    out, _, ds = small_map
+    again = regime_map(out, small_options())
     assert again["computed"] == 0
     with xr.open_dataset(out / "regime_map.nc") as reread:
         xr.testing.assert_identical(reread.load()["temporal_regime"], ds["temporal_regime"])
 
 
-def small_options(**changes):
-    base = dict(periods=("1 s", "3000 s", 3), volumes=("1 uL", "30 uL", 2), geometric_model="none", progress=False)
-    base.update(changes)
-    return RegimeMapOptions(**base)
+def test_an_interrupted_map_resumes_to_the_uninterrupted_one(small_map, tmp_path):
+    """Stop after 1 of 3 blocks, resume: the map equals the uninterrupted one (all quantities)."""
+    _, _, ds = small_map
+    partial = regime_map(tmp_path, small_options(), max_temporal_blocks=1)
+    assert partial["complete"] is False and partial["temporal_blocks_done"] == 1 and partial["temporal_blocks"] == 3
+    resumed = regime_map(tmp_path, small_options())
+    assert resumed["computed_temporal_blocks"] == 2
+    with xr.open_dataset(tmp_path / "regime_map.nc") as reread:
+        reread = reread.load()
+    for name in ("temporal_regime", "temporal_train_end_displacement_m", "temporal_final_mean_J", "temporal_steps"):
+        xr.testing.assert_identical(reread[name], ds[name])
 
 
-def test_without_level2_the_map_says_so_and_has_no_shapes(tmp_path):
-    summary = regime_map(tmp_path, small_options())
-    with xr.open_dataset(tmp_path / "regime_map.nc") as ds:
-        assert ds.attrs["level2_available"] == 0
-        assert "shape" not in ds and "level 2 not available" in ds.attrs["level2_note"]
-        assert set(np.unique(ds["geometric_case"].values)) == set(GEOMETRIC_CASES)  # level-0 regions still there
-    assert summary["level2"].startswith("not available")
-    assert summary["geometric_points"] == 0 and summary["shapes_found"] == []
+def test_experiment_markers_sit_at_the_material_of_the_map(tmp_path):
+    """Defect 12 of issue 14: with --material pdms33-hexane-calibrated the paper's experiments are
+    marked at the calibrated material's t_a (level 0 of that material), not the published one's."""
+    from hierarchy.case import load_case
+
+    calibrated = small_options(material="pdms33-hexane-calibrated")
+    marks = {m["name"]: m for m in experiment_marks(calibrated, Thresholds())}
+    published = {m["name"]: m for m in experiment_marks(small_options(), Thresholds())}
+    for name in ("seed-cylinder", "seed-disc"):
+        case = load_case(name, ['material.preset="pdms33-hexane-calibrated"'])
+        expected = classify(case)["timescales"]["absorption_s"]
+        assert marks[name]["absorption_s"] == pytest.approx(expected, rel=1e-12)
+        # the two materials' t_a differ by far more than the comparison's tolerance
+        assert abs(published[name]["absorption_s"] / expected - 1) > 0.05
+    summary = regime_map(tmp_path, small_options(material="pdms33-hexane-calibrated", periods=("1 s", "100 s", 2),
+                                                 volumes=("1 uL", "10 uL", 2)))
+    with xr.open_dataset(summary["dataset"]) as ds:
+        assert ds.attrs["experiment_seed-disc_absorption_s"] == pytest.approx(marks["seed-disc"]["absorption_s"],
+                                                                              rel=1e-12)
+        assert "pdms33-hexane-calibrated" in ds.attrs["temporal_base_case_json"]
 
 
+# ---------------------------------------------------------------------------
+# the geometric map
+# ---------------------------------------------------------------------------
+def test_quadtree_refines_only_where_corners_disagree():
+    """A circle's inside/outside on a 5 x 5 coarse grid refined 3 levels: effective 32 cells per
+    axis, the finest cells only along the circle, far fewer nodes than the full 33 x 33 lattice."""
+    tree = QuadTree(np.geomspace(1, 100, 5), np.geomspace(1, 100, 5), 3)
+
+    def inside(node):
+        return (node[0] - 16) ** 2 + (node[1] - 16) ** 2 < 11.3 ** 2
+
+    nodes = set(tree.coarse_nodes())
+    while tree.cells:
+        nodes.update(tree.refine(inside))
+    assert tree.effective_resolution() == 32
+    assert len(nodes) < 0.6 * 33 * 33
+    raster = tree.raster(inside)
+    exact = np.array([[inside((i, j)) for j in range(33)] for i in range(33)])
+    # the raster differs from the exact class only in cells the coarse corners all missed
+    assert np.mean(raster != exact) < 0.02
+    for i, j, s in tree.leaves:
+        if s == 1:
+            continue
+        assert len({inside(c) for c in QuadTree.corners((i, j, s))}) == 1
+
+
+@pytest.fixture(scope="module")
+def geometric_map(tmp_path_factory):
+    """2 x 2 coarse nodes across the wide/narrow boundary, one refinement level: 9 level-2 runs."""
+    out = tmp_path_factory.mktemp("geometric")
+    options = small_options(periods=("1 s", "100 s", 2), volumes=("1 uL", "10 uL", 2), geometric_model="fv2d",
+                            thickness_ratios=(0.3, 1.0, 2), width_ratios=(4.0, 30.0, 2), refine_levels=1,
+                            geometric_count=3)
+    summary = regime_map(out, options)
+    with xr.open_dataset(out / "regime_map.nc") as ds:
+        dataset = ds.load()
+    return out, options, summary, dataset
+
+
+def test_geometric_map_refines_cells_with_disagreeing_corners(geometric_map):
+    _, _, summary, ds = geometric_map
+    assert summary["geometric_runs"] == ds.sizes["run"] == 9  # the one coarse cell spans cases ii and v
+    assert summary["geometric_effective_resolution"] == ds.attrs["geometric_effective_resolution"] == 2
+    assert np.all(ds["run_status"].values == "ok"), ds["run_error"].values
+    assert set(ds["run_shape"].values) <= {"uniform", "mushroom", "mesa", "cap"}
+    assert np.all(ds["run_train_end_max_displacement_m"].values > 0)
+    r_d = ds.attrs["droplet_radius_m"]
+    for x, y, case in zip(ds["run_width_over_droplet_radius"].values, ds["run_thickness_over_droplet_radius"].values,
+                          ds["run_case"].values):
+        assert case == geometric_case(r_d, y * r_d, x * r_d, Thresholds())
+    assert "quadtree" in ds.attrs["geometric_refinement_rule"]
+
+
+def test_geometric_map_resumes_from_its_store(geometric_map):
+    """Drop the refined runs from the stored dataset; a re-run computes exactly those again and
+    gives the same map."""
+    out, options, _, ds = geometric_map
+    store = next((out / "store").glob("geometric-*.nc"))
+    with xr.open_dataset(store) as stored:
+        stored = stored.load()
+    coarse = (stored["i"] % 2 == 0) & (stored["j"] % 2 == 0)
+    truncated = stored.isel(run=np.nonzero(coarse.values)[0])
+    truncated.to_netcdf(store)
+    again = regime_map(out, options)
+    assert again["computed_geometric_runs"] == 5 and again["computed_temporal_blocks"] == 0
+    with xr.open_dataset(out / "regime_map.nc") as reread:
+        reread = reread.load()
+    for name in ("run_shape", "run_train_end_max_displacement_m", "raster_shape"):
+        xr.testing.assert_identical(reread[name], ds[name])
+
+
+def test_without_level2_the_map_says_so_and_has_no_shapes(small_map):
+    _, summary, ds = small_map
+    assert ds.attrs["level2_available"] == 0
+    assert "raster_shape" not in ds and "level 2 not available" in ds.attrs["level2_note"]
+    assert set(np.unique(ds["raster_case"].values)) == set(GEOMETRIC_CASES)  # level-0 regions still there
+    assert summary["geometric_runs"] == 0 and summary["shapes_found"] == []
+
+
+# ---------------------------------------------------------------------------
+# input errors and the CLI
+# ---------------------------------------------------------------------------
 @pytest.mark.parametrize("changes, field", [
-    ({"periods": ("60 s", "5 s", 3)}, "sweep.train.period"),
-    ({"volumes": ("1 uL", "3 s", 3)}, "sweep.train.droplet_volume.stop"),
+    ({"periods": ("60 s", "5 s", 3)}, "--periods"),
+    ({"volumes": ("1 uL", "3 s", 3)}, "--volumes STOP"),
     ({"thickness_ratios": (0.1, 1.0, 0)}, "--thickness-ratios"),
     ({"material": "pdms-unknown"}, "--material"),
+    ({"refine_levels": -1}, "--refine-levels"),
+    ({"temporal_model": "fe"}, "--temporal-model"),
 ])
 def test_bad_options_raise_input_error(tmp_path, changes, field):
     with pytest.raises(InputError) as error:
@@ -152,22 +296,22 @@ def test_cli_runs_and_reports_json(tmp_path, capsys):
     assert main(argv) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["temporal_points"] == 6 and result["workers"] == 1
+    assert result["geometric_runs"] == 0 and result["geometric_effective_resolution"] == 32
     assert (tmp_path / "temporal_map.png").exists()
     assert main(["regime-map", "--out", str(tmp_path), "--temporal-model", "fv9d"]) == 2
     assert "--temporal-model" in capsys.readouterr().err
 
 
+# ---------------------------------------------------------------------------
+# slow: the default map
+# ---------------------------------------------------------------------------
 @pytest.mark.slow
-def test_half_resolution_level2_keeps_shapes_and_displacements(default_map, tmp_path):
-    """The default geometric map runs level 2 at resolution 0.5; at the model's default (1)
-    every cell must have the same shape class and a max displacement within 5%."""
-    _, _, coarse = default_map
-    regime_map(tmp_path, RegimeMapOptions(progress=False, geometric_resolution=1.0,
-                                          periods=("1 s", "10 s", 2), volumes=("1 uL", "10 uL", 2)))
-    with xr.open_dataset(tmp_path / "regime_map.nc") as fine:
-        fine = fine.load()
-    assert np.all(fine["geometric_status"].values == "ok")
-    np.testing.assert_array_equal(fine["shape"].values, coarse["shape"].values)
-    relative = np.abs(coarse["train_end_max_displacement_m"] / fine["train_end_max_displacement_m"] - 1.0)
-    print("max relative change of the max displacement, resolution 0.5 vs 1:", float(relative.max()))
-    assert float(relative.max()) < 0.05
+def test_default_map_is_dense_and_refined(tmp_path):
+    summary = regime_map(tmp_path, RegimeMapOptions(progress=False))
+    assert summary["temporal_points"] >= 48 * 48
+    assert summary["geometric_effective_resolution"] >= 32
+    assert summary["temporal_regimes_found"] == sorted(REGIMES)
+    assert summary["geometric_cases_found"] == sorted(GEOMETRIC_CASES)
+    assert summary["failed"] == 0 and summary["level2"] == "ok"
+    print("default map:", {k: summary[k] for k in ("geometric_runs", "wall_time_s", "shapes_found")})
+    assert math.isfinite(summary["wall_time_s"])
