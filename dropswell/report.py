@@ -596,6 +596,7 @@ def build_report(out_dir: Path | str, options: ReportOptions = ReportOptions()) 
         if options.quick:
             map_options = RegimeMapOptions(periods=("0.3 s", "3000 s", 5), volumes=("1 uL", "100 uL", 3),
                                            thickness_ratios=(0.07, 11.0, 3), width_ratios=(3.0, 35.0, 2),
+                                           refine_levels=1,
                                            executor=options.executor, workers=options.workers,
                                            scheduler=options.scheduler, progress=options.progress)
         regime_summary = regime_map(store / "regime-map", map_options)
