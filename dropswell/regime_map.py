@@ -697,17 +697,26 @@ def regime_map(out_dir: Path | str, options: RegimeMapOptions = RegimeMapOptions
                 return
 
     try:
-        if level2_ok:
-            submit_nodes(tree.coarse_nodes())  # the long runs first, so no core idles at the end
-        for name, case in experiments.items():
-            pending[pool.submit(_experiment_run, case)] = ("experiment", name)
         blocks = temporal.pending_blocks()
         if max_temporal_blocks is not None:
             blocks = blocks[:max_temporal_blocks]
-        for k in blocks:
+
+        def submit_block(k):
             p, v = temporal.block_points(k)
             pending[pool.submit(_temporal_block, t_base, p, v, fixed_duration, threads)] = ("temporal", k)
             _grow(bar, 1)
+
+        # one temporal block first: on a cold numba cache one worker compiles level 1 while the
+        # others compile level 2, instead of all compiling the same kernels; then the long
+        # level-2 runs, so no core idles at the end
+        if blocks:
+            submit_block(blocks[0])
+        if level2_ok:
+            submit_nodes(tree.coarse_nodes())
+        for name, case in experiments.items():
+            pending[pool.submit(_experiment_run, case)] = ("experiment", name)
+        for k in blocks[1:]:
+            submit_block(k)
         if not level2_ok:
             while tree.cells:
                 tree.refine(lambda node: (case_label(node), ""))
