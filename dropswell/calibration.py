@@ -548,12 +548,9 @@ def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FR
 # --------------------------------------------------------------------------
 def fit_figure(result: dict, path) -> None:
     """Data against the fitted curve, with the curves at the interval's ends."""
-    import matplotlib
+    from .plot import subplots
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax, ax_res) = plt.subplots(2, 1, figsize=(6.4, 5.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    fig, (ax, ax_res) = subplots(2, 1, figsize=(6.4, 5.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     if "onset_time_s" in result:
         h = np.asarray(result["thickness_m"])
         hh = np.linspace(0, h.max() * 1.1, 100)
@@ -582,4 +579,3 @@ def fit_figure(result: dict, path) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

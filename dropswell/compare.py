@@ -194,12 +194,9 @@ def compare_profiles(experiment_csv, run_dir, *, figure_dir=None, reference_thic
 
 
 def _overlay(r_exp, z_exp, r_model, z_model, entry, path) -> None:
-    import matplotlib
+    from .plot import subplots
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, ax = subplots(figsize=(6.4, 4.2))
     ax.plot(np.asarray(r_model) * 1e3, np.asarray(z_model) * 1e3, "-", color="tab:blue", lw=1.6, label="model")
     ax.plot(np.asarray(r_exp) * 1e3, np.asarray(z_exp) * 1e3, ".", color="tab:red", ms=2.5, label="experiment")
     ax.set_xlabel("r (mm)")
@@ -212,7 +209,6 @@ def _overlay(r_exp, z_exp, r_model, z_model, entry, path) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def render(result: dict) -> str:

@@ -426,13 +426,10 @@ def _scanline_fill(x_poly, y_poly, n_rows, n_cols, k) -> np.ndarray:
 # --------------------------------------------------------------------------
 def overlay_figure(gray: np.ndarray, extraction: ProfileExtraction, path, title: str = "") -> None:
     """PNG of the image with the extracted outline, baseline and axis."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plot import subplots
 
     h, w = gray.shape
-    fig, ax = plt.subplots(figsize=(8, 8 * h / max(w, 1) + 0.6))
+    fig, ax = subplots(figsize=(8, 8 * h / max(w, 1) + 0.6))
     ax.imshow(gray, cmap="gray", vmin=0, vmax=1)
     px = extraction.pixel_size_m
     r_px, z_px = extraction.r_m / px, extraction.z_m / px
@@ -445,7 +442,6 @@ def overlay_figure(gray: np.ndarray, extraction: ProfileExtraction, path, title:
     ax.set_axis_off()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 # --------------------------------------------------------------------------

@@ -496,10 +496,7 @@ def _plain_log_ticks(ax) -> None:
 
 
 def plot_temporal(dataset, path: Path, options: RegimeMapOptions, thresholds) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plot import subplots
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
@@ -516,7 +513,7 @@ def plot_temporal(dataset, path: Path, options: RegimeMapOptions, thresholds) ->
         codes[(regime == name) & (status == "ok")] = k
     cmap = ListedColormap([REGIME_COLOURS[n] for n in order] + [FAILED_COLOUR])
 
-    fig, ax = plt.subplots(figsize=(8.6, 7.6), layout="constrained")
+    fig, ax = subplots(figsize=(8.6, 7.6), layout="constrained")
     x_edges, y_edges = _edges(periods), _edges(ta_row)
     ax.pcolormesh(x_edges, y_edges, codes.T, cmap=cmap, vmin=-0.5, vmax=3.5, shading="flat",
                   edgecolors="white", linewidth=0.6)
@@ -570,15 +567,11 @@ def plot_temporal(dataset, path: Path, options: RegimeMapOptions, thresholds) ->
                      "every droplet absorbed\nand the layer uniform (to 0.1 of one droplet's J quantum) before the "
                      "next lands; matched = otherwise. Lines: level 0's estimate from t_a / t_dt")
     fig.savefig(path, dpi=130)
-    plt.close(fig)
     return path
 
 
 def plot_geometric(dataset, path: Path, options: RegimeMapOptions, thresholds) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plot import subplots
     from matplotlib.lines import Line2D
 
     x = dataset["width_over_droplet_radius"].values
@@ -589,7 +582,7 @@ def plot_geometric(dataset, path: Path, options: RegimeMapOptions, thresholds) -
     x_hi = max(x_edges[-1], *(m["width_ratio"] * 1.3 for m in marks))
     y_lo, y_hi = min(y_edges[0], thresholds.thin_ratio / 2), max(y_edges[-1], thresholds.thick_ratio * 2)
 
-    fig, ax = plt.subplots(figsize=(8.6, 7.8), layout="constrained")
+    fig, ax = subplots(figsize=(8.6, 7.8), layout="constrained")
     x_bands = [(x_lo, thresholds.wide_ratio, 0), (thresholds.wide_ratio, x_hi, 3)]
     y_bands = [(y_lo, thresholds.thin_ratio, 0), (thresholds.thin_ratio, thresholds.thick_ratio, 1),
                (thresholds.thick_ratio, y_hi, 2)]
@@ -663,5 +656,4 @@ def plot_geometric(dataset, path: Path, options: RegimeMapOptions, thresholds) -
     fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8, title_fontsize=7.5,
                title="\n".join(textwrap.wrap(note, 130)) if note else None)
     fig.savefig(path, dpi=130)
-    plt.close(fig)
     return path

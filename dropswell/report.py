@@ -29,7 +29,7 @@ from hierarchy.case import load_case
 from hierarchy.classify import classify
 from hierarchy.equilibrium import equilibrium_stretch, equilibrium_swelling
 
-from .figures import _pyplot
+from .plot import subplots
 
 MATERIALS = {"published": "pdms33-hexane", "calibrated": "pdms33-hexane-calibrated"}
 CONTACTS = ("continuous", "puddle")
@@ -190,11 +190,10 @@ def _combo_label(material, contact):
 
 def plot_experiment_profiles(runs: Runs, experiment: str, options: ReportOptions, path: Path) -> Path:
     """Paper Fig. 3b / 4b: top profiles at the output times, band over D, line at 6.1e-9."""
-    plt = _pyplot()
     case = load_case(experiment)
     times = case.run.output_times
     combos = _combos(options)
-    fig, axes = plt.subplots(len(combos), len(times), figsize=(3.1 * len(times), 2.4 * len(combos)),
+    fig, axes = subplots(len(combos), len(times), figsize=(3.1 * len(times), 2.4 * len(combos)),
                              squeeze=False, constrained_layout=True)
     H, R = case.sample.thickness * 1e3, case.sample.radius * 1e3
     for row, (material, contact) in enumerate(combos):
@@ -232,7 +231,6 @@ def plot_experiment_profiles(runs: Runs, experiment: str, options: ReportOptions
     fig.suptitle(f"{experiment} (case {EXPERIMENTS[experiment]}): top surface and side wall, model {options.model}; "
                  "dotted: reference state", fontsize=9)
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
@@ -257,11 +255,10 @@ def _shape_panel(ax, case, record, time_s, lw):
 
 def plot_side_views(runs: Runs, experiment: str, options: ReportOptions, path: Path) -> Path:
     """Paper Fig. 3a / 4a: side views (mirrored silhouettes) at the output times, D = 6.1e-9."""
-    plt = _pyplot()
     case = load_case(experiment)
     times = case.run.output_times
     combos = _combos(options)
-    fig, axes = plt.subplots(len(combos), len(times), figsize=(3.0 * len(times), 2.0 * len(combos)),
+    fig, axes = subplots(len(combos), len(times), figsize=(3.0 * len(times), 2.0 * len(combos)),
                              squeeze=False, constrained_layout=True)
     for row, (material, contact) in enumerate(combos):
         record = runs.get(experiment, material, contact, NOMINAL_D)
@@ -277,15 +274,13 @@ def plot_side_views(runs: Runs, experiment: str, options: ReportOptions, path: P
     fig.suptitle(f"{experiment}: side views (grey: swollen, red dashed: reference), model {options.model}, "
                  "D = 6.1e-9 m²/s", fontsize=9)
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
 def plot_case_shapes(runs: Runs, options: ReportOptions, path: Path) -> Path:
     """Paper Fig. 5a: side views at the end of the train, cases ii-vi."""
-    plt = _pyplot()
     combos = _combos(options)
-    fig, axes = plt.subplots(len(combos), len(CASES), figsize=(2.7 * len(CASES), 2.1 * len(combos)),
+    fig, axes = subplots(len(combos), len(CASES), figsize=(2.7 * len(CASES), 2.1 * len(combos)),
                              squeeze=False, constrained_layout=True)
     for col, name in enumerate(CASES):
         case = load_case(name)
@@ -306,15 +301,13 @@ def plot_case_shapes(runs: Runs, options: ReportOptions, path: Path) -> Path:
     fig.suptitle(f"Cases ii–vi at the end of the 30-droplet train (model {options.model}); "
                  "vertical axis stretched for the thin samples", fontsize=9)
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
 def plot_case_growth(runs: Runs, options: ReportOptions, path: Path) -> Path:
     """Paper Fig. 5b: max axial displacement against t* = t / (count * period)."""
-    plt = _pyplot()
     combos = _combos(options)
-    fig, axes = plt.subplots(1, len(combos), figsize=(3.6 * len(combos), 3.2), squeeze=False,
+    fig, axes = subplots(1, len(combos), figsize=(3.6 * len(combos), 3.2), squeeze=False,
                              constrained_layout=True, sharey=True)
     for col, (material, contact) in enumerate(combos):
         ax = axes[0, col]
@@ -334,7 +327,6 @@ def plot_case_growth(runs: Runs, options: ReportOptions, path: Path) -> Path:
     fig.suptitle(f"Cases ii–vi: growth during the train (t* < 1) and post-train relaxation (model {options.model})",
                  fontsize=9)
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 

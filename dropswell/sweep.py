@@ -56,6 +56,7 @@ import numpy as np
 
 from hierarchy.case import TABLES, Case, apply_overrides, build_case, raw_case
 from hierarchy.errors import InputError, SolverError
+from hierarchy.results import RunResult
 
 SWEEP_KEYS = ("base", "model", "set", "description", "sweep")
 RANGE_KEYS = ("start", "stop", "num", "spacing")
@@ -66,13 +67,7 @@ POINTS_DIR = "points"
 # variables that differ between two runs of the same point (timings): compare datasets without them
 TIMING_VARIABLES = ("wall_time_s", "compile_time_s", "elapsed_s")
 # series stored per point (RunResult attribute -> dataset variable)
-SERIES = {
-    "center_displacement": "center_displacement_m",
-    "max_displacement": "max_displacement_m",
-    "absorbed_volume": "absorbed_volume_m3",
-    "puddle_volume": "puddle_volume_m3",
-    "wet": "wet",
-}
+SERIES = RunResult.SERIES
 SCHEDULER_TIMEOUT_S = 20.0  # connecting to --scheduler ADDR
 MAX_UNION_TIMES = 4000  # above this many distinct times the series are resampled on a uniform grid
 
@@ -855,8 +850,7 @@ def plot_bands(dataset, out_dir: Path | str, axis: str | None = None) -> list[Pa
     with the base case's value (the nominal one). Returns the PNG paths."""
     import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plot import subplots
 
     axis = _band_axis(dataset, axis)
     squeeze = {k: 0 for k in json.loads(dataset.attrs["swept_keys"]) if k != axis}
@@ -871,7 +865,7 @@ def plot_bands(dataset, out_dir: Path | str, axis: str | None = None) -> list[Pa
     nominal_label = "line: " + _axis_label(axis, [values[nominal]])
     paths = []
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.8), constrained_layout=True)
+    fig, ax = subplots(figsize=(7.5, 4.8), constrained_layout=True)
     t_min = ds["time"].values / 60.0
     curves = [("series_max_displacement_m", "tab:blue", "-", "max displacement of the top"),
               ("series_center_displacement_m", "tab:orange", "--", "displacement on the axis")]
@@ -890,12 +884,11 @@ def plot_bands(dataset, out_dir: Path | str, axis: str | None = None) -> list[Pa
     ax.legend(handles, labels, title=f"{band_label}\n{nominal_label}", fontsize=8, title_fontsize=8, loc="best")
     path = out_dir / "bands_displacement.png"
     fig.savefig(path, dpi=130)
-    plt.close(fig)
     paths.append(path)
 
     if "profile_r_m" in ds:
-        fig, ax = plt.subplots(figsize=(7.5, 4.8), constrained_layout=True)
-        colours = plt.get_cmap("viridis")
+        fig, ax = subplots(figsize=(7.5, 4.8), constrained_layout=True)
+        colours = matplotlib.colormaps["viridis"]
         n_out = ds.sizes["output_index"]
         thickness = json.loads(dataset.attrs["base_case_json"])["sample"]["thickness"]
         for k in range(n_out):
@@ -923,6 +916,5 @@ def plot_bands(dataset, out_dir: Path | str, axis: str | None = None) -> list[Pa
         ax.legend(title=f"{band_label}\n{nominal_label}", fontsize=8, title_fontsize=8, loc="best")
         path = out_dir / "bands_profiles.png"
         fig.savefig(path, dpi=130)
-        plt.close(fig)
         paths.append(path)
     return paths

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import time
 
-from hierarchy.results import RunOptions
+from hierarchy.results import RunOptions, StopRequested
 
 __all__ = ["simulate"]
 
@@ -40,5 +40,10 @@ def simulate(case, options: RunOptions | None = None):
             restored = integrator.restore(saved)
     if not restored:
         integrator.fresh_state()
-    integrator.run()
+    try:
+        integrator.run()
+    except StopRequested:
+        result = build_result(problem, integrator, completed=False)
+        result.diagnostics["stopped_by_callback_s"] = float(integrator.state["t"])
+        return result
     return build_result(problem, integrator)

@@ -335,8 +335,10 @@ class Integrator:
                 s["puddle"] = 0.0 if abs(s["puddle"]) <= EMPTY_TOLERANCE * case.train.droplet_volume else s["puddle"]
                 self._wet(False)
             self._after_step()
-            if self.options.progress is not None:
-                self.options.progress(s["t"], t_end)
+            t_row, center, top_max, absorbed, puddle, _ = s["rows"][-1]
+            self.options.report("fe", s["t"], t_end, {
+                "center_displacement_m": center, "max_displacement_m": top_max,
+                "absorbed_volume_m3": absorbed, "puddle_volume_m3": puddle} if t_row == s["t"] else None)
             s["loop_s"] = loop_before + time.perf_counter() - loop_start
             s["assembly_s"], s["solve_s"], s["newton_iterations"] = timers.assembly_s, timers.solve_s, timers.newton_iterations
             s["factorizations"] = timers.factorizations

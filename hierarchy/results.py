@@ -13,12 +13,40 @@ through the checkpoint callables handed to them in :class:`RunOptions`.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 
 from .case import Case
+
+
+class StopRequested(Exception):
+    """Raised inside a model when a callback asked the run to stop; the model
+    returns what it has computed so far (``completed = False``,
+    ``diagnostics["stopped_by_callback_s"]``)."""
+
+
+@dataclass(frozen=True)
+class RunState:
+    """What a callback sees while a model runs (py-pde's trackers are the model).
+
+    ``time`` and ``end_time`` in simulated seconds; ``values`` holds the latest
+    observables under the names of ``timeseries.csv`` (``center_displacement_m``,
+    ``max_displacement_m``, ``absorbed_volume_m3``, ``puddle_volume_m3``; SI)
+    where the model has them at that instant.
+    """
+
+    model: str
+    time: float
+    end_time: float
+    values: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def fraction(self) -> float:
+        """Share of the simulated time done, 0..1."""
+        return min(1.0, self.time / self.end_time) if self.end_time > 0 else 1.0
 
 
 @dataclass
@@ -29,7 +57,10 @@ class RunOptions:
     returns the last stored object or ``None``. A model calls ``save`` every
     ``checkpoint_interval_s`` of wall time (and at output times) and, when
     ``resume`` is set, starts from ``load_checkpoint()`` if it is not ``None``.
-    ``progress(t, t_end)`` is called as simulated time advances.
+    Models call :meth:`report` as simulated time advances (the FE after every
+    step, level 2 at its stops, level 1 once at the end: its whole run is one
+    compiled call); it calls ``progress(t, t_end)`` and ``callback(state)``, and
+    a callback that returns ``False`` stops the run (:class:`StopRequested`).
     """
 
     resume: bool = False
@@ -37,6 +68,17 @@ class RunOptions:
     load_checkpoint: Callable[[], Any] | None = None
     checkpoint_interval_s: float = 30.0
     progress: Callable[[float, float], None] | None = None
+    callback: Callable[[RunState], bool | None] | None = None
+
+    def report(self, model: str, time: float, end_time: float, values: Mapping[str, float] | None = None) -> None:
+        """Tell the progress display and the callback where the run is;
+        raises :class:`StopRequested` when the callback returns ``False``."""
+        if self.progress is not None:
+            self.progress(time, end_time)
+        if self.callback is not None:
+            state = RunState(model, float(time), float(end_time), dict(values or {}))
+            if self.callback(state) is False:
+                raise StopRequested(f"stopped by the callback at t = {time:g} s")
 
 
 @dataclass
@@ -112,3 +154,90 @@ class RunResult:
             return float("nan")
         scale = max(abs(inflow), abs(self.absorbed_volume[-1]), 1e-300)
         return abs(self.absorbed_volume[-1] - inflow) / scale
+
+    # ---- what the result says, by name --------------------------------------
+    # time series: RunResult attribute -> variable name (the names of
+    # timeseries.csv and of the sweep datasets' ``series_<name>`` variables)
+    SERIES = {
+        "center_displacement": "center_displacement_m",
+        "max_displacement": "max_displacement_m",
+        "absorbed_volume": "absorbed_volume_m3",
+        "puddle_volume": "puddle_volume_m3",
+        "wet": "wet",
+    }
+
+    def final_values(self) -> dict:
+        """The model's end-of-run numbers under their ``summary.json`` names
+        (SI units, given by the suffix: ``_m``, ``_m3``, ``_s``)."""
+        return {
+            "shape": self.shape,
+            "temporal_regime": self.temporal_regime,
+            "end_time_s": float(self.times[-1]),
+            "center_displacement_m": float(self.center_displacement[-1]),
+            "max_displacement_m": float(self.max_displacement[-1]),
+            "dispensed_volume_m3": self.dispensed_volume,
+            "absorbed_volume_m3": float(self.absorbed_volume[-1]),
+            "puddle_volume_m3": float(self.puddle_volume[-1]),
+            "mass_balance_error": self.mass_balance_error,
+            "final_mean_J": self.final_mean_J,
+            "final_min_J": self.final_min_J,
+            "final_max_J": self.final_max_J,
+            "train_end_max_displacement_m": self.train_end_max_displacement,
+            "wall_time_s": self.wall_time_s,
+            "compile_time_s": self.compile_time_s,
+            "steps": self.steps,
+        }
+
+    def to_xarray(self):
+        """The result as an :class:`xarray.Dataset`.
+
+        Variables carry the names a sweep dataset uses (``dropswell sweep``):
+        the end-of-run numbers of :meth:`final_values` as scalars,
+        ``series_<name>`` over ``time`` (s), and the top-surface profiles as
+        ``profile_r_m`` / ``profile_z_m`` over (``output_time``,
+        ``profile_node``), NaN-padded. Every variable has a ``units``
+        attribute (SI; "1" for dimensionless). The case is in the attributes
+        (``case_json``, SI).
+        """
+        import json
+
+        import xarray as xr
+
+        data_vars = {}
+        for name, value in self.final_values().items():
+            data_vars[name] = ((), value)
+        times = np.asarray(self.times, dtype=float)
+        for attribute, name in self.SERIES.items():
+            values = np.asarray(getattr(self, attribute), dtype=float)
+            data_vars[f"series_{name}"] = (("time",), values)
+        coords = {"time": ("time", times, {"units": "s", "long_name": "simulated time"})}
+        if self.profiles:
+            out_times = sorted(self.profiles)
+            nodes = max(len(self.profiles[t][0]) for t in out_times)
+            r = np.full((len(out_times), nodes), np.nan)
+            z = np.full((len(out_times), nodes), np.nan)
+            for k, t in enumerate(out_times):
+                rk, zk = (np.asarray(v, dtype=float) for v in self.profiles[t])
+                r[k, : rk.size], z[k, : zk.size] = rk, zk
+            data_vars["profile_r_m"] = (("output_time", "profile_node"), r)
+            data_vars["profile_z_m"] = (("output_time", "profile_node"), z)
+            coords["output_time"] = ("output_time", np.asarray(out_times, float), {"units": "s"})
+        dataset = xr.Dataset(data_vars, coords=coords, attrs={
+            "model": self.model,
+            "model_note": self.model_note,
+            "case_name": self.case.name,
+            "case_json": json.dumps(self.case.to_dict(), sort_keys=True, default=str),
+            "completed": int(self.completed),
+            "instability": json.dumps(self.instability, default=str) if self.instability else "",
+        })
+        for name in dataset.data_vars:
+            dataset[name].attrs["units"] = _unit_of(name)
+        return dataset
+
+
+def _unit_of(name: str) -> str:
+    """SI unit from the variable's name suffix ("1" for numbers without one)."""
+    for suffix, unit in (("_m3", "m^3"), ("_m", "m"), ("_s", "s")):
+        if name.endswith(suffix):
+            return unit
+    return "1"

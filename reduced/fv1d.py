@@ -34,7 +34,7 @@ import numpy as np
 
 from hierarchy.case import Case
 from hierarchy.errors import InputError, SolverError
-from hierarchy.results import RunOptions, RunResult
+from hierarchy.results import RunOptions, RunResult, StopRequested
 from hierarchy.shape import classify_shape
 
 from . import fv1d_kernels as kernels
@@ -511,8 +511,13 @@ def simulate(case: Case, options: RunOptions = RunOptions()) -> RunResult:
             raise SolverError(_failure_message(retry), time_reached=float(retry.state[0]), state=partial)
         solution = retry
     result = _result(case, solution, compile_time, completed=True)
-    if options.progress is not None:
-        options.progress(case.run.duration, case.run.duration)
     if options.save_checkpoint is not None:
         options.save_checkpoint(result)
+    final = {"center_displacement_m": float(result.center_displacement[-1]),
+             "max_displacement_m": float(result.max_displacement[-1]),
+             "absorbed_volume_m3": float(result.absorbed_volume[-1]), "puddle_volume_m3": float(result.puddle_volume[-1])}
+    try:  # the whole run is one compiled call: the callback sees its end only
+        options.report(MODEL, case.run.duration, case.run.duration, final)
+    except StopRequested:
+        pass
     return result

@@ -41,7 +41,7 @@ import numpy as np
 from hierarchy import constitutive as law
 from hierarchy.case import Case
 from hierarchy.errors import InputError, SolverError
-from hierarchy.results import Field2D, RunOptions, RunResult
+from hierarchy.results import Field2D, RunOptions, RunResult, StopRequested
 from hierarchy.shape import classify_shape
 
 from . import fv2d_kernels as kernels
@@ -249,11 +249,17 @@ def run_problem(problem: Problem, options: RunOptions | None = None, run: _Run |
         run.snapshots[t_stop] = run.J.copy()
         run.next_stop += 1
         if options is not None:
-            if options.progress is not None:
-                options.progress(t_stop, problem.t_end)
             if options.save_checkpoint is not None:
                 options.save_checkpoint(run)
+            options.report(MODEL, t_stop, problem.t_end, _latest_values(run))
     return run.solution()
+
+
+def _latest_values(run: _Run) -> dict:
+    """The last history row under the names of timeseries.csv (for callbacks)."""
+    row = run.hist[int(run.counters[kernels.CNT_ROWS]) - 1]
+    return {"center_displacement_m": float(row[kernels.COL_UC]), "max_displacement_m": float(row[kernels.COL_UMAX]),
+            "absorbed_volume_m3": float(row[kernels.COL_V])}
 
 
 def _failure_message(solution: Solution) -> str:
@@ -566,8 +572,13 @@ def simulate(case: Case, options: RunOptions = RunOptions()) -> RunResult:
         stored = options.load_checkpoint()
         if isinstance(stored, _Run) and stored.problem.t_end == problem.t_end:
             run = stored
+    run = run or _Run(problem)
     try:
         solution = run_problem(problem, options, run)
+    except StopRequested:
+        result = _result(case, run.solution(), compile_time, completed=False)
+        result.diagnostics["stopped_by_callback_s"] = float(run.state[kernels.ST_T])
+        return result
     except SolverError as error:
         if isinstance(error.state, Solution):
             error.state = _result(case, error.state, compile_time, completed=False)

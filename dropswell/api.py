@@ -1,0 +1,106 @@
+"""The Python API: what a notebook needs, without the command line.
+
+>>> import dropswell as ds
+>>> case = ds.load_case("seed-disc", material="pdms33-hexane-calibrated", **{"train.count": 10})
+>>> result = ds.simulate(case, model="fv1d")
+>>> data = result.to_xarray()                      # doctest: +SKIP
+>>> ds.plot.profiles(result, ax=ax)                # doctest: +SKIP
+
+Cases are the same objects the command line builds (:mod:`hierarchy.case`);
+models are selected by the names of ``dropswell run --model``. Quantities with
+units are strings (``"2 mm"``) or bare SI numbers, exactly as in case files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from hierarchy.case import Case, apply_overrides, build_case, raw_case
+from hierarchy.results import RunOptions, RunResult, RunState
+
+DEFAULT_MODEL = "fv2d"  # the most accurate model that finishes a preset within seconds
+
+
+def _toml_text(value) -> str:
+    """A value as ``--set`` parses it (TOML syntax: strings quoted)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_text(v) for v in value) + "]"
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def load_case(source: str = "seed-disc", *, material: str | None = None, overrides=(), **changes) -> Case:
+    """A validated case from a preset name or a TOML file.
+
+    Parameters
+    ----------
+    source
+        Case preset (``dropswell presets`` lists them) or path to a case file.
+    material
+        Material preset replacing the case's material (e.g.
+        ``"pdms33-hexane-calibrated"``); other material keys can still be set.
+    overrides
+        ``--set`` style strings, e.g. ``["sample.thickness=2 mm"]``.
+    **changes
+        Dotted keys with values, e.g. ``**{"train.count": 10,
+        "sample.thickness": "2 mm"}``; strings with units or bare SI numbers.
+
+    Returns
+    -------
+    Case
+        Raises :class:`hierarchy.errors.InputError` (field, value, what was
+        expected) on bad input.
+    """
+    raw, name = raw_case(source)
+    texts = []
+    if material is not None:
+        texts.append(f"material.preset={_toml_text(material)}")
+    texts.extend(overrides)
+    texts.extend(f"{key}={_toml_text(value)}" for key, value in changes.items())
+    if material is not None:
+        # a material preset replaces the whole material table of the case
+        raw = dict(raw)
+        raw["material"] = {}
+    return build_case(apply_overrides(raw, texts), name)
+
+
+def simulate(case: Case, model: str = DEFAULT_MODEL, *, callback: Callable[[RunState], bool | None] | None = None,
+             options: RunOptions | None = None) -> RunResult:
+    """Run ``case`` with ``model`` (``"fv1d"``, ``"fv2d"``, ``"fe"`` or ``"fipy1d"``).
+
+    Parameters
+    ----------
+    case
+        From :func:`load_case` (or :func:`hierarchy.case.load_case`).
+    model
+        Level 1 ``"fv1d"`` (milliseconds; the column under the footprint),
+        level 2 ``"fv2d"`` (seconds; the default), level 3 ``"fe"`` (the
+        reference; a minute), ``"fipy1d"`` (the FiPy twin of level 1).
+    callback
+        Called with a :class:`hierarchy.results.RunState` (simulated time, end
+        time, latest observables) as the run advances: after every FE step, at
+        every output stop of level 2, at the end of level 1. Return ``False``
+        to stop early: the result then holds what was computed
+        (``completed = False``, ``diagnostics["stopped_by_callback_s"]``).
+        Use it for progress bars, for storing intermediate values, or to stop
+        once a quantity crosses a threshold.
+    options
+        Checkpoint hooks etc. (:class:`hierarchy.results.RunOptions`); its
+        ``callback`` is replaced by ``callback`` when that is given.
+
+    Returns
+    -------
+    RunResult
+        Time series, profiles, end-of-run numbers; ``result.to_xarray()`` turns
+        it into a dataset. Raises :class:`hierarchy.errors.SolverError` (last
+        good state in ``.state``) when the solver gives up.
+    """
+    from .runner import model_module
+
+    options = options if options is not None else RunOptions()
+    if callback is not None:
+        options.callback = callback
+    return model_module(model).simulate(case, options)
