@@ -12,7 +12,6 @@ import importlib
 import json
 import os
 import pickle
-import sys
 from pathlib import Path
 
 from hierarchy.case import Case
@@ -28,7 +27,7 @@ MODELS = {
     "fipy1d": "reduced.fipy_twin",
 }
 # bump a model's number when its results change, so sweeps recompute
-MODEL_VERSIONS = {"fv1d": 4, "fv2d": 5, "fe": 5, "fipy1d": 4}  # bumped with every change of results (fe: Q2/Q1, J-linear ramp, radial size cap; fv2d: elastic closure, 2026-12-14)
+MODEL_VERSIONS = {"fv1d": 4, "fv2d": 5, "fe": 6, "fipy1d": 4}  # bumped with every change of results (fe: Q2/Q1, J-linear ramp, radial size cap; fv2d: elastic closure, 2026-12-14)
 CHECKPOINT = "checkpoint.pkl"
 
 
@@ -86,22 +85,6 @@ def summarize(case: Case, model: str) -> dict:
     return build_summary(simulate(case, model))
 
 
-def _progress_bar(case: Case):
-    """A tqdm bar on a terminal (simulated seconds), nothing otherwise."""
-    if not sys.stderr.isatty():
-        return None, lambda: None
-    from tqdm import tqdm
-
-    bar = tqdm(total=float(case.run.duration), unit="s(sim)", desc="simulating", leave=False,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} s simulated [{elapsed}<{remaining}]")
-
-    def update(t, t_end):
-        bar.n = min(float(t), bar.total)
-        bar.refresh()
-
-    return update, bar.close
-
-
 def _atomic_pickle(path: Path, obj) -> None:
     tmp = path.with_suffix(".tmp")
     with open(tmp, "wb") as handle:
@@ -142,7 +125,12 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
                              "a checkpoint of the same case and model (this one belongs to another run)")
         return stored["state"]
 
-    update, close = _progress_bar(case) if progress else (None, lambda: None)
+    if progress:
+        from .progress import progress_display
+
+        update, close = progress_display(f"dropswell run {case.name} --model {model}", case.run.duration)
+    else:
+        update, close = None, lambda: None
     options = RunOptions(resume=resume, save_checkpoint=save, load_checkpoint=load, progress=update)
     level0 = classify(case)
     try:

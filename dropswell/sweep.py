@@ -56,7 +56,7 @@ import numpy as np
 
 from hierarchy.case import TABLES, Case, apply_overrides, build_case, raw_case
 from hierarchy.errors import InputError, SolverError
-from hierarchy.results import RunResult
+from hierarchy.results import SERIES as RESULT_SERIES
 
 SWEEP_KEYS = ("base", "model", "set", "description", "sweep")
 RANGE_KEYS = ("start", "stop", "num", "spacing")
@@ -67,7 +67,7 @@ POINTS_DIR = "points"
 # variables that differ between two runs of the same point (timings): compare datasets without them
 TIMING_VARIABLES = ("wall_time_s", "compile_time_s", "elapsed_s")
 # series stored per point (RunResult attribute -> dataset variable)
-SERIES = RunResult.SERIES
+SERIES = RESULT_SERIES
 SCHEDULER_TIMEOUT_S = 20.0  # connecting to --scheduler ADDR
 MAX_UNION_TIMES = 4000  # above this many distinct times the series are resampled on a uniform grid
 

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from hierarchy.regime import droplet_quantum
+from hierarchy.regime import simulated_regime as regime_rule
 from hierarchy.results import RunResult
 from hierarchy.shape import classify_shape
 
-from .solver import NONUNIFORM_QUANTIZED
+from .solver import EMPTY_TOLERANCE
 
 MODEL_NOTE = (
     "level 3: scikit-fem axisymmetric u-mu (Taylor-Hood Q2/Q1), large deformation, Newton with exact "
@@ -15,25 +17,26 @@ MODEL_NOTE = (
 )
 
 
-def simulated_regime(state) -> str:
-    """flooding: the puddle never emptied before an arrival or the train end;
-    quantized: it always had, and the swelling was nearly uniform then
-    ((J_max - J_min)/(J_mean - J0) <= NONUNIFORM_QUANTIZED); matched otherwise."""
-    emptied = state["emptied"]
-    if not emptied:
-        return "matched"
-    if not any(emptied) and not state["puddle_emptied_at"]:
-        return "flooding"
-    spread = state["nonuniform_before_arrival"]
-    if all(emptied) and all(v <= NONUNIFORM_QUANTIZED for v in spread):
-        return "quantized"
-    return "matched"
+def simulated_regime(case, state) -> tuple[str, dict]:
+    """The rule of :mod:`hierarchy.regime` on the whole sample (quantum
+    ``V_d J0 / V_ref``); for continuous and bath contact the reported puddle,
+    dispensed - absorbed, plays ``q`` (empty within EMPTY_TOLERANCE droplets)."""
+    train = case.train
+    train_end = min(train.end_time, case.run.duration)
+    arrivals = [t for t in train.arrival_times if t <= case.run.duration]
+    if train.contact == "puddle":
+        emptied = state["puddle_emptied_at"]
+    else:
+        emptied = [row[0] for row in state["rows"] if row[4] <= EMPTY_TOLERANCE * train.droplet_volume]
+    spreads = list(state["spread_before_arrival"])[: len(arrivals)]
+    spreads += [float("nan")] * (len(arrivals) - len(spreads))  # a partial run: unknown = not uniform
+    quantum = droplet_quantum(train.droplet_volume, case.material.reference_swelling, case.sample.reference_volume)
+    return regime_rule(arrivals, train_end, emptied, spreads, quantum)
 
 
 def build_result(problem, integrator, completed=True) -> RunResult:
     s = integrator.state
     case = problem.case
-    rows = np.array(s["rows"], dtype=object)
     times = np.array([r[0] for r in s["rows"]], dtype=float)
     col = lambda k: np.array([r[k] for r in s["rows"]], dtype=float)  # noqa: E731
     J = s["J_q"]
@@ -46,6 +49,7 @@ def build_result(problem, integrator, completed=True) -> RunResult:
     shape = classify_shape(tr, tz, sr, sz, case.sample.radius, case.sample.thickness)
     t = integrator.timers
     loop = s["loop_s"]
+    regime, regime_details = simulated_regime(case, s)
     diagnostics = {
         "dofs": int(d.n), "displacement_dofs": int(d.n_u), "mu_dofs": int(d.n_m),
         "elements": int(problem.section.mesh.t.shape[1]),
@@ -62,9 +66,8 @@ def build_result(problem, integrator, completed=True) -> RunResult:
         "time_tolerance": float(integrator.rtol),
         "puddle_emptied_at_s": list(map(float, s["puddle_emptied_at"])),
         "stability_checks": s["stability_checks"],
-        "nonuniformity_before_arrivals": list(map(float, s["nonuniform_before_arrival"])),
+        "regime": regime_details,
     }
-    del rows
     train_end = s["train_end_max"] if s["train_end_max"] is not None else problem.surface.max_displacement(s["x"])
     return RunResult(
         model="fe",
@@ -81,7 +84,7 @@ def build_result(problem, integrator, completed=True) -> RunResult:
         final_min_J=float(J.min()),
         final_max_J=float(J.max()),
         train_end_max_displacement=float(train_end),
-        temporal_regime=simulated_regime(s),
+        temporal_regime=regime,
         shape=shape,
         wall_time_s=float(loop + problem.setup_s),
         compile_time_s=0.0,

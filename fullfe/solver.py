@@ -53,7 +53,6 @@ DEFAULT_TIME_TOLERANCE = 1e-3  # backward Euler; the column study in docs/parts/
 REJECT_ERROR = 3.0
 EMPTY_TOLERANCE = 1e-9  # of V_d, puddle emptying instant
 MAX_EMPTY_ITERATIONS = 40
-NONUNIFORM_QUANTIZED = 0.1  # (J_max - J_min)/(J_mean - J0) below this before an arrival: "nearly uniform"
 
 
 class Problem:
@@ -120,7 +119,7 @@ class Integrator:
             "wet": False, "wet_since": 0.0, "J_start": None,
             "puddle": 0.0, "dispensed": 0.0, "inflow": 0.0,
             "next_arrival": 0, "event_index": 0, "steps": 0, "rejected": 0, "cuts_total": 0,
-            "rows": [], "profiles": {}, "fields": [], "emptied": [], "nonuniform_before_arrival": [],
+            "rows": [], "profiles": {}, "fields": [], "spread_before_arrival": [],
             "train_end_max": None, "instability": None, "stability_checks": [],
             "newton_iterations": 0, "factorizations": 0, "assembly_s": 0.0, "solve_s": 0.0, "loop_s": 0.0,
             "shape_profile": None, "puddle_emptied_at": [],
@@ -155,15 +154,10 @@ class Integrator:
         return boundary.ramped_potential(s["J_start"], self.p.J_wet, frac, self.case.material)
 
     def _regime_sample(self):
-        """Before each arrival k >= 1 and at the end of the train: was the
-        previous droplet absorbed, and how non-uniform is the swelling?"""
-        s, train = self.state, self.case.train
-        J = s["J_q"]
-        mean = self.p.disc.volume_integral(J) / self.p.disc.volume_integral(np.ones_like(J))
-        excess = mean - self.case.material.reference_swelling
-        spread = (float(J.max()) - float(J.min())) / excess if excess > 0 else math.inf
-        s["nonuniform_before_arrival"].append(spread)
-        s["emptied"].append(bool(self._puddle_volume() <= EMPTY_TOLERANCE * train.droplet_volume))
+        """Before each arrival k >= 1 and at the end of the train: the spread
+        max J - min J of the swelling (for hierarchy.regime)."""
+        J = self.state["J_q"]
+        self.state["spread_before_arrival"].append(float(J.max()) - float(J.min()))
 
     def _arrivals_at(self, t):
         """Droplets landing at time t (within round-off)."""

@@ -13,13 +13,25 @@ through the checkpoint callables handed to them in :class:`RunOptions`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 
 from .case import Case
+
+
+# time series: RunResult attribute -> variable name (the names of
+# timeseries.csv and of the sweep datasets' ``series_<name>`` variables)
+SERIES = MappingProxyType({
+    "center_displacement": "center_displacement_m",
+    "max_displacement": "max_displacement_m",
+    "absorbed_volume": "absorbed_volume_m3",
+    "puddle_volume": "puddle_volume_m3",
+    "wet": "wet",
+})
 
 
 class StopRequested(Exception):
@@ -156,16 +168,6 @@ class RunResult:
         return abs(self.absorbed_volume[-1] - inflow) / scale
 
     # ---- what the result says, by name --------------------------------------
-    # time series: RunResult attribute -> variable name (the names of
-    # timeseries.csv and of the sweep datasets' ``series_<name>`` variables)
-    SERIES = {
-        "center_displacement": "center_displacement_m",
-        "max_displacement": "max_displacement_m",
-        "absorbed_volume": "absorbed_volume_m3",
-        "puddle_volume": "puddle_volume_m3",
-        "wet": "wet",
-    }
-
     def final_values(self) -> dict:
         """The model's end-of-run numbers under their ``summary.json`` names
         (SI units, given by the suffix: ``_m``, ``_m3``, ``_s``)."""
@@ -207,7 +209,7 @@ class RunResult:
         for name, value in self.final_values().items():
             data_vars[name] = ((), value)
         times = np.asarray(self.times, dtype=float)
-        for attribute, name in self.SERIES.items():
+        for attribute, name in SERIES.items():
             values = np.asarray(getattr(self, attribute), dtype=float)
             data_vars[f"series_{name}"] = (("time",), values)
         coords = {"time": ("time", times, {"units": "s", "long_name": "simulated time"})}

@@ -34,6 +34,8 @@ import numpy as np
 
 from hierarchy.case import Case
 from hierarchy.errors import InputError, SolverError
+from hierarchy.regime import droplet_quantum
+from hierarchy.regime import simulated_regime as regime_rule
 from hierarchy.results import RunOptions, RunResult, StopRequested
 from hierarchy.shape import classify_shape
 
@@ -54,9 +56,6 @@ FIRST_STEP_FRACTION = 1e-3
 GROWTH_MAX = 4.0
 TOP_CELLS_PER_DROPLET_LAYER = 20.0
 MAX_STEPS = 400_000
-# simulated regime: the layer counts as "nearly uniform" before the next
-# droplet when max J - min J is below this fraction of one droplet's quantum
-UNIFORM_FRACTION = 0.1
 
 MODES = {"puddle": kernels.PUDDLE, "continuous": kernels.CONTINUOUS, "bath": kernels.BATH, "insulated": kernels.INSULATED}
 
@@ -334,61 +333,34 @@ def problem_from_case(case: Case) -> ColumnProblem:
 
 
 def simulated_regime(case: Case, solution: ColumnSolution) -> tuple[str, dict]:
-    """Temporal regime from the simulation (rule in docs/parts/fv1d.md):
-
-    * ``flooding``: the puddle never empties during the train
-      ``[0, count * period)``;
-    * ``quantized``: every droplet is absorbed before the next lands (the last
-      before ``count * period``) and, at each of those instants, the column is
-      nearly uniform: ``max J - min J <= UNIFORM_FRACTION * dJ`` with ``dJ`` one
-      droplet's quantum ``V_d J0 / (A H)``;
-    * ``matched`` otherwise.
-
-    For ``continuous`` and ``bath`` contact the reported puddle
-    ``dispensed - absorbed`` plays the role of ``q``.
-    """
+    """Temporal regime from the simulation: the rule of :mod:`hierarchy.regime`
+    on the column, whose quantum is one droplet spread over the column
+    ``V_d J0 / (A H)``. For ``continuous`` and ``bath`` contact the reported
+    puddle ``dispensed - absorbed`` plays the role of ``q``."""
     train = case.train
     times = solution.times
     flags = solution.flags
     area = column_area(case)
-    J0 = case.material.reference_swelling
-    quantum = train.droplet_volume * J0 / (area * case.sample.thickness)
+    quantum = droplet_quantum(train.droplet_volume, case.material.reference_swelling, area * case.sample.thickness)
     train_end = min(train.end_time, case.run.duration)
     arrivals = [t for t in train.arrival_times if t <= case.run.duration]
-    bounds = arrivals[1:] + [train_end]
     if train.contact == "puddle":
         empty_times = times[(flags & kernels.FLAG_EMPTIED) != 0]
     else:
         dispensed = train.droplet_volume * np.searchsorted(np.asarray(arrivals), times, side="right")
         reported = dispensed - area * solution.displacement
         empty_times = times[reported <= 0.0]
-    absorbed_in_period = []
     spreads = []
-    for t_k, t_next in zip(arrivals, bounds):
-        absorbed_in_period.append(bool(np.any((empty_times > t_k) & (empty_times <= t_next))))
+    for t_next in arrivals[1:] + [train_end]:
         before = np.nonzero(np.isclose(times, t_next, rtol=0, atol=1e-12 * max(t_next, 1.0))
                             & ((flags & (kernels.FLAG_BEFORE_ARRIVAL | kernels.FLAG_OUTPUT | kernels.FLAG_STEP
                                          | kernels.FLAG_EMPTIED)) != 0))[0]
         if before.size:
             row = solution.history[before[0]]
-            spreads.append(float(row[kernels.COL_JMAX] - row[kernels.COL_JMIN]) / quantum)
+            spreads.append(float(row[kernels.COL_JMAX] - row[kernels.COL_JMIN]))
         else:
             spreads.append(float("nan"))
-    emptied_any = bool(np.any(empty_times < train_end))
-    if not emptied_any:
-        regime = "flooding"
-    elif all(absorbed_in_period) and all(s <= UNIFORM_FRACTION for s in spreads):
-        regime = "quantized"
-    else:
-        regime = "matched"
-    details = {
-        "droplets_absorbed_before_next": int(sum(absorbed_in_period)),
-        "droplets": len(arrivals),
-        "max_spread_before_next_over_quantum": float(np.nanmax(spreads)) if spreads else float("nan"),
-        "uniform_fraction": UNIFORM_FRACTION,
-        "quantum_J": quantum,
-    }
-    return regime, details
+    return regime_rule(arrivals, train_end, empty_times, spreads, quantum)
 
 
 def _surface_parts(case: Case, u: float):

@@ -41,6 +41,8 @@ import numpy as np
 from hierarchy import constitutive as law
 from hierarchy.case import Case
 from hierarchy.errors import InputError, SolverError
+from hierarchy.regime import droplet_quantum
+from hierarchy.regime import simulated_regime as regime_rule
 from hierarchy.results import Field2D, RunOptions, RunResult, StopRequested
 from hierarchy.shape import classify_shape
 
@@ -59,7 +61,6 @@ DEFAULT_TOLERANCE = 2e-4
 FIRST_STEP_FRACTION = 1e-3
 GROWTH_MAX = 4.0
 MAX_STEPS = 200_000
-UNIFORM_FRACTION = 0.1  # simulated regime, as level 1
 # droplet contact: the top cell at resolution 1 is at most 1/TOP_CELLS_PER_DROPLET_LAYER
 # of the reference thickness that holds one droplet at the surface swelling
 # (level 1 uses 20; 10 keeps the 2-D Newton systems small, see docs/parts/fv2d.md)
@@ -425,48 +426,26 @@ def model_note(case: Case) -> str:
 
 
 def simulated_regime(case: Case, solution: Solution) -> tuple[str, dict]:
-    """The level-1 rule on the whole sample (docs/parts/fv2d.md): flooding when
-    the puddle never empties during ``[0, count * period)``; quantized when
-    every droplet is absorbed before the next and then ``max J - min J <=
-    UNIFORM_FRACTION * V_d J0 / V_ref``; matched otherwise. For continuous and
-    bath contact the reported puddle ``dispensed - absorbed`` plays ``q``."""
+    """The rule of :mod:`hierarchy.regime` on the whole sample (quantum
+    ``V_d J0 / V_ref``). For continuous and bath contact the reported puddle
+    ``dispensed - absorbed`` plays ``q``."""
     train = case.train
     times = solution.times
     flags = solution.flags
     hist = solution.history
-    J0 = case.material.reference_swelling
-    quantum = train.droplet_volume * J0 / case.sample.reference_volume
+    quantum = droplet_quantum(train.droplet_volume, case.material.reference_swelling, case.sample.reference_volume)
     train_end = min(train.end_time, case.run.duration)
     arrivals = [t for t in train.arrival_times if t <= case.run.duration]
-    bounds = arrivals[1:] + [train_end]
     if train.contact == "puddle":
         empty_times = times[(flags & kernels.FLAG_EMPTIED) != 0]
     else:
         dispensed = train.droplet_volume * np.searchsorted(np.asarray(arrivals), times, side="right")
         empty_times = times[(dispensed - hist[:, kernels.COL_V]) <= 0.0]
-    absorbed = []
     spreads = []
-    for t_k, t_next in zip(arrivals, bounds):
-        absorbed.append(bool(np.any((empty_times > t_k) & (empty_times <= t_next))))
+    for t_next in arrivals[1:] + [train_end]:
         at = np.nonzero(np.isclose(times, t_next, rtol=0, atol=1e-12 * max(t_next, 1.0)))[0]
-        if at.size:
-            row = hist[at[0]]
-            spreads.append(float(row[kernels.COL_JMAX] - row[kernels.COL_JMIN]) / quantum)
-        else:
-            spreads.append(float("nan"))
-    if not np.any(empty_times < train_end):
-        regime = "flooding"
-    elif all(absorbed) and all(s <= UNIFORM_FRACTION for s in spreads):
-        regime = "quantized"
-    else:
-        regime = "matched"
-    return regime, {
-        "droplets_absorbed_before_next": int(sum(absorbed)),
-        "droplets": len(arrivals),
-        "max_spread_before_next_over_quantum": float(np.nanmax(spreads)) if spreads else float("nan"),
-        "uniform_fraction": UNIFORM_FRACTION,
-        "quantum_J": quantum,
-    }
+        spreads.append(float(hist[at[0], kernels.COL_JMAX] - hist[at[0], kernels.COL_JMIN]) if at.size else float("nan"))
+    return regime_rule(arrivals, train_end, empty_times, spreads, quantum)
 
 
 def _timeseries_rows(solution: Solution) -> np.ndarray:

@@ -1,0 +1,88 @@
+"""Progress of a long run on stderr: a tqdm bar on a terminal, plain lines
+elsewhere (a pipe, a log file, a batch job).
+
+Off a terminal a line is printed at most every ``interval_s`` seconds when the
+model reports (the FE after every step, level 2 at its stops), and a heartbeat
+thread prints one too when the model has been silent that long (a compiled
+segment runs without reporting), so a job is never silent for longer than
+``interval_s``. ``--quiet`` turns both off.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+DEFAULT_INTERVAL_S = 5.0
+
+
+class ProgressLines:
+    """``update(t, t_end)`` is the :class:`~hierarchy.results.RunOptions`
+    ``progress`` hook; ``close()`` stops the heartbeat. A context manager."""
+
+    def __init__(self, label: str, end_time: float, stream=None, interval_s: float = DEFAULT_INTERVAL_S):
+        self.label = label
+        self.end_time = float(end_time)
+        self.stream = stream if stream is not None else sys.stderr
+        self.interval_s = float(interval_s)
+        self.started = time.perf_counter()
+        self.last_line = self.started
+        self.simulated = 0.0
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._heartbeat, name="dropswell-progress", daemon=True)
+        self._thread.start()
+
+    def _line(self, note: str = "") -> None:
+        now = time.perf_counter()
+        share = 100.0 * self.simulated / self.end_time if self.end_time > 0 else 100.0
+        text = (f"{self.label}: t = {self.simulated:.4g} s of {self.end_time:.4g} s simulated ({share:.0f} %), "
+                f"{now - self.started:.0f} s elapsed{note}")
+        print(text, file=self.stream, flush=True)
+        self.last_line = now
+
+    def update(self, t: float, t_end: float) -> None:
+        with self._lock:
+            self.simulated, self.end_time = float(t), float(t_end)
+            if time.perf_counter() - self.last_line >= self.interval_s:
+                self._line()
+
+    def _heartbeat(self) -> None:
+        while not self._stop.wait(self.interval_s / 4.0):
+            with self._lock:
+                if time.perf_counter() - self.last_line >= self.interval_s:
+                    self._line(" (still running)")
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def tqdm_bar(label: str, end_time: float):
+    """A tqdm bar in simulated seconds (for a terminal): ``(update, close)``."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=float(end_time), unit="s(sim)", desc=label, leave=False,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} s simulated [{elapsed}<{remaining}]")
+
+    def update(t, t_end):
+        bar.n = min(float(t), bar.total)
+        bar.refresh()
+
+    return update, bar.close
+
+
+def progress_display(label: str, end_time: float, stream=None, interval_s: float = DEFAULT_INTERVAL_S):
+    """``(update, close)`` for a run: a bar on a terminal, lines otherwise."""
+    stream = stream if stream is not None else sys.stderr
+    if getattr(stream, "isatty", lambda: False)():
+        return tqdm_bar(label, end_time)
+    lines = ProgressLines(label, end_time, stream, interval_s)
+    return lines.update, lines.close
