@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 
+from hierarchy.errors import SolverError
 from hierarchy.results import RunOptions, StopRequested
 
 __all__ = ["simulate"]
@@ -24,7 +25,7 @@ def simulate(case, options: RunOptions | None = None):
     from hierarchy.sorption import check_positive_diffusivity
 
     from .result import build_result
-    from .solver import Integrator, Problem
+    from .solver import Integrator, IntegratorFailure, Problem
 
     options = options if options is not None else RunOptions()
     m = case.material
@@ -42,6 +43,9 @@ def simulate(case, options: RunOptions | None = None):
         integrator.fresh_state()
     try:
         integrator.run()
+    except IntegratorFailure as failure:
+        partial = build_result(problem, integrator, completed=False)
+        raise SolverError(str(failure), time_reached=failure.time_reached, state=partial) from None
     except StopRequested:
         result = build_result(problem, integrator, completed=False)
         result.diagnostics["stopped_by_callback_s"] = float(integrator.state["t"])

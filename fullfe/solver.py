@@ -41,6 +41,12 @@ from .mesh import build_mesh
 from .newton import Factorization, Timers, solve
 from .output import FieldSampler, SurfaceSampler, drained_stability
 
+
+class IntegratorFailure(SolverError):
+    """The integrator gave up (raised by :meth:`Integrator.run`); ``fullfe.simulate``
+    turns it into a :class:`SolverError` carrying the partial result (so the
+    integrator does not depend on the result module)."""
+
 MAX_CUTS = 8
 # Regularisation (DESIGN.md section 6: "a small viscosity"): a damping stress
 # (t_v/dt) G (F - F_old)/l0 added to the mechanics, t_v = VISCOUS_FRACTION R_d^2/D
@@ -393,10 +399,7 @@ class Integrator:
             info["r_m"], info["z_m"] = float(loc[0]) * self.p.L, float(loc[1]) * self.p.L
         if s["instability"] is None:
             s["instability"] = info
-        from .result import build_result  # noqa: PLC0415 (avoid an import cycle)
-
-        partial = build_result(self.p, self, completed=False)
-        raise SolverError(f"fe: {message}", time_reached=s["t"], state=partial)
+        raise IntegratorFailure(f"fe: {message}", time_reached=s["t"])
 
     # --------------------------------------------------------- checkpoints
     def checkpoint(self):
