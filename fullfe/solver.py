@@ -91,7 +91,7 @@ class Problem:
         return x
 
 
-def _events(case, ramp_s):
+def _events(case):
     train, run = case.train, case.run
     times = set(run.output_times) | {run.duration}
     times |= {t for t in train.arrival_times if t < run.duration}
@@ -109,10 +109,11 @@ class Integrator:
         num = case.numerics
         self.rtol = float(num.time_tolerance) if num.time_tolerance is not None else DEFAULT_TIME_TOLERANCE
         self.dt_max = float(num.max_time_step) if num.max_time_step is not None else case.run.duration / 8.0
-        self.events = _events(case, problem.ramp_s)
+        self.events = _events(case)
         self.timers = Timers()
         self.factor = Factorization()  # LU reused across Newton iterations and steps
         self.state = None
+        self._last_failure = None  # the last Newton failure's statistics (where it stalled)
 
     # ------------------------------------------------------------ state
     def fresh_state(self):
@@ -356,15 +357,13 @@ class Integrator:
         if case.train.contact == "continuous" and hit(case.train.end_time) and s["wet"]:
             self._wet(False)
         self._arrivals_at(t)
-        record = True  # a row at every accepted step (arrivals and output times included)
         train_end = min(case.train.end_time, case.run.duration)
         if s["train_end_max"] is None and t >= train_end * (1 - 1e-12):
             s["train_end_max"] = self.p.surface.max_displacement(s["x"])
             s["shape_profile"] = (self.p.surface.top_surface(s["x"]), self.p.surface.side_wall(s["x"]))
             self._regime_sample()
             self._check_stability("train end")
-        if record:
-            self._record_row()
+        self._record_row()  # a row at every accepted step (arrivals and output times included)
         for t_out in case.run.output_times:
             if hit(t_out) and t_out not in s["profiles"]:
                 s["profiles"][t_out] = self.p.surface.profile(s["x"])
@@ -390,7 +389,7 @@ class Integrator:
 
     def _fail(self, message):
         s = self.state
-        stats = getattr(self, "_last_failure", None)
+        stats = self._last_failure
         info = {"time_s": s["t"], "kind": "Newton stall", "reason": message}
         if stats is not None and stats.last_update_location is not None:
             dof = stats.last_update_location
