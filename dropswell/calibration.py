@@ -796,12 +796,9 @@ def _onset_status(theta, half_width):
 def fit_figure(result: dict, path, file_format: str | None = None) -> None:
     """Data against the fitted curve, with the curves at the interval's ends
     (``file_format``: matplotlib's format name when ``path`` has no telling suffix)."""
-    import matplotlib
+    from .plot import subplots
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax, ax_res) = plt.subplots(2, 1, figsize=(6.4, 5.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    fig, (ax, ax_res) = subplots(2, 1, figsize=(6.4, 5.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     if "onset_time_s" in result:
         h = np.asarray(result["thickness_m"])
         hh = np.linspace(0, h.max() * 1.1, 100)
@@ -830,7 +827,4 @@ def fit_figure(result: dict, path, file_format: str | None = None) -> None:
     ax.set_title(f"{result['geometry']}: D = {result['D']:.3g} [{result['ci95'][0]:.3g}, {result['ci95'][1]:.3g}] m^2/s", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=110, format=file_format)
-    finally:
-        plt.close(fig)
+    fig.savefig(path, dpi=110, format=file_format)

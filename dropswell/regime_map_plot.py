@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .plot import new_figure
+
 REGIME_COLOURS = {"flooding": "#4477aa", "matched": "#ee9944", "quantized": "#44aa66"}
 FAILED_COLOUR = "#bbbbbb"
 SHAPE_COLOURS = {"uniform": "#d9d9d9", "mushroom": "#c2a5cf", "mesa": "#fdb863", "cap": "#7fcdbb",
@@ -18,12 +20,6 @@ CASE_WORDS = {
     "iv": "R_d >> δ, R_d << L", "v": "R_d ~ δ, R_d << L", "vi": "R_d << δ, R_d << L",
 }
 CASE_COLOURS = {"i": "#f2e6ff", "ii": "#e6f0ff", "iii": "#e6fff0", "iv": "#fff5e6", "v": "#ffe6e6", "vi": "#f5f5dc"}
-
-
-def _pyplot():
-    from matplotlib.figure import Figure  # no pyplot state: the library never picks a backend
-
-    return Figure
 
 
 def _outline():
@@ -84,7 +80,7 @@ def plot_temporal(dataset, path: Path, thresholds, marks) -> Path:
         codes[regime == name] = k
     cmap = ListedColormap([REGIME_COLOURS[n] for n in order] + [FAILED_COLOUR])
 
-    fig = _pyplot()(figsize=(8.6, 7.8), layout="constrained")
+    fig = new_figure(figsize=(8.6, 7.8), layout="constrained")
     ax = fig.subplots()
     x_edges, y_edges = _edges(periods), _edges(ta_row)
     ax.pcolormesh(x_edges, y_edges, codes.T, cmap=cmap, vmin=-0.5, vmax=3.5, shading="flat", rasterized=True)
@@ -162,7 +158,7 @@ def plot_geometric(dataset, path: Path, thresholds, marks) -> Path:
     x_lo = min(x_edges[0], *(m["width_ratio"] / 1.3 for m in marks))
     x_hi = max(x_edges[-1], *(m["width_ratio"] * 1.3 for m in marks))
     y_lo, y_hi = min(y_edges[0], thresholds.thin_ratio / 2), max(y_edges[-1], thresholds.thick_ratio * 2)
-    fig = _pyplot()(figsize=(8.8, 8.2), layout="constrained")
+    fig = new_figure(figsize=(8.8, 8.2), layout="constrained")
     ax = fig.subplots()
     level2 = bool(dataset.attrs.get("level2_available", 0)) and "raster_shape" in dataset
     handles = []

@@ -12,7 +12,6 @@ import importlib
 import json
 import os
 import pickle
-import sys
 from pathlib import Path
 
 from hierarchy.case import Case
@@ -28,7 +27,7 @@ MODELS = {
     "fipy1d": "reduced.fipy_twin",
 }
 # bump a model's number when its results change, so sweeps recompute
-MODEL_VERSIONS = {"fv1d": 4, "fv2d": 5, "fe": 5, "fipy1d": 4}  # bumped with every change of results (fe: Q2/Q1, J-linear ramp, radial size cap; fv2d: elastic closure, 2026-12-14)
+MODEL_VERSIONS = {"fv1d": 4, "fv2d": 5, "fe": 6, "fipy1d": 4}  # bumped with every change of results (fe: Q2/Q1, J-linear ramp, radial size cap; fv2d: elastic closure, 2026-12-14)
 CHECKPOINT = "checkpoint.pkl"
 
 
@@ -70,26 +69,11 @@ def build_summary(result: RunResult, level0: dict | None = None) -> dict:
         "software_version": __version__,
         "completed": result.completed,
         "case": case.to_dict(),
-        "temporal_regime": result.temporal_regime,
         "temporal_regime_level0": level0["temporal_regime"],
         "geometric_case": level0["geometric_case"],
         "timescales": level0["timescales"],
-        "shape": result.shape,
-        "end_time_s": float(result.times[-1]),
-        "center_displacement_m": float(result.center_displacement[-1]),
-        "max_displacement_m": float(result.max_displacement[-1]),
-        "dispensed_volume_m3": result.dispensed_volume,
-        "absorbed_volume_m3": float(result.absorbed_volume[-1]),
-        "puddle_volume_m3": float(result.puddle_volume[-1]),
-        "mass_balance_error": result.mass_balance_error,
-        "final_mean_J": result.final_mean_J,
-        "final_min_J": result.final_min_J,
-        "final_max_J": result.final_max_J,
+        **result.final_values(),
         "quantized_final_J": level0["quantized_final_J"],
-        "train_end_max_displacement_m": result.train_end_max_displacement,
-        "wall_time_s": result.wall_time_s,
-        "compile_time_s": result.compile_time_s,
-        "steps": result.steps,
         "instability": result.instability,
         "diagnostics": result.diagnostics,
     }
@@ -99,22 +83,6 @@ def build_summary(result: RunResult, level0: dict | None = None) -> dict:
 def summarize(case: Case, model: str) -> dict:
     """Run in memory and return the summary (for sweeps and tests)."""
     return build_summary(simulate(case, model))
-
-
-def _progress_bar(case: Case):
-    """A tqdm bar on a terminal (simulated seconds), nothing otherwise."""
-    if not sys.stderr.isatty():
-        return None, lambda: None
-    from tqdm import tqdm
-
-    bar = tqdm(total=float(case.run.duration), unit="s(sim)", desc="simulating", leave=False,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} s simulated [{elapsed}<{remaining}]")
-
-    def update(t, t_end):
-        bar.n = min(float(t), bar.total)
-        bar.refresh()
-
-    return update, bar.close
 
 
 def _atomic_pickle(path: Path, obj) -> None:
@@ -157,7 +125,12 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
                              "a checkpoint of the same case and model (this one belongs to another run)")
         return stored["state"]
 
-    update, close = _progress_bar(case) if progress else (None, lambda: None)
+    if progress:
+        from .progress import progress_display
+
+        update, close = progress_display(f"dropswell run {case.name} --model {model}", case.run.duration)
+    else:
+        update, close = None, lambda: None
     options = RunOptions(resume=resume, save_checkpoint=save, load_checkpoint=load, progress=update)
     level0 = classify(case)
     try:

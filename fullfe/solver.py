@@ -41,6 +41,12 @@ from .mesh import build_mesh
 from .newton import Factorization, Timers, solve
 from .output import FieldSampler, SurfaceSampler, drained_stability
 
+
+class IntegratorFailure(SolverError):
+    """The integrator gave up (raised by :meth:`Integrator.run`); ``fullfe.simulate``
+    turns it into a :class:`SolverError` carrying the partial result (so the
+    integrator does not depend on the result module)."""
+
 MAX_CUTS = 8
 # Regularisation (DESIGN.md section 6: "a small viscosity"): a damping stress
 # (t_v/dt) G (F - F_old)/l0 added to the mechanics, t_v = VISCOUS_FRACTION R_d^2/D
@@ -53,7 +59,6 @@ DEFAULT_TIME_TOLERANCE = 1e-3  # backward Euler; the column study in docs/parts/
 REJECT_ERROR = 3.0
 EMPTY_TOLERANCE = 1e-9  # of V_d, puddle emptying instant
 MAX_EMPTY_ITERATIONS = 40
-NONUNIFORM_QUANTIZED = 0.1  # (J_max - J_min)/(J_mean - J0) below this before an arrival: "nearly uniform"
 
 
 class Problem:
@@ -86,7 +91,7 @@ class Problem:
         return x
 
 
-def _events(case, ramp_s):
+def _events(case):
     train, run = case.train, case.run
     times = set(run.output_times) | {run.duration}
     times |= {t for t in train.arrival_times if t < run.duration}
@@ -104,10 +109,11 @@ class Integrator:
         num = case.numerics
         self.rtol = float(num.time_tolerance) if num.time_tolerance is not None else DEFAULT_TIME_TOLERANCE
         self.dt_max = float(num.max_time_step) if num.max_time_step is not None else case.run.duration / 8.0
-        self.events = _events(case, problem.ramp_s)
+        self.events = _events(case)
         self.timers = Timers()
         self.factor = Factorization()  # LU reused across Newton iterations and steps
         self.state = None
+        self._last_failure = None  # the last Newton failure's statistics (where it stalled)
 
     # ------------------------------------------------------------ state
     def fresh_state(self):
@@ -120,7 +126,7 @@ class Integrator:
             "wet": False, "wet_since": 0.0, "J_start": None,
             "puddle": 0.0, "dispensed": 0.0, "inflow": 0.0,
             "next_arrival": 0, "event_index": 0, "steps": 0, "rejected": 0, "cuts_total": 0,
-            "rows": [], "profiles": {}, "fields": [], "emptied": [], "nonuniform_before_arrival": [],
+            "rows": [], "profiles": {}, "fields": [], "spread_before_arrival": [],
             "train_end_max": None, "instability": None, "stability_checks": [],
             "newton_iterations": 0, "factorizations": 0, "assembly_s": 0.0, "solve_s": 0.0, "loop_s": 0.0,
             "shape_profile": None, "puddle_emptied_at": [],
@@ -155,15 +161,10 @@ class Integrator:
         return boundary.ramped_potential(s["J_start"], self.p.J_wet, frac, self.case.material)
 
     def _regime_sample(self):
-        """Before each arrival k >= 1 and at the end of the train: was the
-        previous droplet absorbed, and how non-uniform is the swelling?"""
-        s, train = self.state, self.case.train
-        J = s["J_q"]
-        mean = self.p.disc.volume_integral(J) / self.p.disc.volume_integral(np.ones_like(J))
-        excess = mean - self.case.material.reference_swelling
-        spread = (float(J.max()) - float(J.min())) / excess if excess > 0 else math.inf
-        s["nonuniform_before_arrival"].append(spread)
-        s["emptied"].append(bool(self._puddle_volume() <= EMPTY_TOLERANCE * train.droplet_volume))
+        """Before each arrival k >= 1 and at the end of the train: the spread
+        max J - min J of the swelling (for hierarchy.regime)."""
+        J = self.state["J_q"]
+        self.state["spread_before_arrival"].append(float(J.max()) - float(J.min()))
 
     def _arrivals_at(self, t):
         """Droplets landing at time t (within round-off)."""
@@ -335,8 +336,10 @@ class Integrator:
                 s["puddle"] = 0.0 if abs(s["puddle"]) <= EMPTY_TOLERANCE * case.train.droplet_volume else s["puddle"]
                 self._wet(False)
             self._after_step()
-            if self.options.progress is not None:
-                self.options.progress(s["t"], t_end)
+            t_row, center, top_max, absorbed, puddle, _ = s["rows"][-1]
+            self.options.report("fe", s["t"], t_end, {
+                "center_displacement_m": center, "max_displacement_m": top_max,
+                "absorbed_volume_m3": absorbed, "puddle_volume_m3": puddle} if t_row == s["t"] else None)
             s["loop_s"] = loop_before + time.perf_counter() - loop_start
             s["assembly_s"], s["solve_s"], s["newton_iterations"] = timers.assembly_s, timers.solve_s, timers.newton_iterations
             s["factorizations"] = timers.factorizations
@@ -354,15 +357,13 @@ class Integrator:
         if case.train.contact == "continuous" and hit(case.train.end_time) and s["wet"]:
             self._wet(False)
         self._arrivals_at(t)
-        record = True  # a row at every accepted step (arrivals and output times included)
         train_end = min(case.train.end_time, case.run.duration)
         if s["train_end_max"] is None and t >= train_end * (1 - 1e-12):
             s["train_end_max"] = self.p.surface.max_displacement(s["x"])
             s["shape_profile"] = (self.p.surface.top_surface(s["x"]), self.p.surface.side_wall(s["x"]))
             self._regime_sample()
             self._check_stability("train end")
-        if record:
-            self._record_row()
+        self._record_row()  # a row at every accepted step (arrivals and output times included)
         for t_out in case.run.output_times:
             if hit(t_out) and t_out not in s["profiles"]:
                 s["profiles"][t_out] = self.p.surface.profile(s["x"])
@@ -388,7 +389,7 @@ class Integrator:
 
     def _fail(self, message):
         s = self.state
-        stats = getattr(self, "_last_failure", None)
+        stats = self._last_failure
         info = {"time_s": s["t"], "kind": "Newton stall", "reason": message}
         if stats is not None and stats.last_update_location is not None:
             dof = stats.last_update_location
@@ -397,10 +398,7 @@ class Integrator:
             info["r_m"], info["z_m"] = float(loc[0]) * self.p.L, float(loc[1]) * self.p.L
         if s["instability"] is None:
             s["instability"] = info
-        from .result import build_result  # noqa: PLC0415 (avoid an import cycle)
-
-        partial = build_result(self.p, self, completed=False)
-        raise SolverError(f"fe: {message}", time_reached=s["t"], state=partial)
+        raise IntegratorFailure(f"fe: {message}", time_reached=s["t"])
 
     # --------------------------------------------------------- checkpoints
     def checkpoint(self):
