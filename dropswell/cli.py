@@ -4,11 +4,16 @@ Each command lives in ``dropswell/commands/<name>.py`` and defines ``HELP``,
 ``add_arguments(parser)`` and ``execute(args) -> dict | None`` (optionally
 ``render(result) -> str`` for text output and ``TAKES_CASE = True`` for the
 optional CASE argument with ``--set``). This module only wires them up and
-turns errors into exit statuses:
+turns errors into exit statuses. Warnings about the case
+(:func:`hierarchy.case.case_warnings`) go to stderr as ``dropswell CMD:
+warning: ...`` lines. A command may append callables to ``args.deferred``:
+optional files (figures, overlays) written *after* the result is printed, so
+a figure that cannot be written never loses a computed result. Exit statuses:
 
 * 0 success;
 * 2 bad input: one line on stderr naming the field, the value and what was
-  expected, no traceback;
+  expected, no traceback (an output path that cannot be written is bad input
+  too);
 * 3 solver failure: what failed and at what time (the runner has already kept
   the last good state).
 """
@@ -18,7 +23,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import math
 import sys
 
 COMMANDS = (
@@ -92,19 +96,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _jsonable(value):
-    """numpy scalars/arrays and non-finite floats -> plain JSON values."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if hasattr(value, "tolist"):
-        return _jsonable(value.tolist())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def _render(result: dict, indent: str = "") -> str:
     lines = []
     for key, value in result.items():
@@ -118,8 +109,15 @@ def _render(result: dict, indent: str = "") -> str:
     return "\n".join(lines)
 
 
+def _warn(command: str, messages) -> None:
+    for message in messages:
+        print(f"dropswell {command}: warning: {message}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
     from hierarchy.errors import InputError, SolverError
+
+    from .safe_io import OutputPathError, json_safe
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -127,16 +125,22 @@ def main(argv=None) -> int:
         parser.print_help()
         return 0
     module = args._module
+    args.deferred = []
+    args.warn = lambda messages: _warn(args.command, messages)
     try:
         if getattr(module, "TAKES_CASE", False):
-            from hierarchy.case import load_case
+            from hierarchy.case import case_warnings, load_case
             from hierarchy.presets import DEFAULT_CASE
 
             args.case_source = args.case or DEFAULT_CASE
             args.case = load_case(args.case_source, args.overrides)
+            args.warn(case_warnings(args.case))
         result = module.execute(args)
     except InputError as error:
         print(f"dropswell {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except OutputPathError as error:
+        print(f"dropswell {args.command}: error: output {error}", file=sys.stderr)
         return 2
     except SolverError as error:
         where = f" (last converged time {error.time_reached:.6g} s)" if error.time_reached is not None else ""
@@ -146,12 +150,18 @@ def main(argv=None) -> int:
         print(f"dropswell {args.command}: interrupted", file=sys.stderr)
         return 130
     if result is not None:
-        result = _jsonable(result)
+        result = json_safe(result)
         text = json.dumps(result) if getattr(args, "json", False) else getattr(module, "render", _render)(result)
         try:
-            print(text)
+            print(text, flush=True)
         except BrokenPipeError:  # e.g. piped into head: not an error of ours
             sys.stderr.close()
+    try:
+        for write in args.deferred:  # optional files, after the result is safe on stdout
+            write()
+    except OutputPathError as error:
+        print(f"dropswell {args.command}: error: output {error} (the result above was computed)", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -1,68 +1,88 @@
-"""Files of a run (DESIGN.md section 5): summary.json, timeseries.csv,
-profiles.csv, thickness_profiles.csv (1-D models), fields.xdmf (2-D models)
-and PNG figures. The only place that turns a RunResult into files."""
+"""Files of a run (docs/interface.md, "Outputs of dropswell run"): summary.json,
+timeseries.csv, profiles.csv, thickness_profiles.csv (1-D models),
+fields.xdmf (2-D models) and PNG figures. The only place that turns a
+RunResult into files; every file goes through :mod:`dropswell.safe_io`
+(temporary name, renamed on success), so a failure leaves the previous
+file as it was.
+
+Post-instability marking: when the result reports an ``instability`` with a
+time, every timeseries row at or after that time has ``post_instability = 1``
+(the state after a bifurcation on a mesh without a length scale is
+mesh-dependent: those numbers are not mesh-converged).
+"""
 
 from __future__ import annotations
 
 import contextlib
 import csv
-import json
-import math
+import io
 from pathlib import Path
 
 import numpy as np
 
 from hierarchy.results import RunResult
 
+from .safe_io import atomic_files, write_json, write_text
+
+# the contract's columns first and in this order; extensions after them
 TIMESERIES_COLUMNS = (
     "time_s", "center_displacement_m", "max_displacement_m", "absorbed_volume_m3", "puddle_volume_m3", "wet",
+    "post_instability",
 )
+# every file `dropswell run` may write into its directory (a directory holding
+# another run's files is cleaned of these before a new run writes there)
+RUN_FILES = ("summary.json", "timeseries.csv", "profiles.csv", "thickness_profiles.csv", "fields.xdmf", "fields.h5",
+             "timeseries.png", "profiles.png", "checkpoint.pkl")
 
 
-def _json_default(value):
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    return str(value)
-
-
-def _clean(value):
-    """NaN/inf -> None so summary.json stays valid JSON."""
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        value = float(value)
-        return value if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
+def instability_time(result: RunResult) -> float | None:
+    """Time of the first reported instability, None when there is none."""
+    info = result.instability
+    if not isinstance(info, dict) or info.get("time_s") is None:
+        return None
+    return float(info["time_s"])
 
 
 def write_summary(summary: dict, out_dir: Path) -> None:
-    (out_dir / "summary.json").write_text(json.dumps(_clean(summary), indent=2, default=_json_default) + "\n")
+    write_json(Path(out_dir) / "summary.json", summary)
+
+
+def _csv_text(header, rows) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
+def timeseries_rows(result: RunResult) -> list[list]:
+    """Rows of timeseries.csv; a row identical to the one before it (the models
+    record a state before and after each arrival, and an output time that
+    coincides with an arrival, at the same time) is written once."""
+    t_unstable = instability_time(result)
+    rows, previous = [], None
+    for row in zip(result.times, result.center_displacement, result.max_displacement,
+                   result.absorbed_volume, result.puddle_volume, result.wet):
+        *numbers, wet = row
+        values = [float(x) for x in numbers] + [int(bool(wet))]
+        if values == previous:
+            continue
+        previous = values
+        post = int(t_unstable is not None and values[0] >= t_unstable * (1.0 - 1e-12))
+        rows.append([repr(x) for x in values[:-1]] + [values[-1], post])
+    return rows
 
 
 def write_timeseries(result: RunResult, out_dir: Path) -> None:
-    with open(out_dir / "timeseries.csv", "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(TIMESERIES_COLUMNS)
-        for row in zip(result.times, result.center_displacement, result.max_displacement,
-                       result.absorbed_volume, result.puddle_volume, result.wet):
-            *numbers, wet = row
-            writer.writerow([repr(float(x)) for x in numbers] + [int(bool(wet))])
+    write_text(Path(out_dir) / "timeseries.csv", _csv_text(TIMESERIES_COLUMNS, timeseries_rows(result)))
 
 
 def write_profiles(profiles: dict, out_dir: Path, name: str = "profiles.csv", columns=("time_s", "r_m", "z_m")) -> None:
-    with open(out_dir / name, "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(columns)
-        for time in sorted(profiles):
-            first, second = profiles[time]
-            for a, b in zip(first, second):
-                writer.writerow([repr(float(time)), repr(float(a)), repr(float(b))])
+    rows = []
+    for time in sorted(profiles):
+        first, second = profiles[time]
+        rows.extend([repr(float(time)), repr(float(a)), repr(float(b))] for a, b in zip(first, second))
+    write_text(Path(out_dir) / name, _csv_text(columns, rows))
 
 
 def write_fields(result: RunResult, out_dir: Path) -> None:
@@ -77,8 +97,8 @@ def write_fields(result: RunResult, out_dir: Path) -> None:
         points = np.column_stack([points, np.zeros(len(points))])
     cells = [(kind, np.asarray(conn)) for kind, conn in first.cells.items()]
     # meshio writes the .h5 beside the current directory, not beside the .xdmf:
-    # write from inside out_dir so the pair stays together (and relative)
-    with contextlib.chdir(out_dir), meshio.xdmf.TimeSeriesWriter("fields.xdmf") as writer:
+    # write from inside a temporary directory so the pair stays together (and relative)
+    with atomic_files(out_dir) as tmp, contextlib.chdir(tmp), meshio.xdmf.TimeSeriesWriter("fields.xdmf") as writer:
         writer.write_points_cells(points, cells)
         for snapshot in result.fields:
             point_data = {}
@@ -95,9 +115,21 @@ def write_fields(result: RunResult, out_dir: Path) -> None:
             writer.write_data(float(snapshot.time), point_data=point_data, cell_data=cell_data or None)
 
 
+def clean_run_directory(out_dir: Path, keep=()) -> list[str]:
+    """Remove the files a run writes (:data:`RUN_FILES`, except ``keep``) from ``out_dir``; names removed."""
+    removed = []
+    for name in RUN_FILES:
+        if name in keep:
+            continue
+        path = Path(out_dir) / name
+        if path.is_file():
+            path.unlink()
+            removed.append(name)
+    return removed
+
+
 def write_outputs(result: RunResult, summary: dict, out_dir: Path) -> None:
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     write_summary(summary, out_dir)
     write_timeseries(result, out_dir)
     write_profiles(result.profiles, out_dir)
@@ -106,4 +138,5 @@ def write_outputs(result: RunResult, summary: dict, out_dir: Path) -> None:
     write_fields(result, out_dir)
     from .figures import plot_run
 
-    plot_run(result, out_dir)
+    with atomic_files(out_dir) as tmp:
+        plot_run(result, tmp)

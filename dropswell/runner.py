@@ -10,12 +10,11 @@ from __future__ import annotations
 import hashlib
 import importlib
 import json
-import os
 import pickle
 import sys
 from pathlib import Path
 
-from hierarchy.case import Case
+from hierarchy.case import Case, case_warnings
 from hierarchy.classify import classify
 from hierarchy.errors import InputError, SolverError
 from hierarchy.results import RunOptions, RunResult
@@ -28,6 +27,14 @@ MODELS = {
     "fipy1d": "reduced.fipy_twin",
 }
 # bump a model's number when its results change, so sweeps recompute
+# what each model is, for the first line of `dropswell run`
+MODEL_TITLES = {
+    "fv1d": "level 1: constrained column, finite volumes",
+    "fv2d": "level 2: axisymmetric reduced model, finite volumes",
+    "fe": "level 3: large-deformation axisymmetric FE (reference)",
+    "fipy1d": "FiPy twin of level 1 (teaching)",
+}
+DEFAULT_MODEL = "fv2d"  # the most accurate model that finishes a preset within seconds
 MODEL_VERSIONS = {"fv1d": 4, "fv2d": 5, "fe": 5, "fipy1d": 4}  # bumped with every change of results (fe: Q2/Q1, J-linear ramp, radial size cap; fv2d: elastic closure, 2026-12-14)
 CHECKPOINT = "checkpoint.pkl"
 
@@ -58,12 +65,32 @@ def case_hash(case: Case, model: str) -> str:
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 
+NOT_CONVERGED_NOTE = ("the state after an instability is a post-bifurcation state on a mesh without a length "
+                      "scale: numbers after it are mesh-dependent, not mesh-converged")
+
+
+def instability_warning(result: RunResult) -> str | None:
+    """The warning for a reported instability (None when there is none)."""
+    from .outputs import instability_time
+
+    t = instability_time(result)
+    if t is None:
+        return None
+    kind = result.instability.get("kind", "instability")
+    return f"{kind} at t = {t:.6g} s; outputs from then on are marked post_instability ({NOT_CONVERGED_NOTE})"
+
+
 def build_summary(result: RunResult, level0: dict | None = None) -> dict:
-    """The summary.json dictionary (DESIGN.md section 5)."""
+    """The summary.json dictionary (docs/interface.md, "Outputs of dropswell run")."""
     from . import __version__
+    from .outputs import instability_time
 
     case = result.case
     level0 = level0 if level0 is not None else classify(case)
+    warnings = case_warnings(case)
+    t_unstable = instability_time(result)
+    if t_unstable is not None:
+        warnings.append(instability_warning(result))
     summary = {
         "model": result.model,
         "model_note": result.model_note,
@@ -91,6 +118,11 @@ def build_summary(result: RunResult, level0: dict | None = None) -> dict:
         "compile_time_s": result.compile_time_s,
         "steps": result.steps,
         "instability": result.instability,
+        # the end values above come after the instability (not mesh-converged) when true
+        "post_instability": t_unstable is not None and float(result.times[-1]) >= t_unstable,
+        "post_instability_from_s": t_unstable,
+        "warnings": warnings,
+        "run_key": case_hash(case, result.model) if result.model in MODELS else None,
         "diagnostics": result.diagnostics,
     }
     return summary
@@ -117,20 +149,34 @@ def _progress_bar(case: Case):
     return update, bar.close
 
 
-def _atomic_pickle(path: Path, obj) -> None:
-    tmp = path.with_suffix(".tmp")
-    with open(tmp, "wb") as handle:
-        pickle.dump(obj, handle, protocol=pickle.HIGHEST_PROTOCOL)
-    os.replace(tmp, path)
+def _other_run(out_dir: Path, key: str) -> bool:
+    """Does ``out_dir`` hold the files of another run (another case or model)?"""
+    summary = out_dir / "summary.json"
+    if not summary.is_file():
+        return False
+    try:
+        stored = json.loads(summary.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return True  # unreadable: not ours to keep beside new files
+    return not isinstance(stored, dict) or stored.get("run_key") != key
 
 
-def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progress: bool = True) -> dict:
+def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progress: bool = True,
+             warn=None) -> dict:
     """``dropswell run``: simulate, keep checkpoints, write every output file.
 
     On solver failure the last good state is written (``completed: false`` in
     summary.json) before the :class:`SolverError` propagates (exit status 3).
+    A directory that holds another run's files (its summary.json has another
+    ``run_key``) is cleaned of the files a run writes first, so no stale file
+    (e.g. another model's fields.xdmf) stays beside the new ones. ``warn``
+    receives a list of messages for stderr (the instability warning, the
+    cleaned files).
     """
-    from .outputs import write_outputs
+    from .outputs import clean_run_directory, write_outputs
+    from .safe_io import write_pickle
+
+    warn = warn or (lambda messages: None)
 
     module = model_module(model)
     out_dir = Path(out_dir)
@@ -140,9 +186,13 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
         raise InputError("--out", str(out_dir), f"a writable directory ({error.strerror})") from None
     key = case_hash(case, model)
     checkpoint_path = out_dir / CHECKPOINT
+    if _other_run(out_dir, key):
+        removed = clean_run_directory(out_dir, keep=(CHECKPOINT,) if resume else ())
+        if removed:
+            warn([f"{out_dir} held another run: removed its " + ", ".join(removed)])
 
     def save(state):
-        _atomic_pickle(checkpoint_path, {"key": key, "state": state})
+        write_pickle(checkpoint_path, {"key": key, "state": state})
 
     def load():
         if not checkpoint_path.exists():
@@ -170,6 +220,9 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
     finally:
         close()
     summary = build_summary(result, level0)
+    message = instability_warning(result)
+    if message:
+        warn([message])
     write_outputs(result, summary, out_dir)
     if checkpoint_path.exists():
         checkpoint_path.unlink()

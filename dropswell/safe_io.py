@@ -14,6 +14,9 @@ import contextlib
 import json
 import math
 import os
+import pickle
+import shutil
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -86,3 +89,35 @@ def write_text(path: Path | str, text: str) -> Path:
 def write_json(path: Path | str, content, indent: int | None = 2) -> Path:
     """Write ``content`` (cleaned by :func:`json_safe`) as JSON, atomically."""
     return write_text(path, json.dumps(json_safe(content), indent=indent) + "\n")
+
+
+def write_pickle(path: Path | str, obj) -> Path:
+    """Pickle ``obj`` to ``path`` atomically (checkpoints)."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        pickle.dump(obj, handle, protocol=pickle.HIGHEST_PROTOCOL)
+    return Path(path)
+
+
+@contextlib.contextmanager
+def atomic_files(directory: Path | str) -> Iterator[Path]:
+    """Yield a temporary directory inside ``directory`` for writers that make
+    several files or pick their own names (meshio's .xdmf + .h5, figures); on
+    success each file is renamed into ``directory`` (each rename atomic), on an
+    exception nothing in ``directory`` changes."""
+    directory = Path(directory)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=directory))
+    except OSError as error:
+        raise OutputPathError(f"{directory}: cannot write here ({error.strerror or error})") from None
+    try:
+        yield tmp
+        # largest first, so that a small index file (.xdmf) never names a missing .h5
+        for item in sorted(tmp.iterdir(), key=lambda f: -f.stat().st_size):
+            os.replace(item, directory / item.name)
+    except OSError as error:
+        if isinstance(error, OutputPathError):
+            raise
+        raise OutputPathError(f"{directory}: cannot write ({error.strerror or error})") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

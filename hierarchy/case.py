@@ -1,22 +1,39 @@
 """Case description: typed, validated objects loaded from TOML or a preset.
 
-A case is a TOML file or a preset name (DESIGN.md section 5). Quantities are
-strings with units or bare SI numbers. A ``preset`` key inside a table loads
-that preset's table first (a material preset name in ``[material]``, a case
-preset name in the other tables, or at the top level for the whole case); the
-other keys override it. ``--set section.key=value`` overrides anything after
-loading.
+A case is a TOML file or a preset name (docs/interface.md, "Case files").
+Quantities are strings with units or bare SI numbers. A ``preset`` key inside a
+table loads that preset's table first (a material preset name in
+``[material]``, a case preset name in the other tables, or at the top level for
+the whole case); the other keys override it. ``--set section.key=value``
+overrides anything after loading.
 
 Everything here raises :class:`~hierarchy.errors.InputError` on bad input,
-naming the field, the value and what was expected.
+naming the field, the value and what was expected. The objects validate
+themselves (``__post_init__``), so a case built or changed from Python
+(:meth:`Case.replace`) obeys the same rules and limits as a file.
+
+Limits (docs/interface.md, "Limits and warnings"): :data:`LIMITS` holds a hard
+range per field (outside it: InputError, exit 2) and a usual range (outside it:
+a warning from :func:`case_warnings`, printed on stderr by the commands and kept
+in ``summary.json["warnings"]``).
+
+Duration rule: when a case comes from a preset and the user changes a
+``train`` key but not ``run.duration``, the duration is the new train's end
+(``count * period``) plus the preset's own post-train time (its duration minus
+its train's end, at least 0), so the whole train is always dispensed; the
+preset's output times beyond that duration are dropped. A train that still
+does not fit in the run (an explicit ``run.duration``) is reported by
+:func:`case_warnings`.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field
+from typing import NamedTuple
 from pathlib import Path
 
 from . import presets
@@ -28,6 +45,50 @@ BOTTOMS = ("roller", "bonded")
 SIDES = ("free", "roller")
 CONTACTS = ("puddle", "continuous", "bath")
 TABLES = ("material", "sample", "train", "run", "numerics")
+TOP_LEVEL_KEYS = ("preset", "description") + TABLES
+
+
+class Limit(NamedTuple):
+    """``hard``: outside it the input is refused; ``usual``: outside it a warning."""
+
+    unit: str  # SI unit of the bounds, for messages
+    hard: tuple[float, float]
+    usual: tuple[float, float]
+
+
+# Hard limits keep every case computable (memory and time are bounded: at most
+# MAX_DROPLETS arrival times, one timeseries row per arrival and output time);
+# the usual ranges bracket droplet-on-elastomer experiments. docs/interface.md
+# lists both; change them together.
+MAX_DROPLETS = 1_000_000
+MAX_OUTPUT_TIMES = 10_000
+LIMITS: dict[str, Limit] = {
+    "sample.radius": Limit("m", (1e-6, 10.0), (1e-4, 0.5)),
+    "sample.thickness": Limit("m", (1e-7, 10.0), (1e-5, 0.2)),
+    "train.droplet_volume": Limit("m^3", (1e-15, 1e-3), (1e-11, 1e-6)),
+    "train.period": Limit("s", (1e-6, 1e9), (1e-2, 86400.0)),
+    "train.count": Limit("", (1, MAX_DROPLETS), (1, 10_000)),
+    "train.footprint_radius": Limit("m", (1e-7, 10.0), (1e-5, 0.5)),
+    "run.duration": Limit("s", (1e-6, 1e10), (1e-1, 3e6)),
+    "numerics.resolution": Limit("", (0.05, 8.0), (0.25, 4.0)),
+    "numerics.time_tolerance": Limit("", (1e-12, 0.5), (1e-9, 1e-2)),
+    "material.shear_modulus": Limit("Pa", (1e-3, 1e12), (1e2, 1e8)),
+    "material.diffusivity": Limit("m^2/s", (1e-20, 1e-3), (1e-13, 1e-6)),
+    "material.temperature": Limit("K", (1e-3, 1e4), (200.0, 450.0)),
+}
+
+
+def _limit_text(key: str, bounds) -> str:
+    unit = LIMITS[key].unit
+    lo, hi = (f"{b:g}" + (f" {unit}" if unit else "") for b in bounds)
+    return f"{lo} .. {hi}"
+
+
+def check_hard_limit(key: str, value: float, shown=None) -> None:
+    """InputError when ``value`` (SI) is outside the hard range of ``key``."""
+    lo, hi = LIMITS[key].hard
+    if not (lo <= value <= hi):
+        raise InputError(key, value if shown is None else shown, f"a value within the hard limits {_limit_text(key, (lo, hi))}")
 
 
 @dataclass(frozen=True)
@@ -38,6 +99,16 @@ class Sample:
     thickness: float
     bottom: str = "roller"
     side: str = "free"
+
+    def __post_init__(self):
+        check_hard_limit("sample.radius", _number("sample.radius", self.radius))
+        check_hard_limit("sample.thickness", _number("sample.thickness", self.thickness))
+        _choice("sample.bottom", self.bottom, BOTTOMS)
+        _choice("sample.side", self.side, SIDES)
+
+    def replace(self, **changes) -> Sample:
+        """A copy with ``changes`` (SI values), validated."""
+        return dataclasses.replace(self, **changes)
 
     @property
     def width(self) -> float:
@@ -59,9 +130,29 @@ class Train:
     footprint_radius: float
     contact: str = "puddle"
 
+    def __post_init__(self):
+        if isinstance(self.count, bool) or not isinstance(self.count, int) or self.count < 1:
+            raise InputError("train.count", self.count, "a positive whole number")
+        if self.count > MAX_DROPLETS:  # bounds the arrival list (8 bytes x count) and the output rows
+            raise InputError("train.count", self.count, f"at most {MAX_DROPLETS} droplets (hard limit)")
+        for key in ("droplet_volume", "period", "footprint_radius"):
+            check_hard_limit(f"train.{key}", _number(f"train.{key}", getattr(self, key)))
+        _choice("train.contact", self.contact, CONTACTS)
+
+    def replace(self, **changes) -> Train:
+        """A copy with ``changes`` (SI values), validated."""
+        return dataclasses.replace(self, **changes)
+
     @property
     def arrival_times(self) -> list[float]:
+        """Arrival times ``k * period``; at most :data:`MAX_DROPLETS` (checked on construction)."""
         return [k * self.period for k in range(self.count)]
+
+    def arrivals_until(self, t_end: float) -> int:
+        """How many droplets land at or before ``t_end`` (as the models count them), without the list."""
+        if t_end < 0:
+            return 0
+        return min(self.count, math.floor(t_end / self.period * (1.0 + 1e-12)) + 1)
 
     @property
     def dispensed_volume(self) -> float:
@@ -87,6 +178,20 @@ class Run:
     duration: float
     output_times: tuple[float, ...] = ()
 
+    def __post_init__(self):
+        check_hard_limit("run.duration", _number("run.duration", self.duration))
+        if len(self.output_times) > MAX_OUTPUT_TIMES:
+            raise InputError("run.output_times", f"{len(self.output_times)} times", f"at most {MAX_OUTPUT_TIMES} output times")
+        for k, t in enumerate(self.output_times):
+            if not (_number(f"run.output_times[{k}]", t) > 0 and t <= self.duration * (1.0 + 1e-12)):
+                raise InputError(f"run.output_times[{k}]", t, f"a positive time within run.duration ({self.duration:g} s)")
+
+    def replace(self, **changes) -> Run:
+        """A copy with ``changes`` (SI values), validated; output times are kept sorted."""
+        if "output_times" in changes:
+            changes["output_times"] = tuple(sorted(set(changes["output_times"])))
+        return dataclasses.replace(self, **changes)
+
 
 @dataclass(frozen=True)
 class Numerics:
@@ -98,6 +203,18 @@ class Numerics:
     edge_smoothing_length: float | None = None  # m, smoothing of mu at the wet edge
     max_time_step: float | None = None  # s
 
+    def __post_init__(self):
+        check_hard_limit("numerics.resolution", _number("numerics.resolution", self.resolution))
+        if self.time_tolerance is not None:
+            check_hard_limit("numerics.time_tolerance", _number("numerics.time_tolerance", self.time_tolerance))
+        for key in ("wet_ramp_time", "edge_smoothing_length", "max_time_step"):
+            value = getattr(self, key)
+            if value is not None and not _number(f"numerics.{key}", value) > 0:
+                raise InputError(f"numerics.{key}", value, "a positive value")
+
+    def replace(self, **changes) -> Numerics:
+        return dataclasses.replace(self, **changes)
+
 
 @dataclass(frozen=True)
 class Case:
@@ -108,6 +225,45 @@ class Case:
     numerics: Numerics = field(default_factory=Numerics)
     name: str = "custom"
     description: str = field(default="", compare=False)
+
+    def __post_init__(self):
+        for name, kind in (("material", Material), ("sample", Sample), ("train", Train), ("run", Run),
+                           ("numerics", Numerics)):
+            if not isinstance(getattr(self, name), kind):
+                raise InputError(name, repr(getattr(self, name)), f"a {kind.__name__}")
+        if self.train.footprint_radius > self.sample.radius * (1.0 + 1e-12):
+            raise InputError("train.footprint_radius", self.train.footprint_radius,
+                             f"at most the sample radius ({self.sample.radius * 1e3:g} mm)")
+
+    def replace(self, **changes) -> Case:
+        """A validated copy with ``changes``.
+
+        Keys are either whole parts (``train=case.train.replace(count=10)``,
+        ``name="mine"``) or dotted fields (``**{"train.count": 10}``,
+        ``**{"sample.thickness": "2 mm"}``): a dotted field takes an SI number or
+        a string with a unit, parsed like a case file. The duration rule of the
+        case files does not apply here: ``run.duration`` stays what it is (a
+        train that no longer fits is reported by :func:`case_warnings`).
+        """
+        parts = {}
+        for key, value in changes.items():
+            if "." not in key:
+                if key not in ("material", "sample", "train", "run", "numerics", "name", "description"):
+                    raise InputError(key, value, "a part of the case (material, sample, train, run, numerics, "
+                                                 "name, description) or a dotted field such as 'train.count'")
+                parts[key] = value
+                continue
+            section, _, name = key.partition(".")
+            if section not in TABLES or not name:
+                raise InputError(key, value, "a dotted field 'section.key' with section one of: " + ", ".join(TABLES))
+            parts.setdefault(section + ".", {})[name] = value
+        for section in TABLES:
+            fields = parts.pop(section + ".", None)
+            if fields is None:
+                continue
+            current = parts.get(section, getattr(self, section))
+            parts[section] = _replace_fields(section, current, fields)
+        return dataclasses.replace(self, **parts)
 
     @property
     def dry_polymer_volume(self) -> float:
@@ -124,6 +280,74 @@ class Case:
             "run": {"duration": self.run.duration, "output_times": list(self.run.output_times)},
             "numerics": asdict(self.numerics),
         }
+
+
+def case_warnings(case: Case) -> list[str]:
+    """Unusual but accepted inputs, and a train that does not fit in the run.
+
+    One sentence per finding; the commands print them on stderr (``warning:``)
+    and ``dropswell run`` keeps them in ``summary.json["warnings"]``.
+    """
+    found = []
+    values = {
+        "sample.radius": case.sample.radius, "sample.thickness": case.sample.thickness,
+        "train.droplet_volume": case.train.droplet_volume, "train.period": case.train.period,
+        "train.count": case.train.count, "train.footprint_radius": case.train.footprint_radius,
+        "run.duration": case.run.duration, "numerics.resolution": case.numerics.resolution,
+        "material.shear_modulus": case.material.shear_modulus, "material.diffusivity": case.material.diffusivity,
+        "material.temperature": case.material.temperature,
+    }
+    if case.numerics.time_tolerance is not None:
+        values["numerics.time_tolerance"] = case.numerics.time_tolerance
+    for key, value in values.items():
+        lo, hi = LIMITS[key].usual
+        if not (lo <= value <= hi):
+            unit = f" {LIMITS[key].unit}" if LIMITS[key].unit else ""
+            found.append(f"{key} = {value:g}{unit} is outside the usual range {_limit_text(key, (lo, hi))}")
+    landed = case.train.arrivals_until(case.run.duration)
+    if landed < case.train.count:
+        found.append(
+            f"only {landed} of {case.train.count} droplets land within run.duration = {case.run.duration:g} s "
+            f"(the train ends at {case.train.end_time:g} s): the other {case.train.count - landed} are not dispensed")
+    elif case.train.contact == "continuous" and case.run.duration < case.train.end_time * (1.0 - 1e-12):
+        found.append(
+            f"run.duration = {case.run.duration:g} s ends before the continuous wet period "
+            f"(count x period = {case.train.end_time:g} s)")
+    return found
+
+
+_FIELD_TYPES = {}  # section -> {field: dimension | choices | "count" | "times"}, filled below
+
+
+def _replace_fields(section: str, current, fields: dict):
+    """``current`` (a Sample, Train, ...) with ``fields`` parsed like a case file's values."""
+    known = _FIELD_TYPES[section]
+    if section == "material":
+        raw = current.to_dict()
+        raw.pop("reference_chemical_potential", None)
+        raw.pop("solvent_density", None)
+        raw.update(fields)
+        return build_material(raw)
+    values = {}
+    for name, value in fields.items():
+        if name not in known:
+            raise InputError(f"{section}.{name}", value, "a known key: " + ", ".join(sorted(known)))
+        kind = known[name]
+        if isinstance(kind, tuple):
+            values[name] = _choice(f"{section}.{name}", value, kind)
+        elif kind == "count":
+            values[name] = _count(value)
+        elif kind == "times":
+            values[name] = tuple(_times(value, getattr(current, "duration", math.inf)))
+        else:
+            values[name] = parse_quantity(value, kind, f"{section}.{name}")
+    return current.replace(**values)
+
+
+def _number(field_name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InputError(field_name, value, "a finite number (SI)")
+    return float(value)
 
 
 # ---------------------------------------------------------------------------
@@ -164,10 +388,28 @@ _KNOWN_KEYS = {
 }
 
 
+_POSITIVE_MATERIAL_FIELDS = ("shear_modulus", "diffusivity", "molar_volume", "molar_mass", "solvent_density",
+                             "temperature", "surface_tension")
+
+
+def _echo(raw_value, si_value: float, dimension: str):
+    """The value as the user wrote it, with its SI magnitude when a unit was converted."""
+    from .units import DIMENSIONS
+
+    if not isinstance(raw_value, str):
+        return raw_value
+    unit = DIMENSIONS[dimension][1].replace(" ** ", "^").replace(" ", "")
+    if not unit or raw_value.replace(" ", "") == f"{si_value:g}{unit}":
+        return raw_value
+    return f"{raw_value} (= {si_value:g} {unit})"
+
+
 def _positive(field_name, value, dimension):
     magnitude = parse_quantity(value, dimension, field_name)
     if not magnitude > 0:
-        raise InputError(field_name, value, "a positive value")
+        raise InputError(field_name, _echo(value, magnitude, dimension), "a positive value")
+    if field_name in LIMITS:
+        check_hard_limit(field_name, magnitude, _echo(value, magnitude, dimension))
     return magnitude
 
 
@@ -175,6 +417,38 @@ def _choice(field_name, value, choices):
     if not isinstance(value, str) or value not in choices:
         raise InputError(field_name, value, "one of: " + ", ".join(choices))
     return value
+
+
+def _count(raw_count) -> int:
+    count = raw_count
+    if isinstance(count, str):
+        try:
+            count = int(count.strip())
+        except ValueError:
+            raise InputError("train.count", raw_count, "a positive whole number") from None
+    if isinstance(count, float) and count.is_integer():
+        count = int(count)
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise InputError("train.count", raw_count, "a positive whole number")
+    if count > MAX_DROPLETS:  # checked before anything is allocated
+        raise InputError("train.count", raw_count, f"at most {MAX_DROPLETS} droplets (hard limit)")
+    return count
+
+
+def _times(times_raw, duration: float) -> list[float]:
+    if not isinstance(times_raw, (list, tuple)):
+        raise InputError("run.output_times", times_raw, "a list of times such as ['2 min', '5 min']")
+    if len(times_raw) > MAX_OUTPUT_TIMES:
+        raise InputError("run.output_times", f"{len(times_raw)} times", f"at most {MAX_OUTPUT_TIMES} output times")
+    output_times = []
+    for k, item in enumerate(times_raw):
+        t = parse_quantity(item, "time", f"run.output_times[{k}]")
+        if not t > 0:
+            raise InputError(f"run.output_times[{k}]", item, "a positive time")
+        if t > duration * (1.0 + 1e-12):
+            raise InputError(f"run.output_times[{k}]", item, f"a time within run.duration ({duration:g} s)")
+        output_times.append(min(t, duration))
+    return sorted(set(output_times))
 
 
 def _expand_material(raw: dict, seen=()) -> dict:
@@ -223,6 +497,10 @@ def build_material(raw: dict) -> Material:
             values[key] = math.inf  # "inf" (or absent) = drained surface
         elif key in table:
             values[key] = parse_quantity(table[key], dimension, f"material.{key}")
+            if key in _POSITIVE_MATERIAL_FIELDS and not values[key] > 0:
+                raise InputError(f"material.{key}", _echo(table[key], values[key], dimension), "a positive value")
+            if f"material.{key}" in LIMITS:
+                check_hard_limit(f"material.{key}", values[key], _echo(table[key], values[key], dimension))
     for key in ("shear_modulus", "diffusivity", "molar_mass", "temperature"):
         if key not in values:
             raise InputError(f"material.{key}", "(missing)", "a value (or a material preset)")
@@ -255,20 +533,6 @@ def build_material(raw: dict) -> Material:
     return Material(name=name, description=description, **values)
 
 
-def _expand_table(section: str, raw, seen=()) -> dict:
-    if not isinstance(raw, dict):
-        raise InputError(section, raw, "a table")
-    raw = dict(raw)
-    name = raw.pop("preset", None)
-    if name is None:
-        return raw
-    if not isinstance(name, str) or name not in presets.CASE_PRESETS:
-        raise InputError(f"{section}.preset", name, "a case preset: " + ", ".join(presets.CASE_PRESETS))
-    base = presets.case_preset(name).get(section, {})
-    base.update(raw)
-    return base
-
-
 def _check_unknown(section, table):
     unknown = set(table) - _KNOWN_KEYS[section]
     if unknown:
@@ -276,39 +540,62 @@ def _check_unknown(section, table):
         raise InputError(f"{section}.{key}", table[key], "a known key: " + ", ".join(sorted(_KNOWN_KEYS[section])))
 
 
+def _case_preset(field_name: str, name) -> dict:
+    if not isinstance(name, str) or name not in presets.CASE_PRESETS:
+        raise InputError(field_name, name, "a case preset: " + ", ".join(presets.CASE_PRESETS))
+    return presets.case_preset(name)
+
+
+def _train_end(train_t: dict) -> float | None:
+    """``count * period`` of a raw train table (a preset's), None if it has neither."""
+    if "period" not in train_t or "count" not in train_t:
+        return None
+    return _count(train_t["count"]) * parse_quantity(train_t["period"], "time", "train.period")
+
+
 def build_case(raw: dict, name: str = "custom") -> Case:
-    """Validated :class:`Case` from a raw (TOML-like) dictionary."""
+    """Validated :class:`Case` from a raw (TOML-like) dictionary.
+
+    Each table is the preset's table (top-level ``preset``, or the table's own
+    ``preset`` key) updated with the user's keys; which keys the user gave
+    decides two defaults: the footprint (a preset's footprint is capped at the
+    sample radius, a user's must fit) and the duration rule of the module
+    docstring.
+    """
     if not isinstance(raw, dict):
         raise InputError("case", raw, "a table of tables")
-    raw = dict(raw)
-    top_preset = raw.pop("preset", None)
-    if top_preset is not None:
-        if not isinstance(top_preset, str) or top_preset not in presets.CASE_PRESETS:
-            raise InputError("preset", top_preset, "a case preset: " + ", ".join(presets.CASE_PRESETS))
-        base = presets.case_preset(top_preset)
-        for section in TABLES:
-            if section in raw:
-                if not isinstance(raw[section], dict):
-                    raise InputError(section, raw[section], "a table")
-                if section == "material" and "preset" in raw[section]:
-                    base[section] = raw[section]
-                else:
-                    base.setdefault(section, {}).update(raw[section])
-        base["description"] = raw.get("description", base.get("description", ""))
-        raw = base
-        name = top_preset if name == "custom" else name
-    description = raw.pop("description", "")
+    unknown = set(raw) - set(TOP_LEVEL_KEYS)
+    if unknown:  # checked first, whatever the file's form (with or without a top-level preset)
+        key = sorted(unknown)[0]
+        raise InputError(key, raw[key], "a known top-level key: " + ", ".join(TOP_LEVEL_KEYS)
+                         + " (tables [" + "], [".join(TABLES) + "])")
+    whole = {}
+    if raw.get("preset") is not None:
+        whole = _case_preset("preset", raw["preset"])
+        name = raw["preset"] if name == "custom" else name
+    description = raw.get("description", whole.get("description", ""))
     if not isinstance(description, str):
         raise InputError("description", description, "a string")
-    unknown = set(raw) - set(TABLES)
-    if unknown:
-        key = sorted(unknown)[0]
-        raise InputError(key, raw[key], "a table among: " + ", ".join(TABLES))
+    own, base = {}, {}
+    for section in TABLES:
+        table = raw.get(section, {})
+        if not isinstance(table, dict):
+            raise InputError(section, table, "a table")
+        _check_unknown(section, table)
+        own[section] = dict(table)
+    if "preset" not in own["material"] and "material" in whole:
+        material = build_material({**whole["material"], **own["material"]})
+    else:
+        material = build_material(own["material"] if "material" in raw else {"preset": "pdms33-hexane"})
+    tables = {}
+    for section in TABLES[1:]:
+        table_preset = own[section].pop("preset", None)
+        base[section] = (_case_preset(f"{section}.preset", table_preset).get(section, {})
+                         if table_preset is not None else dict(whole.get(section, {})))
+        tables[section] = {**base[section], **own[section]}
+        _check_unknown(section, tables[section])
 
-    material = build_material(raw.get("material", {"preset": "pdms33-hexane"}))
-
-    sample_t = _expand_table("sample", raw.get("sample", {}))
-    _check_unknown("sample", sample_t)
+    sample_t = tables["sample"]
     for key in _SAMPLE_FIELDS:
         if key not in sample_t:
             raise InputError(f"sample.{key}", "(missing)", "a length such as '5 mm'")
@@ -319,29 +606,17 @@ def build_case(raw: dict, name: str = "custom") -> Case:
         side=_choice("sample.side", sample_t.get("side", "free"), SIDES),
     )
 
-    train_t = _expand_table("train", raw.get("train", {}))
-    _check_unknown("train", train_t)
+    train_t = tables["train"]
     for key in ("period", "count"):
         if key not in train_t:
             raise InputError(f"train.{key}", "(missing)", "a value")
-    count = train_t["count"]
-    if isinstance(count, str):
-        try:
-            count = int(count.strip())
-        except ValueError:
-            raise InputError("train.count", train_t["count"], "a positive whole number") from None
-    if isinstance(count, float) and count.is_integer():
-        count = int(count)
-    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-        raise InputError("train.count", train_t["count"], "a positive whole number")
-    footprint = _positive(
-        "train.footprint_radius", train_t.get("footprint_radius", min(5e-3, sample.radius)), "length"
-    )
-    if footprint > sample.radius * (1.0 + 1e-12):
-        raise InputError(
-            "train.footprint_radius", train_t.get("footprint_radius"),
-            f"at most the sample radius ({sample.radius * 1e3:g} mm)",
-        )
+    count = _count(train_t["count"])
+    footprint = _positive("train.footprint_radius", train_t.get("footprint_radius", 5e-3), "length")
+    if "footprint_radius" in own["train"]:
+        if footprint > sample.radius * (1.0 + 1e-12):
+            raise InputError("train.footprint_radius", train_t["footprint_radius"],
+                             f"at most the sample radius ({sample.radius * 1e3:g} mm)")
+    # the default (5 mm) or a preset's footprint: min(footprint, radius), as documented
     train = Train(
         droplet_volume=_positive("train.droplet_volume", train_t.get("droplet_volume", 1e-8), "volume"),
         period=_positive("train.period", train_t["period"], "time"),
@@ -350,31 +625,37 @@ def build_case(raw: dict, name: str = "custom") -> Case:
         contact=_choice("train.contact", train_t.get("contact", "puddle"), CONTACTS),
     )
 
-    run_t = _expand_table("run", raw.get("run", {}))
-    _check_unknown("run", run_t)
-    default_duration = 2.0 * train.end_time
-    duration = _positive("run.duration", run_t.get("duration", default_duration), "time")
+    run_t = tables["run"]
     times_raw = run_t.get("output_times", [])
-    if not isinstance(times_raw, (list, tuple)):
-        raise InputError("run.output_times", times_raw, "a list of times such as ['2 min', '5 min']")
-    output_times = []
-    for k, item in enumerate(times_raw):
-        t = parse_quantity(item, "time", f"run.output_times[{k}]")
-        if not t > 0:
-            raise InputError(f"run.output_times[{k}]", item, "a positive time")
-        if t > duration * (1.0 + 1e-12):
-            raise InputError(f"run.output_times[{k}]", item, f"a time within run.duration ({duration:g} s)")
-        output_times.append(min(t, duration))
-    run = Run(duration=duration, output_times=tuple(sorted(set(output_times))))
+    if "duration" not in run_t:
+        duration = 2.0 * train.end_time
+    else:
+        duration = _positive("run.duration", run_t["duration"], "time")
+        base_end = _train_end(base["train"]) if "duration" not in own["run"] else None
+        if base_end is not None and abs(train.end_time - base_end) > 1e-12 * base_end:
+            # the duration rule: the changed train in full, then the preset's post-train time
+            duration = train.end_time + max(0.0, duration - base_end)
+            check_hard_limit("run.duration", duration)
+            if "output_times" not in own["run"] and isinstance(times_raw, list):
+                times_raw = [t for t in times_raw
+                             if parse_quantity(t, "time", "run.output_times") <= duration * (1.0 + 1e-12)]
+    run = Run(duration=duration, output_times=tuple(_times(times_raw, duration)))
 
-    numerics_t = _expand_table("numerics", raw.get("numerics", {}))
-    _check_unknown("numerics", numerics_t)
+    numerics_t = tables["numerics"]
     numerics_values = {
         key: _positive(f"numerics.{key}", numerics_t[key], dim)
         for key, dim in _NUMERICS_FIELDS.items() if key in numerics_t
     }
     numerics = Numerics(**numerics_values)
     return Case(material, sample, train, run, numerics, name=name, description=description)
+
+
+_FIELD_TYPES.update({
+    "sample": {**_SAMPLE_FIELDS, **_SAMPLE_CHOICES},
+    "train": {**_TRAIN_FIELDS, **_TRAIN_CHOICES, "count": "count"},
+    "run": {"duration": "time", "output_times": "times"},
+    "numerics": dict(_NUMERICS_FIELDS),
+})
 
 
 # ---------------------------------------------------------------------------
@@ -400,7 +681,8 @@ def raw_case(source: str | Path) -> tuple[dict, str]:
     """Raw table and name for a preset name or a TOML path."""
     source_text = str(source)
     if source_text in presets.CASE_PRESETS:
-        return presets.case_preset(source_text), source_text
+        # the preset by reference, so build_case knows which keys the user changed
+        return {"preset": source_text}, source_text
     path = Path(source_text)
     if path.suffix.lower() != ".toml" and not path.exists():
         raise InputError(

@@ -5,29 +5,49 @@ TAKES_CASE = True
 
 
 def add_arguments(parser):
-    from dropswell.runner import MODELS
+    from dropswell.runner import DEFAULT_MODEL, MODELS
 
-    parser.add_argument("--model", default="fv1d", choices=tuple(MODELS),
-                        help="fv1d: level-1 constrained column (fast); fv2d: level-2 axisymmetric reduced model; "
-                             "fe: level-3 large-deformation FE (reference); fipy1d: FiPy twin of fv1d (teaching, slow). "
-                             "Default: %(default)s")
+    parser.add_argument("--model", default=DEFAULT_MODEL, choices=tuple(MODELS),
+                        help="fv1d: level-1 constrained column (fastest, 1-D); fv2d: level-2 axisymmetric reduced model "
+                             "(seconds); fe: level-3 large-deformation FE (reference, minutes); fipy1d: FiPy twin of "
+                             "fv1d (teaching, slow). Default: %(default)s")
     parser.add_argument("--out", default=None, metavar="DIR",
-                        help="output directory (default: run-<case>-<model>)")
+                        help="output directory (default: run-<case>-<model>); the files of another run in it are "
+                             "removed first")
     parser.add_argument("--resume", action="store_true",
                         help="continue from the checkpoint in DIR left by an interrupted run of the same case and model")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def execute(args):
+    import sys
     from pathlib import Path
 
-    from dropswell.runner import run_case
+    from dropswell.runner import MODEL_TITLES, run_case
 
     out = Path(args.out) if args.out else Path(f"run-{args.case.name}-{args.model}")
-    summary = run_case(args.case, args.model, out, resume=args.resume, progress=not args.quiet)
+    if not args.quiet:  # the model that runs, before a run that may take minutes
+        print(f"dropswell run: {args.case.name} with {args.model} ({MODEL_TITLES[args.model]}) -> {out}",
+              file=sys.stderr, flush=True)
+    summary = run_case(args.case, args.model, out, resume=args.resume, progress=not args.quiet, warn=args.warn)
     keys = ("model", "temporal_regime", "geometric_case", "shape", "center_displacement_m", "max_displacement_m",
             "dispensed_volume_m3", "absorbed_volume_m3", "puddle_volume_m3", "mass_balance_error",
-            "final_mean_J", "final_min_J", "final_max_J", "wall_time_s", "compile_time_s", "steps")
+            "final_mean_J", "final_min_J", "final_max_J", "wall_time_s", "compile_time_s", "steps",
+            "post_instability")
     shown = {key: summary[key] for key in keys}
+    shown["warnings"] = summary["warnings"]
     shown["out"] = str(out)
     return shown
+
+
+def render(result: dict) -> str:
+    """Text output; the first line names the model that ran."""
+    from dropswell.cli import _render
+    from dropswell.runner import MODEL_TITLES
+
+    rest = {k: v for k, v in result.items() if k not in ("model", "warnings")}
+    lines = [f"model: {result['model']} ({MODEL_TITLES.get(result['model'], 'custom')})", _render(rest)]
+    if result.get("warnings"):
+        lines.append("warnings (also on stderr and in summary.json):")
+        lines.extend(f"  {w}" for w in result["warnings"])
+    return "\n".join(lines)
