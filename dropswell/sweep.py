@@ -29,7 +29,14 @@ atomically (temporary file + ``os.replace``) by the coordinating process the
 moment the point finishes, so a killed sweep loses at most the points in
 flight, and a re-run with the same ``DIR`` skips every point whose file exists
 (also points shared with *another* sweep in the same ``DIR``). The final
-result is ``DIR/sweep.nc`` (see :func:`collect`).
+result is one dataset per sweep file, named by the file's stem:
+``DIR/<stem>.nc`` with the sweep's description in ``DIR/<stem>.json``
+(``sweep.toml`` -> ``sweep.nc``; programmatic sweeps: ``sweep.nc``), so
+several sweep files can share one store (and its points) without one
+dataset replacing another; two sweep files of the same stem in one store do
+replace each other's dataset. A sweep holds the store's lock file
+``DIR/.lock`` (``fcntl.flock``) while it runs: a second sweep into the same
+store at the same time is refused (exit 2) instead of racing.
 
 The coordinating process writes all files; workers only compute and return
 plain dictionaries, so Dask workers on a cluster need no shared file system.
@@ -39,12 +46,13 @@ point in flight when the sweep dies is recomputed from its start.
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import fcntl
 import hashlib
 import importlib
 import itertools
 import json
-import math
 import os
 import sys
 import time
@@ -57,12 +65,15 @@ import numpy as np
 from hierarchy.case import TABLES, Case, apply_overrides, build_case, raw_case
 from hierarchy.errors import InputError, SolverError
 
+from .safe_io import atomic_path, json_safe, write_json
+
 SWEEP_KEYS = ("base", "model", "set", "description", "sweep")
 RANGE_KEYS = ("start", "stop", "num", "spacing")
 SPACINGS = ("linear", "log")
 EXECUTORS = ("local", "dask")
-DATASET_NAME = "sweep.nc"
+DATASET_NAME = "sweep.nc"  # the dataset of a programmatic sweep (Sweep.name = "sweep")
 POINTS_DIR = "points"
+LOCK_FILE = ".lock"
 # variables that differ between two runs of the same point (timings): compare datasets without them
 TIMING_VARIABLES = ("wall_time_s", "compile_time_s", "elapsed_s")
 # series stored per point (RunResult attribute -> dataset variable)
@@ -106,6 +117,11 @@ class Sweep:
     base_overrides: tuple[str, ...] = ()
     description: str = ""
     base_raw: dict = field(default_factory=dict, repr=False)
+    name: str = "sweep"  # the sweep file's stem: names its dataset DIR/<name>.nc
+
+    @property
+    def dataset_name(self) -> str:
+        return f"{self.name}.nc"
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -246,12 +262,14 @@ def _range_axis(key: str, spec: dict, base_raw, base_overrides, name) -> Axis:
     return axis
 
 
-def parse_sweep(raw: dict, base_dir: Path | str = ".") -> Sweep:
-    """A validated :class:`Sweep` from a raw (TOML) dictionary; paths relative to ``base_dir``."""
+def parse_sweep(raw: dict, base_dir: Path | str = ".", name: str = "sweep") -> Sweep:
+    """A validated :class:`Sweep` from a raw (TOML) dictionary; paths relative to ``base_dir``;
+    ``name`` names its dataset (``DIR/<name>.nc``)."""
     from .runner import MODELS
 
     if not isinstance(raw, dict):
         raise InputError("sweep file", raw, "a TOML table")
+    dataset_stem = name
     unknown = set(raw) - set(SWEEP_KEYS)
     if unknown:
         bad = sorted(unknown)[0]
@@ -300,7 +318,7 @@ def parse_sweep(raw: dict, base_dir: Path | str = ".") -> Sweep:
             raise InputError(f"sweep.{key}", spec, "distinct values (two of them resolve to the same case)")
         axes.append(axis)
     return Sweep(base=base_source, model=model, axes=tuple(axes), base_overrides=base_overrides,
-                 description=description, base_raw=base_raw)
+                 description=description, base_raw=base_raw, name=dataset_stem)
 
 
 def load_sweep(path: Path | str) -> Sweep:
@@ -314,7 +332,7 @@ def load_sweep(path: Path | str) -> Sweep:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise InputError("sweep file", str(path), f"valid TOML ({error})") from None
-    return parse_sweep(raw, base_dir=path.parent)
+    return parse_sweep(raw, base_dir=path.parent, name=path.stem or "sweep")
 
 
 def make_sweep(base, model: str, axes: dict, base_overrides=(), description: str = "") -> Sweep:
@@ -357,6 +375,9 @@ def _flatten(summary: dict, prefix: str = "") -> dict:
     for key, value in summary.items():
         name = f"{prefix}{key}"
         if prefix == "" and key == "case":
+            continue
+        if prefix == "" and key == "warnings":  # one string per point ("" = none)
+            flat[name] = "; ".join(str(w) for w in value or ())
             continue
         if isinstance(value, dict):
             flat.update(_flatten(value, name + "_"))
@@ -453,29 +474,30 @@ class Store:
         return record.get("status") in final
 
     def save(self, key: str, record: dict) -> None:
-        path = self.path(key)
-        tmp = path.with_name(f".{key}.{os.getpid()}.tmp")
-        with open(tmp, "w", encoding="utf-8") as handle:
-            json.dump(_json_safe(record), handle)
-        os.replace(tmp, path)
+        write_json(self.path(key), record, indent=None)
 
     def write_json(self, name: str, content: dict) -> None:
-        path = self.root / name
-        tmp = path.with_name(f".{name}.tmp")
-        tmp.write_text(json.dumps(_json_safe(content), indent=2), encoding="utf-8")
-        os.replace(tmp, path)
+        write_json(self.root / name, content)
 
-
-def _json_safe(value):
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, (np.integer, np.floating)):
-        return _json_safe(value.item())
-    return value
+    @contextlib.contextmanager
+    def lock(self):
+        """Hold ``DIR/.lock`` (exclusive ``flock``) for the block; InputError if another sweep holds it."""
+        handle = open(self.root / LOCK_FILE, "a+")  # noqa: SIM115 (held open for the block)
+        try:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.seek(0)
+                holder = handle.read().strip() or "another process"
+                raise InputError("--out", str(self.root),
+                                 f"a store no other sweep is using (locked by {holder}; wait for it or use another --out)") from None
+            handle.seek(0)
+            handle.truncate()
+            handle.write(f"pid {os.getpid()}\n")
+            handle.flush()
+            yield self
+        finally:
+            handle.close()  # releases the lock
 
 
 # ---------------------------------------------------------------------------
@@ -640,12 +662,14 @@ def run_sweep(sweep: Sweep, out_dir: Path | str, executor: str = "local", worker
     executor, workers = _check_executor(executor, workers, scheduler)
     store = Store(out_dir)
     points = sweep.points()
-    store.write_json("sweep.json", sweep.to_dict() | {"points": [
-        {"index": list(p.index), "key": p.key, "overrides": list(p.overrides)} for p in points]})
-    counts = compute([(sweep, points)], store, executor, workers, scheduler, progress, retry_failed, dask_processes)
-    dataset = collect(sweep, store, points)
-    if write_dataset:
-        write_netcdf(dataset, Path(out_dir) / DATASET_NAME)
+    with store.lock():
+        store.write_json(f"{sweep.name}.json", sweep.to_dict() | {"points": [
+            {"index": list(p.index), "key": p.key, "overrides": list(p.overrides)} for p in points]})
+        counts = compute([(sweep, points)], store, executor, workers, scheduler, progress, retry_failed,
+                         dask_processes)
+        dataset = collect(sweep, store, points)
+        if write_dataset:
+            write_netcdf(dataset, Path(out_dir) / sweep.dataset_name)
     failed_total = int(np.sum(dataset["status"].values != "ok"))
     stats = SweepStats(points=len(points), computed=counts["computed"], reused=len(points) - counts["computed"],
                        failed=failed_total, wall_time_s=time.perf_counter() - started,
@@ -774,8 +798,8 @@ def collect(sweep: Sweep, store: Store, points: list[Point] | None = None):
         "model_version": int(MODEL_VERSIONS.get(sweep.model, 0)),
         "base": sweep.base,
         "base_overrides": json.dumps(list(sweep.base_overrides)),
-        "base_case_json": json.dumps(_json_safe(base_case.to_dict()), sort_keys=True),
-        "sweep_json": json.dumps(_json_safe(sweep.to_dict())),
+        "base_case_json": json.dumps(json_safe(base_case.to_dict()), sort_keys=True),
+        "sweep_json": json.dumps(json_safe(sweep.to_dict())),
         "description": sweep.description,
         "swept_keys": json.dumps(dims),
         "units_note": "all quantities in SI; coordinates are the resolved case fields (case.to_dict())",
@@ -794,9 +818,8 @@ def collect(sweep: Sweep, store: Store, points: list[Point] | None = None):
 def write_netcdf(dataset, path: Path | str) -> Path:
     """Write atomically (a reader never sees half a file)."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    dataset.to_netcdf(tmp, engine="netcdf4")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        dataset.to_netcdf(tmp, engine="netcdf4")
     return path
 
 
@@ -889,7 +912,8 @@ def plot_bands(dataset, out_dir: Path | str, axis: str | None = None) -> list[Pa
     handles, labels = ax.get_legend_handles_labels()
     ax.legend(handles, labels, title=f"{band_label}\n{nominal_label}", fontsize=8, title_fontsize=8, loc="best")
     path = out_dir / "bands_displacement.png"
-    fig.savefig(path, dpi=130)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=130, format="png")
     plt.close(fig)
     paths.append(path)
 
@@ -922,7 +946,8 @@ def plot_bands(dataset, out_dir: Path | str, axis: str | None = None) -> list[Pa
         ax.grid(alpha=0.3)
         ax.legend(title=f"{band_label}\n{nominal_label}", fontsize=8, title_fontsize=8, loc="best")
         path = out_dir / "bands_profiles.png"
-        fig.savefig(path, dpi=130)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=130, format="png")
         plt.close(fig)
         paths.append(path)
     return paths

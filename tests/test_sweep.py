@@ -320,7 +320,7 @@ def test_resume_after_a_kill_recomputes_only_the_unfinished_points(tmp_path, sta
     proc.wait(timeout=30)
     finished_before = {p.stem for p in points_dir.glob("*.json")}
     assert 3 <= len(finished_before) < 8, "the kill must land mid-way"
-    assert not (out / "sweep.nc").exists()
+    assert not (out / "s.nc").exists()  # the dataset of s.toml (named by the file's stem)
     # the pool's workers leave with their killed parent (no orphans computing or waiting forever)
     worker_pids = {int(line) for line in pid_file.read_text().split()} - {proc.pid}
     assert worker_pids
@@ -337,7 +337,7 @@ def test_resume_after_a_kill_recomputes_only_the_unfinished_points(tmp_path, sta
     assert len(log.read_text().splitlines()) == 8 - len(finished_before)
     fresh, _ = run_sweep(load_sweep(sweep_file), tmp_path / "fresh", workers=2, progress=False)
     xr.testing.assert_identical(comparable(resumed), comparable(fresh))
-    xr.testing.assert_identical(comparable(open_dataset(out / "sweep.nc")), comparable(fresh))
+    xr.testing.assert_identical(comparable(open_dataset(out / "s.nc")), comparable(fresh))
     # a third run computes nothing
     _, third = run_sweep(load_sweep(sweep_file), out, workers=1, progress=False)
     assert third.computed == 0

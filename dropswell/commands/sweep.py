@@ -3,15 +3,19 @@
 HELP = "run a grid of cases (any case field over lists or ranges, any model) into one xarray Dataset; resumable"
 DESCRIPTION = (
     "Run every point of SWEEP.toml (base case + one --set override per swept field; the grid is the product "
-    "of the axes) and collect the summaries, time series and profiles into DIR/sweep.nc. Finished points are "
-    "kept in DIR/points/ the moment they finish, so a re-run with the same --out computes only what is missing. "
+    "of the axes) and collect the summaries, time series and profiles into DIR/<stem>.nc (one dataset per sweep "
+    "file, named by its stem: sweep.toml -> DIR/sweep.nc). Finished points are kept in DIR/points/ the moment "
+    "they finish, so a re-run with the same --out computes only what is missing; several sweep files may share "
+    "one store, one at a time (a running sweep locks it). "
     "With --plot, band plots over the (single) swept field: DIR/bands_displacement.png and DIR/bands_profiles.png."
 )
 
 
 def add_arguments(parser):
     parser.add_argument("sweep_file", metavar="SWEEP.toml", help="sweep description (see docs: base, model, [sweep])")
-    parser.add_argument("--out", required=True, metavar="DIR", help="results store and output directory")
+    parser.add_argument("--out", metavar="DIR", help="results store and output directory (required unless --dry-run)")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="validate SWEEP.toml and every grid point's case, print the grid, compute and write nothing")
     parser.add_argument("--executor", choices=("local", "dask"), default="local",
                         help="local: a pool of worker processes (default); dask: Dask distributed "
                              "(a LocalCluster sized to the machine, or --scheduler)")
@@ -30,14 +34,22 @@ def add_arguments(parser):
 def execute(args):
     from pathlib import Path
 
-    from dropswell.sweep import DATASET_NAME, load_sweep, plot_bands, run_sweep
+    from dropswell.sweep import load_sweep, plot_bands, run_sweep
+
+    from hierarchy.errors import InputError
 
     sweep = load_sweep(args.sweep_file)
+    if args.dry_run:
+        points = sweep.points()  # resolves and validates every point's case
+        return {"sweep": str(args.sweep_file), "dataset": sweep.dataset_name, "model": sweep.model,
+                "points": len(points), "dimensions": {axis.key: len(axis.values) for axis in sweep.axes}}
+    if args.out is None:
+        raise InputError("--out", "(missing)", "a results directory (or --dry-run)")
     dataset, stats = run_sweep(sweep, args.out, executor=args.executor, workers=args.workers,
                                scheduler=args.scheduler, progress=False if args.quiet else None,
                                retry_failed=args.retry_failed)
     result = {
-        "dataset": str(Path(args.out) / DATASET_NAME),
+        "dataset": str(Path(args.out) / sweep.dataset_name),
         "points": stats.points, "computed": stats.computed, "reused": stats.reused, "failed": stats.failed,
         "executor": stats.executor, "workers": stats.workers, "wall_time_s": stats.wall_time_s,
         "dimensions": {axis.key: len(axis.values) for axis in sweep.axes},
