@@ -32,6 +32,8 @@ import numpy as np
 
 from hierarchy.errors import InputError
 
+from .safe_io import atomic_path
+
 COLUMNS = ("time_s", "r_m", "z_m")
 RESAMPLE_POINTS = 400
 
@@ -44,7 +46,7 @@ def read_profiles_csv(path, field_name: str = "PROFILES.csv") -> dict[float, tup
             reader = csv.DictReader(handle)
             header = reader.fieldnames or []
             rows = list(reader)
-    except (OSError, UnicodeDecodeError) as error:
+    except (OSError, UnicodeDecodeError, csv.Error) as error:
         raise InputError(field_name, str(path), f"a readable CSV file ({type(error).__name__})") from None
     missing = [c for c in COLUMNS if c not in header]
     if missing:
@@ -132,8 +134,12 @@ def _reference_thickness(run_dir: Path, given):
     return None, "unknown (no summary.json): relative errors not computed"
 
 
-def compare_profiles(experiment_csv, run_dir, *, figure_dir=None, reference_thickness=None, figures: bool = True) -> dict:
-    """Compare every experimental time with the run; see the module docstring."""
+def compare_profiles(experiment_csv, run_dir, *, figure_dir=None, reference_thickness=None, figures: bool = True,
+                     defer_figures=None) -> dict:
+    """Compare every experimental time with the run; see the module docstring.
+
+    The overlay figures are written after every distance is computed, or handed
+    to ``defer_figures(callable)`` (the CLI writes them after printing the result)."""
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise InputError("RUN_DIR", str(run_dir), "a directory written by 'dropswell run'")
@@ -147,7 +153,7 @@ def compare_profiles(experiment_csv, run_dir, *, figure_dir=None, reference_thic
         figure_dir = Path(experiment_csv).with_name(Path(experiment_csv).stem + "_compare")
     figure_dir = Path(figure_dir)
 
-    per_time, skipped, all_distances, all_relative_ok = [], [], [], True
+    per_time, skipped, all_distances, all_relative_ok, overlays = [], [], [], True, []
     for time in sorted(experiment):
         found = model_profile_at(model, time)
         if found is None:
@@ -167,9 +173,8 @@ def compare_profiles(experiment_csv, run_dir, *, figure_dir=None, reference_thic
                 all_relative_ok = False
                 entry["rms_relative"] = entry["max_relative"] = None
         if figures:
-            figure_dir.mkdir(parents=True, exist_ok=True)
             path = figure_dir / f"compare_t{time:g}s.png"
-            _overlay(r_exp, z_exp, r_model, z_model, entry, path)
+            overlays.append((r_exp, z_exp, r_model, z_model, entry, path))
             entry["figure"] = str(path)
         per_time.append(entry)
         all_distances.append(d)
@@ -185,6 +190,15 @@ def compare_profiles(experiment_csv, run_dir, *, figure_dir=None, reference_thic
     if thickness is not None and all_relative_ok and all(h is not None for h in heights):
         overall["rms_relative"] = max(e["rms_relative"] for e in per_time)
         overall["max_relative"] = max(e["max_relative"] for e in per_time)
+
+    def write_figures():
+        for overlay in overlays:
+            _overlay(*overlay)
+
+    if defer_figures is None:
+        write_figures()
+    else:
+        defer_figures(write_figures)
     return {
         "experiment": str(experiment_csv), "run_dir": str(run_dir), "reference_thickness_m": thickness,
         "reference_thickness_source": thickness_source, "distance": "experimental point to model polyline",
@@ -211,7 +225,8 @@ def _overlay(r_exp, z_exp, r_model, z_model, entry, path) -> None:
     ax.set_title(f"t = {entry['time_s']:g} s: {note}", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
 
 

@@ -49,6 +49,7 @@ told from a thick substrate band and is not detected.
 from __future__ import annotations
 
 import csv
+import io
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,6 +58,8 @@ import numpy as np
 
 from hierarchy.errors import InputError
 from hierarchy.units import parse_quantity
+
+from .safe_io import atomic_path, write_text
 
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
 TIME_UNITS = {"ms": 1e-3, "s": 1.0, "sec": 1.0, "min": 60.0, "h": 3600.0}
@@ -444,7 +447,8 @@ def overlay_figure(gray: np.ndarray, extraction: ProfileExtraction, path, title:
     ax.legend(loc="upper right", fontsize=8)
     ax.set_axis_off()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
 
 
@@ -453,9 +457,12 @@ def overlay_figure(gray: np.ndarray, extraction: ProfileExtraction, path, title:
 # --------------------------------------------------------------------------
 def profiles_from_images(
     images, out_csv, *, pixel_size=None, reference_width=None, times_csv=None,
-    overlay_dir=None, symmetrize=True, smoothing_px: float = 1.0,
+    overlay_dir=None, symmetrize=True, smoothing_px: float = 1.0, defer_overlays=None,
 ) -> dict:
-    """Extract every image's profile and write ``out_csv`` (time_s,r_m,z_m)."""
+    """Extract every image's profile and write ``out_csv`` (time_s,r_m,z_m), then
+    the overlay PNGs, or hand their writer to ``defer_overlays(callable)``
+    (the CLI writes them after printing the result). Nothing is written unless
+    every image gave a profile; each file is written atomically."""
     images = [Path(p) for p in images]
     if not images:
         raise InputError("IMAGE", "(none)", "at least one image")
@@ -483,28 +490,37 @@ def profiles_from_images(
         reference_note = f"silhouette width at the foot of {images[0].name} = {reference_width}"
 
     order = np.argsort(times)
-    frames, overlays = [], []
+    frames, overlays, rows, figures = [], [], [], []
     out_csv = Path(out_csv)
-    out_csv.parent.mkdir(parents=True, exist_ok=True)
     if overlay_dir is None:
         overlay_dir = out_csv.parent / (out_csv.stem + "_overlays")
     overlay_dir = Path(overlay_dir)
-    overlay_dir.mkdir(parents=True, exist_ok=True)
-    with out_csv.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["time_s", "r_m", "z_m"])
-        for k in order:
-            result = extract_profile(grays[k], pixel, smoothing_px=smoothing_px, symmetrize=symmetrize, source=str(images[k]))
-            for r, z in zip(result.r_m, result.z_m):
-                writer.writerow([f"{times[k]:.9g}", f"{r:.9g}", f"{z:.9g}"])
-            figure = overlay_dir / f"{images[k].stem}_overlay.png"
-            overlay_figure(grays[k], result, figure, title=f"{images[k].name}: t = {times[k]:g} s")
-            overlays.append(str(figure))
-            frames.append({
-                "image": str(images[k]), "time_s": times[k], "points": int(len(result.r_m)),
-                "baseline_px": result.baseline_px, "axis_px": result.axis_px, "otsu_threshold": result.threshold,
-                "height_m": result.height_m, "width_m": result.width_m,
-            })
+    # every image is extracted before anything is written: a failure leaves an existing CSV as it was
+    for k in order:
+        result = extract_profile(grays[k], pixel, smoothing_px=smoothing_px, symmetrize=symmetrize, source=str(images[k]))
+        rows.extend([f"{times[k]:.9g}", f"{r:.9g}", f"{z:.9g}"] for r, z in zip(result.r_m, result.z_m))
+        figure = overlay_dir / f"{images[k].stem}_overlay.png"
+        figures.append((grays[k], result, figure, f"{images[k].name}: t = {times[k]:g} s"))
+        overlays.append(str(figure))
+        frames.append({
+            "image": str(images[k]), "time_s": times[k], "points": int(len(result.r_m)),
+            "baseline_px": result.baseline_px, "axis_px": result.axis_px, "otsu_threshold": result.threshold,
+            "height_m": result.height_m, "width_m": result.width_m,
+        })
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["time_s", "r_m", "z_m"])
+    writer.writerows(rows)
+    write_text(out_csv, buffer.getvalue())
+
+    def write_overlays():
+        for gray, extraction, figure, title in figures:
+            overlay_figure(gray, extraction, figure, title=title)
+
+    if defer_overlays is None:
+        write_overlays()
+    else:
+        defer_overlays(write_overlays)  # the caller writes them later (after printing the result)
     return {
         "out": str(out_csv), "images": len(images), "pixel_size_m": pixel,
         "pixel_size_source": reference_note, "frames": frames, "overlays": overlays,

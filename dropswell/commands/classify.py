@@ -22,8 +22,20 @@ def add_arguments(parser):
 
 
 def thresholds_from(args):
-    from hierarchy.classify import Thresholds
+    """The thresholds, each option checked under its own name (``--flooding-ratio ...``)."""
+    import math
 
+    from hierarchy.classify import Thresholds
+    from hierarchy.errors import InputError
+
+    for option in ("flooding_ratio", "quantized_ratio", "thin_ratio", "thick_ratio", "wide_ratio"):
+        value = getattr(args, option)
+        if not (math.isfinite(value) and value > 0):
+            raise InputError("--" + option.replace("_", "-"), value, "a positive finite number")
+    if not args.quantized_ratio < args.flooding_ratio:
+        raise InputError("--quantized-ratio", args.quantized_ratio, f"less than --flooding-ratio ({args.flooding_ratio:g})")
+    if not args.thin_ratio < args.thick_ratio:
+        raise InputError("--thin-ratio", args.thin_ratio, f"less than --thick-ratio ({args.thick_ratio:g})")
     return Thresholds(
         flooding_ratio=args.flooding_ratio, quantized_ratio=args.quantized_ratio,
         thin_ratio=args.thin_ratio, thick_ratio=args.thick_ratio, wide_ratio=args.wide_ratio,

@@ -29,6 +29,7 @@ def execute(args) -> dict:
     return compare_profiles(
         args.profiles, args.run_dir, figure_dir=getattr(args, "figure_dir", None),
         reference_thickness=thickness, figures=not getattr(args, "no_figures", False),
+        defer_figures=args.deferred.append if hasattr(args, "deferred") else None,
     )
 
 

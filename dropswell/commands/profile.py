@@ -35,7 +35,7 @@ def execute(args) -> dict:
     return profiles_from_images(
         args.images, args.out, pixel_size=args.pixel_size, reference_width=getattr(args, "reference_width", None),
         times_csv=args.times, overlay_dir=args.overlay_dir, symmetrize=not args.no_symmetrize,
-        smoothing_px=args.smoothing,
+        smoothing_px=args.smoothing, defer_overlays=args.deferred.append if hasattr(args, "deferred") else None,
     )
 
 
