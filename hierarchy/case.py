@@ -321,13 +321,13 @@ _FIELD_TYPES = {}  # section -> {field: dimension | choices | "count" | "times"}
 
 def _replace_fields(section: str, current, fields: dict):
     """``current`` (a Sample, Train, ...) with ``fields`` parsed like a case file's values."""
-    known = _FIELD_TYPES[section]
     if section == "material":
         raw = current.to_dict()
         raw.pop("reference_chemical_potential", None)
         raw.pop("solvent_density", None)
         raw.update(fields)
         return build_material(raw)
+    known = _FIELD_TYPES[section]
     values = {}
     for name, value in fields.items():
         if name not in known:

@@ -51,8 +51,9 @@ def test_timeseries_has_a_row_at_every_arrival_and_output_time(puddle_run):
     out, _ = puddle_run
     with open(out / "timeseries.csv") as handle:
         rows = list(csv.DictReader(handle))
-    assert list(rows[0]) == ["time_s", "center_displacement_m", "max_displacement_m", "absorbed_volume_m3",
-                             "puddle_volume_m3", "wet"]
+    # the contract's columns first and in order; extensions (post_instability) after them
+    assert list(rows[0])[:6] == ["time_s", "center_displacement_m", "max_displacement_m", "absorbed_volume_m3",
+                                 "puddle_volume_m3", "wet"]
     times = np.array([float(r["time_s"]) for r in rows])
     for t in [15.0 * k for k in range(6)] + [30.0, 60.0, 180.0]:
         assert np.min(np.abs(times - t)) < 1e-9, t
@@ -78,8 +79,8 @@ def test_solver_failure_exits_3_and_keeps_the_last_state(tmp_path, monkeypatch, 
     fake.simulate = _failing_model
     monkeypatch.setitem(sys.modules, "fake_model", fake)
     monkeypatch.setitem(runner.MODELS, "fv1d", "fake_model")
-    code = main(["run", "seed-disc", "--set", "run.duration=1 min", "--set", 'run.output_times=["1 min"]',
-                 "--out", str(tmp_path), "--quiet"])
+    code = main(["run", "seed-disc", "--model", "fv1d", "--set", "run.duration=1 min",
+                 "--set", 'run.output_times=["1 min"]', "--out", str(tmp_path), "--quiet"])
     assert code == 3
     err = capsys.readouterr().err
     assert "Newton did not converge" in err and "42" in err
@@ -91,7 +92,7 @@ def test_resume_refuses_a_checkpoint_of_another_case(tmp_path, capsys):
     import pickle
 
     (tmp_path / runner.CHECKPOINT).write_bytes(pickle.dumps({"key": "not-this-case", "state": None}))
-    code = main(["run", "seed-disc", "--out", str(tmp_path), "--resume", "--quiet"])
+    code = main(["run", "seed-disc", "--model", "fv1d", "--out", str(tmp_path), "--resume", "--quiet"])
     assert code == 2
     assert "--resume" in capsys.readouterr().err
 
