@@ -53,6 +53,7 @@ import hashlib
 import importlib
 import itertools
 import json
+import math
 import os
 import sys
 import time
@@ -74,6 +75,7 @@ EXECUTORS = ("local", "dask")
 DATASET_NAME = "sweep.nc"  # the dataset of a programmatic sweep (Sweep.name = "sweep")
 POINTS_DIR = "points"
 LOCK_FILE = ".lock"
+MAX_SWEEP_POINTS = 100_000  # hard limit of a grid (each point is resolved and kept in memory)
 # variables that differ between two runs of the same point (timings): compare datasets without them
 TIMING_VARIABLES = ("wall_time_s", "compile_time_s", "elapsed_s")
 # series stored per point (RunResult attribute -> dataset variable)
@@ -202,6 +204,8 @@ def _coordinate(case: Case, key: str, raw_value):
 def _list_axis(key: str, items, base_raw, base_overrides, name) -> Axis:
     if len(items) == 0:
         raise InputError(f"sweep.{key}", "[]", "a non-empty list of values")
+    if len(items) > MAX_SWEEP_POINTS:
+        raise InputError(f"sweep.{key}", f"{len(items)} values", f"at most {MAX_SWEEP_POINTS} (hard limit of a sweep)")
     coords = []
     for k, item in enumerate(items):
         try:
@@ -225,6 +229,8 @@ def _range_axis(key: str, spec: dict, base_raw, base_overrides, name) -> Axis:
         raise InputError(f"sweep.{key}.num", num, "a whole number of points")
     if num < 1:
         raise InputError(f"sweep.{key}.num", num, "at least 1 point (this range is empty)")
+    if num > MAX_SWEEP_POINTS:
+        raise InputError(f"sweep.{key}.num", num, f"at most {MAX_SWEEP_POINTS} points (hard limit of a sweep)")
     spacing = spec.get("spacing", "linear")
     if spacing not in SPACINGS:
         raise InputError(f"sweep.{key}.spacing", spacing, "one of: " + ", ".join(SPACINGS))
@@ -317,6 +323,9 @@ def parse_sweep(raw: dict, base_dir: Path | str = ".", name: str = "sweep") -> S
         if len(set(axis.coords)) != len(axis.coords):
             raise InputError(f"sweep.{key}", spec, "distinct values (two of them resolve to the same case)")
         axes.append(axis)
+        if math.prod(len(a.values) for a in axes) > MAX_SWEEP_POINTS:
+            raise InputError(f"sweep.{key}", f"{math.prod(len(a.values) for a in axes)} grid points",
+                             f"at most {MAX_SWEEP_POINTS} points in a sweep (hard limit)")
     return Sweep(base=base_source, model=model, axes=tuple(axes), base_overrides=base_overrides,
                  description=description, base_raw=base_raw, name=dataset_stem)
 
