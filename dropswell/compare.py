@@ -38,6 +38,9 @@ COLUMNS = ("time_s", "r_m", "z_m")
 RESAMPLE_POINTS = 400
 
 
+MAX_COORDINATE_M = 10.0
+
+
 def read_profiles_csv(path, field_name: str = "PROFILES.csv") -> dict[float, tuple[np.ndarray, np.ndarray]]:
     """``time -> (r, z)`` from a ``time_s,r_m,z_m`` CSV, validated."""
     path = Path(path)
@@ -63,6 +66,8 @@ def read_profiles_csv(path, field_name: str = "PROFILES.csv") -> dict[float, tup
         raise InputError(field_name, float(data[:, 0].min()), "non-negative times in column time_s")
     if np.any(data[:, 1] < 0):
         raise InputError(field_name, float(data[:, 1].min()), "r_m >= 0 (radius measured from the axis)")
+    if np.any(np.abs(data[:, 1:]) > MAX_COORDINATE_M):  # the hard size limit of a sample (docs/interface.md)
+        raise InputError(field_name, float(np.abs(data[:, 1:]).max()), f"|r_m|, |z_m| <= {MAX_COORDINATE_M:g} m")
     profiles = {}
     for time in np.unique(data[:, 0]):
         rows_t = data[data[:, 0] == time]

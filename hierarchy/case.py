@@ -69,7 +69,7 @@ LIMITS: dict[str, Limit] = {
     "train.period": Limit("s", (1e-6, 1e9), (1e-2, 86400.0)),
     "train.count": Limit("", (1, MAX_DROPLETS), (1, 10_000)),
     "train.footprint_radius": Limit("m", (1e-7, 10.0), (1e-5, 0.5)),
-    "run.duration": Limit("s", (1e-6, 1e10), (1e-1, 3e6)),
+    "run.duration": Limit("s", (1e-6, 1e12), (1e-1, 3e6)),
     "numerics.resolution": Limit("", (0.05, 8.0), (0.25, 4.0)),
     "numerics.time_tolerance": Limit("", (1e-12, 0.5), (1e-9, 1e-2)),
     "material.shear_modulus": Limit("Pa", (1e-3, 1e12), (1e2, 1e8)),

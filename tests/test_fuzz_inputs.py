@@ -41,23 +41,16 @@ def examples(n):
 # a TOML writer for the generated structures (strings, numbers, bools, lists, inline tables)
 # ---------------------------------------------------------------------------
 def toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value)
+    """As the sweep module writes overrides, plus nan/inf and inline tables."""
+    from dropswell.sweep import _toml_value
+
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
     if isinstance(value, dict):
         return "{" + ", ".join(f"{json.dumps(str(k))} = {toml_value(v)}" for k, v in value.items()) + "}"
-    raise TypeError(value)
+    return _toml_value(value)
 
 
 def toml_text(raw: dict) -> str:
@@ -129,7 +122,6 @@ unknown_keys = st.one_of(
 def mutated_cases(draw):
     """(raw case table, the unknown key inserted or None)."""
     raw = json.loads(json.dumps(TEMPLATES[draw(st.sampled_from(sorted(TEMPLATES)))]))
-    inserted = None
     for _ in range(draw(st.integers(0, 4))):
         kind = draw(st.sampled_from(["set", "delete", "unknown", "unknown-section", "unknown-top"]))
         section = draw(st.sampled_from(SECTIONS))
@@ -141,13 +133,14 @@ def mutated_cases(draw):
         elif kind == "unknown":
             key = draw(unknown_keys)
             if key not in _KNOWN_KEYS[section]:
-                table[key], inserted = draw(values), f"{section}.{key}"
+                table[key] = draw(values)
         elif kind in ("unknown-section", "unknown-top"):
             key = draw(unknown_keys)
             if key not in TOP_LEVEL_KEYS:
                 raw[key] = {"count": 3} if kind == "unknown-section" else draw(leaves)
-                inserted = key
-    return raw, inserted
+    unknown = [k for k in raw if k not in TOP_LEVEL_KEYS]  # what is left after all the mutations
+    unknown += [f"{s}.{k}" for s in SECTIONS if isinstance(raw.get(s), dict) for k in raw[s] if k not in _KNOWN_KEYS[s]]
+    return raw, (unknown[0] if unknown else None)
 
 
 def _check_case_file(raw, inserted, tmp_path, capsys, command):
@@ -249,7 +242,7 @@ def mutated_sweeps(draw):
             inserted = key
     if draw(st.integers(0, 5)) == 0:
         raw.pop(draw(st.sampled_from(sorted(raw))))
-    return raw, inserted
+    return raw, (inserted if inserted in raw else None)
 
 
 def _check_sweep(raw, inserted, tmp_path, capsys):
