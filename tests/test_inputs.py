@@ -182,9 +182,13 @@ def test_a_failed_profile_leaves_the_existing_csv_as_it_was(tmp_path, capsys):
     assert run_main(["profile", str(good), "--pixel-size", "20 um", "--out", str(out)], capsys)[0] == 0
     before = out.read_bytes()
     assert before.count(b"\n") > 10
-    uniform = tmp_path / "frame_120s.png"
-    io.imsave(uniform, np.full((200, 800), 230, dtype=np.uint8), check_contrast=False)
-    code, _, err = run_main(["profile", str(good), str(uniform), "--pixel-size", "20 um", "--out", str(out)], capsys)
+    # bright, with the substrate band but no silhouette: fails in the extraction, and first in time
+    # order (t = 30 s), so the old code had already truncated the CSV to its header
+    empty = np.full((200, 800), 230, dtype=np.uint8)
+    empty[-25:] = 20
+    blank = tmp_path / "frame_30s.png"
+    io.imsave(blank, empty, check_contrast=False)
+    code, _, err = run_main(["profile", str(blank), str(good), "--pixel-size", "20 um", "--out", str(out)], capsys)
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert out.read_bytes() == before  # truncated to its header before
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
