@@ -234,9 +234,12 @@ def test_dataset_holds_summaries_series_and_profiles(tmp_path, standin):
     # a number that the stand-in computes from the point's own D, period and footprint
     point = ds.sel({"material.diffusivity": 2.6e-9, "train.period": 20.0})
     area = np.pi * 5e-3 ** 2
-    expected = min(0.1 * np.sqrt(2.6e-9 * 420.0) * area, 28 * 1e-8)
+    # the duration rule (docs/interface.md): the 28 droplets every 20 s in full, seed-disc's post-train time is 0
+    assert float(point["end_time_s"]) == pytest.approx(28 * 20.0, rel=1e-12)
+    expected = min(0.1 * np.sqrt(2.6e-9 * 560.0) * area, 28 * 1e-8)
     assert float(point["absorbed_volume_m3"]) == pytest.approx(expected, rel=1e-12)
-    assert float(point["series_absorbed_volume_m3"].sel(time=420.0)) == pytest.approx(expected, rel=1e-12)
+    at_420 = min(0.1 * np.sqrt(2.6e-9 * 420.0) * area, 28 * 1e-8)
+    assert float(point["series_absorbed_volume_m3"].sel(time=420.0)) == pytest.approx(at_420, rel=1e-12)
     assert float(point["profile_time_s"].isel(output_index=-1)) == pytest.approx(420.0)
     assert float(point["timescales_period_s"]) == pytest.approx(20.0)  # nested summary flattened
     assert str(point["geometric_case"].values) == "v"
