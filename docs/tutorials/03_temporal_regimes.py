@@ -44,7 +44,8 @@ quantized = load_case("seed-disc", [
 # matched: the paper's disc experiment with the supply-limited puddle
 matched = load_case("seed-disc", ["train.contact=puddle"])
 # flooding: the same disc, a droplet every 3 s
-flooding = load_case("seed-disc", ["train.contact=puddle", "train.period=3 s", "train.count=60", "run.output_times=[]"])
+flooding = load_case("seed-disc", ["train.contact=puddle", "train.period=3 s", "train.count=60", "run.duration=7 min",
+                                   "run.output_times=[]"])
 
 runs = {}
 for name, case in (("quantized", quantized), ("matched", matched), ("flooding", flooding)):
