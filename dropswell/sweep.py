@@ -383,7 +383,7 @@ def _flatten(summary: dict, prefix: str = "") -> dict:
     flat = {}
     for key, value in summary.items():
         name = f"{prefix}{key}"
-        if prefix == "" and key == "case":
+        if prefix == "" and key in ("case", "run_key"):  # inputs; run_key = the point's key
             continue
         if prefix == "" and key == "warnings":  # one string per point ("" = none)
             flat[name] = "; ".join(str(w) for w in value or ())

@@ -29,7 +29,8 @@ def execute(args):
     if not args.quiet:  # the model that runs, before a run that may take minutes
         print(f"dropswell run: {args.case.name} with {args.model} ({MODEL_TITLES[args.model]}) -> {out}",
               file=sys.stderr, flush=True)
-    summary = run_case(args.case, args.model, out, resume=args.resume, progress=not args.quiet, warn=args.warn)
+    summary = run_case(args.case, args.model, out, resume=args.resume, progress=not args.quiet,
+                       warn=getattr(args, "warn", None))
     keys = ("model", "temporal_regime", "geometric_case", "shape", "center_displacement_m", "max_displacement_m",
             "dispensed_volume_m3", "absorbed_volume_m3", "puddle_volume_m3", "mass_balance_error",
             "final_mean_J", "final_min_J", "final_max_J", "wall_time_s", "compile_time_s", "steps",
