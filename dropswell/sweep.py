@@ -1,7 +1,7 @@
 """Parameter sweeps: a grid of cases, run on local processes or Dask, resumable,
 collected into one xarray Dataset.
 
-Sweep file (DESIGN.md section 5)::
+Sweep file (docs/interface.md, "Sweep stores"; docs/cli.md)::
 
     base = "seed-disc"          # case preset or path to a case TOML (relative to the sweep file)
     model = "fv1d"              # a name of dropswell.runner.MODELS, or "package.module:function"
@@ -40,7 +40,7 @@ store at the same time is refused (exit 2) instead of racing.
 
 The coordinating process writes all files; workers only compute and return
 plain dictionaries, so Dask workers on a cluster need no shared file system.
-Models never write files (DESIGN.md): no per-point checkpoints are kept, a
+Models never write files (the core stays free of file formats): no per-point checkpoints are kept, a
 point in flight when the sweep dies is recomputed from its start.
 """
 

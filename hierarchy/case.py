@@ -326,6 +326,8 @@ def _replace_fields(section: str, current, fields: dict):
         raw.pop("reference_chemical_potential", None)
         raw.pop("solvent_density", None)
         raw.update(fields)
+        if "name" not in fields and not current.name.endswith("(modified)"):
+            raw["name"] = f"{current.name} (modified)"
         return build_material(raw)
     known = _FIELD_TYPES[section]
     values = {}
@@ -338,7 +340,7 @@ def _replace_fields(section: str, current, fields: dict):
         elif kind == "count":
             values[name] = _count(value)
         elif kind == "times":
-            values[name] = tuple(_times(value, getattr(current, "duration", math.inf)))
+            values[name] = tuple(_times(value, math.inf))  # against the new duration: Run.__post_init__
         else:
             values[name] = parse_quantity(value, kind, f"{section}.{name}")
     return current.replace(**values)
