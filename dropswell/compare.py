@@ -1,6 +1,6 @@
 """Experimental profiles against a run's ``profiles.csv`` (``dropswell compare``).
 
-Both files have the columns ``time_s,r_m,z_m`` (docs/interface.md): at each
+Both files have the columns ``time_s,r_m,z_m`` (docs/parts/calibration.md, section 2): at each
 time a curve from the axis along the top surface to the edge, then down the
 side, ``z`` up from the baseline (the sample's bottom).
 

@@ -1,6 +1,6 @@
 """Sample profiles from backlit side-view images (``dropswell profile``).
 
-What an image must show (docs/interface.md): a dark sample silhouette on a
+What an image must show (docs/parts/calibration.md, section 1): a dark sample silhouette on a
 bright backlight, resting on a substrate that shows as a dark band across the
 whole width. The steps, each in its own function:
 
