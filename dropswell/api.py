@@ -18,7 +18,7 @@ from collections.abc import Callable
 from hierarchy.case import Case, apply_overrides, build_case, raw_case
 from hierarchy.results import RunOptions, RunResult, RunState
 
-DEFAULT_MODEL = "fv2d"  # the most accurate model that finishes a preset within seconds
+from .runner import DEFAULT_MODEL
 
 
 def _toml_text(value) -> str:

@@ -12,7 +12,7 @@ the diffusivity check costs.
 one numba call (``prange`` over points): each point is the single-run kernel
 :func:`reduced.fv1d_kernels.run_column` itself (same mesh, same steps, so the
 same numbers to round-off), followed by the simulated-regime rule of
-:func:`reduced.fv1d.simulated_regime` applied to its history in compiled code.
+:mod:`hierarchy.regime` applied to its history in compiled code.
 Only one value per quantity and point comes back (regime, displacements,
 ``J`` range, step count, status); histories live in per-point scratch buffers
 inside the compiled call. A point the kernel cannot finish (solver failure,
@@ -31,6 +31,7 @@ import numpy as np
 
 from hierarchy.case import Case
 from hierarchy.errors import InputError, SolverError
+from hierarchy.regime import UNIFORM_FRACTION
 
 from . import fv1d
 from . import fv1d_kernels as kernels
@@ -111,7 +112,8 @@ def column_problems(base: Case, periods, volumes, fixed_duration: float | None =
 # ---------------------------------------------------------------------------
 @numba.njit(cache=True)
 def regime_from_history(hist, rows, arrivals, train_end, quantum, uniform_fraction):
-    """The rule of :func:`reduced.fv1d.simulated_regime` (puddle contact) on a kernel history.
+    """The rule of :func:`hierarchy.regime.simulated_regime` (puddle contact) on a kernel
+    history, transcribed for numba (the batch-equals-single-runs test holds the two equal).
 
     Returns ``(regime code, max spread before the next droplet / quantum)``."""
     n_arr = arrivals.size
@@ -255,7 +257,7 @@ def _run_compiled(problems, train_ends, base: Case, scratch_rows: int):
                 np.concatenate(arr_list) if arr_list else np.zeros(0), out_start,
                 np.concatenate(out_list) if out_list else np.zeros(0), scalars,
                 np.ascontiguousarray(first.constants, dtype=np.float64), float(first.J0), float(first.J_wet),
-                tol_abs, float(fv1d.GROWTH_MAX), float(fv1d.UNIFORM_FRACTION), int(scratch_rows),
+                tol_abs, float(fv1d.GROWTH_MAX), float(UNIFORM_FRACTION), int(scratch_rows),
                 results, regime, steps, status)
     return results, regime, steps, status
 
