@@ -14,7 +14,9 @@ Usage (one FE run at a time, each 30-200 s on a loaded 2-core machine)::
 
     nice -n 10 python benchmarks/shape_gallery.py            # every run not yet stored
     nice -n 10 python benchmarks/shape_gallery.py case-vi-a2  # one run (recomputed)
-    python benchmarks/shape_gallery.py --model fv2d          # level-2 twins -> fv2d/ (not stored in tests)
+    python benchmarks/shape_gallery.py --model fv2d          # level-2 twins -> out/shape_gallery_fv2d/
+    python benchmarks/shape_gallery.py --compare             # level 2 against the level-3 labels
+    python benchmarks/shape_gallery.py --figure docs/figures/shape_gallery.png
 
 Resolution: the FE default (``numerics.resolution = 1``) except case iv
 (0.5, see ``RUNS``); the refinement
@@ -172,7 +174,7 @@ def figure(path: Path, directory: Path = DATA) -> Path:
     matplotlib.use("Agg")  # a script, not library code
     import matplotlib.pyplot as plt
 
-    from hierarchy.shape import MESA_PLATEAU, classify_shape, shape_measures
+    from hierarchy.shape import CAP_FOOTPRINT_RATIO, MESA_PLATEAU, classify_shape, shape_measures
 
     gallery = load_gallery(directory)
     runs = list(dict.fromkeys(e["run"] for e, _, _ in gallery))
@@ -208,11 +210,15 @@ def figure(path: Path, directory: Path = DATA) -> Path:
     for x, flat, hand, during in scan:
         ax.scatter(x, flat, color=colours.get(hand, "k"), marker="o" if during else "s", s=22)
     ax.axhline(MESA_PLATEAU, color="k", lw=0.7, ls="--")
+    ax.axvline(CAP_FOOTPRINT_RATIO, color="tab:red", lw=0.7, ls=":")
     ax.set_xscale("log")
+    ax.set_xticks([0.5, 1, 2, 5])
+    ax.set_xticklabels(["0.5", "1", "2", "5"])
+    ax.minorticks_off()
     ax.set_xlabel("footprint / diffusion length  a / sqrt(D t)", fontsize=7)
     ax.set_ylabel("flatness r_plateau / r_half", fontsize=7)
     ax.set_title("thick wide samples (case vi, a = 1-5 mm): red cap, blue mesa;\n"
-                 "circles up to the train end, squares after; dashed: MESA_PLATEAU", fontsize=7)
+                 "circles up to the train end, squares after; dashed: MESA_PLATEAU, dotted: CAP_FOOTPRINT_RATIO", fontsize=7)
     ax.tick_params(labelsize=6)
     for extra in list(axes.flat)[len(runs) + 1:]:
         extra.axis("off")
@@ -225,16 +231,40 @@ def figure(path: Path, directory: Path = DATA) -> Path:
     return path
 
 
+def compare_levels(fv2d_dir: Path, directory: Path = DATA) -> str:
+    """Markdown table: level-2 class of every gallery run/time against the level-3 label."""
+    from hierarchy.shape import classify_shape, shape_measures
+
+    fe = {e["id"]: (e, label) for e, label, _ in load_gallery(directory)}
+    rows = ["| profile | fe label | fv2d class | agree | fv2d flatness / fe | fv2d bulge/u_max / fe |",
+            "|---|---|---|---|---|---|"]
+    for e, _, parts in load_gallery(fv2d_dir):
+        if e["id"] not in fe:
+            continue
+        e3, label = fe[e["id"]]
+        R, H = e["sample_radius_m"], e["thickness_m"]
+        m2 = shape_measures(*parts, R, H)
+        m3 = shape_measures(*read_profile(directory / e3["file"]), R, H)
+        c2, c3 = classify_shape(*parts, R, H), label["label"] if label else "?"
+        rows.append(f"| {e['id']} | {c3} | {c2} | {'yes' if c2 == c3 else '**no**'} | "
+                    f"{m2.flatness:.2f} / {m3.flatness:.2f} | {m2.bulge / m2.u_max:.2f} / {m3.bulge / m3.u_max:.2f} |")
+    return "\n".join(rows)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="*", help=f"runs to (re)compute, default all missing: {', '.join(RUNS)}")
     ap.add_argument("--model", choices=("fe", "fv2d"), default="fe")
     ap.add_argument("--figure", type=Path, help="only draw the gallery figure (e.g. docs/figures/shape_gallery.png)")
+    ap.add_argument("--compare", action="store_true", help="print level 2 against the level-3 labels")
     args = ap.parse_args(argv)
+    if args.compare:
+        print(compare_levels(ROOT / "out" / "shape_gallery_fv2d"))
+        return 0
     if args.figure:
         print(figure(args.figure))
         return 0
-    out_dir = DATA if args.model == "fe" else ROOT / "benchmarks" / "out" / "shape_gallery_fv2d"
+    out_dir = DATA if args.model == "fe" else ROOT / "out" / "shape_gallery_fv2d"
     out_dir.mkdir(parents=True, exist_ok=True)
     manifest_path = out_dir / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {"profiles": []}
