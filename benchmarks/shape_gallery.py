@@ -217,8 +217,8 @@ def figure(path: Path, directory: Path = DATA) -> Path:
     ax.minorticks_off()
     ax.set_xlabel("footprint / diffusion length  a / sqrt(D t)", fontsize=7)
     ax.set_ylabel("flatness r_plateau / r_half", fontsize=7)
-    ax.set_title("thick wide samples (case vi, a = 1-5 mm): red cap, blue mesa;\n"
-                 "circles up to the train end, squares after; dashed: MESA_PLATEAU, dotted: CAP_FOOTPRINT_RATIO", fontsize=7)
+    ax.set_title("case vi, a = 1-5 mm: red cap, blue mesa; circles: wet, squares: after\n"
+                 "the train; dashed MESA_PLATEAU, dotted CAP_FOOTPRINT_RATIO", fontsize=7)
     ax.tick_params(labelsize=6)
     for extra in list(axes.flat)[len(runs) + 1:]:
         extra.axis("off")
@@ -226,7 +226,7 @@ def figure(path: Path, directory: Path = DATA) -> Path:
                  "blue mesa, red cap); '(rule: x)' where hierarchy.shape disagrees", fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
 

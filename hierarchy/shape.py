@@ -177,7 +177,8 @@ def classify_shape(
 # samples (R_s = delta = 12.5 mm, footprint a = 1, 2, 3, 5 mm, published
 # material) gives a flat top (mesa) while the top is wet as long as the
 # footprint is wider than CAP_FOOTPRINT_RATIO diffusion lengths sqrt(D t), and a
-# cap below; after the wet period the swollen region relaxes into a cap.
+# cap below (the flatness crosses MESA_PLATEAU at a / sqrt(D t) = 1.73 for
+# a = 2 mm and 1.80 for a = 3 mm); after the wet period it relaxes into a cap.
 CAP_FOOTPRINT_RATIO = 1.7
 
 
