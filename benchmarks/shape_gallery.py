@@ -38,8 +38,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dropswell.safe_io import write_json, write_text  # noqa: E402
-from hierarchy.case import load_case  # noqa: E402
+from dropswell.safe_io import write_json, write_text
+from hierarchy.case import load_case
 
 DATA = ROOT / "tests" / "data" / "shapes"
 
@@ -66,10 +66,10 @@ RUNS: dict[str, tuple[str, tuple[str, ...]]] = {
 
 def _parts_fe(case):
     """Run the FE and return {time: (top_r, top_z, side_r, side_z)} incl. the train end."""
+    from fullfe.solver import Integrator, Problem
     from hierarchy.equilibrium import equilibrium_swelling
     from hierarchy.results import RunOptions
     from hierarchy.sorption import check_positive_diffusivity
-    from fullfe.solver import Integrator, Problem
 
     m = case.material
     check_positive_diffusivity(m, m.reference_swelling, equilibrium_swelling(m, "lateral"))
@@ -174,7 +174,12 @@ def figure(path: Path, directory: Path = DATA) -> Path:
     matplotlib.use("Agg")  # a script, not library code
     import matplotlib.pyplot as plt
 
-    from hierarchy.shape import CAP_FOOTPRINT_RATIO, MESA_PLATEAU, classify_shape, shape_measures
+    from hierarchy.shape import (
+        CAP_FOOTPRINT_RATIO,
+        MESA_PLATEAU,
+        classify_shape,
+        shape_measures,
+    )
 
     gallery = load_gallery(directory)
     runs = list(dict.fromkeys(e["run"] for e, _, _ in gallery))
@@ -187,7 +192,7 @@ def figure(path: Path, directory: Path = DATA) -> Path:
     for ax, run in zip(axes.flat, runs):
         entries = [g for g in gallery if g[0]["run"] == run]
         for k, (e, label, parts) in enumerate(entries):
-            top_r, top_z, side_r, side_z = parts
+            top_r, top_z = parts[0], parts[1]
             H, R = e["thickness_m"], e["sample_radius_m"]
             rule = classify_shape(*parts, R, H)
             hand = label["label"] if label else "?"

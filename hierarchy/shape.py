@@ -57,7 +57,8 @@ axis). ``EDGE_LAYER`` = 5: the rim disturbance of the FE film (bump and
 drop) is confined to ~3 thicknesses of the edge. ``UNIFORM_BULGE`` = 0.5: a
 side wall that leans out by half the film's thickness over its height (~27
 degrees) is the least that reads as an overhang; the FE film reaches 0.27
-while still swelling and 0 at saturation, the FE mushrooms bulge by
+while still swelling and 0 at saturation (level 2's film on the regime map:
+0.36), the FE mushrooms bulge by
 0.25-1.5 ``u_max`` on samples whose ``min(H, R_s)`` is 4-5 mm, and their tops
 are not flat (relief > 5%), so neither test alone decides them.
 """

@@ -7,7 +7,12 @@ import numpy as np
 import pytest
 
 from hierarchy import shape
-from hierarchy.shape import cap_footprint_limit, cap_region, classify_shape, shape_measures
+from hierarchy.shape import (
+    cap_footprint_limit,
+    cap_region,
+    classify_shape,
+    shape_measures,
+)
 
 MM = 1e-3
 
