@@ -527,6 +527,7 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
         "newton_iterations": int(c[kernels.CNT_NEWTON]),
         "closure_evaluations": int(c[kernels.CNT_CLOSURE]),
         "closure_iterations": int(c[kernels.CNT_CLOSURE_ITER]),
+        "jacobian_factorizations": int(c[kernels.CNT_FACTOR]),
         "puddle_emptied": int(c[kernels.CNT_EMPTIED]),
         "root_iterations": int(c[kernels.CNT_ROOT]),
         "line_search_halvings": int(c[kernels.CNT_LINESEARCH]),
@@ -538,7 +539,7 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
         "closure": problem.closure,
         "final_wet_surface_J": [float(solution.Jwet.min()), float(solution.Jwet.max())] if solution.Jwet.size else [],
         "final_side_hoop_strain_top": float(math.exp(kin.wall_hoop[0]) - 1.0),
-        "linear_solver": "banded LU without pivoting inside numba",
+        "linear_solver": "banded LU without pivoting inside numba, factors reused across Newton iterates",
         # DESIGN.md section 6: a laterally compressed swollen skin creases above a
         # swelling ratio lam_z / lam_lateral of about 2.4; level 2 cannot resolve
         # the instability, it only reports the largest ratio in the top cells at the end
@@ -564,7 +565,9 @@ def simulate(case: Case, options: RunOptions = RunOptions()) -> RunResult:
     run = None
     if options.resume and options.load_checkpoint is not None:
         stored = options.load_checkpoint()
-        if isinstance(stored, _Run) and stored.problem.t_end == problem.t_end:
+        # a checkpoint of another kernel layout (counters) is not resumed: the run starts afresh
+        if (isinstance(stored, _Run) and stored.problem.t_end == problem.t_end
+                and stored.counters.size == kernels.N_COUNTERS):
             run = stored
     try:
         solution = run_problem(problem, options, run)

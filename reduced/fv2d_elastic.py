@@ -33,44 +33,55 @@ through an equivalent eigenstrain, using this same matrix.
 Discretisation: scikit-fem Taylor–Hood Q2/Q1 on the finite-volume grid itself
 (one element per cell, so the graded top is resolved and the target points
 ``(rf[i], Zc[j])`` are Q2 edge nodes), every integrand weighted by ``2 pi r``.
-The matrices are cached per (non-dimensional) grid and support: sweeps over
-droplets and materials on one geometry build it once.
+The matrices are cached per (non-dimensional) grid and support: in the
+process (sweeps over droplets and materials on one geometry build it once) and
+on disk (:func:`cache_directory`; a single run does not pay the 0.4-1.8 s FE
+solve again), keyed by a content hash of the grid, the supports and this
+module's source; unreadable, foreign or corrupt files are ignored and rebuilt.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
-from skfem import Basis, BilinearForm, ElementQuad0, ElementQuad1, ElementQuad2, ElementVector, MeshQuad
 
 INTORDER = 4  # 3x3 Gauss points on Q2 (as fullfe.forms)
 # right-hand sides per SuperLU solve, in Fortran order: measured on case-vi (9094 dofs,
 # 1188 right-hand sides) 0.9 s in blocks of 128 against 2.1 s in one call and 4x more in C order
 SOLVE_CHUNK = 128
+# on-disk cache: directory override (empty: no disk cache), and the size it is pruned to (oldest first)
+CACHE_ENV = "DROPSWELL_CACHE_DIR"
+CACHE_LIMIT_BYTES = 512 * 2 ** 20
+CACHE_FORMAT = 1  # layout of the cached files (bump to orphan old ones)
 
 
-@BilinearForm
-def _viscous(u, v, w):
-    r = w.x[0]
-    (urr, urz), (uzr, uzz) = u.grad
-    (vrr, vrz), (vzr, vzz) = v.grad
-    hoop_u, hoop_v = u[0] / r, v[0] / r
-    return 2.0 * (urr * vrr + uzz * vzz + 0.5 * (urz + uzr) * (vrz + vzr) + hoop_u * hoop_v) * 2.0 * np.pi * r
+def _forms():
+    """The three weak forms (scikit-fem imported only when a matrix is computed)."""
+    from skfem import BilinearForm  # noqa: PLC0415
 
+    @BilinearForm
+    def viscous(u, v, w):
+        r = w.x[0]
+        (urr, urz), (uzr, uzz) = u.grad
+        (vrr, vrz), (vzr, vzz) = v.grad
+        hoop_u, hoop_v = u[0] / r, v[0] / r
+        return 2.0 * (urr * vrr + uzz * vzz + 0.5 * (urz + uzr) * (vrz + vzr) + hoop_u * hoop_v) * 2.0 * np.pi * r
 
-@BilinearForm
-def _divergence(u, q, w):
-    r = w.x[0]
-    return (u.grad[0][0] + u[0] / r + u.grad[1][1]) * q * 2.0 * np.pi * r
+    @BilinearForm
+    def divergence(u, q, w):
+        r = w.x[0]
+        return (u.grad[0][0] + u[0] / r + u.grad[1][1]) * q * 2.0 * np.pi * r
 
+    @BilinearForm
+    def source(chi, q, w):
+        # chi: the indicator of one element (Q0); the continuity row of a unit eps is 3 int q 2 pi r
+        return 3.0 * chi * q * 2.0 * np.pi * w.x[0]
 
-@BilinearForm
-def _source(chi, q, w):
-    # chi: the indicator of one element (Q0); the continuity row of a unit eps is 3 int q 2 pi r
-    return 3.0 * chi * q * 2.0 * np.pi * w.x[0]
+    return viscous, divergence, source
 
 
 def influence_matrix(rf: np.ndarray, Zf: np.ndarray, kmap: np.ndarray, side: str, bottom: str) -> np.ndarray:
@@ -89,10 +100,99 @@ def influence_matrix(rf: np.ndarray, Zf: np.ndarray, kmap: np.ndarray, side: str
 def _cached(key) -> np.ndarray:
     rf = np.frombuffer(key[0]).copy()
     Zf = np.frombuffer(key[1]).copy()
-    return _solve(rf, Zf, side=key[2], bottom=key[3])
+    shape = ((rf.size - 1) * (Zf.size - 1),) * 2
+    directory = cache_directory()
+    digest = _digest(key)
+    path = directory / f"{digest}.npz" if directory is not None else None
+    if path is not None:
+        stored = _load(path, digest, shape)
+        if stored is not None:
+            return stored
+    matrix = _solve(rf, Zf, side=key[2], bottom=key[3])
+    if path is not None:
+        _store(path, digest, matrix)
+    return matrix
+
+
+def cache_directory() -> Path | None:
+    """Where influence matrices are kept between processes: ``$DROPSWELL_CACHE_DIR``
+    (empty: no disk cache), else ``$XDG_CACHE_HOME/dropswell/influence``, else
+    ``~/.cache/dropswell/influence``."""
+    override = os.environ.get(CACHE_ENV)
+    if override is not None:
+        return Path(override).expanduser() if override.strip() else None
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "dropswell" / "influence"
+
+
+def _digest(key) -> str:
+    """Content hash of the non-dimensional grid, the supports and the code that computes the matrix."""
+    from importlib.metadata import PackageNotFoundError, version  # noqa: PLC0415
+
+    try:
+        fem = version("scikit-fem")
+    except PackageNotFoundError:  # pragma: no cover - scikit-fem is a dependency
+        fem = "?"
+    h = hashlib.sha256()
+    for part in (key[0], key[1], key[2].encode(), key[3].encode(), Path(__file__).read_bytes(), fem.encode(),
+                 str(CACHE_FORMAT).encode()):
+        h.update(len(part).to_bytes(8, "little"))
+        h.update(part)
+    return h.hexdigest()
+
+
+def _load(path: Path, digest: str, shape) -> np.ndarray | None:
+    """The stored matrix, or None for a missing, unreadable, foreign or corrupt file."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if str(data["digest"]) != digest:
+                return None
+            matrix = np.ascontiguousarray(data["matrix"], dtype=np.float64)
+    except Exception:  # noqa: BLE001 - a damaged file raises many kinds (OSError, BadZipFile, zlib.error, ...)
+        return None
+    if matrix.shape != shape or not np.all(np.isfinite(matrix)):
+        return None
+    return matrix
+
+
+def _store(path: Path, digest: str, matrix: np.ndarray) -> None:
+    """Write atomically (a reader never sees half a file); a cache that cannot be written is skipped."""
+    from dropswell.safe_io import OutputPathError, atomic_path  # noqa: PLC0415
+
+    try:
+        with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+            np.savez(handle, digest=np.array(digest), matrix=matrix)
+        _prune(path.parent, keep=path)
+    except (OSError, OutputPathError):
+        pass
+
+
+def _prune(directory: Path, keep: Path) -> None:
+    """Delete the least recently written matrices beyond ``CACHE_LIMIT_BYTES``."""
+    files = []
+    for item in directory.glob("*.npz"):
+        try:
+            stat = item.stat()
+        except OSError:
+            continue
+        files.append((stat.st_mtime, stat.st_size, item))
+    total = sum(size for _, size, _ in files)
+    for _, size, item in sorted(files, key=lambda entry: entry[0]):
+        if total <= CACHE_LIMIT_BYTES:
+            break
+        if item != keep:
+            try:
+                item.unlink()
+                total -= size
+            except OSError:
+                pass
 
 
 def _solve(rf, Zf, side, bottom) -> np.ndarray:
+    import scipy.sparse.linalg as spla  # noqa: PLC0415
+    from skfem import Basis, ElementQuad0, ElementQuad1, ElementQuad2, ElementVector, MeshQuad  # noqa: PLC0415
+
+    viscous, divergence, source = _forms()
     nr, nz = rf.size - 1, Zf.size - 1
     height = Zf[-1]
     z_faces = np.sort(height - Zf)  # heights above the bottom, increasing
@@ -100,9 +200,9 @@ def _solve(rf, Zf, side, bottom) -> np.ndarray:
     u_basis = Basis(mesh, ElementVector(ElementQuad2()), intorder=INTORDER)
     p_basis = Basis(mesh, ElementQuad1(), intorder=INTORDER)
     cell_basis = Basis(mesh, ElementQuad0(), intorder=INTORDER)
-    A = _viscous.assemble(u_basis)
-    B = _divergence.assemble(u_basis, p_basis)
-    S = _source.assemble(cell_basis, p_basis)  # (pressure dofs) x (elements)
+    A = viscous.assemble(u_basis)
+    B = divergence.assemble(u_basis, p_basis)
+    S = source.assemble(cell_basis, p_basis)  # (pressure dofs) x (elements)
     axis = u_basis.get_dofs(lambda x: np.isclose(x[0], 0.0))
     fixed = [axis.nodal["u^1"], axis.facet["u^1"]]
     bottom_dofs = u_basis.get_dofs(lambda x: np.isclose(x[1], 0.0))

@@ -71,8 +71,8 @@ RADIAL, AXIAL = 0, 1
 (COL_T, COL_V, COL_Q, COL_WET, COL_INFLOW, COL_UC, COL_UMAX, COL_JMIN, COL_JMAX, COL_JMEAN, COL_FLAG) = range(11)
 N_COLUMNS = 11
 # counters beyond the shared ones of reduced.trbdf2
-(CNT_ARRIVAL, CNT_OUTPUT, CNT_BADMOBILITY, CNT_CLOSURE, CNT_CLOSURE_ITER) = range(8, 13)
-N_COUNTERS = 13
+(CNT_ARRIVAL, CNT_OUTPUT, CNT_BADMOBILITY, CNT_CLOSURE, CNT_CLOSURE_ITER, CNT_FACTOR) = range(8, 14)
+N_COUNTERS = 14
 # persistent state (float array)
 (ST_T, ST_Q, ST_INFLOW, ST_DT, ST_ERR, ST_WET, ST_WET_SINCE, ST_CONTACT_OPEN) = range(8)
 N_STATE = 8
@@ -87,6 +87,11 @@ SWOLLEN_STRAIN = 1e-3
 CLOSURE_TOL = 1e-12  # max change of the eigenstrain correction at convergence (strain)
 MAX_CLOSURE_ITER = 200
 ANDERSON_DEPTH = 3
+# Newton: the Jacobian's factors are kept while every correction is at most this fraction of the last
+JACOBIAN_REUSE_RATE = 0.5
+# the closure inside a Newton iterate is converged to this fraction of the last J correction (never tighter
+# than CLOSURE_TOL, never looser than 1e-6): an inexact inner solve, converged to CLOSURE_TOL with J
+INNER_TOLERANCE = 1e-2
 
 
 # ---------------------------------------------------------------------------
@@ -164,22 +169,36 @@ def update_closure(J, kmap, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, w
         for j in range(nz):
             wall_hoop[j] = 0.0
         return 0
+    u_warm = np.zeros(n)  # W^T delta of the warm start: the first iterate's displacements are u_lin + u_warm
     for row in range(n):
         u_lin[row] = 0.0
     for k in range(n):
         e = math.log(J[k] / J0) / 3.0
         eps[k] = e
-        # dry cells (e = 0 exactly, or below round-off of the strains) contribute nothing;
-        # skipping them makes the closure cost proportional to the swollen volume
+        if _blend(e) == 0.0:
+            delta[k] = 0.0
+    # one pass over the rows of W for both sums (the closure is bound by reading W: 10 MB on case-vi).
+    # Dry cells (e = 0 exactly, or below round-off of the strains) contribute nothing;
+    # skipping them makes the closure cost proportional to the swollen volume
+    for k in range(n):
+        e = eps[k]
+        d = delta[k]
         if abs(e) > NEGLIGIBLE_STRAIN:
+            if d != 0.0:
+                for row in range(n):
+                    w_kr = W[k, row]
+                    u_lin[row] += w_kr * e
+                    u_warm[row] += w_kr * d
+            else:
+                for row in range(n):
+                    u_lin[row] += W[k, row] * e
+        elif d != 0.0:
             for row in range(n):
-                u_lin[row] += W[k, row] * e
+                u_warm[row] += W[k, row] * d
     _face_strains(u_lin, kmap, rf, l0, a_r, a_t, A, wall_hoop)
     for k in range(n):
         if _blend(eps[k]) > 0.0:
             ratio[k] = min(max(0.5 * math.log(A[k] / (l0 * l0)) / eps[k], 0.0), 1.0)
-        else:
-            delta[k] = 0.0
     # fixed point delta = g(delta), accelerated by Anderson mixing (depth ANDERSON_DEPTH, restarted
     # when a residual grows): 7-8 plain iterations per evaluation become ~4 (docs/parts/fv2d.md)
     m = ANDERSON_DEPTH
@@ -193,13 +212,17 @@ def update_closure(J, kmap, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, w
     last_norm = np.inf
     iterations = 0
     for it in range(MAX_CLOSURE_ITER):
-        for row in range(n):
-            u_out[row] = u_lin[row]
-        for k in range(n):
-            d = delta[k]
-            if d != 0.0:
-                for row in range(n):
-                    u_out[row] += W[k, row] * d
+        if it == 0:
+            for row in range(n):
+                u_out[row] = u_lin[row] + u_warm[row]
+        else:
+            for row in range(n):
+                u_out[row] = u_lin[row]
+            for k in range(n):
+                d = delta[k]
+                if d != 0.0:
+                    for row in range(n):
+                        u_out[row] += W[k, row] * d
         _face_strains(u_out, kmap, rf, l0, a_r, a_t, A, wall_hoop)
         iterations = it + 1
         biggest = 0.0
@@ -390,29 +413,50 @@ def assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_
 
 
 @numba.njit(cache=True)
-def band_solve(AB, rhs, bw, x):
-    """Solve the banded system in place (LU without pivoting; ``AB`` is overwritten)."""
+def band_factor(AB, bw):
+    """LU factors of the banded matrix in place (no pivoting): ``U`` on and above
+    the diagonal column ``bw``, the multipliers of ``L`` below it."""
+    n = AB.shape[0]
+    for k in range(n):
+        piv = AB[k, bw]
+        last = min(n - 1, k + bw)
+        pivot_row = AB[k]
+        for r in range(k + 1, last + 1):
+            row = AB[r]
+            lik = row[bw + k - r]
+            if lik != 0.0:
+                lik /= piv
+                row[bw + k - r] = lik
+                # row[bw + col - r] -= lik pivot_row[bw + col - k] for col in (k, last]: one contiguous run
+                first = bw + 1 + k - r
+                for s in range(last - k):
+                    row[first + s] -= lik * pivot_row[bw + 1 + s]
+
+
+@numba.njit(cache=True)
+def band_substitute(LU, rhs, bw, x):
+    """Solve with the factors of :func:`band_factor` (``LU`` is not changed)."""
     n = rhs.size
     for k in range(n):
         x[k] = rhs[k]
     for k in range(n):
-        piv = AB[k, bw]
+        xk = x[k]
         last = min(n - 1, k + bw)
         for r in range(k + 1, last + 1):
-            lik = AB[r, bw + k - r]
-            if lik != 0.0:
-                lik /= piv
-                AB[r, bw + k - r] = lik
-                off = bw - r
-                for col in range(k + 1, last + 1):
-                    AB[r, off + col] -= lik * AB[k, bw + col - k]
-                x[r] -= lik * x[k]
+            x[r] -= LU[r, bw + k - r] * xk
     for k in range(n - 1, -1, -1):
         s = x[k]
         last = min(n - 1, k + bw)
         for col in range(k + 1, last + 1):
-            s -= AB[k, bw + col - k] * x[col]
-        x[k] = s / AB[k, bw]
+            s -= LU[k, bw + col - k] * x[col]
+        x[k] = s / LU[k, bw]
+
+
+@numba.njit(cache=True)
+def band_solve(AB, rhs, bw, x):
+    """Solve the banded system (LU without pivoting; ``AB`` is overwritten by its factors)."""
+    band_factor(AB, bw)
+    band_substitute(AB, rhs, bw, x)
 
 
 @numba.njit(cache=True)
@@ -440,23 +484,44 @@ def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
     With ``implicit`` the closure (and the wet surface values) is re-evaluated
     from every iterate and frozen for its linear solve (Picard in the closure,
     Newton in ``J``): the step then sees the closure at its own end, which
-    removes the step-to-step jumps of a lagged closure."""
+    removes the step-to-step jumps of a lagged closure.
+
+    The banded factors of the first iterate's Jacobian are reused by the later
+    iterates (only the residual is evaluated) until a correction shrinks by less
+    than ``1/JACOBIAN_REUSE_RATE`` per iterate: the Picard iteration in the closure
+    converges linearly anyway, so the factorisation (~60 % of an iterate with a
+    fresh one, docs/parts/fv2d.md section 6) is mostly saved; the converged
+    ``J`` meets the same ``NEWTON_TOL``."""
     last_correction = 1.0
+    factored = False
+    n = J.size
     for it in range(NEWTON_MAX_ITER):
         if implicit:
-            # inexact inner solve: the closure's fixed point to 1e-3 of the last Newton correction
+            # inexact inner solve: the closure's fixed point to INNER_TOLERANCE of the last Newton correction
             # (never looser than 1e-6), so the closure is converged to CLOSURE_TOL by the time J is
-            tol = min(1e-6, max(CLOSURE_TOL, 1e-3 * last_correction))
+            tol = min(1e-6, max(CLOSURE_TOL, INNER_TOLERANCE * last_correction))
             refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol)
-        smallest = assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb,
-                            AB, rhs, bw)
-        if not (smallest > 0.0):
-            counters[CNT_BADMOBILITY] += 1
-            return False, 0.0
-        band_solve(AB, rhs, bw, dx)
-        last_correction = 0.0
-        for i in range(dx.size):
-            last_correction = max(last_correction, abs(dx[i]))
+        if not factored:
+            smallest = assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb,
+                                AB, rhs, bw)
+            if not (smallest > 0.0):
+                counters[CNT_BADMOBILITY] += 1
+                return False, 0.0
+            band_factor(AB, bw)
+            counters[CNT_FACTOR] += 1
+            factored = True
+        else:
+            # residual -G = B + k R(J) - V J with the factors of an earlier iterate
+            net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
+            for i in range(n):
+                rhs[i] = B[i] + kstage * R[i] - V[i] * J[i]
+        band_substitute(AB, rhs, bw, dx)
+        correction = 0.0
+        for i in range(n):
+            correction = max(correction, abs(dx[i]))
+        if it > 0 and correction > JACOBIAN_REUSE_RATE * last_correction:
+            factored = False  # slow (or growing): a fresh Jacobian at the next iterate
+        last_correction = correction
         outcome = newton_update(J, dx, counters)
         if outcome == NEWTON_DIVERGED:
             return False, 0.0
