@@ -56,7 +56,8 @@ from .compiled_law import invalidate_stale_cache
 from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
     BATH, CNT_EMPTIED, CNT_LINESEARCH, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_REJECTED, CNT_ROOT, CNT_ROWS, CNT_STEPS,
     CONTINUOUS, FAIL_NEWTON, FAIL_ROWS, FAIL_STEPS, FLAG_ARRIVAL, FLAG_BEFORE_ARRIVAL, FLAG_CONTACT_END, FLAG_EMPTIED,
-    FLAG_END, FLAG_OUTPUT, FLAG_START, FLAG_STEP, J_FLOOR, NEWTON_CONVERGED, NEWTON_DIVERGED, NEWTON_MAX_ITER, OK,
+    FLAG_END, FLAG_OUTPUT, FLAG_START, FLAG_STEP, J_FLOOR, NEWTON_CONVERGED, NEWTON_DIVERGED, NEWTON_MAX_ITER,
+    NEWTON_TOL, OK,
     PUDDLE, newton_update, ramp_fraction,
 )
 
@@ -92,6 +93,8 @@ JACOBIAN_REUSE_RATE = 0.5
 # the closure inside a Newton iterate is converged to this fraction of the last J correction (never tighter
 # than CLOSURE_TOL, never looser than 1e-6): an inexact inner solve, converged to CLOSURE_TOL with J
 INNER_TOLERANCE = 1e-2
+# Anderson depth of the Newton iterates (0: plain iterates)
+NEWTON_ANDERSON_DEPTH = 2
 
 
 # ---------------------------------------------------------------------------
@@ -476,6 +479,37 @@ def refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol):
 
 
 @numba.njit(cache=True)
+def _anderson_correction(f, dF, dX, stored):
+    """Replace the correction ``f`` by the Anderson-mixed one: ``f - sum gamma (dX + dF)`` with
+    ``gamma`` minimising ``|f - dF^T gamma|`` (regularised normal equations)."""
+    n = f.size
+    G = np.zeros((stored, stored))
+    b = np.zeros(stored)
+    for p_ in range(stored):
+        for q_ in range(p_, stored):
+            acc = 0.0
+            for k in range(n):
+                acc += dF[p_, k] * dF[q_, k]
+            G[p_, q_] = acc
+            G[q_, p_] = acc
+        acc = 0.0
+        for k in range(n):
+            acc += dF[p_, k] * f[k]
+        b[p_] = acc
+    trace = 0.0
+    for p_ in range(stored):
+        trace += G[p_, p_]
+    for p_ in range(stored):
+        G[p_, p_] += 1e-10 * trace + 1e-300
+    gamma = np.linalg.solve(G, b)
+    for k in range(n):
+        mixed = f[k]
+        for p_ in range(stored):
+            mixed -= gamma[p_] * (dX[p_, k] + dF[p_, k])
+        f[k] = mixed
+
+
+@numba.njit(cache=True)
 def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
                  rhs, dx, R, counters, cl, implicit, s_ramp, Jstart):
     """Solve ``V J - k R(J) = B`` in place, damped by
@@ -495,13 +529,23 @@ def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
     last_correction = 1.0
     factored = False
     n = J.size
+    # Anderson mixing of the iterates (the map J -> J + dx with frozen factors and a Picard closure is a
+    # linearly converging fixed point); the history restarts with every fresh factorisation
+    m = NEWTON_ANDERSON_DEPTH
+    dF = np.zeros((m, n))
+    dX = np.zeros((m, n))
+    f_old = np.zeros(n)
+    x_old = np.zeros(n)
+    stored = 0
+    newest = 0
     for it in range(NEWTON_MAX_ITER):
         if implicit:
             # inexact inner solve: the closure's fixed point to INNER_TOLERANCE of the last Newton correction
             # (never looser than 1e-6), so the closure is converged to CLOSURE_TOL by the time J is
             tol = min(1e-6, max(CLOSURE_TOL, INNER_TOLERANCE * last_correction))
             refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol)
-        if not factored:
+        fresh = not factored
+        if fresh:
             smallest = assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb,
                                 AB, rhs, bw)
             if not (smallest > 0.0):
@@ -522,10 +566,24 @@ def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
         if it > 0 and correction > JACOBIAN_REUSE_RATE * last_correction:
             factored = False  # slow (or growing): a fresh Jacobian at the next iterate
         last_correction = correction
+        if m > 0 and correction > NEWTON_TOL:
+            if fresh:
+                stored = 0
+            else:
+                for i in range(n):
+                    dF[newest, i] = dx[i] - f_old[i]
+                    dX[newest, i] = J[i] - x_old[i]
+                newest = (newest + 1) % m
+                stored = min(stored + 1, m)
+            for i in range(n):
+                f_old[i] = dx[i]
+                x_old[i] = J[i]
+            if stored > 0:
+                _anderson_correction(dx, dF, dX, stored)
         outcome = newton_update(J, dx, counters)
         if outcome == NEWTON_DIVERGED:
             return False, 0.0
-        if outcome == NEWTON_CONVERGED:
+        if outcome == NEWTON_CONVERGED and correction <= NEWTON_TOL:
             # the inflow with the closure of the last solve: the discrete
             # balance of this stage holds to the Newton tolerance
             total = net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
