@@ -31,7 +31,10 @@ Discretisation (docs/parts/fv2d.md):
   step for step; each Newton system is banded (5-point stencil,
   half-bandwidth = the shorter grid direction) and solved in place by banded
   Gaussian elimination without pivoting (the Jacobian ``V - k dR/dJ`` is a
-  column-diagonally-dominant M-matrix since every ``dPhi/dJ > 0``).
+  column-diagonally-dominant M-matrix since every ``dPhi/dJ > 0``); the factors
+  are reused by the later iterates of a stage and the iterates Anderson-mixed
+  (:func:`newton_stage`), since the Picard iteration in the closure converges
+  linearly anyway.
 """
 
 from __future__ import annotations
@@ -261,26 +264,7 @@ def update_closure(J, kmap, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, w
             for k in range(n):
                 delta[k] += f[k]
             continue
-        # least squares min |f - dF^T gamma| by the (regularised) normal equations
-        G = np.zeros((stored, stored))
-        b = np.zeros(stored)
-        for p_ in range(stored):
-            for q_ in range(p_, stored):
-                acc = 0.0
-                for k in range(n):
-                    acc += dF[p_, k] * dF[q_, k]
-                G[p_, q_] = acc
-                G[q_, p_] = acc
-            acc = 0.0
-            for k in range(n):
-                acc += dF[p_, k] * f[k]
-            b[p_] = acc
-        trace = 0.0
-        for p_ in range(stored):
-            trace += G[p_, p_]
-        for p_ in range(stored):
-            G[p_, p_] += 1e-10 * trace + 1e-300
-        gamma = np.linalg.solve(G, b)
+        gamma = anderson_weights(f, dF, stored)
         for k in range(n):
             if f[k] == 0.0 and delta[k] == 0.0:
                 continue
@@ -479,9 +463,10 @@ def refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol):
 
 
 @numba.njit(cache=True)
-def _anderson_correction(f, dF, dX, stored):
-    """Replace the correction ``f`` by the Anderson-mixed one: ``f - sum gamma (dX + dF)`` with
-    ``gamma`` minimising ``|f - dF^T gamma|`` (regularised normal equations)."""
+def anderson_weights(f, dF, stored):
+    """Anderson mixing weights: ``gamma`` minimising ``|f - dF^T gamma|`` over the ``stored``
+    newest rows of ``dF`` (regularised normal equations); the mixed iterate is
+    ``x + f - sum gamma (dX + dF)``. Used by the closure's fixed point and by the Newton iterates."""
     n = f.size
     G = np.zeros((stored, stored))
     b = np.zeros(stored)
@@ -501,12 +486,7 @@ def _anderson_correction(f, dF, dX, stored):
         trace += G[p_, p_]
     for p_ in range(stored):
         G[p_, p_] += 1e-10 * trace + 1e-300
-    gamma = np.linalg.solve(G, b)
-    for k in range(n):
-        mixed = f[k]
-        for p_ in range(stored):
-            mixed -= gamma[p_] * (dX[p_, k] + dF[p_, k])
-        f[k] = mixed
+    return np.linalg.solve(G, b)
 
 
 @numba.njit(cache=True)
@@ -579,7 +559,12 @@ def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
                 f_old[i] = dx[i]
                 x_old[i] = J[i]
             if stored > 0:
-                _anderson_correction(dx, dF, dX, stored)
+                gamma = anderson_weights(dx, dF, stored)
+                for i in range(n):
+                    mixed = dx[i]
+                    for p_ in range(stored):
+                        mixed -= gamma[p_] * (dX[p_, i] + dF[p_, i])
+                    dx[i] = mixed
         outcome = newton_update(J, dx, counters)
         if outcome == NEWTON_DIVERGED:
             return False, 0.0
