@@ -31,7 +31,10 @@ Discretisation (docs/parts/fv2d.md):
   step for step; each Newton system is banded (5-point stencil,
   half-bandwidth = the shorter grid direction) and solved in place by banded
   Gaussian elimination without pivoting (the Jacobian ``V - k dR/dJ`` is a
-  column-diagonally-dominant M-matrix since every ``dPhi/dJ > 0``).
+  column-diagonally-dominant M-matrix since every ``dPhi/dJ > 0``); the factors
+  are reused by the later iterates of a stage and the iterates Anderson-mixed
+  (:func:`newton_stage`), since the Picard iteration in the closure converges
+  linearly anyway.
 """
 
 from __future__ import annotations
@@ -56,7 +59,8 @@ from .compiled_law import invalidate_stale_cache
 from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
     BATH, CNT_EMPTIED, CNT_LINESEARCH, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_REJECTED, CNT_ROOT, CNT_ROWS, CNT_STEPS,
     CONTINUOUS, FAIL_NEWTON, FAIL_ROWS, FAIL_STEPS, FLAG_ARRIVAL, FLAG_BEFORE_ARRIVAL, FLAG_CONTACT_END, FLAG_EMPTIED,
-    FLAG_END, FLAG_OUTPUT, FLAG_START, FLAG_STEP, J_FLOOR, NEWTON_CONVERGED, NEWTON_DIVERGED, NEWTON_MAX_ITER, OK,
+    FLAG_END, FLAG_OUTPUT, FLAG_START, FLAG_STEP, J_FLOOR, NEWTON_CONVERGED, NEWTON_DIVERGED, NEWTON_MAX_ITER,
+    NEWTON_TOL, OK,
     PUDDLE, newton_update, ramp_fraction,
 )
 
@@ -71,8 +75,8 @@ RADIAL, AXIAL = 0, 1
 (COL_T, COL_V, COL_Q, COL_WET, COL_INFLOW, COL_UC, COL_UMAX, COL_JMIN, COL_JMAX, COL_JMEAN, COL_FLAG) = range(11)
 N_COLUMNS = 11
 # counters beyond the shared ones of reduced.trbdf2
-(CNT_ARRIVAL, CNT_OUTPUT, CNT_BADMOBILITY, CNT_CLOSURE, CNT_CLOSURE_ITER) = range(8, 13)
-N_COUNTERS = 13
+(CNT_ARRIVAL, CNT_OUTPUT, CNT_BADMOBILITY, CNT_CLOSURE, CNT_CLOSURE_ITER, CNT_FACTOR) = range(8, 14)
+N_COUNTERS = 14
 # persistent state (float array)
 (ST_T, ST_Q, ST_INFLOW, ST_DT, ST_ERR, ST_WET, ST_WET_SINCE, ST_CONTACT_OPEN) = range(8)
 N_STATE = 8
@@ -87,6 +91,13 @@ SWOLLEN_STRAIN = 1e-3
 CLOSURE_TOL = 1e-12  # max change of the eigenstrain correction at convergence (strain)
 MAX_CLOSURE_ITER = 200
 ANDERSON_DEPTH = 3
+# Newton: the Jacobian's factors are kept while every correction is at most this fraction of the last
+JACOBIAN_REUSE_RATE = 0.5
+# the closure inside a Newton iterate is converged to this fraction of the last J correction (never tighter
+# than CLOSURE_TOL, never looser than 1e-6): an inexact inner solve, converged to CLOSURE_TOL with J
+INNER_TOLERANCE = 1e-2
+# Anderson depth of the Newton iterates (0: plain iterates)
+NEWTON_ANDERSON_DEPTH = 2
 
 
 # ---------------------------------------------------------------------------
@@ -164,22 +175,36 @@ def update_closure(J, kmap, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, w
         for j in range(nz):
             wall_hoop[j] = 0.0
         return 0
+    u_warm = np.zeros(n)  # W^T delta of the warm start: the first iterate's displacements are u_lin + u_warm
     for row in range(n):
         u_lin[row] = 0.0
     for k in range(n):
         e = math.log(J[k] / J0) / 3.0
         eps[k] = e
-        # dry cells (e = 0 exactly, or below round-off of the strains) contribute nothing;
-        # skipping them makes the closure cost proportional to the swollen volume
+        if _blend(e) == 0.0:
+            delta[k] = 0.0
+    # one pass over the rows of W for both sums (the closure is bound by reading W: 10 MB on case-vi).
+    # Dry cells (e = 0 exactly, or below round-off of the strains) contribute nothing;
+    # skipping them makes the closure cost proportional to the swollen volume
+    for k in range(n):
+        e = eps[k]
+        d = delta[k]
         if abs(e) > NEGLIGIBLE_STRAIN:
+            if d != 0.0:
+                for row in range(n):
+                    w_kr = W[k, row]
+                    u_lin[row] += w_kr * e
+                    u_warm[row] += w_kr * d
+            else:
+                for row in range(n):
+                    u_lin[row] += W[k, row] * e
+        elif d != 0.0:
             for row in range(n):
-                u_lin[row] += W[k, row] * e
+                u_warm[row] += W[k, row] * d
     _face_strains(u_lin, kmap, rf, l0, a_r, a_t, A, wall_hoop)
     for k in range(n):
         if _blend(eps[k]) > 0.0:
             ratio[k] = min(max(0.5 * math.log(A[k] / (l0 * l0)) / eps[k], 0.0), 1.0)
-        else:
-            delta[k] = 0.0
     # fixed point delta = g(delta), accelerated by Anderson mixing (depth ANDERSON_DEPTH, restarted
     # when a residual grows): 7-8 plain iterations per evaluation become ~4 (docs/parts/fv2d.md)
     m = ANDERSON_DEPTH
@@ -193,13 +218,17 @@ def update_closure(J, kmap, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, w
     last_norm = np.inf
     iterations = 0
     for it in range(MAX_CLOSURE_ITER):
-        for row in range(n):
-            u_out[row] = u_lin[row]
-        for k in range(n):
-            d = delta[k]
-            if d != 0.0:
-                for row in range(n):
-                    u_out[row] += W[k, row] * d
+        if it == 0:
+            for row in range(n):
+                u_out[row] = u_lin[row] + u_warm[row]
+        else:
+            for row in range(n):
+                u_out[row] = u_lin[row]
+            for k in range(n):
+                d = delta[k]
+                if d != 0.0:
+                    for row in range(n):
+                        u_out[row] += W[k, row] * d
         _face_strains(u_out, kmap, rf, l0, a_r, a_t, A, wall_hoop)
         iterations = it + 1
         biggest = 0.0
@@ -235,26 +264,7 @@ def update_closure(J, kmap, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, w
             for k in range(n):
                 delta[k] += f[k]
             continue
-        # least squares min |f - dF^T gamma| by the (regularised) normal equations
-        G = np.zeros((stored, stored))
-        b = np.zeros(stored)
-        for p_ in range(stored):
-            for q_ in range(p_, stored):
-                acc = 0.0
-                for k in range(n):
-                    acc += dF[p_, k] * dF[q_, k]
-                G[p_, q_] = acc
-                G[q_, p_] = acc
-            acc = 0.0
-            for k in range(n):
-                acc += dF[p_, k] * f[k]
-            b[p_] = acc
-        trace = 0.0
-        for p_ in range(stored):
-            trace += G[p_, p_]
-        for p_ in range(stored):
-            G[p_, p_] += 1e-10 * trace + 1e-300
-        gamma = np.linalg.solve(G, b)
+        gamma = anderson_weights(f, dF, stored)
         for k in range(n):
             if f[k] == 0.0 and delta[k] == 0.0:
                 continue
@@ -390,29 +400,50 @@ def assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_
 
 
 @numba.njit(cache=True)
-def band_solve(AB, rhs, bw, x):
-    """Solve the banded system in place (LU without pivoting; ``AB`` is overwritten)."""
+def band_factor(AB, bw):
+    """LU factors of the banded matrix in place (no pivoting): ``U`` on and above
+    the diagonal column ``bw``, the multipliers of ``L`` below it."""
+    n = AB.shape[0]
+    for k in range(n):
+        piv = AB[k, bw]
+        last = min(n - 1, k + bw)
+        pivot_row = AB[k]
+        for r in range(k + 1, last + 1):
+            row = AB[r]
+            lik = row[bw + k - r]
+            if lik != 0.0:
+                lik /= piv
+                row[bw + k - r] = lik
+                # row[bw + col - r] -= lik pivot_row[bw + col - k] for col in (k, last]: one contiguous run
+                first = bw + 1 + k - r
+                for s in range(last - k):
+                    row[first + s] -= lik * pivot_row[bw + 1 + s]
+
+
+@numba.njit(cache=True)
+def band_substitute(LU, rhs, bw, x):
+    """Solve with the factors of :func:`band_factor` (``LU`` is not changed)."""
     n = rhs.size
     for k in range(n):
         x[k] = rhs[k]
     for k in range(n):
-        piv = AB[k, bw]
+        xk = x[k]
         last = min(n - 1, k + bw)
         for r in range(k + 1, last + 1):
-            lik = AB[r, bw + k - r]
-            if lik != 0.0:
-                lik /= piv
-                AB[r, bw + k - r] = lik
-                off = bw - r
-                for col in range(k + 1, last + 1):
-                    AB[r, off + col] -= lik * AB[k, bw + col - k]
-                x[r] -= lik * x[k]
+            x[r] -= LU[r, bw + k - r] * xk
     for k in range(n - 1, -1, -1):
         s = x[k]
         last = min(n - 1, k + bw)
         for col in range(k + 1, last + 1):
-            s -= AB[k, bw + col - k] * x[col]
-        x[k] = s / AB[k, bw]
+            s -= LU[k, bw + col - k] * x[col]
+        x[k] = s / LU[k, bw]
+
+
+@numba.njit(cache=True)
+def band_solve(AB, rhs, bw, x):
+    """Solve the banded system (LU without pivoting; ``AB`` is overwritten by its factors)."""
+    band_factor(AB, bw)
+    band_substitute(AB, rhs, bw, x)
 
 
 @numba.njit(cache=True)
@@ -432,6 +463,33 @@ def refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol):
 
 
 @numba.njit(cache=True)
+def anderson_weights(f, dF, stored):
+    """Anderson mixing weights: ``gamma`` minimising ``|f - dF^T gamma|`` over the ``stored``
+    newest rows of ``dF`` (regularised normal equations); the mixed iterate is
+    ``x + f - sum gamma (dX + dF)``. Used by the closure's fixed point and by the Newton iterates."""
+    n = f.size
+    G = np.zeros((stored, stored))
+    b = np.zeros(stored)
+    for p_ in range(stored):
+        for q_ in range(p_, stored):
+            acc = 0.0
+            for k in range(n):
+                acc += dF[p_, k] * dF[q_, k]
+            G[p_, q_] = acc
+            G[q_, p_] = acc
+        acc = 0.0
+        for k in range(n):
+            acc += dF[p_, k] * f[k]
+        b[p_] = acc
+    trace = 0.0
+    for p_ in range(stored):
+        trace += G[p_, p_]
+    for p_ in range(stored):
+        G[p_, p_] += 1e-10 * trace + 1e-300
+    return np.linalg.solve(G, b)
+
+
+@numba.njit(cache=True)
 def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
                  rhs, dx, R, counters, cl, implicit, s_ramp, Jstart):
     """Solve ``V J - k R(J) = B`` in place, damped by
@@ -440,27 +498,77 @@ def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
     With ``implicit`` the closure (and the wet surface values) is re-evaluated
     from every iterate and frozen for its linear solve (Picard in the closure,
     Newton in ``J``): the step then sees the closure at its own end, which
-    removes the step-to-step jumps of a lagged closure."""
+    removes the step-to-step jumps of a lagged closure.
+
+    The banded factors of the first iterate's Jacobian are reused by the later
+    iterates (only the residual is evaluated) until a correction shrinks by less
+    than ``1/JACOBIAN_REUSE_RATE`` per iterate: the Picard iteration in the closure
+    converges linearly anyway, so the factorisation (~60 % of an iterate with a
+    fresh one, docs/parts/fv2d.md section 6) is mostly saved; the converged
+    ``J`` meets the same ``NEWTON_TOL``."""
     last_correction = 1.0
+    factored = False
+    n = J.size
+    # Anderson mixing of the iterates (the map J -> J + dx with frozen factors and a Picard closure is a
+    # linearly converging fixed point); the history restarts with every fresh factorisation
+    m = NEWTON_ANDERSON_DEPTH
+    dF = np.zeros((m, n))
+    dX = np.zeros((m, n))
+    f_old = np.zeros(n)
+    x_old = np.zeros(n)
+    stored = 0
+    newest = 0
     for it in range(NEWTON_MAX_ITER):
         if implicit:
-            # inexact inner solve: the closure's fixed point to 1e-3 of the last Newton correction
+            # inexact inner solve: the closure's fixed point to INNER_TOLERANCE of the last Newton correction
             # (never looser than 1e-6), so the closure is converged to CLOSURE_TOL by the time J is
-            tol = min(1e-6, max(CLOSURE_TOL, 1e-3 * last_correction))
+            tol = min(1e-6, max(CLOSURE_TOL, INNER_TOLERANCE * last_correction))
             refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol)
-        smallest = assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb,
-                            AB, rhs, bw)
-        if not (smallest > 0.0):
-            counters[CNT_BADMOBILITY] += 1
-            return False, 0.0
-        band_solve(AB, rhs, bw, dx)
-        last_correction = 0.0
-        for i in range(dx.size):
-            last_correction = max(last_correction, abs(dx[i]))
+        fresh = not factored
+        if fresh:
+            smallest = assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb,
+                                AB, rhs, bw)
+            if not (smallest > 0.0):
+                counters[CNT_BADMOBILITY] += 1
+                return False, 0.0
+            band_factor(AB, bw)
+            counters[CNT_FACTOR] += 1
+            factored = True
+        else:
+            # residual -G = B + k R(J) - V J with the factors of an earlier iterate
+            net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
+            for i in range(n):
+                rhs[i] = B[i] + kstage * R[i] - V[i] * J[i]
+        band_substitute(AB, rhs, bw, dx)
+        correction = 0.0
+        for i in range(n):
+            correction = max(correction, abs(dx[i]))
+        if it > 0 and correction > JACOBIAN_REUSE_RATE * last_correction:
+            factored = False  # slow (or growing): a fresh Jacobian at the next iterate
+        last_correction = correction
+        if m > 0 and correction > NEWTON_TOL:
+            if fresh:
+                stored = 0
+            else:
+                for i in range(n):
+                    dF[newest, i] = dx[i] - f_old[i]
+                    dX[newest, i] = J[i] - x_old[i]
+                newest = (newest + 1) % m
+                stored = min(stored + 1, m)
+            for i in range(n):
+                f_old[i] = dx[i]
+                x_old[i] = J[i]
+            if stored > 0:
+                gamma = anderson_weights(dx, dF, stored)
+                for i in range(n):
+                    mixed = dx[i]
+                    for p_ in range(stored):
+                        mixed -= gamma[p_] * (dX[p_, i] + dF[p_, i])
+                    dx[i] = mixed
         outcome = newton_update(J, dx, counters)
         if outcome == NEWTON_DIVERGED:
             return False, 0.0
-        if outcome == NEWTON_CONVERGED:
+        if outcome == NEWTON_CONVERGED and correction <= NEWTON_TOL:
             # the inflow with the closure of the last solve: the discrete
             # balance of this stage holds to the Newton tolerance
             total = net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)

@@ -39,7 +39,9 @@ def test_notebook_snippet_reduced_models(model):
     assert data["series_center_displacement_m"].attrs["units"] == "m"
     assert data["absorbed_volume_m3"].attrs["units"] == "m^3"
     assert data.sizes["time"] == len(result.times)
-    assert data.sizes["output_time"] == len(result.profiles) == len(case.run.output_times)
+    # a profile at every output time and at the end of the run
+    assert sorted(result.profiles) == sorted(set(case.run.output_times) | {case.run.duration})
+    assert data.sizes["output_time"] == len(result.profiles)
     # one line per output time and the reference outline
     assert len(artists) == len(result.profiles) + 1
     assert matplotlib.get_backend() == backend
