@@ -157,7 +157,7 @@ def _load(path: Path, digest: str, shape) -> np.ndarray | None:
 
 def _store(path: Path, digest: str, matrix: np.ndarray) -> None:
     """Write atomically (a reader never sees half a file); a cache that cannot be written is skipped."""
-    from dropswell.safe_io import OutputPathError, atomic_path  # noqa: PLC0415
+    from hierarchy.safe_io import OutputPathError, atomic_path  # noqa: PLC0415
 
     try:
         with atomic_path(path) as tmp, open(tmp, "wb") as handle:

@@ -276,7 +276,7 @@ def test_an_existing_dask_scheduler_is_used_by_address(tmp_path, standin, monkey
     assert stats.executor == "dask" and stats.computed == 6
     local, _ = run_sweep(sweep, tmp_path / "local", workers=1, progress=False)
     xr.testing.assert_identical(comparable(remote), comparable(local))
-    monkeypatch.setattr(dropswell.sweep, "SCHEDULER_TIMEOUT_S", 2.0)
+    monkeypatch.setattr(dropswell.sweep.executors, "SCHEDULER_TIMEOUT_S", 2.0)
     with pytest.raises(InputError, match="--scheduler"):
         run_sweep(sweep, tmp_path / "nowhere", scheduler="tcp://127.0.0.1:9", progress=False)
 

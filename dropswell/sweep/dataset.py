@@ -1,0 +1,164 @@
+"""The store collected into one xarray Dataset (and written atomically as netCDF).
+
+Part of :mod:`dropswell.sweep` (see its docstring for the sweep file and the store)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..safe_io import atomic_path, json_safe
+from .spec import MAX_UNION_TIMES, SERIES, Point, Sweep
+from .store import Store
+
+
+def _time_grid(records) -> np.ndarray:
+    arrays = [np.asarray(r["series"]["time_s"], float) for r in records if r.get("series")]
+    if not arrays:
+        return np.zeros(0)
+    if all(a.shape == arrays[0].shape and np.array_equal(a, arrays[0]) for a in arrays):
+        return arrays[0]
+    union = np.unique(np.concatenate(arrays))
+    if union.size <= MAX_UNION_TIMES:
+        return union
+    return np.linspace(0.0, union[-1], MAX_UNION_TIMES)
+
+
+def collect(sweep: Sweep, store: Store, points: list[Point] | None = None):
+    """One xarray Dataset of the sweep, from the store.
+
+    * one dimension per swept key (named exactly like the key, e.g.
+      ``material.diffusivity``), coordinates in SI (strings for text fields);
+    * every scalar of the run summary as a variable over those dimensions:
+      numbers as float64 (NaN where a point failed), text (``temporal_regime``,
+      ``geometric_case``, ``shape``, ...) as strings ("" where missing); nested
+      summary entries are flattened with ``_`` (``timescales_absorption_s``);
+    * ``status`` / ``error`` / ``point_key`` / ``overrides`` per point;
+    * ``series_<quantity>`` over the sweep dimensions and ``time`` (the points'
+      own output rows when they all share them, else their union, else a
+      uniform grid; values interpolated linearly, NaN outside a point's run);
+    * ``profile_time_s`` (..., ``output_index``) and ``profile_r_m``,
+      ``profile_z_m`` (..., ``output_index``, ``profile_node``), NaN-padded;
+    * attributes: sweep file content, base case (JSON, SI), model and its
+      version, software version.
+    """
+    import xarray as xr
+
+    from .. import __version__
+    from ..runner import MODEL_VERSIONS
+
+    points = sweep.points() if points is None else points
+    shape = sweep.shape
+    dims = [axis.key for axis in sweep.axes]
+    records = {}
+    for point in points:
+        record = store.load(point.key)
+        records[point.index] = record if record is not None else {"status": "missing", "error": "not computed"}
+
+    def empty(kind):
+        return np.full(shape, np.nan) if kind == "float" else np.full(shape, "", dtype=object)
+
+    names = {}
+    for record in records.values():
+        for name, value in (record.get("summary") or {}).items():
+            names.setdefault(name, "str" if isinstance(value, str) else "float")
+    variables = {name: empty(kind) for name, kind in names.items()}
+    meta = {name: empty("str") for name in ("status", "error", "point_key", "overrides")}
+    meta_float = {"elapsed_s": empty("float")}
+    for point in points:
+        record = records[point.index]
+        for name, value in (record.get("summary") or {}).items():
+            if value is None:
+                continue
+            if names[name] == "str":
+                variables[name][point.index] = str(value)
+            elif isinstance(value, (int, float)):  # a text value where others are numbers stays NaN
+                variables[name][point.index] = float(value)
+        meta["status"][point.index] = record.get("status", "missing")
+        meta["error"][point.index] = record.get("error", "")
+        meta["point_key"][point.index] = point.key
+        meta["overrides"][point.index] = "; ".join(point.overrides)
+        if record.get("elapsed_s") is not None:
+            meta_float["elapsed_s"][point.index] = record["elapsed_s"]
+
+    data_vars = {name: (dims, values if names[name] == "float" else values.astype(str))
+                 for name, values in variables.items()}
+    data_vars.update({name: (dims, values.astype(str)) for name, values in meta.items()})
+    data_vars.update({name: (dims, values) for name, values in meta_float.items()})
+
+    with_series = [r for r in records.values() if r.get("series")]
+    time_grid = _time_grid(with_series)
+    if time_grid.size:
+        for name in SERIES.values():
+            values = np.full(shape + (time_grid.size,), np.nan)
+            for index, record in records.items():
+                if not record.get("series"):
+                    continue
+                t = np.asarray(record["series"]["time_s"], float)
+                y = np.asarray([np.nan if v is None else v for v in record["series"][name]], float)
+                inside = (time_grid >= t[0] - 1e-12) & (time_grid <= t[-1] + 1e-12)
+                values[index][inside] = np.interp(time_grid[inside], t, y)
+            data_vars[f"series_{name}"] = (dims + ["time"], values)
+    n_out = max((len(r.get("profiles") or []) for r in records.values()), default=0)
+    n_node = max((len(p["r_m"]) for r in records.values() for p in (r.get("profiles") or [])), default=0)
+    if n_out and n_node:
+        p_time = np.full(shape + (n_out,), np.nan)
+        p_r = np.full(shape + (n_out, n_node), np.nan)
+        p_z = np.full(shape + (n_out, n_node), np.nan)
+        for index, record in records.items():
+            for k, profile in enumerate(record.get("profiles") or []):
+                p_time[index][k] = profile["time_s"]
+                p_r[index][k, : len(profile["r_m"])] = profile["r_m"]
+                p_z[index][k, : len(profile["z_m"])] = profile["z_m"]
+        data_vars["profile_time_s"] = (dims + ["output_index"], p_time)
+        data_vars["profile_r_m"] = (dims + ["output_index", "profile_node"], p_r)
+        data_vars["profile_z_m"] = (dims + ["output_index", "profile_node"], p_z)
+
+    coords = {}
+    for axis in sweep.axes:
+        values = list(axis.coords)
+        coords[axis.key] = np.asarray(values, dtype=object).astype(str) if any(isinstance(v, str) for v in values) \
+            else np.asarray(values)
+    if time_grid.size:
+        coords["time"] = ("time", time_grid, {"units": "s"})
+    base_case = sweep.base_case
+    attrs = {
+        "title": f"dropswell sweep of {sweep.base_name} with model {sweep.model}",
+        "software": "dropswell",
+        "software_version": __version__,
+        "model": sweep.model,
+        "model_version": int(MODEL_VERSIONS.get(sweep.model, 0)),
+        "base": sweep.base,
+        "base_overrides": json.dumps(list(sweep.base_overrides)),
+        "base_case_json": json.dumps(json_safe(base_case.to_dict()), sort_keys=True),
+        "sweep_json": json.dumps(json_safe(sweep.to_dict())),
+        "description": sweep.description,
+        "swept_keys": json.dumps(dims),
+        "units_note": "all quantities in SI; coordinates are the resolved case fields (case.to_dict())",
+    }
+    dataset = xr.Dataset(data_vars, coords=coords, attrs=attrs)
+    for name in dataset.data_vars:
+        if name.endswith("_m"):
+            dataset[name].attrs["units"] = "m"
+        elif name.endswith("_m3"):
+            dataset[name].attrs["units"] = "m^3"
+        elif name.endswith("_s"):
+            dataset[name].attrs["units"] = "s"
+    return dataset
+
+
+def write_netcdf(dataset, path: Path | str) -> Path:
+    """Write atomically (a reader never sees half a file)."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        dataset.to_netcdf(tmp, engine="netcdf4")
+    return path
+
+
+def open_dataset(path: Path | str):
+    import xarray as xr
+
+    with xr.open_dataset(path, engine="netcdf4") as ds:
+        return ds.load()

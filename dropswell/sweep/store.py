@@ -1,0 +1,73 @@
+"""The sweep store: one JSON file per finished point, a lock, the datasets beside them.
+
+Part of :mod:`dropswell.sweep` (see its docstring for the sweep file and the store)."""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+from pathlib import Path
+
+from hierarchy.errors import InputError
+
+from ..safe_io import write_json
+from .spec import LOCK_FILE, POINTS_DIR
+
+
+class Store:
+    """``DIR/points/<key>.json`` per finished point."""
+
+    FINAL = ("ok", "solver_error", "input_error")
+
+    def __init__(self, out_dir: Path | str):
+        self.root = Path(out_dir)
+        self.points_dir = self.root / POINTS_DIR
+        try:
+            self.points_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise InputError("--out", str(self.root), f"a writable directory ({error.strerror})") from None
+
+    def path(self, key: str) -> Path:
+        return self.points_dir / f"{key}.json"
+
+    def load(self, key: str) -> dict | None:
+        try:
+            with open(self.path(key), encoding="utf-8") as handle:
+                return json.load(handle)
+        except (OSError, json.JSONDecodeError):
+            return None
+
+    def finished(self, key: str, retry_failed: bool = False) -> bool:
+        record = self.load(key)
+        if record is None:
+            return False
+        final = ("ok",) if retry_failed else self.FINAL
+        return record.get("status") in final
+
+    def save(self, key: str, record: dict) -> None:
+        write_json(self.path(key), record, indent=None)
+
+    def write_json(self, name: str, content: dict) -> None:
+        write_json(self.root / name, content)
+
+    @contextlib.contextmanager
+    def lock(self):
+        """Hold ``DIR/.lock`` (exclusive ``flock``) for the block; InputError if another sweep holds it."""
+        handle = open(self.root / LOCK_FILE, "a+")  # noqa: SIM115 (held open for the block)
+        try:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.seek(0)
+                holder = handle.read().strip() or "another process"
+                raise InputError("--out", str(self.root),
+                                 f"a store no other sweep is using (locked by {holder}; wait for it or use another --out)") from None
+            handle.seek(0)
+            handle.truncate()
+            handle.write(f"pid {os.getpid()}\n")
+            handle.flush()
+            yield self
+        finally:
+            handle.close()  # releases the lock
