@@ -2,8 +2,12 @@
 
 Mechanics: axis ``u_r = 0``; bottom ``roller`` (``u_z = 0``) or ``bonded``
 (``u = 0``); side ``roller`` (``u_r = 0``) or free; everything else
-traction-free. Solvent: insulated except on the wetted set, where ``mu`` is
-prescribed (Dirichlet), which makes the inflow the reaction at those dofs.
+traction-free. Solvent: insulated except on the wetted set. A drained
+surface (``material.surface_permeance = inf``, the default) has ``mu``
+prescribed there (Dirichlet), which makes the inflow the reaction at those
+dofs; a flux-limited one (finite k_s) gets the Robin term of
+:class:`fullfe.forms.WetSurface` on the wetted facets instead (no Dirichlet
+mu at all), whose integral is the inflow.
 
 Wetted set: ``puddle``/``continuous``: the top dofs with ``r <= a``; ``bath``:
 the top and, if the side is free, the side wall.
@@ -20,6 +24,14 @@ the 10 uL droplet with D = 6.1e-9 m^2/s), short against the train period
 (15-18 s) and the first output (1 min), and defined in diffusion units so that
 the problem stays exactly scale invariant. Its effect on the outputs is
 measured in tests/test_fe_slow.py and docs/parts/fe.md.
+
+With a flux-limited surface the same ramp drives the *external* potential
+``mu_ext`` of the Robin term (from the surface's ``mu`` at wetting to the
+wet value 0), so the Robin problem tends to the ramped Dirichlet problem as
+k_s -> inf. The ramp is then no longer needed (the flux is bounded by
+``k_s |mu0|/RT`` from the first instant, there is no singular boundary layer),
+it only delays the inflow by a fraction of the ramp (measured in
+docs/parts/fe.md).
 """
 
 from __future__ import annotations
@@ -60,6 +72,22 @@ def wet_mu_dofs(disc, case) -> np.ndarray:
     else:
         wet = top & (r <= sec.footprint * (1.0 + 1e-9) + 1e-12)
     return np.nonzero(wet)[0] + disc.n_u
+
+
+def wet_facets(disc, case) -> np.ndarray:
+    """Boundary facets of the wetted set (both ends wet): where the Robin term lives."""
+    sec = disc.section
+    mesh = sec.mesh
+    ends = mesh.p[:, mesh.facets]  # (2 coords, 2 ends, n_facets)
+    r, z = ends[0], ends[1]
+    top = np.all(_close(z, sec.height), axis=0)
+    if case.train.contact == "bath":
+        wet = top.copy()
+        if case.sample.side == "free":
+            wet |= np.all(_close(r, sec.radius, sec.radius), axis=0)
+    else:
+        wet = top & np.all(r <= sec.footprint * (1.0 + 1e-9) + 1e-12, axis=0)
+    return np.intersect1d(np.nonzero(wet)[0], mesh.boundary_facets())
 
 
 def ramped_potential(J_start, J_wet, fraction, material):

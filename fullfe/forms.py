@@ -20,7 +20,15 @@ Formulation (docs/parts/fe.md has the derivation):
   ``R_m(eta) = int [(J - J_old) / (J0 dtau) eta
   + ((J - 1)/J0) (C_ref^-1 Grad m) . Grad eta] 2 pi r dA``,
   which in a laterally constrained column reduces to level 1's
-  ``dJ/dt = d/dZ(l0^2 D_eff dJ/dZ)``.
+  ``dJ/dt = d/dZ(l0^2 D_eff dJ/dZ)``. With the exponential mobility law the
+  mobility ``(J - 1)/J0`` is multiplied by
+  ``hierarchy.constitutive.mobility_factor(J, beta) = exp(beta (1 - 1/J))``
+  (its J-derivative is in the Jacobian); ``beta = 0`` is the Hong law to the bit.
+* flux-limited wetted surface (finite ``material.surface_permeance`` k_s):
+  :class:`WetSurface` adds the Robin term ``- Bi int (m_ext - m) (da/dA) eta
+  2 pi r dS`` to the solvent rows, ``Bi = k_s L / D``, ``da/dA = F_tt |F_ref T|``
+  the current-to-reference area ratio of the axisymmetric surface
+  (= ``det F_ref |F_ref^-T N|``, Nanson), linearised in ``m`` and ``u``.
 
 All constitutive numbers come from :mod:`hierarchy.constitutive`. Each basis is
 built once; the per-quadrature-point arrays (``dF`` of every local shape
@@ -111,6 +119,7 @@ class Discretisation:
         self.J0 = material.reference_swelling
         self.l0 = material.reference_stretch
         self.g = material.elastic_number  # Omega G / RT
+        self.beta = material.mobility_beta  # exponential mobility law (0: Hong)
 
     # ------------------------------------------------------------------ scatter
     def _build_scatter(self):
@@ -165,8 +174,11 @@ class Discretisation:
         return float(np.sum(values * self.weight))
 
     # ------------------------------------------------------ residual, Jacobian
-    def assemble(self, x, J_old, dtau, jacobian=True, F_old=None, viscosity=0.0):
+    def assemble(self, x, J_old, dtau, jacobian=True, F_old=None, viscosity=0.0, surface=None):
         """Residual (n,) and, if asked, the exact Jacobian (CSR n x n).
+
+        ``surface``: ``(WetSurface, m_ext)`` while a flux-limited surface is
+        wet (``m_ext``: the external ``mu/RT`` at every mu dof), else None.
 
         ``J_old``: dry ``J`` at the quadrature points at the previous time level.
         ``viscosity`` (> 0 with ``F_old``, the dry F of the previous level): the
@@ -195,7 +207,13 @@ class Discretisation:
         C11 = f[1] * f[1] + f[3] * f[3]
         detC = C00 * C11 - C01 * C01
         Ci00, Ci01, Ci11 = C11 / detC, -C01 / detC, C00 / detC
-        mob = (J - 1.0) / self.J0
+        # mobility (J - 1)/J0 times exp(beta phi), and d(mobility)/dJ = dmob / J0
+        if self.beta == 0.0:
+            mob, dmob = (J - 1.0) / self.J0, 1.0
+        else:
+            factor = law.mobility_factor(J, self.beta)
+            mob = (J - 1.0) / self.J0 * factor
+            dmob = factor * (1.0 + self.beta * (J - 1.0) / (J * J))
         flux_r = Ci00 * grad_m[0] + Ci01 * grad_m[1]  # C^-1 Grad m
         flux_z = Ci01 * grad_m[0] + Ci11 * grad_m[1]
         rate = (J - J_old) / (self.J0 * dtau)
@@ -206,6 +224,9 @@ class Discretisation:
         ) + np.einsum("eq,ieq->ie", mob * flux_z * w, self.G[:, 1])
         R = np.bincount(self.u_dofs.ravel(), weights=R_u.ravel(), minlength=self.n)
         R += np.bincount(self.m_dofs.ravel(), weights=R_m.ravel(), minlength=self.n)
+        if surface is not None:
+            wet, m_ext = surface
+            R += wet.residual(x, m_ext)
         if not jacobian:
             return R, None
 
@@ -238,7 +259,7 @@ class Discretisation:
         K[nu:, nu:] = np.einsum("ieq,jeq->ije", (mob * w) * Gr, aR) + np.einsum("ieq,jeq->ije", (mob * w) * Gz, aZ)
         # ---- K_mu: through J (storage and mobility) and through C^-1
         dJ_b = l0 * cB  # dJ along the trial displacement, (18, ne, nq)
-        gi = self.N / (self.J0 * dtau) + (flux_r * Gr + flux_z * Gz) / self.J0  # (4, ne, nq)
+        gi = self.N / (self.J0 * dtau) + (flux_r * Gr + flux_z * Gz) * dmob / self.J0  # (4, ne, nq)
         K[nu:, :nu] = np.einsum("ieq,beq->ibe", gi * w, dJ_b)
         # T_i[k, l] = -((f bb)_k a_l + (f a_i)_k bb_l), bb = C^-1 Grad m
         fb_r = f[0] * flux_r + f[1] * flux_z
@@ -252,9 +273,97 @@ class Discretisation:
             fb_z * aZ + fa_z * flux_z,  # zz
         ], axis=1)  # (4, 4, ne, nq)
         K[nu:, :nu] += np.einsum("ikeq,bkeq->ibe", T * (mob * w), self.B[:, :4])
-        return R, self._matrix(K)
+        K = self._matrix(K)
+        if surface is not None:
+            K = K + wet.jacobian(x, m_ext)
+        return R, K
 
     def mechanical_tangent(self, x):
         """Drained mechanical tangent ``d R_u / d u`` at fixed ``mu`` (symmetric)."""
         _, K = self.assemble(x, self.volume_ratio(x), 1.0)
         return K[: self.n_u, : self.n_u]
+
+
+class WetSurface:
+    """The flux-limited wetted surface: a Robin term on the solvent rows.
+
+    Solvent volume flux into the body per unit *current* area
+    ``j = k_s (mu_ext - mu)/RT``; per unit reference area it is ``j da/dA``
+    with ``da/dA = F_tt |F_ref T|`` (the hoop stretch times the stretch of
+    the boundary's tangent ``T`` in the section; the same as Nanson's
+    ``det F_ref |F_ref^-T N|``). The solvent rows are rates of solvent
+    volume in units of ``L D`` (fullfe.forms), so the term is
+    ``- Bi int (m_ext - m) (da/dA) eta 2 pi r dS`` with ``Bi = k_s L / D`` and
+    ``r`` the reference radius (mesh coordinate 0), and the inflow rate is
+    ``Bi int (m_ext - m) (da/dA) 2 pi r dS``: the row sum of the residual over
+    all dofs is then the change of the absorbed volume minus the inflow, so
+    backward Euler's balance telescopes as with the Dirichlet reaction.
+    """
+
+    def __init__(self, disc: Discretisation, facets: np.ndarray, biot: float):
+        from skfem import FacetBasis
+
+        mesh = disc.section.mesh
+        self.disc = disc
+        self.biot = float(biot)
+        self.ubasis = FacetBasis(mesh, ElementVector(ElementQuad2()), facets=facets, intorder=INTORDER)
+        self.mbasis = FacetBasis(mesh, ElementQuad1(), facets=facets, quadrature=self.ubasis.quadrature)
+        r_q = self.ubasis.global_coordinates().value[0]  # (nf, nq), > 0 on every wettable facet
+        self.weight = 2.0 * np.pi * r_q * self.ubasis.dx
+        normal = self.ubasis.normals.value  # (2, nf, nq), outward
+        self.tangent = np.stack([-normal[1], normal[0]])
+        B = []
+        for phi in self.ubasis.basis:
+            f = phi[0]
+            B.append(np.stack([f.grad[0, 0], f.grad[0, 1], f.grad[1, 0], f.grad[1, 1], f.value[0] / r_q]))
+        self.B = np.array(B)  # dF_ref of every local displacement shape function (18, 5, nf, nq)
+        self.N = np.array([phi[0].value for phi in self.mbasis.basis])  # (4, nf, nq)
+        self.u_dofs = self.ubasis.element_dofs  # (18, nf)
+        self.m_dofs = self.mbasis.element_dofs + disc.n_u  # (4, nf), global
+        self.n_u = disc.n_u
+
+    def _kinematics(self, x):
+        """``da/dA`` and its derivative with respect to the components of ``F_ref``."""
+        grad = np.einsum("bkeq,be->keq", self.B, x[self.u_dofs])
+        Fr = IDENTITY5[:, None, None] + grad
+        Tr, Tz = self.tangent
+        a_r = Fr[0] * Tr + Fr[1] * Tz  # F_ref T, in-plane
+        a_z = Fr[2] * Tr + Fr[3] * Tz
+        stretch = np.sqrt(a_r * a_r + a_z * a_z)
+        ratio = Fr[4] * stretch
+        d = Fr[4] / stretch
+        dratio = np.stack([d * a_r * Tr, d * a_r * Tz, d * a_z * Tr, d * a_z * Tz, stretch])  # (5, nf, nq)
+        return ratio, dratio
+
+    def _drive(self, x, m_ext):
+        """``m_ext - m`` at the facet quadrature points."""
+        dofs = self.m_dofs - self.n_u
+        return np.einsum("ieq,ie->eq", self.N, m_ext[dofs] - x[self.m_dofs])
+
+    def inflow_rate(self, x, m_ext) -> float:
+        """Non-dimensional solvent volume inflow rate through the wet surface."""
+        ratio, _ = self._kinematics(x)
+        return self.biot * float(np.sum(self._drive(x, m_ext) * ratio * self.weight))
+
+    def residual(self, x, m_ext) -> np.ndarray:
+        ratio, _ = self._kinematics(x)
+        q = -self.biot * self._drive(x, m_ext) * ratio * self.weight
+        return np.bincount(self.m_dofs.ravel(), weights=np.einsum("eq,ieq->ie", q, self.N).ravel(),
+                           minlength=self.disc.n)
+
+    def jacobian(self, x, m_ext):
+        ratio, dratio = self._kinematics(x)
+        w = self.biot * self.weight
+        # d/dm_j: + Bi (da/dA) N_i N_j
+        K_mm = np.einsum("ieq,jeq->ije", self.N * (ratio * w), self.N)
+        # d/du_b: - Bi (m_ext - m) N_i (d(da/dA)/dF_ref : dF_b)
+        dA_b = np.einsum("keq,bkeq->beq", dratio, self.B)  # (18, nf, nq)
+        K_mu = -np.einsum("ieq,beq->ibe", self.N * (self._drive(x, m_ext) * w), dA_b)
+        rows = np.concatenate([
+            np.broadcast_to(self.m_dofs[:, None, :], K_mm.shape).ravel(),
+            np.broadcast_to(self.m_dofs[:, None, :], K_mu.shape).ravel()])
+        cols = np.concatenate([
+            np.broadcast_to(self.m_dofs[None, :, :], K_mm.shape).ravel(),
+            np.broadcast_to(self.u_dofs[None, :, :], K_mu.shape).ravel()])
+        n = self.disc.n
+        return sp.csr_matrix((np.concatenate([K_mm.ravel(), K_mu.ravel()]), (rows, cols)), shape=(n, n))

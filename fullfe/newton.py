@@ -87,9 +87,10 @@ def _factorize(A):
         return spla.splu(A)
 
 
-def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosity=0.0, factor=None):
+def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosity=0.0, factor=None, surface=None):
     """Solve ``R(x) = 0`` on the free dofs from ``x_start`` (Dirichlet values
-    already set in ``x_start``). ``factor`` (a :class:`Factorization`) carries
+    already set in ``x_start``; ``surface``: the Robin data of a flux-limited
+    wet surface, passed to ``disc.assemble``). ``factor`` (a :class:`Factorization`) carries
     the LU between calls; ``free`` must be the same array object for reuse.
     Returns (x, R at x, stats)."""
     stats = NewtonStats()
@@ -101,13 +102,14 @@ def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosit
 
     def residual(state):
         t0 = time.perf_counter()
-        R, _ = disc.assemble(state, J_old, dtau, jacobian=False, F_old=F_old, viscosity=viscosity)
+        R, _ = disc.assemble(state, J_old, dtau, jacobian=False, F_old=F_old, viscosity=viscosity,
+                             surface=surface)
         timers.assembly_s += time.perf_counter() - t0
         return R
 
     def refactor(state):
         t0 = time.perf_counter()
-        _, K = disc.assemble(state, J_old, dtau, F_old=F_old, viscosity=viscosity)
+        _, K = disc.assemble(state, J_old, dtau, F_old=F_old, viscosity=viscosity, surface=surface)
         timers.assembly_s += time.perf_counter() - t0
         t0 = time.perf_counter()
         try:

@@ -17,8 +17,9 @@ period and end of each wetting ramp; after each wetting they restart at
 RunResult of the last good state attached).
 
 Puddle: the volume ``q`` jumps by ``V_d`` at each arrival; while ``q > 0``
-the footprint is held at ``mu = 0`` and ``q`` decreases by the reaction
-inflow. If a step would drive ``q`` below zero, the emptying instant is
+the footprint is held at ``mu = 0`` (drained) or carries the Robin flux
+(finite surface permeance) and ``q`` decreases by the inflow (the reaction,
+or the Robin flux integral at the end of the step). If a step would drive ``q`` below zero, the emptying instant is
 located by regula falsi on the step length (each trial a Newton solve) to
 ``|q| <= 1e-9 V_d``; the footprint is insulated from then until the next
 arrival.
@@ -36,7 +37,7 @@ from hierarchy.equilibrium import equilibrium_swelling
 from hierarchy.errors import SolverError
 
 from . import boundary
-from .forms import Discretisation
+from .forms import Discretisation, WetSurface
 from .mesh import build_mesh
 from .newton import Factorization, Timers, solve
 from .output import FieldSampler, SurfaceSampler, drained_stability
@@ -75,7 +76,15 @@ class Problem:
         n = self.disc.n
         all_dofs = np.arange(n)
         self.free_dry = np.setdiff1d(all_dofs, self.fixed_u)
-        self.free_wet = np.setdiff1d(self.free_dry, self.wet_dofs)
+        # flux-limited surface (finite k_s): a Robin term on the wet facets, no Dirichlet mu;
+        # its own free array so that the LU of the dry system is not reused while wet
+        self.wet_surface = None
+        if m.drained_surface:
+            self.free_wet = np.setdiff1d(self.free_dry, self.wet_dofs)
+        else:
+            biot = m.surface_permeance * self.L / m.diffusivity
+            self.wet_surface = WetSurface(self.disc, boundary.wet_facets(self.disc, case), biot)
+            self.free_wet = self.free_dry.copy()
         self.viscous_s = VISCOUS_FRACTION * case.train.droplet_radius ** 2 / m.diffusivity
         self.surface = SurfaceSampler(self.disc)
         self.fields = FieldSampler(self.disc)
@@ -211,7 +220,13 @@ class Integrator:
         p, s = self.p, self.state
         x0 = s["x"].copy()
         t_new = s["t"] + dt
-        if s["wet"]:
+        surface = None
+        if s["wet"] and p.wet_surface is not None:
+            m_ext = np.zeros(p.disc.n_m)
+            m_ext[p.wet_dofs - p.disc.n_u] = self._boundary_values(t_new)  # the ramped external potential
+            surface = (p.wet_surface, m_ext)
+            free = p.free_wet
+        elif s["wet"]:
             x0[p.wet_dofs] = self._boundary_values(t_new)
             free = p.free_wet
         else:
@@ -219,11 +234,16 @@ class Integrator:
         visc = p.viscous_s / dt if p.viscous_s > 0 else 0.0
         F_old = p.disc.deformation(s["x"]) if visc > 0 else None
         x, R, stats = solve(p.disc, x0, s["J_q"], dt / p.T, free, self.timers, F_old=F_old, viscosity=visc,
-                            factor=self.factor)
+                            factor=self.factor, surface=surface)
         if R is None:
             self._last_failure = stats
             return None
-        inflow = float(np.sum(R[p.wet_dofs])) * (dt / p.T) * p.V if s["wet"] else 0.0
+        if surface is not None:
+            inflow = p.wet_surface.inflow_rate(x, surface[1]) * (dt / p.T) * p.V
+        elif s["wet"]:
+            inflow = float(np.sum(R[p.wet_dofs])) * (dt / p.T) * p.V
+        else:
+            inflow = 0.0
         return x, p.disc.volume_ratio(x), inflow
 
     def _error(self, dt, x, J_q):

@@ -7,7 +7,10 @@
 * hoop terms are evaluated at interior quadrature points only (r > 0) and stay
   bounded as r -> 0;
 * the inertia count used for instability detection equals the dense
-  eigenvalue count.
+  eigenvalue count;
+* the exponential mobility law and the Robin term of a flux-limited wet
+  surface: their Jacobians against finite differences, beta = 0 is the Hong
+  law to the bit, the Robin term's area element (hoop stretch included).
 """
 
 from __future__ import annotations
@@ -62,13 +65,35 @@ def test_residual_vanishes_in_reference_state():
     assert np.max(np.abs(R[disc.n_u:])) < 1e-14
 
 
-def test_jacobian_matches_finite_differences():
-    case, disc = _small()
+def _surface(case, disc, biot=0.7):
+    """The Robin term on the wetted facets and a non-uniform external potential."""
+    from fullfe.boundary import wet_facets
+    from fullfe.forms import WetSurface
+
+    wet = WetSurface(disc, wet_facets(disc, case), biot)
+    assert wet.u_dofs.shape[1] >= 2  # wetted facets exist
+    rm, zm = disc.m_location
+    m_ext = 0.3 * case.material.reference_chemical_potential / case.material.RT * (1 + 0.5 * np.sin(3 * rm))
+    return wet, m_ext
+
+
+@pytest.mark.parametrize("overrides, robin", [
+    ((), False),
+    (('material.mobility_law="exponential"', "material.mobility_exponent=3"), False),
+    (("material.surface_permeance=2e-7 m/s",), True),
+    (('material.mobility_law="exponential"', "material.mobility_exponent=2", "sample.side=roller"), True),
+])
+def test_jacobian_matches_finite_differences(overrides, robin):
+    """Every block (uu, u-mu, mu-u, mu-mu) of the exact Jacobian, with the
+    mobility factor's J-derivative and the Robin term's u- and mu-derivatives
+    (the area element da/dA moves with the displacement)."""
+    case, disc = _small(overrides)
     x = _deformed_state(case, disc)
     assert disc.admissible(x)
+    surface = _surface(case, disc) if robin else None
     J_old = disc.volume_ratio(x) * 0.99
     dtau = 1e-2
-    _, K = disc.assemble(x, J_old, dtau)
+    _, K = disc.assemble(x, J_old, dtau, surface=surface)
     K = K.toarray()
     eps = 1e-7
     fd = np.empty_like(K)
@@ -76,7 +101,8 @@ def test_jacobian_matches_finite_differences():
         xp, xm = x.copy(), x.copy()
         xp[j] += eps
         xm[j] -= eps
-        fd[:, j] = (disc.assemble(xp, J_old, dtau, False)[0] - disc.assemble(xm, J_old, dtau, False)[0]) / (2 * eps)
+        fd[:, j] = (disc.assemble(xp, J_old, dtau, False, surface=surface)[0]
+                    - disc.assemble(xm, J_old, dtau, False, surface=surface)[0]) / (2 * eps)
     nu = disc.n_u
     blocks = {"uu": (slice(0, nu), slice(0, nu)), "um": (slice(0, nu), slice(nu, None)),
               "mu": (slice(nu, None), slice(0, nu)), "mm": (slice(nu, None), slice(nu, None))}
@@ -84,6 +110,20 @@ def test_jacobian_matches_finite_differences():
         exact, approx = K[rows, cols], fd[rows, cols]
         # central differences: truncation ~eps^2, round-off ~1e-16 |R| / eps
         assert np.max(np.abs(exact - approx)) <= 1e-6 * np.max(np.abs(exact)), name
+    if robin:
+        # the Robin term alone (its entries are small against the bulk ones)
+        wet, m_ext = surface
+        K_s = wet.jacobian(x, m_ext).toarray()
+        fd_s = np.empty_like(K_s)
+        for j in range(disc.n):
+            xp, xm = x.copy(), x.copy()
+            xp[j] += eps
+            xm[j] -= eps
+            fd_s[:, j] = (wet.residual(xp, m_ext) - wet.residual(xm, m_ext)) / (2 * eps)
+        for name, cols in (("m-u", slice(0, nu)), ("m-m", slice(nu, None))):
+            exact, approx = K_s[nu:, cols], fd_s[nu:, cols]
+            assert np.max(np.abs(exact)) > 0, name
+            assert np.max(np.abs(exact - approx)) <= 1e-6 * np.max(np.abs(exact)), name
 
 
 def test_mesh_coordinate_zero_is_radius_and_weights_integrate_volume():
@@ -183,3 +223,57 @@ def test_coarsest_size_capped_along_the_longer_direction(name):
     assert (hr if H <= R else hz).max() >= 2 * base  # the cap, not H_MAX x shorter, bounds the longer direction
     i = int(np.argmin(np.abs(section.r_points - section.footprint)))
     assert min(hr[max(i - 1, 0)], hr[min(i, hr.size - 1)]) == pytest.approx(hz[-1], rel=0.3)
+
+
+def test_zero_beta_and_drained_surface_are_todays_equations_to_the_bit():
+    """beta = 0 with the exponential law is the Hong law: the same residual and
+    Jacobian bit for bit (the factor exp(0) = 1 is exact, and the beta = 0
+    branch is taken); a drained surface adds no term."""
+    case, disc = _small()
+    case_b, disc_b = _small(('material.mobility_law="exponential"', "material.mobility_exponent=0",
+                             'material.surface_permeance="inf"'))
+    assert disc_b.beta == 0.0 and case_b.material.drained_surface
+    x = _deformed_state(case, disc)
+    J_old = disc.volume_ratio(x) * 0.99
+    R, K = disc.assemble(x, J_old, 1e-2)
+    R_b, K_b = disc_b.assemble(x, J_old, 1e-2)
+    assert np.array_equal(R, R_b)
+    assert (K != K_b).nnz == 0
+    assert Problem(case_b).wet_surface is None
+
+
+def test_mobility_factor_multiplies_the_flux_rows():
+    """With beta > 0 and no storage change, the solvent rows are the Hong
+    rows with the mobility (J - 1)/J0 multiplied by exp(beta (1 - 1/J))
+    (hierarchy.constitutive.mobility_factor) at every quadrature point: for a
+    uniform J the factor is one number, so the rows scale by exactly it."""
+    from hierarchy.constitutive import mobility_factor
+
+    case, disc = _small()
+    _, disc_b = _small(('material.mobility_law="exponential"', "material.mobility_exponent=3"))
+    J = 2.0
+    x = _laterally_swollen(case, disc, J)
+    rm, zm = disc.m_location
+    x[disc.n_u:] += 0.01 * np.cos(rm + zm)  # a mu gradient, uniform J
+    J_q = disc.volume_ratio(x)
+    R = disc.assemble(x, J_q, 1.0, False)[0][disc.n_u:]
+    R_b = disc_b.assemble(x, J_q, 1.0, False)[0][disc.n_u:]
+    # rounding of J_q (uniform to ~1e-15) and of the sums: relative 1e-12
+    assert np.allclose(R_b, mobility_factor(J, 3.0) * R, rtol=1e-12, atol=1e-12 * np.abs(R_b).max())
+
+
+def test_robin_area_element_includes_the_hoop_stretch():
+    """The wet top of a radially stretched section: the inflow of the Robin
+    term is Bi (m_ext - m) times the *current* wetted area pi (a (1+e))^2 (in
+    units of the thickness), i.e. da/dA = (1+e)^2 = F_tt F_rr, the hoop stretch
+    F_tt = 1 + u_r/r (r = mesh coordinate 0) included; an axial stretch does
+    not change the top's area."""
+    case, disc = _small()
+    wet, _ = _surface(case, disc, biot=0.7)
+    a = disc.section.footprint
+    x = _reference_state(case, disc)
+    m_ext = np.full(disc.n_m, x[-1] + 0.5)  # m_ext - m = 0.5 everywhere
+    e = 0.1
+    x[: disc.n_u] = np.where(disc.u_component == 0, e * disc.u_location[0], 0.3 * disc.u_location[1])
+    # Q2 represents the linear field exactly; the Gauss rule integrates 2 pi r exactly: round-off
+    assert wet.inflow_rate(x, m_ext) == pytest.approx(0.7 * 0.5 * math.pi * (a * (1 + e)) ** 2, rel=1e-12)
