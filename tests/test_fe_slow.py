@@ -37,10 +37,28 @@ def test_wetting_ramp_halved_changes_late_uptake_little():
     a = fullfe.simulate(load_case("seed-cylinder", base))
     ramp = a.diagnostics["wet_ramp_time_s"]
     b = fullfe.simulate(load_case("seed-cylinder", [*base, f"numerics.wet_ramp_time={ramp / 2} s"]))
-    # a linear ramp delays the uptake by ~ramp/2: expected change ramp/(8 t) = 0.12% at 60 s;
-    # measured +0.28% (the smallest mesh size scales with sqrt(D t_ramp), so halving
-    # the ramp also refines the mesh at the top)
+    # a linear ramp delays the uptake by ~ramp/2: expected change ramp/(8 t) = 0.12% at 60 s
+    # for the 0.59 s ramp used until 2026-12-18, measured +0.28% (the smallest mesh size
+    # scales with sqrt(D t_ramp), so halving the ramp also refines the mesh at the top);
+    # the default is now a quarter of that
     assert b.absorbed_volume[-1] == pytest.approx(a.absorbed_volume[-1], rel=5e-3)
+
+
+@pytest.mark.parametrize("name", ["seed-disc", "seed-cylinder"])
+def test_wetting_ramp_does_not_bias_the_first_droplet_absorption_time(name):
+    """The first-droplet absorption time is a fitted observation: halving the
+    default ramp must change it by < 0.5% (the issue's criterion). Measured
+    2026-12-18, calibrated, resolution 0.5: -0.08% (seed-disc) and -0.10%
+    (seed-cylinder) with the 0.146 s default; -0.46% / -0.53% with the 0.59 s
+    ramp used before (docs/parts/fe.md)."""
+    from fullfe.boundary import ramp_time
+
+    base = ['material.preset="pdms33-hexane-calibrated"', "numerics.resolution=0.5", 'train.contact="puddle"',
+            "train.count=1", "run.duration=40 s", "run.output_times=[]"]
+    ramp = ramp_time(load_case(name, base))
+    times = [fullfe.simulate(load_case(name, [*base, f"numerics.wet_ramp_time={r!r} s"]))
+             .diagnostics["puddle_emptied_at_s"][0] for r in (ramp, ramp / 2)]
+    assert times[1] == pytest.approx(times[0], rel=5e-3)
 
 
 def test_puddle_mode_balance_and_emptying():
