@@ -28,7 +28,7 @@ MODELS = {
     "fipy1d": "reduced.fipy_twin",
 }
 # bump a model's number when its results change, so sweeps recompute
-MODEL_VERSIONS = {"fv1d": 4, "fv2d": 5, "fe": 6, "fipy1d": 4}  # bumped with every change of results (fe: Q2/Q1, J-linear ramp, radial size cap; fv2d: elastic closure, 2026-12-14; fe 6: mobility law, surface permeance, 0.146 s ramp, 2026-12-18)
+MODEL_VERSIONS = {"fv1d": 4, "fv2d": 5, "fe": 6, "fipy1d": 4}  # bumped with every change of results (fe: Q2/Q1, J-linear ramp, radial size cap; fv2d: elastic closure, 2026-12-14; fe 6: mobility law, surface permeance, 0.029 s ramp, 2026-12-18)
 CHECKPOINT = "checkpoint.pkl"
 
 

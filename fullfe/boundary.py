@@ -19,10 +19,11 @@ to 0 over ``wet_ramp_time`` such that the laterally constrained swelling
 of levels 1 and 2, which ramp ``J`` linearly, so the column is the same
 problem at every level (a ramp linear in ``mu`` would keep ``J`` near its dry
 value until the last instants, since ``J - 1 ~ exp(mu/RT)``, and delay the
-uptake by almost the whole ramp instead of half of it); default ``5e-4 R_d^2 / D`` (0.146 s for
-the 10 uL droplet with D = 6.1e-9 m^2/s; 2e-3, 0.59 s, until 2026-12-18: halving
-that ramp moved the first droplet's absorption time of the seed cases by 0.46-0.53%,
-halving this one by 0.08-0.10%, docs/parts/fe.md), short against the train period
+uptake by almost the whole ramp instead of half of it); default ``1e-4 R_d^2 / D`` (0.029 s for
+the 10 uL droplet with D = 6.1e-9 m^2/s, about level 0's spreading time; 2e-3,
+0.59 s, until 2026-12-18: halving that ramp moved the first droplet's absorption
+time of the seed cases by 0.46-0.53%, halving 5e-4 still by 0.58% when beta = 3
+absorbs the droplet in 5.3 s, halving this one by 0.01-0.14%, docs/parts/fe.md), short against the train period
 (15-18 s) and the first output (1 min), and defined in diffusion units so that
 the problem stays exactly scale invariant. Its effect on the outputs is
 measured in tests/test_fe_slow.py and docs/parts/fe.md.
@@ -40,7 +41,7 @@ from __future__ import annotations
 
 import numpy as np
 
-DEFAULT_RAMP_FRACTION = 5e-4  # of R_d^2 / D (the first-droplet study in docs/parts/fe.md)
+DEFAULT_RAMP_FRACTION = 1e-4  # of R_d^2 / D (the first-droplet study in docs/parts/fe.md)
 
 
 def _close(a, b, scale=1.0):

@@ -40,7 +40,7 @@ def test_wetting_ramp_halved_changes_late_uptake_little():
     # a linear ramp delays the uptake by ~ramp/2: expected change ramp/(8 t) = 0.12% at 60 s
     # for the 0.59 s ramp used until 2026-12-18, measured +0.28% (the smallest mesh size
     # scales with sqrt(D t_ramp), so halving the ramp also refines the mesh at the top);
-    # the default is now a quarter of that
+    # the default is now 1/20 of that
     assert b.absorbed_volume[-1] == pytest.approx(a.absorbed_volume[-1], rel=5e-3)
 
 
@@ -48,9 +48,9 @@ def test_wetting_ramp_halved_changes_late_uptake_little():
 def test_wetting_ramp_does_not_bias_the_first_droplet_absorption_time(name):
     """The first-droplet absorption time is a fitted observation: halving the
     default ramp must change it by < 0.5% (the issue's criterion). Measured
-    2026-12-18, calibrated, resolution 0.5: -0.08% (seed-disc) and -0.10%
-    (seed-cylinder) with the 0.146 s default; -0.46% / -0.53% with the 0.59 s
-    ramp used before (docs/parts/fe.md)."""
+    2026-12-18, calibrated, resolution 0.5: -0.013% (seed-cylinder) with the
+    0.029 s default (-0.14% for seed-disc with beta = 3); -0.46% (seed-disc) /
+    -0.53% with the 0.59 s ramp used before (docs/parts/fe.md)."""
     from fullfe.boundary import ramp_time
 
     base = ['material.preset="pdms33-hexane-calibrated"', "numerics.resolution=0.5", 'train.contact="puddle"',
