@@ -104,11 +104,12 @@ def test_early_uptake_with_small_permeance_is_surface_limited():
     for t in (1.0, 10.0):
         integral = quad(drive, 0.0, min(t, ramp), limit=200)[0] + max(t - ramp, 0.0) * (-m0)
         expected = m.reference_stretch ** 2 * k_s * integral * dry_area
-        # the 1%; measured +0.48% at 1 s (backward Euler applies the end-of-step
-        # drive over the ramp's few steps: the step control's floor, 1% of a droplet,
-        # ignores this tiny uptake; 14 steps in all) and -0.05% at 10 s (the surface's own rise)
+        # the 1%; measured +0.07% at 1 s and -0.09% at 10 s (17 steps; with the
+        # 0.146 s ramp +0.48% at 1 s: backward Euler applies the end-of-step drive over
+        # the ramp's few steps, and the step control's floor, 1% of a droplet, ignores
+        # this tiny uptake)
         assert res.absorbed_volume[_at(res, t)] == pytest.approx(expected, rel=0.01), t
-    assert res.mass_balance_error < 1e-6  # measured 5e-8 (relative to a tiny uptake)
+    assert res.mass_balance_error < 1e-6  # measured 2e-11
 
 
 def test_flux_limited_puddle_empties_and_balances():
