@@ -26,7 +26,10 @@ import numpy as np
 
 from .case import Case
 from .equilibrium import equilibrium_swelling
-from .sorption import check_positive_diffusivity, sorptivity
+from .sorption import (
+    absorption_time, check_positive_diffusivity, effective_diffusivity, sorptive_absorption_time, sorptivity,
+    surface_limited_absorption_time,
+)
 
 REGIMES = ("flooding", "matched", "quantized")
 GEOMETRIC_CASES = ("i", "ii", "iii", "iv", "v", "vi")
@@ -61,6 +64,8 @@ class Timescales:
     diffusion_s: float  # delta^2 / D
     equilibration_s: float  # delta^2 / min D_eff over the constrained range
     sorptivity: float
+    absorption_sorptive_s: float = math.nan  # drained-surface part, (v / (S sqrt D))^2
+    absorption_surface_s: float = 0.0  # surface-limited part, v / (k_s (mu_ext - mu0)/RT); 0 when drained
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -78,9 +83,11 @@ def timescales(case: Case) -> Timescales:
     check_positive_diffusivity(m, m.reference_swelling, J_top)
     S = sorptivity(m)
     volume_per_area = train.droplet_volume / train.footprint_area
-    t_a = (volume_per_area / (S * math.sqrt(m.diffusivity))) ** 2
+    t_sorptive = sorptive_absorption_time(m, volume_per_area, S)
+    t_surface = surface_limited_absorption_time(m, volume_per_area)
+    t_a = absorption_time(m, volume_per_area, S)  # the blend of the two (docs/theory.md)
     J = np.linspace(m.reference_swelling, J_top, 400)
-    slowest = float(np.min(m.lateral_effective_diffusivity(J)))
+    slowest = float(np.min(effective_diffusivity(m, J)))
     delta = case.sample.thickness
     return Timescales(
         absorption_s=t_a,
@@ -90,6 +97,8 @@ def timescales(case: Case) -> Timescales:
         diffusion_s=delta ** 2 / m.diffusivity,
         equilibration_s=delta ** 2 / slowest,
         sorptivity=S,
+        absorption_sorptive_s=t_sorptive,
+        absorption_surface_s=t_surface,
     )
 
 

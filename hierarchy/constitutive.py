@@ -123,6 +123,11 @@ def mobility_factor(J, beta):
     return np.exp(beta * (1.0 - 1.0 / J))
 
 
+def mobility_factor_dJ(J, beta):
+    """``d/dJ`` of :func:`mobility_factor`: ``(beta / J^2) exp(beta phi)``."""
+    return beta / (J * J) * np.exp(beta * (1.0 - 1.0 / J))
+
+
 # --------------------------------------------------------------------------
 # transport in the laterally constrained layer
 # --------------------------------------------------------------------------

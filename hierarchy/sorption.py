@@ -45,13 +45,21 @@ class SimilaritySolution:
 
 
 def _reduced_diffusivity(material: Material):
+    """``l0^2 D_eff(J) exp(beta phi) / D``: the Hong-law diffusivity of the layer
+    times the material's mobility factor (exactly 1 for the Hong law)."""
     l0sq = material.reference_stretch ** 2
     D = material.diffusivity
 
     def d(J):
-        return l0sq * material.lateral_effective_diffusivity(J) / D
+        return l0sq * material.lateral_effective_diffusivity(J) * material.mobility_factor(J) / D
 
     return d
+
+
+def effective_diffusivity(material: Material, J):
+    """Dry-frame ``D_eff(J)`` of the constrained layer with the material's
+    mobility law: the Hong ``D_eff`` times ``exp(beta phi)`` (m^2/s)."""
+    return material.lateral_effective_diffusivity(J) * material.mobility_factor(J)
 
 
 def check_positive_diffusivity(material: Material, J_low: float, J_high: float, field: str = "material") -> None:
@@ -75,7 +83,9 @@ def similarity_solution(material: Material, surface_potential: float = 0.0, eta_
     0.1-0.3 s, and every run summary and sweep point asks for it. The arrays
     of the returned solution are read-only for that reason.
     """
-    return _similarity_solution(material, float(surface_potential), eta_max)
+    # the surface permeance does not enter the similarity problem (a drained surface)
+    drained = material if material.drained_surface else material.with_changes(surface_permeance=np.inf)
+    return _similarity_solution(drained, float(surface_potential), eta_max)
 
 
 @functools.lru_cache(maxsize=128)
@@ -126,9 +136,76 @@ def sorptivity(material: Material, surface_potential: float = 0.0) -> float:
     return similarity_solution(material, surface_potential).sorptivity
 
 
-def absorption_time(material: Material, volume_per_area: float, S: float | None = None) -> float:
+def sorptive_absorption_time(material: Material, volume_per_area: float, S: float | None = None) -> float:
     """Time for a fresh semi-infinite layer to take up ``volume_per_area`` (m)
-    through a surface at ``mu = 0``: ``(v / (S sqrt(D)))^2``."""
+    through a drained surface at ``mu = 0``: ``(v / (S sqrt(D)))^2``."""
     if S is None:
         S = sorptivity(material)
     return (volume_per_area / (S * np.sqrt(material.diffusivity))) ** 2
+
+
+def surface_limited_inflow(material: Material, surface_potential: float = 0.0) -> float:
+    """Initial inflow (m/s, volume per unit current wetted area) through a
+    surface of permeance ``k_s`` into the fresh layer: ``k_s (mu_ext - mu0) / RT``
+    (``inf`` for a drained surface)."""
+    if material.drained_surface:
+        return np.inf
+    return material.surface_permeance * (surface_potential - material.reference_chemical_potential) / material.RT
+
+
+def surface_limited_absorption_time(material: Material, volume_per_area: float,
+                                    surface_potential: float = 0.0) -> float:
+    """``v / (k_s (mu_ext - mu0) / RT)``: the time to let ``volume_per_area`` (per
+    unit wetted area) in at the initial surface-limited rate (0 when drained)."""
+    rate = surface_limited_inflow(material, surface_potential)
+    return 0.0 if np.isinf(rate) else volume_per_area / rate
+
+
+@functools.lru_cache(maxsize=32)
+def _sorptivity_table(material: Material) -> tuple[np.ndarray, np.ndarray]:
+    """``(J_s, S(J_s))`` of the similarity solution for surface potentials from
+    ``mu0`` to 0 (14 values, geometric in ``-mu``, with ``(J0, 0)`` first);
+    independent of the surface permeance (``material`` is given drained)."""
+    J0 = material.reference_swelling
+    potentials = -np.geomspace(1e-3, -0.999 * material.reference_chemical_potential, 14)
+    rows = [(J0, 0.0)] + sorted((sol.surface_swelling, sol.sorptivity) for sol in
+                                (similarity_solution(material, float(mu)) for mu in potentials))
+    rows.append((equilibrium_swelling(material, "lateral"), sorptivity(material)))
+    table = np.array(rows)
+    return table[:, 0], table[:, 1]
+
+
+def absorption_time(material: Material, volume_per_area: float, S: float | None = None) -> float:
+    """First-droplet absorption time of a fresh layer under ``volume_per_area`` (m)
+    of pure solvent (docs/theory.md, "Surface permeance").
+
+    Drained surface: the similarity solution, ``(v / (S sqrt D))^2``. Finite
+    permeance ``k_s``: the time-compression approximation of infiltration
+    theory (the uptake rate depends on the uptake so far, not on its history).
+    While the surface sits at ``J_s`` the layer takes up ``S(J_s) sqrt(D t)``,
+    whose rate at uptake ``v`` is ``S(J_s)^2 D / (2 v)``; the surface lets in
+    ``k_s (0 - mu(J_s)) / RT``. Equating the two gives ``v(J_s)`` explicitly,
+    and ``t = int dv / (k_s (-mu(J_s)) / RT)``, with ``S(J_s)`` interpolated in
+    a table of similarity solutions (:func:`_sorptivity_table`, cached per
+    material). Exact in both limits (``k_s -> inf``; small ``k_s``: the
+    surface-limited time ``v / (k_s (0 - mu0) / RT)``); in between it is within
+    about 15% of level 1 (measured, docs/theory.md)."""
+    if S is None:
+        S = sorptivity(material)
+    if material.drained_surface:
+        return sorptive_absorption_time(material, volume_per_area, S)
+    J0 = material.reference_swelling
+    J_table, S_table = _sorptivity_table(material.with_changes(surface_permeance=np.inf))
+    fraction = np.concatenate([np.geomspace(1e-9, 0.5, 1500), 1.0 - np.geomspace(0.5, 1e-9, 1500)[1:]])
+    J = J0 + (J_table[-1] - J0) * fraction
+    S2 = np.interp(J, J_table, S_table) ** 2
+    rate = material.surface_permeance * (-material.lateral_chemical_potential(J) / material.RT)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = S2 * material.diffusivity / (2.0 * rate)
+    keep = (rate > 0) & np.isfinite(v) & (v > 0)
+    v, rate = v[keep], rate[keep]
+    # t(v) = v_first / rate_first + int dv / rate (trapezoid)
+    t = v[0] / rate[0] + np.concatenate([[0.0], np.cumsum(0.5 * (1.0 / rate[1:] + 1.0 / rate[:-1]) * np.diff(v))])
+    if volume_per_area <= v[0]:
+        return float(volume_per_area / rate[0])
+    return float(np.interp(volume_per_area, v, t))

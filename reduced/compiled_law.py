@@ -40,6 +40,8 @@ _ORDER = (
     "lateral_effective_diffusivity",
     "_lateral_kirchhoff_antiderivative",
     "lateral_kirchhoff_potential",
+    "mobility_factor",
+    "mobility_factor_dJ",
 )
 
 
@@ -62,6 +64,100 @@ COMPILED = _compile_law()  # name -> compiled function
 lateral_chemical_potential = COMPILED["lateral_chemical_potential"]
 lateral_effective_diffusivity = COMPILED["lateral_effective_diffusivity"]
 lateral_kirchhoff_potential = COMPILED["lateral_kirchhoff_potential"]
+lateral_chemical_potential_dJ = COMPILED["lateral_chemical_potential_dJ"]
+mobility_factor = COMPILED["mobility_factor"]
+mobility_factor_dJ = COMPILED["mobility_factor_dJ"]
+
+# ---------------------------------------------------------------------------
+# the model options in the compiled kernels' constants array
+# ---------------------------------------------------------------------------
+# ``Material.constants()`` is ``[chi, G, RT, Omega, l0, D]``; the compiled models
+# append the two model-form options (docs/theory.md, "Mobility laws" and
+# "Surface permeance"): ``c[C_BETA] = beta`` of the exponential mobility law (0:
+# the Hong law) and ``c[C_PERMEANCE] = J0 k_s / RT`` (the wetted surface's inflow
+# per reference area and unit potential drop, see :func:`robin_surface`;
+# ``inf``: drained). Level 2 appends one coefficient per wettable boundary face.
+C_BETA, C_PERMEANCE = 6, 7
+N_CONSTANTS = 8
+
+
+def model_constants(material_constants, beta: float, permeance_coefficient: float) -> np.ndarray:
+    """``[chi, G, RT, Omega, l0, D, beta, J0 k_s / RT]``, float64 (see ``C_BETA``)."""
+    return np.concatenate([np.asarray(material_constants, dtype=np.float64)[:6],
+                           np.array([beta, permeance_coefficient], dtype=np.float64)])
+
+
+def permeance_coefficient(J0: float, surface_permeance: float, RT: float) -> float:
+    """``J0 k_s / RT``: the inflow (in the kernels' ``h dJ/dt`` units, per reference
+    area) per J/mol of potential drop across the wetted surface; ``inf`` when drained."""
+    if np.isinf(surface_permeance):
+        return np.inf
+    return float(J0) * float(surface_permeance) / float(RT)
+
+
+@numba.njit(cache=True)
+def face_mobility(Ja, Jb, beta):
+    """The mobility factor on a face between states ``Ja`` and ``Jb``: the
+    arithmetic mean of ``exp(beta phi)`` (second order; exactly 1 for
+    ``beta = 0``, so the Hong law keeps today's fluxes bit for bit) and its
+    derivatives in ``Ja`` and ``Jb``. The face flux is this factor times the
+    Hong-law Kirchhoff difference (docs/theory.md, "Mobility laws")."""
+    if beta == 0.0:
+        return 1.0, 0.0, 0.0
+    return (0.5 * (mobility_factor(Ja, beta) + mobility_factor(Jb, beta)),
+            0.5 * mobility_factor_dJ(Ja, beta), 0.5 * mobility_factor_dJ(Jb, beta))
+
+
+@numba.njit(cache=True)
+def robin_surface(Jc, Jext, T, K, chi, G, RT, omega, a, D, beta, guess):
+    """Surface state of a wetted face with a finite permeance (docs/theory.md,
+    "Surface permeance"): the face between a cell (``Jc``) and the surface
+    carries ``F = T w (Phi(J_s) - Phi(Jc))`` into the cell (the half-cell
+    Kirchhoff flux, ``w`` :func:`face_mobility`), and the surface lets in
+    ``F = K (mu_ext - mu(J_s))``, ``mu_ext = mu(Jext)`` (``Jext`` the drained
+    surface value, ``mu(Jext) = 0`` for pure solvent once the wetting ramp is
+    over). ``mu``, ``Phi``: the laterally constrained law at lateral stretch ``a``.
+
+    ``J_s`` lies between ``Jc`` and ``Jext`` (the mismatch ``g`` below changes
+    sign there and increases with ``J_s``): safeguarded Newton on that bracket.
+    Returns ``(J_s, F, dF/dJc)``.
+    """
+    if Jext == Jc:
+        return Jc, 0.0, 0.0
+    lo = min(Jc, Jext)
+    hi = max(Jc, Jext)
+    phic = lateral_kirchhoff_potential(Jc, chi, G, RT, omega, a, D)
+    deffc = lateral_effective_diffusivity(Jc, chi, G, RT, omega, a, D)
+    mu_ext = lateral_chemical_potential(Jext, chi, G, RT, omega, a)
+    Js = guess
+    if not (Js > lo and Js < hi):
+        Js = 0.5 * (lo + hi)
+    gs = 1.0
+    gc = 0.0
+    mus_dJ = 0.0
+    for _ in range(100):
+        w, dwc, dws = face_mobility(Jc, Js, beta)
+        dphi = lateral_kirchhoff_potential(Js, chi, G, RT, omega, a, D) - phic
+        mus_dJ = lateral_chemical_potential_dJ(Js, chi, G, RT, omega, a)
+        g = T * w * dphi - K * (mu_ext - lateral_chemical_potential(Js, chi, G, RT, omega, a))
+        gs = T * (w * lateral_effective_diffusivity(Js, chi, G, RT, omega, a, D) + dws * dphi) + K * mus_dJ
+        gc = T * (dwc * dphi - w * deffc)
+        if g > 0.0:
+            hi = Js
+        else:
+            lo = Js
+        step = g / gs if gs > 0.0 else 0.0
+        Jn = Js - step
+        if not (gs > 0.0 and Jn > lo and Jn < hi):
+            Jn = 0.5 * (lo + hi)
+        if abs(Jn - Js) <= 1e-15 * Js or hi - lo <= 1e-15 * Js:
+            Js = Jn
+            break
+        Js = Jn
+    F = K * (mu_ext - lateral_chemical_potential(Js, chi, G, RT, omega, a))
+    # implicit derivative: g(J_s(Jc), Jc) = 0
+    dF = K * mus_dJ * gc / gs
+    return Js, F, dF
 
 
 def invalidate_stale_cache(kernel_file: str, *depends: str) -> None:
@@ -81,6 +177,7 @@ def invalidate_stale_cache(kernel_file: str, *depends: str) -> None:
     cache_dir = kernel.parent / "__pycache__"
     try:
         sources = hashlib.sha256(Path(_law.__file__).read_bytes())
+        sources.update(Path(__file__).read_bytes())  # the helpers below the law, inlined too
         for path in depends:
             sources.update(Path(path).read_bytes())
         digest = sources.hexdigest()[:20]

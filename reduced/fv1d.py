@@ -38,6 +38,7 @@ from hierarchy.results import RunOptions, RunResult
 from hierarchy.shape import classify_shape
 
 from . import fv1d_kernels as kernels
+from .compiled_law import model_constants, permeance_coefficient
 
 MODEL = "fv1d"
 # mesh at resolution 1: BASE_CELLS cells, widths growing geometrically by
@@ -131,6 +132,15 @@ class ColumnProblem:
     max_steps: int = MAX_STEPS
     initial: np.ndarray | None = None  # J per cell at t = 0 (default J0)
     top_cell: float | None = None  # largest top cell at resolution 1 (m), see graded_mesh
+    mobility_beta: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
+    surface_permeance: float = math.inf  # k_s of the wetted top, m/s (inf: drained, J(0) = J_wet)
+
+    def kernel_constants(self) -> np.ndarray:
+        """The kernels' constants: the material's six, beta, ``J0 k_s / RT``
+        (:func:`reduced.compiled_law.model_constants`)."""
+        c = np.asarray(self.constants, dtype=np.float64)
+        return model_constants(c, float(self.mobility_beta),
+                               permeance_coefficient(float(self.J0), float(self.surface_permeance), float(c[2])))
 
 
 @dataclass
@@ -215,7 +225,7 @@ def _solve(problem: ColumnProblem) -> ColumnSolution:
     tol_abs = float(problem.tolerance) * (float(problem.J_wet) - float(problem.J0))
     start = time.perf_counter()
     status = kernels.run_column(
-        J, mesh.widths, mesh.distances, np.ascontiguousarray(problem.constants, dtype=np.float64),
+        J, mesh.widths, mesh.distances, np.ascontiguousarray(problem.kernel_constants()),
         float(problem.J0), float(problem.J_wet), int(MODES[problem.mode]), arrivals,
         float(problem.droplet_height), float(problem.contact_end), outputs, float(problem.t_end),
         float(problem.ramp_time), tol_abs, float(first), float(problem.max_step), fixed,
@@ -242,7 +252,8 @@ def check_diffusivity(problem: ColumnProblem) -> None:
         values += [float(np.min(problem.initial)), float(np.max(problem.initial))]
     lo, hi = min(values), max(values)
     J = np.linspace(lo, hi, 4001)
-    deff = law.lateral_effective_diffusivity(J, *[float(x) for x in problem.constants])
+    deff = law.lateral_effective_diffusivity(J, *[float(x) for x in problem.constants[:6]])
+    deff = deff * law.mobility_factor(J, float(problem.mobility_beta))
     bad = np.nonzero(~(deff > 0))[0]
     if bad.size:
         raise InputError(
@@ -330,6 +341,7 @@ def problem_from_case(case: Case) -> ColumnProblem:
         tolerance=float(numerics.time_tolerance or DEFAULT_TOLERANCE),
         ramp_time=float(numerics.wet_ramp_time or 0.0),
         max_step=float(numerics.max_time_step or math.inf),
+        mobility_beta=m.mobility_beta, surface_permeance=m.surface_permeance,
     )
 
 

@@ -10,11 +10,15 @@ Discretisation (see docs/parts/fv1d.md):
 
 * cell-centred finite volumes in the reference thickness coordinate ``Z``
   (``Z = 0`` the wetted top face, ``Z = H`` the bottom), unknown ``J`` per cell;
-* downward flux through an interior face ``F = l0^2 (Phi_i - Phi_{i+1}) / dist_i``
-  with ``Phi`` the closed-form Kirchhoff potential (exact for steady states,
-  conservative); top face while wet ``F_top = l0^2 (Phi_b - Phi_0) / (h_0 / 2)``
-  with ``Phi_b = Phi(J_b)``, ``J_b`` the wet surface value; zero otherwise and at
-  the bottom;
+* downward flux through an interior face ``F = l0^2 w (Phi_i - Phi_{i+1}) / dist_i``
+  with ``Phi`` the closed-form Kirchhoff potential of the Hong law (exact for
+  steady states, conservative) and ``w`` the face's mobility factor, the mean
+  of ``exp(beta phi)`` of the two cells (exactly 1 for the Hong law, beta = 0;
+  second order otherwise: docs/theory.md, "Mobility laws"); top face while wet
+  and drained ``F_top = l0^2 w (Phi_b - Phi_0) / (h_0 / 2)`` with
+  ``Phi_b = Phi(J_b)``, ``J_b`` the wet surface value; with a finite surface
+  permeance ``k_s`` a Robin face whose surface state is solved with the cell
+  (:func:`reduced.compiled_law.robin_surface`); zero when dry and at the bottom;
 * ``h_i dJ_i/dt = F_{i-1/2} - F_{i+1/2} =: R_i(J)``;
 * TR-BDF2 (gamma = 2 - sqrt 2), L-stable, second order, with the embedded
   local-error estimate of Bank et al. (1985); Newton on each stage with the
@@ -33,7 +37,10 @@ import numba
 import numpy as np
 
 from . import trbdf2
-from .compiled_law import invalidate_stale_cache, lateral_effective_diffusivity, lateral_kirchhoff_potential
+from .compiled_law import (
+    C_BETA, C_PERMEANCE, face_mobility, invalidate_stale_cache, lateral_effective_diffusivity,
+    lateral_kirchhoff_potential, mobility_factor, mobility_factor_dJ, robin_surface,
+)
 from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
     BATH, CNT_EMPTIED, CNT_LINESEARCH, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_REJECTED, CNT_ROOT, CNT_ROWS, CNT_STEPS,
     CONTINUOUS, FAIL_NEWTON, FAIL_ROWS, FAIL_STEPS, FLAG_ARRIVAL, FLAG_BEFORE_ARRIVAL, FLAG_CONTACT_END, FLAG_EMPTIED,
@@ -55,24 +62,69 @@ N_COUNTERS = 8
 
 
 @numba.njit(cache=True)
-def evaluate(J, c, phi, deff):
-    """Kirchhoff potential and its derivative D_eff per cell."""
-    chi, G, RT, omega, l0, D = c[0], c[1], c[2], c[3], c[4], c[5]
-    for i in range(J.size):
-        phi[i] = lateral_kirchhoff_potential(J[i], chi, G, RT, omega, l0, D)
-        deff[i] = lateral_effective_diffusivity(J[i], chi, G, RT, omega, l0, D)
+def model_options(c):
+    """``(beta, K)`` from the constants array: the exponent of the exponential
+    mobility law and the surface's permeance coefficient ``J0 k_s / RT``
+    (``inf``: drained); a six-entry array (material constants only) is the
+    Hong law with a drained surface."""
+    if c.size <= C_PERMEANCE:
+        return 0.0, np.inf
+    return c[C_BETA], c[C_PERMEANCE]
 
 
 @numba.njit(cache=True)
-def residual(phi, dist, h0, l0sq, wet, phi_b, R):
-    """``R_i = F_{i-1/2} - F_{i+1/2}``; returns the top inflow ``F_top``."""
+def evaluate(J, c, phi, deff, fm, dfm):
+    """Kirchhoff potential and its derivative D_eff per cell (Hong law), and the
+    mobility factor ``exp(beta phi)`` with its derivative (1 and 0 for beta = 0)."""
+    chi, G, RT, omega, l0, D = c[0], c[1], c[2], c[3], c[4], c[5]
+    beta = model_options(c)[0]
+    for i in range(J.size):
+        phi[i] = lateral_kirchhoff_potential(J[i], chi, G, RT, omega, l0, D)
+        deff[i] = lateral_effective_diffusivity(J[i], chi, G, RT, omega, l0, D)
+        if beta == 0.0:
+            fm[i] = 1.0
+            dfm[i] = 0.0
+        else:
+            fm[i] = mobility_factor(J[i], beta)
+            dfm[i] = mobility_factor_dJ(J[i], beta)
+
+
+@numba.njit(cache=True)
+def top_inflow(J, phi, deff, fm, dfm, c, h0, wet, Jb, phi_b, surface):
+    """Inflow through the top face ``F_top`` and ``dF_top/dJ_0``.
+
+    Drained (``K = inf``): the half-cell Kirchhoff flux from the surface value
+    ``Jb`` (potential ``phi_b``), times the face's mobility factor. Finite
+    permeance: the Robin face of :func:`reduced.compiled_law.robin_surface`
+    with ``mu_ext = mu(Jb)``; the current wetted area of the constrained column
+    equals its reference area (lateral stretch ``l0`` held), so ``K = J0 k_s / RT``
+    per reference area. ``surface[0]``: the last surface state (Newton's start).
+    Dry: 0."""
+    if not wet:
+        return 0.0, 0.0
+    beta, K = model_options(c)
+    l0sq = c[4] * c[4]
+    if K == np.inf:
+        w, dwc, dwb = face_mobility(J[0], Jb, beta)
+        top = l0sq * w * (phi_b - phi[0]) / (0.5 * h0)
+        dtop = l0sq * (dwc * (phi_b - phi[0]) - w * deff[0]) / (0.5 * h0)
+        return top, dtop
+    Js, top, dtop = robin_surface(J[0], Jb, l0sq / (0.5 * h0), K, c[0], c[1], c[2], c[3], c[4], c[5], beta,
+                                  surface[0])
+    surface[0] = Js
+    return top, dtop
+
+
+@numba.njit(cache=True)
+def residual(phi, fm, dist, l0sq, top, R):
+    """``R_i = F_{i-1/2} - F_{i+1/2}`` with ``F = l0^2 w (Phi_i - Phi_{i+1}) / dist``
+    between cells, ``w = (fm_i + fm_{i+1}) / 2`` the face's mobility factor
+    (exactly 1 for the Hong law), and the top inflow ``top`` (:func:`top_inflow`)
+    through the first face; returns ``top``."""
     n = phi.size
-    top = 0.0
-    if wet:
-        top = l0sq * (phi_b - phi[0]) / (0.5 * h0)
     upper = top
     for i in range(n - 1):
-        lower = l0sq * (phi[i] - phi[i + 1]) / dist[i]
+        lower = l0sq * (0.5 * (fm[i] + fm[i + 1])) * (phi[i] - phi[i + 1]) / dist[i]
         R[i] = upper - lower
         upper = lower
     R[n - 1] = upper
@@ -94,34 +146,41 @@ def thomas(lower, diag, upper, rhs, work, x):
 
 
 @numba.njit(cache=True)
-def newton_stage(J, B, k, h, dist, c, wet, phi_b, w, counters):
+def newton_stage(J, B, k, h, dist, c, wet, Jb, phi_b, w, counters):
     """Solve ``h J - k R(J) = B`` for ``J`` in place (start: the value in ``J``),
     damped by :func:`reduced.trbdf2.newton_update`.
 
-    ``w`` is a (9, n) work array. Returns ``(converged, F_top)``.
+    ``w`` is a (12, n) work array (``w[11, 0]``: the surface state of the last
+    Robin solve). Returns ``(converged, F_top)``.
     """
     n = J.size
-    phi, deff, R, lo, di, up, rhs, dx, tmp = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8]
+    phi, deff, R, lo, di, up, rhs, dx, tmp, fm, dfm, surface = (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7],
+                                                               w[8], w[9], w[10], w[11])
     l0sq = c[4] * c[4]
     h0 = h[0]
     for it in range(NEWTON_MAX_ITER):
-        evaluate(J, c, phi, deff)
-        residual(phi, dist, h0, l0sq, wet, phi_b, R)
+        evaluate(J, c, phi, deff, fm, dfm)
+        top, dtop = top_inflow(J, phi, deff, fm, dfm, c, h0, wet, Jb, phi_b, surface)
+        residual(phi, fm, dist, l0sq, top, R)
         for i in range(n):
             rhs[i] = -(h[i] * J[i] - k * R[i] - B[i])
-        # Jacobian of G = h J - k R
+        # Jacobian of G = h J - k R; the face between i - 1 and i carries
+        # F = l0^2 w (Phi_{i-1} - Phi_i) / dist, w = (fm_{i-1} + fm_i) / 2
         for i in range(n):
             dRdJ = 0.0
             if i > 0:
-                dRdJ -= l0sq * deff[i] / dist[i - 1]
-                lo[i] = -k * l0sq * deff[i - 1] / dist[i - 1]
+                wf = 0.5 * (fm[i - 1] + fm[i])
+                dphi = phi[i - 1] - phi[i]
+                dRdJ += l0sq * (0.5 * dfm[i] * dphi - wf * deff[i]) / dist[i - 1]
+                lo[i] = -k * l0sq * (wf * deff[i - 1] + 0.5 * dfm[i - 1] * dphi) / dist[i - 1]
             else:
                 lo[i] = 0.0
-                if wet:
-                    dRdJ -= l0sq * deff[0] / (0.5 * h0)
+                dRdJ += dtop
             if i < n - 1:
-                dRdJ -= l0sq * deff[i] / dist[i]
-                up[i] = -k * l0sq * deff[i + 1] / dist[i]
+                wf = 0.5 * (fm[i] + fm[i + 1])
+                dphi = phi[i] - phi[i + 1]
+                dRdJ -= l0sq * (wf * deff[i] + 0.5 * dfm[i] * dphi) / dist[i]
+                up[i] = k * l0sq * (0.5 * dfm[i + 1] * dphi - wf * deff[i + 1]) / dist[i]
             else:
                 up[i] = 0.0
             di[i] = h[i] - k * dRdJ
@@ -130,10 +189,8 @@ def newton_stage(J, B, k, h, dist, c, wet, phi_b, w, counters):
         if outcome == NEWTON_DIVERGED:
             return False, 0.0
         if outcome == NEWTON_CONVERGED:
-            evaluate(J, c, phi, deff)
-            top = 0.0
-            if wet:
-                top = l0sq * (phi_b - phi[0]) / (0.5 * h0)
+            evaluate(J, c, phi, deff, fm, dfm)
+            top, _ = top_inflow(J, phi, deff, fm, dfm, c, h0, wet, Jb, phi_b, surface)
             return True, top
     counters[CNT_NEWTON_FAIL] += 1
     return False, 0.0
@@ -142,7 +199,8 @@ def newton_stage(J, B, k, h, dist, c, wet, phi_b, w, counters):
 @numba.njit(cache=True)
 def boundary_value(t, wet_since, J_start, J_wet, ramp):
     """Surface value while wet: ``J_wet``, or a linear ramp in ``J`` from the top
-    cell's value at wetting to ``J_wet`` over ``ramp`` seconds."""
+    cell's value at wetting to ``J_wet`` over ``ramp`` seconds. With a finite
+    surface permeance this is the drained value that sets ``mu_ext``."""
     s = ramp_fraction(t, wet_since, ramp)
     if s >= 1.0:
         return J_wet
@@ -150,27 +208,28 @@ def boundary_value(t, wet_since, J_start, J_wet, ramp):
 
 
 @numba.njit(cache=True)
-def _surface_potential(t, c, wet, wet_since, J_start, J_wet, ramp):
-    """``Phi_b`` at ``t`` while wet (0 otherwise)."""
+def _surface_state(t, c, wet, wet_since, J_start, J_wet, ramp):
+    """``(J_b, Phi_b)`` at ``t`` while wet (0 otherwise)."""
     if not wet:
-        return 0.0
-    return lateral_kirchhoff_potential(boundary_value(t, wet_since, J_start, J_wet, ramp),
-                                       c[0], c[1], c[2], c[3], c[4], c[5])
+        return 0.0, 0.0
+    Jb = boundary_value(t, wet_since, J_start, J_wet, ramp)
+    return Jb, lateral_kirchhoff_potential(Jb, c[0], c[1], c[2], c[3], c[4], c[5])
 
 
 @numba.njit(cache=True, inline="always")
 def _stage_rate(args, J, t, R):
     h, dist, c, wet, wet_since, J_start, J_wet, ramp, w, counters = args
-    evaluate(J, c, w[0], w[1])
-    return residual(w[0], dist, h[0], c[4] * c[4], wet, _surface_potential(t, c, wet, wet_since, J_start, J_wet, ramp),
-                    R)
+    evaluate(J, c, w[0], w[1], w[9], w[10])
+    Jb, phi_b = _surface_state(t, c, wet, wet_since, J_start, J_wet, ramp)
+    top, _ = top_inflow(J, w[0], w[1], w[9], w[10], c, h[0], wet, Jb, phi_b, w[11])
+    return residual(w[0], w[9], dist, c[4] * c[4], top, R)
 
 
 @numba.njit(cache=True, inline="always")
 def _stage_solve(args, J, B, k, t_stage):
     h, dist, c, wet, wet_since, J_start, J_wet, ramp, w, counters = args
-    phi_b = _surface_potential(t_stage, c, wet, wet_since, J_start, J_wet, ramp)
-    return newton_stage(J, B, k, h, dist, c, wet, phi_b, w, counters)
+    Jb, phi_b = _surface_state(t_stage, c, wet, wet_since, J_start, J_wet, ramp)
+    return newton_stage(J, B, k, h, dist, c, wet, Jb, phi_b, w, counters)
 
 
 @numba.njit(cache=True, inline="always")  # into run_column: a level-1 step is short (~15 us)
@@ -276,7 +335,7 @@ def run_column(J, h, dist, c, J0, J_wet, mode, arrivals, droplet_height, contact
     error]. Returns the status code.
     """
     n = J.size
-    w = np.empty((9, n))
+    w = np.zeros((12, n))
     Jg, J1, Jtry, est, B, fn = trbdf2.stage_arrays(n)
     qtol = 1e-10 * droplet_height
     t = 0.0

@@ -61,7 +61,7 @@ def test_compiled_step_matches_numpy_reference(material, J_wet):
     J = J0 + 0.5 * (1.0 + np.cos(np.pi * mesh.centres / 1e-3)) ** 2  # smooth, J in (J0, J0 + 2)
     dt = 0.37
     Jg, J1, est = np.empty(n), np.empty(n), np.empty(n)
-    w, B, fn = np.empty((9, n)), np.empty(n), np.empty(n)
+    w, B, fn = np.zeros((12, n)), np.empty(n), np.empty(n)
     counters = np.zeros(kernels.N_COUNTERS, dtype=np.int64)
     ok, *_ = kernels.trbdf2_step(J, 0.0, dt, mesh.widths, mesh.distances, c, True, 0.0, J[0], J_wet, 0.0, J0,
                                  Jg, J1, est, w, B, fn, counters)
@@ -71,10 +71,11 @@ def test_compiled_step_matches_numpy_reference(material, J_wet):
     assert np.max(np.abs(J1 - J_ref)) < 1e-12
     assert np.max(np.abs(est - est_ref)) < 1e-10 * np.max(np.abs(est_ref)) + 1e-13
     # residual itself, bit-for-bit up to round-off
-    phi, deff, R = np.empty(n), np.empty(n), np.empty(n)
-    kernels.evaluate(J, c, phi, deff)
-    top = kernels.residual(phi, mesh.distances, mesh.widths[0], c[4] ** 2, True,
-                           float(material.lateral_kirchhoff_potential(J_wet)), R)
+    phi, deff, R, fm, dfm = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    kernels.evaluate(J, c, phi, deff, fm, dfm)
+    top, _ = kernels.top_inflow(J, phi, deff, fm, dfm, c, mesh.widths[0], True, J_wet,
+                                float(material.lateral_kirchhoff_potential(J_wet)), np.zeros(1))
+    kernels.residual(phi, fm, mesh.distances, c[4] ** 2, top, R)
     R_ref, top_ref = reference.residual(J, mesh.widths, c, True, J_wet)
     scale = np.max(np.abs(R_ref))
     assert np.max(np.abs(R - R_ref)) < 1e-11 * scale
