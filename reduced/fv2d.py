@@ -44,6 +44,7 @@ from hierarchy.errors import InputError, SolverError
 from hierarchy.results import Field2D, RunOptions, RunResult
 from hierarchy.shape import classify_shape
 
+from .compiled_law import model_constants, permeance_coefficient
 from . import fv2d_kernels as kernels
 from .fv2d_grid import Grid, build_grid
 
@@ -116,6 +117,22 @@ class Problem:
     implicit_closure: bool = True  # closure re-evaluated in every Newton iterate (False: lagged by one step)
     top_cell: float | None = None  # largest top cell at resolution 1 (m)
     axial_widths: np.ndarray | None = None  # explicit axial cell heights, top first (overrides the above)
+    mobility_beta: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
+    surface_permeance: float = math.inf  # k_s of the wetted surface, m/s (inf: drained)
+
+    def kernel_constants(self, grid: Grid) -> np.ndarray:
+        """The kernels' constants (reduced.compiled_law.model_constants) and, with a
+        finite permeance, each wettable face's ``J0 k_s area / RT`` (reference area)."""
+        c = np.asarray(self.constants, dtype=np.float64)
+        coefficient = permeance_coefficient(float(self.J0), float(self.surface_permeance), float(c[2]))
+        constants = model_constants(c, float(self.mobility_beta), coefficient)
+        if math.isinf(coefficient):
+            return constants
+        if np.any(grid.bdir != kernels.AXIAL):
+            raise InputError("material.surface_permeance", self.surface_permeance,
+                             "inf (drained) for a bath with a free side at level 2 (the Robin face is written "
+                             "for the top; use fv1d, or side = roller)")
+        return np.concatenate([constants, coefficient * grid.barea])
 
     def closure_code(self) -> int:
         if self.closure == "constrained":
@@ -168,6 +185,7 @@ class _Run:
     def __init__(self, problem: Problem):
         self.problem = problem
         self.grid = make_grid(problem)
+        self.constants = np.ascontiguousarray(problem.kernel_constants(self.grid))
         n = self.grid.cells
         self.J = np.full(n, float(problem.J0))
         self.closure = np.zeros((9, n))
@@ -204,7 +222,7 @@ class _Run:
         p, g = self.problem, self.grid
         start = time.perf_counter()
         status = kernels.run_segment(
-            self.J, float(t_stop), g.V, np.ascontiguousarray(p.constants, dtype=np.float64), float(p.J0), g.kmap,
+            self.J, float(t_stop), g.V, self.constants, float(p.J0), g.kmap,
             g.rf, g.W, p.closure_code(), g.dz, g.fp, g.fq, g.ftr, g.fdir, g.bc, g.btr, g.bdir,
             int(g.bandwidth), int(MODES[p.mode]), self.arrivals, float(p.droplet_volume), float(p.contact_end),
             float(p.t_end), float(p.ramp_time), self.tol_abs, self.first, float(p.max_step), float(p.fixed_step),
@@ -406,6 +424,7 @@ def problem_from_case(case: Case) -> Problem:
         tolerance=float(numerics.time_tolerance or DEFAULT_TOLERANCE),
         ramp_time=float(numerics.wet_ramp_time or 0.0),
         max_step=float(numerics.max_time_step or math.inf), top_cell=top_cell,
+        mobility_beta=m.mobility_beta, surface_permeance=m.surface_permeance,
     )
 
 

@@ -52,7 +52,7 @@ from .fv2d_law import (
     c_radial_mobility as radial_mobility,
 )
 from . import trbdf2
-from .compiled_law import invalidate_stale_cache
+from .compiled_law import C_BETA, C_PERMEANCE, N_CONSTANTS, face_mobility, invalidate_stale_cache, robin_surface
 from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
     BATH, CNT_EMPTIED, CNT_LINESEARCH, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_REJECTED, CNT_ROOT, CNT_ROWS, CNT_STEPS,
     CONTINUOUS, FAIL_NEWTON, FAIL_ROWS, FAIL_STEPS, FLAG_ARRIVAL, FLAG_BEFORE_ARRIVAL, FLAG_CONTACT_END, FLAG_EMPTIED,
@@ -330,24 +330,55 @@ def face_potential(J, direction, a_r, a, c):
 
 
 @numba.njit(cache=True)
+def model_options(c):
+    """``(beta, drained)`` from the constants array (reduced.compiled_law: ``c[6]``
+    beta, ``c[7]`` finite for a surface permeance, ``c[8 + b]`` the face's
+    ``J0 k_s area / RT``); six entries: the Hong law, drained."""
+    if c.size <= C_PERMEANCE:
+        return 0.0, True
+    return c[C_BETA], c[C_PERMEANCE] == np.inf
+
+
+@numba.njit(cache=True)
+def boundary_flux(Jk, Jb, b, bdir, ba_r, ba, btr, c):
+    """Inflow through wet boundary face ``b`` per unit ``btr``, ``g``, with
+    ``dg/dJk`` and the two mobilities. Drained: ``w (Phi(J_b) - Phi(J_k))``;
+    finite permeance (axial faces): the Robin face of
+    :func:`reduced.compiled_law.robin_surface`, current wetted area = reference
+    area times ``(a / l0)^2`` (``a^2`` the face's area stretch; 1 for the
+    constrained column)."""
+    beta, drained = model_options(c)
+    phb, mb = face_potential(Jb, bdir[b], ba_r[b], ba[b], c)
+    phk, mk = face_potential(Jk, bdir[b], ba_r[b], ba[b], c)
+    if drained:
+        w, dwk, _ = face_mobility(Jk, Jb, beta)
+        return w * (phb - phk), dwk * (phb - phk) - w * mk, mk, mb
+    scale = ba[b] / c[4]
+    K = c[N_CONSTANTS + b] * scale * scale
+    _, F, dF = robin_surface(Jk, Jb, btr[b], K, c[0], c[1], c[2], c[3], ba[b], c[5], beta, 0.0)
+    return F / btr[b], dF / btr[b], mk, mb
+
+
+@numba.njit(cache=True)
 def net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R):
     """``R_k`` (net inflow into each cell, J m^3/s) and the boundary inflow total."""
     for k in range(J.size):
         R[k] = 0.0
+    beta = model_options(c)[0]
     for m in range(fp.size):
         p, q = fp[m], fq[m]
         php, _ = face_potential(J[p], fdir[m], fa_r[m], fa[m], c)
         phq, _ = face_potential(J[q], fdir[m], fa_r[m], fa[m], c)
-        F = ftr[m] * (php - phq)
+        w, _, _ = face_mobility(J[p], J[q], beta)  # exp(beta phi) on the face; 1 for the Hong law
+        F = ftr[m] * w * (php - phq)
         R[p] -= F
         R[q] += F
     total = 0.0
     if wet:
         for b in range(bc.size):
             k = bc[b]
-            phb, _ = face_potential(Jb[b], bdir[b], ba_r[b], ba[b], c)
-            phk, _ = face_potential(J[k], bdir[b], ba_r[b], ba[b], c)
-            F = btr[b] * (phb - phk)
+            g, _, _, _ = boundary_flux(J[k], Jb[b], b, bdir, ba_r, ba, btr, c)
+            F = btr[b] * g
             R[k] += F
             total += F
     return total
@@ -364,27 +395,30 @@ def assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_
         AB[k, bw] = V[k]
         rhs[k] = -(V[k] * J[k] - B[k])
     smallest = np.inf
+    beta = model_options(c)[0]
     for m in range(fp.size):
         p, q = fp[m], fq[m]
         php, mp = face_potential(J[p], fdir[m], fa_r[m], fa[m], c)
         phq, mq = face_potential(J[q], fdir[m], fa_r[m], fa[m], c)
+        # F = T w (Phi_p - Phi_q), w the face's mobility factor (1, dw = 0 for the Hong law)
+        w, dwp, dwq = face_mobility(J[p], J[q], beta)
+        dphi = php - phq
         T = kstage * ftr[m]
-        F = T * (php - phq)
+        F = T * w * dphi
         rhs[p] -= F
         rhs[q] += F
-        AB[p, bw] += T * mp
-        AB[p, bw + q - p] -= T * mq
-        AB[q, bw] += T * mq
-        AB[q, bw + p - q] -= T * mp
+        AB[p, bw] += T * (w * mp + dwp * dphi)
+        AB[p, bw + q - p] += T * (dwq * dphi - w * mq)
+        AB[q, bw] -= T * (dwq * dphi - w * mq)
+        AB[q, bw + p - q] -= T * (w * mp + dwp * dphi)
         smallest = min(smallest, mp, mq)
     if wet:
         for b in range(bc.size):
             k = bc[b]
-            phb, mb = face_potential(Jb[b], bdir[b], ba_r[b], ba[b], c)
-            phk, mk = face_potential(J[k], bdir[b], ba_r[b], ba[b], c)
+            g, dg, mk, mb = boundary_flux(J[k], Jb[b], b, bdir, ba_r, ba, btr, c)
             T = kstage * btr[b]
-            rhs[k] += T * (phb - phk)
-            AB[k, bw] += T * mk
+            rhs[k] += T * g
+            AB[k, bw] -= T * dg
             smallest = min(smallest, mk, mb)
     return smallest
 

@@ -1,0 +1,70 @@
+"""Model forms of issue 15 at level 2 (fv2d): exponential mobility and surface
+permeance. The laterally constrained column (roller side, whole top wet) is
+where level 2's closure is exact (a_r = a_theta = l0), so there it must
+reproduce level 1 step for step with either option (docs/theory.md)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hierarchy.case import load_case
+from reduced import fv1d, fv2d, fv2d_kernels as kernels
+
+COLUMN = ['material.preset="pdms33-hexane-calibrated"', 'sample.side="roller"', "sample.radius=5 mm",
+          "sample.thickness=1 mm", "train.footprint_radius=5 mm", 'train.contact="puddle"', "train.period=20 s",
+          "train.count=5", "run.duration=200 s", 'run.output_times=["50 s", "150 s"]']
+OPTIONS = {
+    "beta=3": ['material.mobility_law="exponential"', "material.mobility_exponent=3"],
+    "k_s=2e-7": ["material.surface_permeance=2e-7 m/s"],
+}
+
+
+def level1_and_level2(case):
+    """Both levels on the same axial mesh and first step (as test_fv2d.py)."""
+    p1 = fv1d.problem_from_case(case)
+    p1.first_step = 1e-4
+    mesh = fv1d.graded_mesh(p1.thickness, p1.resolution, p1.base_cells, p1.base_ratio, p1.top_cell)
+    p2 = fv2d.problem_from_case(case)
+    p2.base_inner = 3
+    p2.first_step = 1e-4
+    p2.axial_widths = mesh.widths
+    return fv1d.solve_column(p1), fv2d.run_problem(p2)
+
+
+@pytest.mark.parametrize("option", sorted(OPTIONS))
+def test_constrained_column_with_model_forms_reproduces_level1_step_for_step(option):
+    """Same integrator, same axial mesh, closure a = l0 exactly, the same face
+    factor and Robin face: the same number of steps and the same field to the
+    Newton tolerance (1e-10 per iterate; measured <= 1e-12)."""
+    case = load_case("seed-disc", COLUMN + OPTIONS[option])
+    s1, s2 = level1_and_level2(case)
+    assert s2.counters[kernels.CNT_STEPS] == s1.counters[0]
+    J2 = s2.J[s2.grid.kmap]
+    assert np.abs(J2 - s1.J[None, :]).max() < 1e-9
+    area = math.pi * case.sample.radius ** 2
+    assert s2.history[-1, kernels.COL_V] == pytest.approx(s1.history[-1, 1] * area, rel=1e-9)
+
+
+def test_default_law_is_unchanged_by_the_new_paths():
+    """beta = 0 and k_s = inf take exactly today's arithmetic (face factor 1.0,
+    drained face): the exponential law with beta = 0 gives the identical
+    history, bit for bit."""
+    case = load_case("seed-disc", COLUMN)
+    same = load_case("seed-disc", COLUMN + ['material.mobility_law="exponential"', "material.mobility_exponent=0"])
+    p, q = fv2d.problem_from_case(case), fv2d.problem_from_case(same)
+    for problem in (p, q):
+        problem.base_inner = 3
+    a, b = fv2d.run_problem(p), fv2d.run_problem(q)
+    assert np.array_equal(a.history, b.history)
+
+
+def test_free_side_bath_with_permeance_is_an_input_error():
+    from hierarchy.errors import InputError
+
+    case = load_case("seed-disc", ['train.contact="bath"', 'sample.side="free"', "material.surface_permeance=1e-7",
+                                   "run.duration=1 s", "run.output_times=[]"])
+    with pytest.raises(InputError):
+        fv2d.run_problem(fv2d.problem_from_case(case))
