@@ -3,7 +3,7 @@
     python benchmarks/cross_model.py [--cases seed-disc,case-v] [--materials published,calibrated]
                                      [--contacts continuous,puddle] [--cache DIR]
                                      [--out docs/parts/cross-model-table.md] [--duration SECONDS]
-                                     [--fe-resolution R]
+                                     [--fe-resolution R] [--forms hong,beta3,ks2e-7]
 
 For every (case preset x material preset x contact mode) it runs the models
 (results cached as JSON in ``--cache``, so an interrupted sweep resumes),
@@ -37,6 +37,14 @@ MATERIALS = {"published": "pdms33-hexane", "calibrated": "pdms33-hexane-calibrat
 CONTACTS = ["continuous", "puddle"]
 MODELS = ["fv2d", "fv1d", "fe"]
 TARGETS = {"absorbed": 0.05, "max_u": 0.15}
+# model forms (docs/theory.md, "Mobility laws", "Surface permeance"): "hong" is today's
+# table; the others add rows for FORM_CASES only (--forms hong,beta3,ks2e-7)
+FORMS = {
+    "hong": [],
+    "beta3": ['material.mobility_law="exponential"', "material.mobility_exponent=3"],
+    "ks2e-7": ["material.surface_permeance=2e-7 m/s"],
+}
+FORM_CASES = ["seed-disc", "seed-cylinder"]
 
 
 def overrides_for(material: str, contact: str, duration: float | None) -> list[str]:
@@ -93,26 +101,29 @@ def relative_difference(model: dict, reference: dict, name: str, times) -> float
 
 
 def compare(cases, materials, contacts, cache: Path, duration: float | None, models=MODELS,
-            on_row=None, fe_resolution: float | None = None) -> list[dict]:
+            on_row=None, fe_resolution: float | None = None, forms=("hong",)) -> list[dict]:
     """All rows; ``on_row(rows)`` is called after each one (the table is
     rewritten as the sweep goes, so an interrupted sweep still leaves one)."""
     from hierarchy.case import load_case
 
     rows = []
-    for name in cases:
+    combos = [(name, form) for name in cases for form in forms if form == "hong" or name in FORM_CASES]
+    for name, form in combos:
         for material in materials:
             for contact in contacts:
-                case = load_case(name, overrides=overrides_for(material, contact, duration))
-                key = f"{name}--{material}--{contact}" + (f"--{duration:g}s" if duration else "")
+                base = [*overrides_for(material, contact, duration), *FORMS[form]]
+                case = load_case(name, overrides=base)
+                key = (f"{name}--{material}--{contact}" + ("" if form == "hong" else f"--{form}")
+                       + (f"--{duration:g}s" if duration else ""))
                 fe_case, fe_key = case, key
                 if fe_resolution is not None:
-                    fe_case = load_case(name, overrides=[*overrides_for(material, contact, duration),
-                                                         f"numerics.resolution={fe_resolution}"])
+                    fe_case = load_case(name, overrides=[*base, f"numerics.resolution={fe_resolution}"])
                     fe_key = f"{key}--res{fe_resolution:g}"
                 runs = {m: cached_run(cache, fe_key if m == "fe" else key, m, fe_case if m == "fe" else case)
                         for m in models}
                 times = np.array(sorted(set(case.run.output_times) | {case.run.duration}))
-                row = {"case": name, "material": material, "contact": contact, "runs": runs}
+                row = {"case": name, "material": material if form == "hong" else f"{material}, {form}",
+                       "contact": contact, "runs": runs}
                 fe = runs.get("fe")
                 for m in ("fv2d", "fv1d"):
                     r = runs.get(m)
@@ -192,6 +203,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=str(REPO / "docs" / "parts" / "cross-model-table.md"))
     parser.add_argument("--duration", type=float, default=None,
                         help="override run.duration (s) for a quick table; outputs at 1/4, 1/2, 1 of it")
+    parser.add_argument("--forms", default="hong",
+                        help="model forms, comma-separated: " + ", ".join(FORMS) + " (non-hong rows for "
+                        + " and ".join(FORM_CASES) + " only)")
     parser.add_argument("--fe-resolution", type=float, default=None,
                         help="numerics.resolution of the fe runs only (the reduced models keep the case's)")
     args = parser.parse_args(argv)
@@ -209,7 +223,7 @@ def main(argv=None) -> int:
         out.write_text(markdown(rows, info))
 
     rows = compare(args.cases.split(","), args.materials.split(","), args.contacts.split(","), cache, args.duration,
-                   on_row=write, fe_resolution=args.fe_resolution)
+                   on_row=write, fe_resolution=args.fe_resolution, forms=args.forms.split(","))
     write(rows)
     print(out.read_text())
     return 0

@@ -350,6 +350,9 @@ def level0_table(options: ReportOptions, runs: Runs) -> list[dict]:
             record = runs.get(experiment, material, "puddle-fv1d")
             rows.append({
                 "experiment": experiment, "material": material,
+                # the model forms in force (docs/theory.md): mobility law (beta) and surface permeance k_s
+                "mobility": (f"exp({case.material.mobility_beta:g} phi)" if case.material.mobility_beta else "hong"),
+                "k_s_m_per_s": f"{case.material.surface_permeance:g}",  # "inf": drained (a string: JSON-safe)
                 "absorption_s": level0["timescales"]["absorption_s"],
                 "absorption_scaling_s": level0["timescales"]["absorption_scaling_s"],
                 "spreading_s": level0["timescales"]["spreading_s"],
@@ -654,7 +657,8 @@ def render_markdown(result: dict, options: ReportOptions, out_dir: Path) -> str:
         "",
         "## 1. Timescales and regimes of the two experiments",
         "",
-        _markdown_table(result["level0"], ["experiment", "material", "absorption_s", "absorption_scaling_s",
+        _markdown_table(result["level0"], ["experiment", "material", "mobility", "k_s_m_per_s", "absorption_s",
+                                           "absorption_scaling_s",
                                            "spreading_s", "period_s", "regime_level0", "regime_fv1d_puddle",
                                            "geometric_case"],
                         {"absorption_s": "{:.1f}", "absorption_scaling_s": "{:.0f}", "spreading_s": "{:.3f}",

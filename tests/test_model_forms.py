@@ -155,3 +155,31 @@ def test_level3_default_ramp_changes_first_droplet_time_by_less_than_half_a_perc
     times = [fv1d.simulate(load_case(preset, PUDDLE_ONE + [f"numerics.wet_ramp_time={f * ramp}"]))
              .diagnostics["puddle_emptied_times_s"][0] for f in (1.0, 0.5)]
     assert abs(times[0] / times[1] - 1.0) < 5e-3
+
+
+# ---------------------------------------------------------------------------
+# exposed: sweeps over the model forms
+# ---------------------------------------------------------------------------
+def test_sweep_over_beta_and_permeance(tmp_path):
+    """A 2 x 2 fv1d sweep over material.mobility_exponent and
+    material.surface_permeance ("inf" accepted): the coordinates are the parsed
+    values, and the uptake after two droplets grows with beta (faster
+    transport) and falls with a finite k_s (a surface resistance) - the
+    ordering the physics fixes, so a wrongly routed key fails."""
+    from dropswell.sweep import make_sweep, run_sweep
+
+    sweep = make_sweep("seed-disc", "fv1d", {"material.mobility_exponent": [1, 3],
+                                             "material.surface_permeance": ["inf", "2e-7 m/s"]},
+                       base_overrides=['material.mobility_law="exponential"', 'train.contact="puddle"',
+                                       "train.count=2", 'run.duration="30 s"', "run.output_times=[]"])
+    dataset, stats = run_sweep(sweep, tmp_path, workers=1, progress=False)
+    absorbed = dataset["absorbed_volume_m3"]
+    beta = dataset["material.mobility_exponent"].values
+    ks = dataset["material.surface_permeance"].values
+    assert sorted(beta.tolist()) == [1.0, 3.0]
+    assert np.isinf(ks).sum() == 1 and 2e-7 in ks.tolist()
+    drained = absorbed.sel({"material.surface_permeance": np.inf})
+    assert float(drained.sel({"material.mobility_exponent": 3.0})) > float(drained.sel({"material.mobility_exponent": 1.0}))
+    for b in (1.0, 3.0):
+        row = absorbed.sel({"material.mobility_exponent": b})
+        assert float(row.sel({"material.surface_permeance": 2e-7})) < float(row.sel({"material.surface_permeance": np.inf}))

@@ -1,0 +1,53 @@
+"""Cost of the model forms (docs/theory.md): fv1d and fv2d with the exponential
+mobility law (beta = 3) and with a surface permeance (k_s = 2e-7 m/s) against
+the default law, side by side in one process (timings on a shared machine are
+noisy: the ratios are what counts; the issue asks for <= 1.5x).
+
+    python benchmarks/bench_model_forms.py [--repeats 3] [--models fv1d,fv2d] [--cases seed-disc,seed-cylinder]
+
+Prints one line per (model, case, option): the solver's wall time (compile
+excluded, best of the repeats), its ratio to the default law, and the steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+OPTIONS = {
+    "default": [],
+    "beta=3": ['material.mobility_law="exponential"', "material.mobility_exponent=3"],
+    "k_s=2e-7": ["material.surface_permeance=2e-7 m/s"],
+}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--models", default="fv1d,fv2d")
+    parser.add_argument("--cases", default="seed-disc,seed-cylinder")
+    args = parser.parse_args(argv)
+    from hierarchy.case import load_case
+    from reduced import fv1d, fv2d
+
+    modules = {"fv1d": fv1d, "fv2d": fv2d}
+    for model in args.models.split(","):
+        module = modules[model]
+        for name in args.cases.split(","):
+            best, steps = {}, {}
+            for _ in range(args.repeats):  # interleaved: the machine's load drifts alike for all three
+                for option, overrides in OPTIONS.items():
+                    result = module.simulate(load_case(name, ['train.contact="puddle"', *overrides]))
+                    best[option] = min(best.get(option, float("inf")), result.wall_time_s)
+                    steps[option] = result.steps
+            for option in OPTIONS:
+                print(f"{model:5s} {name:14s} {option:9s} {best[option]:8.3f} s  x{best[option] / best['default']:.2f}"
+                      f"  steps {steps[option]}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
