@@ -84,6 +84,7 @@ from hierarchy.errors import InputError, SolverError
 from hierarchy.material import Material
 from hierarchy.sorption import check_positive_diffusivity
 
+from .compiled_law import model_constants, permeance_coefficient
 from . import bath_uptake_kernels as kernels
 
 GEOMETRIES = {"free-sheet": kernels.SHEET_FREE, "bonded-film": kernels.SHEET_BONDED, "sphere": kernels.SPHERE,
@@ -198,7 +199,9 @@ def _solve(material, geometry, size, t_end, *, cells, grading=DEFAULT_GRADING, s
     J = np.full(cells + 1, J0) if geometry == "long-cylinder" else np.full(cells, J0)
     if geometry == "long-cylinder":
         J[-1] = l0
-    consts = material.constants()
+    # the model forms in the compiled layout: beta, and k_s / RT per dry area (the unknowns are dry-frame)
+    consts = model_constants(material.constants(), material.mobility_beta,
+                             permeance_coefficient(1.0, material.surface_permeance, material.RT))
     start = time.perf_counter()
     status, last = kernels.run(code, J, grid, xf, xc, consts, float(surface_potential), J0, MAX_NEWTON,
                                NEWTON_TOLERANCE, MAX_HALVINGS, int(order), records, counters)

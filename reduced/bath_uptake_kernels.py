@@ -30,7 +30,10 @@ potential of :mod:`hierarchy.constitutive` at lateral stretch ``l`` (the
 sheet's ``lam``, the sphere's hoop stretch at the face). For the sheets
 ``mu = mu_lat`` exactly, so the flux is the exact Kirchhoff difference
 ``-(Phi_b - Phi_a)/dX``; for the sphere the non-local part ``-Omega sigma_rr``
-rides on the same mobility. The wetted surface is a Dirichlet value
+rides on the same mobility. The exponential mobility law multiplies ``M_face``
+by the mean of ``exp(beta phi)`` of the two sides (``consts[6] = beta``); a
+finite surface permeance (``consts[7] = k_s / RT``) makes the wetted surface a
+Robin face (:func:`robin_surface_potential`). Drained, the wetted surface is a Dirichlet value
 ``mu = mu_b`` at ``X = Xs``, with the surface ``J_s`` from
 ``mu_lat(J_s; l_s) = mu_b`` (for the sphere: the surface is traction free,
 ``sigma_rr = 0``, so ``mu = mu_lat`` there too).
@@ -55,6 +58,7 @@ _lat_mu = _LAW["lateral_chemical_potential"]
 _lat_mu_dJ = _LAW["lateral_chemical_potential_dJ"]
 _lat_phi = _LAW["lateral_kirchhoff_potential"]
 _lat_deff = _LAW["lateral_effective_diffusivity"]
+_mobility_factor = _LAW["mobility_factor"]
 
 SHEET_FREE = 0
 SHEET_BONDED = 1
@@ -116,6 +120,53 @@ def _mean_mobility(Ja, Jb, l, chi, G, RT, omega, D):
 
 
 @numba.njit(cache=True)
+def _face_factor(Ja, Jb, beta):
+    """Mean of ``exp(beta phi)`` of the face's two sides (1 for the Hong law, as fv1d)."""
+    if beta == 0.0:
+        return 1.0
+    return 0.5 * (_mobility_factor(Ja, beta) + _mobility_factor(Jb, beta))
+
+
+@numba.njit(cache=True)
+def robin_surface_potential(mu_c, J_c, mu_b, dX, l_s, kRT, chi, G, RT, omega, D, beta, Js_guess):
+    """Surface potential ``mu_s`` of a wetted face with permeance (docs/theory.md,
+    "Surface permeance"): the half-cell flux ``M (mu_s - mu_c) / dX`` (Kirchhoff
+    mean mobility times the face factor) equals the inflow per dry area
+    ``l_s^2 (k_s/RT) (mu_b - mu_s)``, ``l_s^2`` the current-over-dry area of the
+    surface. ``h(mu_s)`` changes sign between ``mu_c`` and ``mu_b``: Illinois
+    false position. Returns ``(mu_s, J_s)``."""
+    lo, hi = mu_c, mu_b
+    if lo == hi:
+        return mu_b, surface_swelling(mu_b, Js_guess, chi, G, RT, omega, l_s)
+    sign = 1.0 if hi > lo else -1.0
+    Js = Js_guess
+    h_lo = -l_s * l_s * kRT * (mu_b - lo) * sign
+    Js = surface_swelling(hi, Js, chi, G, RT, omega, l_s)
+    h_hi = (_mean_mobility(J_c, Js, l_s, chi, G, RT, omega, D) * _face_factor(J_c, Js, beta)
+            * (hi - mu_c) / dX) * sign
+    mu = hi
+    side = 0
+    for _ in range(200):
+        mu = hi - h_hi * (hi - lo) / (h_hi - h_lo)
+        Js = surface_swelling(mu, Js, chi, G, RT, omega, l_s)
+        h = (_mean_mobility(J_c, Js, l_s, chi, G, RT, omega, D) * _face_factor(J_c, Js, beta) * (mu - mu_c) / dX
+             - l_s * l_s * kRT * (mu_b - mu)) * sign
+        if abs(hi - lo) <= 1e-13 * (abs(mu_b - mu_c) + 1e-300) or h == 0.0:
+            break
+        if h > 0.0:
+            hi, h_hi = mu, h
+            if side == 1:
+                h_lo *= 0.5
+            side = 1
+        else:
+            lo, h_lo = mu, h
+            if side == -1:
+                h_hi *= 0.5
+            side = -1
+    return mu, Js
+
+
+@numba.njit(cache=True)
 def residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alpha=1.0):
     """Fill ``R``; ``aux`` receives [J_s, stretch, surface inflow rate, outer size].
 
@@ -123,6 +174,9 @@ def residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alph
     and ``Jold = J^n``; variable-step BDF2 with ``alpha = (1+2w)/(1+w)`` and
     ``Jold = (1+w) J^n - w^2/(1+w) J^(n-1)``, ``w = dt_n / dt_(n-1)``."""
     chi, G, RT, omega, l0, D = consts[0], consts[1], consts[2], consts[3], consts[4], consts[5]
+    # model forms (reduced.compiled_law layout): beta, and k_s / RT of the wetted surface (inf: drained)
+    beta = consts[6] if consts.size > 6 else 0.0
+    kRT = consts[7] if consts.size > 7 else np.inf
     n = xc.size  # cells; a long cylinder has one more unknown, its axial stretch J[n]
     Xs = xf[n]
     mu = np.empty(n)
@@ -202,17 +256,22 @@ def residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alph
         for i in range(n):
             size += (xf[i + 1] - xf[i]) * J[i]
         size /= lam * lam
-    Js = surface_swelling(mu_b, Js_guess, chi, G, RT, omega, lam_s)
+    if kRT == np.inf:
+        mu_s = mu_b
+        Js = surface_swelling(mu_b, Js_guess, chi, G, RT, omega, lam_s)
+    else:
+        mu_s, Js = robin_surface_potential(mu[n - 1], J[n - 1], mu_b, Xs - xc[n - 1], lam_s, kRT, chi, G, RT,
+                                           omega, D, beta, Js_guess)
     # fluxes (outward) times face areas
     flux = np.zeros(n + 1)
     for i in range(n - 1):
         l = lface[i + 1]
-        M = _mean_mobility(J[i], J[i + 1], l, chi, G, RT, omega, D)
+        M = _mean_mobility(J[i], J[i + 1], l, chi, G, RT, omega, D) * _face_factor(J[i], J[i + 1], beta)
         area = _face_area(geometry, xf[i + 1])
         flux[i + 1] = -area * M * (mu[i + 1] - mu[i]) / (xc[i + 1] - xc[i])
-    M = _mean_mobility(J[n - 1], Js, lam_s, chi, G, RT, omega, D)
+    M = _mean_mobility(J[n - 1], Js, lam_s, chi, G, RT, omega, D) * _face_factor(J[n - 1], Js, beta)
     area = _face_area(geometry, Xs)
-    flux[n] = -area * M * (mu_b - mu[n - 1]) / (Xs - xc[n - 1])
+    flux[n] = -area * M * (mu_s - mu[n - 1]) / (Xs - xc[n - 1])
     for i in range(n):
         v = _cell_volume(geometry, xf[i], xf[i + 1])
         R[i] = v * (alpha * J[i] - Jold[i]) / dt + flux[i + 1] - flux[i]

@@ -39,7 +39,16 @@ Boundary conditions
 
       J.constrain(J_s, where=wet_faces)      # wet_faces = mesh.facesLeft while wet, else nowhere
 
+* with a surface permeance ``k_s`` (docs/theory.md, "Surface permeance") the
+  wet top is not constrained: the Robin face's inflow ``F(J_0)`` (the surface
+  state solved with the top cell by :func:`reduced.compiled_law.robin_surface`,
+  the function fv1d uses) enters the top cell as a source, linearised about
+  each sweep (``ImplicitSourceTerm(dF/dJ_0 / h_0) + (F - dF/dJ_0 J_0) / h_0``),
+  so the sweeps converge to the same Robin condition;
 * dry top and bottom: FiPy's default, no flux.
+
+The exponential mobility law multiplies every face coefficient by the mean of
+``exp(beta phi)`` of the face's two sides, as fv1d does.
 
 The droplet train (DESIGN.md section 3)
 ---------------------------------------
@@ -76,6 +85,7 @@ from hierarchy.errors import SolverError
 from hierarchy.results import RunOptions, RunResult
 
 from . import fv1d
+from .compiled_law import permeance_coefficient, robin_surface
 from . import fv1d_kernels as layout  # history column layout shared with fv1d (output plumbing only)
 
 MODEL = "fipy1d"
@@ -97,7 +107,9 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
     """
     import fipy  # noqa: PLC0415 (heavy; only this twin needs it)
 
-    chi, G, RT, omega, l0, D = (float(x) for x in problem.constants)
+    chi, G, RT, omega, l0, D = (float(x) for x in problem.constants[:6])
+    beta = float(problem.mobility_beta)
+    K = permeance_coefficient(float(problem.J0), float(problem.surface_permeance), RT)
     J0, J_s = float(problem.J0), float(problem.J_wet)
     grid = fv1d.problem_mesh(problem)
     H = problem.thickness
@@ -105,11 +117,19 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
     J = fipy.CellVariable(mesh=mesh, value=J0 if problem.initial is None else problem.initial, hasOld=True)
     coeff = fipy.FaceVariable(mesh=mesh, value=0.0)
     equation = fipy.TransientTerm(var=J) == fipy.DiffusionTerm(coeff=coeff, var=J)
+    robin = not math.isinf(K)
+    if robin:
+        # the Robin face as a boundary source in the top cell, linearised about the
+        # current sweep: F(J_0) ~ F* + dF/dJ_0 (J_0 - J_0*) (per cell width h_0)
+        robin_implicit = fipy.CellVariable(mesh=mesh, value=0.0)
+        robin_explicit = fipy.CellVariable(mesh=mesh, value=0.0)
+        equation = (fipy.TransientTerm(var=J) == fipy.DiffusionTerm(coeff=coeff, var=J)
+                    + fipy.ImplicitSourceTerm(coeff=robin_implicit, var=J) + robin_explicit)
     # the wet top is a constraint on the faces where ``wet_faces`` is true; toggling
     # the mask (not constrain/release: FiPy 4.0 keeps applying a released
     # constraint in an already-built DiffusionTerm) switches it on and off
     wet_faces = fipy.FaceVariable(mesh=mesh, value=False)
-    J.constrain(J_s, where=wet_faces)
+    J.constrain(J_s, where=wet_faces)  # drained only (a Robin top is a source, below)
     # direct solve, refined to round-off: FiPy's default stopping test (relative to
     # the initial residual) would leak ~1e-10 of the content per step
     solver = fipy.LinearLUSolver(tolerance=1e-12, iterations=10)
@@ -119,10 +139,35 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
     right_missing = np.ma.getmaskarray(cell_ids[1])
     right = np.asarray(cell_ids[1].filled(0))
 
+    surface_state = [J_s]
+
+    def refresh_surface():
+        if not robin:
+            return
+        implicit = np.zeros(grid.widths.size)
+        explicit = np.zeros(grid.widths.size)
+        if wet:
+            top = float(J.value[0])
+            surface_state[0], F, dF = robin_surface(top, J_s, l0 ** 2 / (0.5 * grid.widths[0]), K, chi, G, RT,
+                                                    omega, l0, D, beta, surface_state[0])
+            implicit[0] = dF / grid.widths[0]
+            explicit[0] = (F - dF * top) / grid.widths[0]
+        robin_implicit.setValue(implicit)
+        robin_explicit.setValue(explicit)
+
+    def mobility_factor_on_faces():
+        """Mean of exp(beta phi) of the two sides of each face (as fv1d; 1 for beta = 0)."""
+        values = np.asarray(J.value)
+        J_a = values[left]
+        J_b = np.where(right_missing, np.asarray(J.faceValue), values[right])
+        return 0.5 * (law.mobility_factor(J_a, beta) + law.mobility_factor(J_b, beta))
+
     def refresh_coefficient():
+        refresh_surface()
         if face_coefficient == "interpolated":
             J_face = np.asarray(J.faceValue)
-            coeff.setValue(l0 ** 2 * law.lateral_effective_diffusivity(J_face, chi, G, RT, omega, l0, D))
+            coeff.setValue(l0 ** 2 * law.lateral_effective_diffusivity(J_face, chi, G, RT, omega, l0, D)
+                           * law.mobility_factor(J_face, beta))
             return
         # "secant": D_f = (Phi(J_b) - Phi(J_a)) / (J_b - J_a) between the two sides of the
         # face (the constrained value on a wet boundary face), so that FiPy's flux
@@ -135,7 +180,7 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
         close = np.abs(J_b - J_a) < 1e-9
         safe = np.where(close, 1.0, J_b - J_a)
         tangent = law.lateral_effective_diffusivity(0.5 * (J_a + J_b), chi, G, RT, omega, l0, D)
-        coeff.setValue(l0 ** 2 * np.where(close, tangent, (phi_b - phi_a) / safe))
+        coeff.setValue(l0 ** 2 * np.where(close, tangent, (phi_b - phi_a) / safe) * mobility_factor_on_faces())
 
     def content():  # absorbed volume per reference area = top displacement
         return float(np.sum(grid.widths * (np.asarray(J.value) - J0)) / J0)
@@ -170,7 +215,7 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
 
     def set_wet(state):
         nonlocal wet
-        wet_faces.setValue(np.asarray(mesh.facesLeft) if state else False)
+        wet_faces.setValue(np.asarray(mesh.facesLeft) if (state and not robin) else False)
         wet = state
 
     start = time.perf_counter()

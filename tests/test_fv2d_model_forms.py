@@ -34,6 +34,7 @@ def level1_and_level2(case):
     return fv1d.solve_column(p1), fv2d.run_problem(p2)
 
 
+@pytest.mark.slow  # two 200 s puddle runs per option (level 1 and level 2)
 @pytest.mark.parametrize("option", sorted(OPTIONS))
 def test_constrained_column_with_model_forms_reproduces_level1_step_for_step(option):
     """Same integrator, same axial mesh, closure a = l0 exactly, the same face
@@ -48,6 +49,7 @@ def test_constrained_column_with_model_forms_reproduces_level1_step_for_step(opt
     assert s2.history[-1, kernels.COL_V] == pytest.approx(s1.history[-1, 1] * area, rel=1e-9)
 
 
+@pytest.mark.slow  # two level-2 runs
 def test_default_law_is_unchanged_by_the_new_paths():
     """beta = 0 and k_s = inf take exactly today's arithmetic (face factor 1.0,
     drained face): the exponential law with beta = 0 gives the identical

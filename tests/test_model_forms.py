@@ -160,6 +160,7 @@ def test_level3_default_ramp_changes_first_droplet_time_by_less_than_half_a_perc
 # ---------------------------------------------------------------------------
 # exposed: sweeps over the model forms
 # ---------------------------------------------------------------------------
+@pytest.mark.slow  # a 4-point sweep through the sweep machinery: ~80 s on the shared machine
 def test_sweep_over_beta_and_permeance(tmp_path):
     """A 2 x 2 fv1d sweep over material.mobility_exponent and
     material.surface_permeance ("inf" accepted): the coordinates are the parsed
