@@ -104,8 +104,11 @@ def face_mobility(Ja, Jb, beta):
     Hong-law Kirchhoff difference (docs/theory.md, "Mobility laws")."""
     if beta == 0.0:
         return 1.0, 0.0, 0.0
-    return (0.5 * (mobility_factor(Ja, beta) + mobility_factor(Jb, beta)),
-            0.5 * mobility_factor_dJ(Ja, beta), 0.5 * mobility_factor_dJ(Jb, beta))
+    fa = mobility_factor(Ja, beta)
+    fb = mobility_factor(Jb, beta)
+    # d/dJ exp(beta phi) = (beta/J^2) exp(beta phi) (hierarchy.constitutive.mobility_factor_dJ),
+    # from the factor already computed: two exponentials per face instead of four
+    return 0.5 * (fa + fb), 0.5 * fa * beta / (Ja * Ja), 0.5 * fb * beta / (Jb * Jb)
 
 
 @numba.njit(cache=True)

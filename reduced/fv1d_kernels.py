@@ -39,7 +39,7 @@ import numpy as np
 from . import trbdf2
 from .compiled_law import (
     C_BETA, C_PERMEANCE, face_mobility, invalidate_stale_cache, lateral_effective_diffusivity,
-    lateral_kirchhoff_potential, mobility_factor, mobility_factor_dJ, robin_surface,
+    lateral_kirchhoff_potential, mobility_factor, robin_surface,
 )
 from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
     BATH, CNT_EMPTIED, CNT_LINESEARCH, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_REJECTED, CNT_ROOT, CNT_ROWS, CNT_STEPS,
@@ -86,7 +86,7 @@ def evaluate(J, c, phi, deff, fm, dfm):
             dfm[i] = 0.0
         else:
             fm[i] = mobility_factor(J[i], beta)
-            dfm[i] = mobility_factor_dJ(J[i], beta)
+            dfm[i] = fm[i] * beta / (J[i] * J[i])  # = mobility_factor_dJ, without a second exp
 
 
 @numba.njit(cache=True)

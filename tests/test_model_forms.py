@@ -184,3 +184,17 @@ def test_sweep_over_beta_and_permeance(tmp_path):
     for b in (1.0, 3.0):
         row = absorbed.sel({"material.mobility_exponent": b})
         assert float(row.sel({"material.surface_permeance": 2e-7})) < float(row.sel({"material.surface_permeance": np.inf}))
+
+
+def test_mobility_factor_and_its_derivative():
+    """exp(beta phi) at phi = 1 - 1/J, and its J-derivative against a central
+    difference (step 1e-6: truncation ~1e-12, round-off ~1e-10 relative); the
+    kernels' shortcut f beta / J^2 is the same number."""
+    from hierarchy import constitutive as law
+
+    J = np.linspace(1.01, 4.0, 7)
+    beta = 2.5
+    assert np.allclose(law.mobility_factor(J, beta), np.exp(beta * (1 - 1 / J)), rtol=1e-15)
+    fd = (law.mobility_factor(J + 1e-6, beta) - law.mobility_factor(J - 1e-6, beta)) / 2e-6
+    assert np.max(np.abs(law.mobility_factor_dJ(J, beta) / fd - 1.0)) < 1e-8
+    assert np.allclose(law.mobility_factor_dJ(J, beta), law.mobility_factor(J, beta) * beta / J ** 2, rtol=1e-14)
