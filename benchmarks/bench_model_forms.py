@@ -4,7 +4,7 @@ the default law, side by side in one process (timings on a shared machine are
 noisy: the ratios are what counts; the issue asks for <= 1.5x).
 
     python benchmarks/bench_model_forms.py [--repeats 3] [--models fv1d,fv2d] [--cases seed-disc,seed-cylinder]
-                                           [--contact continuous]
+                                           [--contact continuous] [--resolution 1]
 
 Prints one line per (model, case, option): the solver's wall time (compile
 excluded, best of the repeats), its ratio to the default law, the steps and
@@ -36,6 +36,8 @@ def main(argv=None) -> int:
     parser.add_argument("--models", default="fv1d,fv2d")
     parser.add_argument("--cases", default="seed-disc,seed-cylinder")
     parser.add_argument("--contact", default="continuous")
+    parser.add_argument("--resolution", type=float, default=1.0,
+                        help="numerics.resolution (fv1d runs take milliseconds at 1: use 8 for a measurable time)")
     args = parser.parse_args(argv)
     from hierarchy.case import load_case
     from reduced import fv1d, fv2d
@@ -47,7 +49,8 @@ def main(argv=None) -> int:
             best, steps = {}, {}
             for _ in range(args.repeats):  # interleaved: the machine's load drifts alike for all three
                 for option, overrides in OPTIONS.items():
-                    result = module.simulate(load_case(name, [f'train.contact="{args.contact}"', *overrides]))
+                    result = module.simulate(load_case(name, [f'train.contact="{args.contact}"',
+                                                                  f"numerics.resolution={args.resolution:g}", *overrides]))
                     best[option] = min(best.get(option, float("inf")), result.wall_time_s)
                     steps[option] = result.steps
             per_step = {option: best[option] / max(steps[option], 1) for option in OPTIONS}

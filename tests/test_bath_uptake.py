@@ -210,14 +210,21 @@ def test_compiled_residual_matches_its_python_original(geometry, published):
     assert np.allclose(out[0][1], out[1][1], rtol=1e-10)
 
 
-def test_bonded_film_matches_fv1d_bath():
+@pytest.mark.parametrize("forms, rel", [
+    ([], 1e-3),
+    # model forms (docs/theory.md): the face-mean mobility factor and the Robin face in both codes;
+    # 0.5%: the two codes' surface-state solves on different meshes add to the 0.1% of the Hong law
+    (['material.mobility_law="exponential"', "material.mobility_exponent=3"], 5e-3),
+    (["material.surface_permeance=2e-7 m/s"], 5e-3),
+], ids=["hong", "beta=3", "k_s=2e-7"])
+def test_bonded_film_matches_fv1d_bath(forms, rel):
     """Two independent implementations of the constrained layer (fv1d: TR-BDF2,
     adaptive; this one: BDF2, dense Newton) agree within 0.1 % (measured
     0.02-0.07 %) for the seed disc in a bath."""
     from reduced import fv1d
 
     case = load_case("seed-disc", ['train.contact="bath"', 'run.duration="30 min"',
-                                   'run.output_times=["10 s", "1 min", "5 min", "30 min"]'])
+                                   'run.output_times=["10 s", "1 min", "5 min", "30 min"]', *forms])
     reference = fv1d.simulate(case)
     area = math.pi * case.sample.radius ** 2
     mine = bu.simulate_uptake(case.material, "bonded-film", case.sample.thickness, case.run.duration, area=area,
@@ -225,7 +232,7 @@ def test_bonded_film_matches_fv1d_bath():
     for t in case.run.output_times:
         i = int(np.argmin(abs(reference.times - t)))
         j = int(np.argmin(abs(mine.times - t)))
-        assert mine.absorbed_volume[j] == pytest.approx(reference.absorbed_volume[i], rel=1e-3)
+        assert mine.absorbed_volume[j] == pytest.approx(reference.absorbed_volume[i], rel=rel)
 
 
 # ---------------------------------------------------------------- bad input

@@ -42,6 +42,7 @@ def test_twin_agrees_with_fv1d_to_its_first_order_time_error(option):
     assert np.max(np.abs(extrapolated / reference - 1.0)) < 2e-3, extrapolated / reference - 1.0
 
 
+@pytest.mark.slow  # two FiPy runs (~90 s each on the shared machine)
 def test_twin_beta_zero_is_todays_twin():
     """exp(0) = 1 and a drained face: the twin's arithmetic is unchanged."""
     material = load_case("seed-disc").material
