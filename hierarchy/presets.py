@@ -48,6 +48,10 @@ MATERIAL_PRESETS: dict[str, dict] = {
         "temperature": "298.15 K",
         "reference_swelling": 1.003,
         "surface_tension": "17.9 mN/m",
+        # model forms (docs/theory.md): the published model is the Hong law with a drained surface
+        "mobility_law": "hong",
+        "mobility_exponent": 0.0,
+        "surface_permeance": "inf",
     },
     "pdms33-hexane-calibrated": {
         "description": (

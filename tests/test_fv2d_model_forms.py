@@ -70,3 +70,26 @@ def test_free_side_bath_with_permeance_is_an_input_error():
                                    "run.duration=1 s", "run.output_times=[]"])
     with pytest.raises(InputError):
         fv2d.run_problem(fv2d.problem_from_case(case))
+
+
+@pytest.mark.slow  # four level-2 puddle runs
+@pytest.mark.parametrize("preset", ["seed-disc", "seed-cylinder"])
+def test_level2_step_wetting_first_droplet_time_is_unbiased(preset):
+    """Level 2 wets by a step (its default, no ramp). A ramp of the physical
+    spreading time (level 0's t_s, 9 ms for 10 uL of hexane) moves the first
+    puddle's emptying by about t_s / 2, far below 0.5% of the first-droplet
+    time (7.8 s seed-cylinder, 14.6 s seed-disc). (The FE's default ramp
+    2e-3 R_d^2 / D = 0.59 s, applied here and halved, moves it by 0.54% for
+    seed-cylinder: over the 0.5% asked; see docs/theory.md.)"""
+    from hierarchy.classify import spreading_time
+
+    base = ['train.contact="puddle"', "train.count=1", 'run.duration="60 s"', "run.output_times=[]"]
+    t_s = spreading_time(load_case(preset, base))
+    times = []
+    for ramp in ([], [f"numerics.wet_ramp_time={t_s}"]):
+        result = fv2d.simulate(load_case(preset, base + ramp))
+        wet = np.asarray(result.wet, dtype=bool)
+        drop = np.nonzero(wet[:-1] & ~wet[1:])[0]
+        assert drop.size == 1
+        times.append(float(result.times[drop[0] + 1]))
+    assert abs(times[1] / times[0] - 1.0) < 5e-3, times
