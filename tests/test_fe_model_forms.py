@@ -133,17 +133,29 @@ def test_flux_limited_puddle_empties_and_balances():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("extra", [BETA3, PERMEANCE], ids=["beta3", "ks2e-7"])
-def test_column_against_converged_1d_reference_to_600_s(extra):
-    """The issue's column check: fe within 1.5% of level 1 from 1 s to 600 s
-    (here against the converged method-of-lines reference, the level-1
-    equation; 400 nodes), at the default resolution. Measured in
-    docs/parts/fe.md."""
+def test_column_against_fv1d_and_the_converged_1d_reference_to_600_s(extra):
+    """The issue's column check: fe within 1.5% of level 1 (reduced.fv1d with
+    the same wetting ramp written into the case) from 1 s to 600 s, and of
+    the converged method-of-lines reference of the same equation (400 nodes),
+    at the default resolution. Measured 2026-12-18 (docs/parts/fe.md): fe vs
+    the reference -0.61 to -0.66% (beta = 3) and -0.41 to -0.80% (k_s), the
+    time error of backward Euler at time_tolerance 1e-3."""
+    from reduced import fv1d
+
+    from hierarchy.results import RunOptions
+
     times = [1.0, 10.0, 60.0, 600.0]
-    case = _column(extra, resolution=1.0, duration="600 s", outputs=("1 s", "10 s", "60 s", "600 s"))
+    outputs = ("1 s", "10 s", "60 s", "600 s")
+    ramp = ramp_time(_column(extra))
+    case = _column((*extra, f"numerics.wet_ramp_time={ramp!r} s"), resolution=1.0, duration="600 s",
+                   outputs=outputs)
     res = fullfe.simulate(case)
+    level1 = fv1d.simulate(case, RunOptions())
     u, absorbed = column_reference(case, times)
     assert res.mass_balance_error < 1e-6
     for k, t in enumerate(times):
-        i = _at(res, t)
+        i, j = _at(res, t), _at(level1, t)
+        assert res.center_displacement[i] == pytest.approx(level1.center_displacement[j], rel=0.015), t
+        assert res.absorbed_volume[i] == pytest.approx(level1.absorbed_volume[j], rel=0.015), t
         assert res.center_displacement[i] == pytest.approx(u[k], rel=0.015), t
         assert res.absorbed_volume[i] == pytest.approx(absorbed[k], rel=0.015), t
