@@ -148,7 +148,7 @@ def _check_times(times, path, column="time_s"):
 
 
 def read_uptake(path, material: Material) -> UptakeData:
-    """Uptake CSV (DESIGN.md section 5): ``time_s`` and one of ``mass_gain_g``,
+    """Uptake CSV (docs/interface.md): ``time_s`` and one of ``mass_gain_g``,
     ``absorbed_volume_m3``. Masses become volumes with the solvent density."""
     header, rows = _read_csv(path)
     if "time_s" not in header:

@@ -12,7 +12,7 @@ mu at all), whose integral is the inflow.
 Wetted set: ``puddle``/``continuous``: the top dofs with ``r <= a``; ``bath``:
 the top and, if the side is free, the side wall.
 
-Wetting ramp (DESIGN.md section 6, "wetting is a step"): when a surface
+Wetting ramp (docs/theory.md, "Numerical hazards", "wetting is a step"): when a surface
 becomes wet at ``t_w`` its prescribed ``mu`` goes from the value it had then
 to 0 over ``wet_ramp_time`` such that the laterally constrained swelling
 ``J_lat(mu)`` goes *linearly* from its value then to the wet value — the ramp

@@ -49,7 +49,7 @@ class IntegratorFailure(SolverError):
     integrator does not depend on the result module)."""
 
 MAX_CUTS = 8
-# Regularisation (DESIGN.md section 6: "a small viscosity"): a damping stress
+# Regularisation (docs/theory.md, "Numerical hazards": "a small viscosity"): a damping stress
 # (t_v/dt) G (F - F_old)/l0 added to the mechanics, t_v = VISCOUS_FRACTION R_d^2/D
 # (0.05 s for the 10 uL droplet; in diffusion units so scale invariance holds).
 # Without it the laterally compressed wet skin of the published material

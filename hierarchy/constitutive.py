@@ -1,4 +1,4 @@
-"""The one constitutive truth of dropswell (DESIGN.md section 2).
+"""The one constitutive truth of dropswell (docs/theory.md, "Constitutive law").
 
 Theory of Hong, Zhao, Zhou & Suo (2008): neo-Hookean network plus Flory–Huggins
 mixing, molecular incompressibility ``J = 1 + Omega c``. All quantities refer to
@@ -102,7 +102,7 @@ def reference_stretch(J0):
 
 
 def reference_chemical_potential(J0, chi, G, RT, omega):
-    """``mu0`` of the stress-free reference state ``J0`` (DESIGN.md section 2)."""
+    """``mu0`` of the stress-free reference state ``J0`` (docs/theory.md, "Constitutive law")."""
     l0 = reference_stretch(J0)
     return RT * mixing_potential(J0, chi) + omega * G * (1.0 / l0 - 1.0 / l0 ** 3)
 

@@ -7,7 +7,7 @@ Models (``reduced.fv1d``, ``reduced.fv2d``, ``fullfe``) expose
 and raise :class:`~hierarchy.errors.SolverError` (with ``state`` set to a
 partial :class:`RunResult` holding the last good state) when they give up.
 The orchestration layer (``dropswell.runner``) turns a ``RunResult`` into the
-files of DESIGN.md section 5; models never write files themselves, except
+files of docs/interface.md; models never write files themselves, except
 through the checkpoint callables handed to them in :class:`RunOptions`.
 """
 

@@ -2,7 +2,7 @@
 
 Forward models of ``dropswell fit-diffusivity`` (free-sheet, sphere; the
 bonded film here is the ATR geometry and a cross-check of ``reduced.fv1d``).
-The physics is DESIGN.md section 2 reduced to one dimension; the numerics are
+The physics is docs/theory.md, "Constitutive law" reduced to one dimension; the numerics are
 in :mod:`reduced.bath_uptake_kernels`. All three start from the stress-free
 reference state ``J0`` and have every wetted surface at ``mu = mu_b`` (0 for
 pure solvent) from ``t = 0`` on (the wetting step is resolved by tiny first

@@ -10,7 +10,7 @@ The equation
 ------------
 Unknown: the dry-referenced volume ratio ``J(Z, t)`` in the reference
 thickness coordinate ``Z`` (0 = wetted top, ``H`` = bottom on the substrate).
-Mass balance with the constrained-layer flux (DESIGN.md section 2):
+Mass balance with the constrained-layer flux (docs/theory.md, "Constitutive law"):
 
 .. math::
 
@@ -50,7 +50,7 @@ Boundary conditions
 The exponential mobility law multiplies every face coefficient by the mean of
 ``exp(beta phi)`` of the face's two sides, as fv1d does.
 
-The droplet train (DESIGN.md section 3)
+The droplet train (docs/theory.md, "The droplet train as a boundary condition")
 ---------------------------------------
 ``puddle``: the puddle volume per footprint area ``q`` jumps by ``V_d / A`` at
 each arrival; while ``q > 0`` the top is wet and

@@ -4,7 +4,7 @@ What the model is
 -----------------
 Solvent transport on the reference (r, z) section of the sample, conservative
 finite volumes, mass balance ``dJ/dt = l0^2 Div_ref((J - 1) D/RT C^-1 Grad_ref mu)``
-(DESIGN.md section 2 rewritten in the reference coordinates). Instead of the
+(docs/theory.md, "Constitutive law" rewritten in the reference coordinates). Instead of the
 full mechanics, every cell's deformation is *closed* locally:
 ``F = diag(a_r, a_theta, lam)`` with ``lam = J/(a_r a_theta)`` and ``P_zz = 0``,
 so that ``mu`` is a local function of ``J`` and of the cell's area stretch
@@ -544,7 +544,7 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
         "final_wet_surface_J": [float(solution.Jwet.min()), float(solution.Jwet.max())] if solution.Jwet.size else [],
         "final_side_hoop_strain_top": float(math.exp(kin.wall_hoop[0]) - 1.0),
         "linear_solver": "banded LU without pivoting inside numba, factors reused across Newton iterates",
-        # DESIGN.md section 6: a laterally compressed swollen skin creases above a
+        # docs/theory.md, "Numerical hazards": a laterally compressed swollen skin creases above a
         # swelling ratio lam_z / lam_lateral of about 2.4; level 2 cannot resolve
         # the instability, it only reports the largest ratio in the top cells at the end
         "final_skin_swelling_ratio_max": float(np.max((J[grid.kmap[:, 0]] / kin.area[:, 0]) / np.sqrt(kin.area[:, 0]))),

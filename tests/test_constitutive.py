@@ -71,7 +71,7 @@ def test_effective_diffusivity_limits():
     m = PUBLISHED
     # near the dry state the mobility does not degenerate: D_eff -> D l0^4 / J^2 -> D
     assert m.lateral_effective_diffusivity(1.0 + 1e-9) == pytest.approx(m.diffusivity * m.reference_stretch ** 4, rel=1e-6)
-    # DESIGN.md section 6: D_eff falls by about 365x between J0 and the constrained J_eq
+    # docs/theory.md, "Numerical hazards": D_eff falls by about 365x between J0 and the constrained J_eq
     J_lat = equilibrium_swelling(m, "lateral")
     ratio = m.lateral_effective_diffusivity(m.reference_swelling) / m.lateral_effective_diffusivity(J_lat)
     assert ratio == pytest.approx(365, rel=0.01)

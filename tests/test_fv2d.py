@@ -404,7 +404,7 @@ def _absorbed_at_outputs(solution):
 
 
 def test_wetting_ramp_only_shifts_time(material):
-    """DESIGN.md section 6, as level 1: a linear ramp of the wet surface value
+    """docs/theory.md, "Numerical hazards", as level 1: a linear ramp of the wet surface value
     over tau delays the uptake by a fraction of tau, so halving it changes the
     absorbed volume by ~ tau/(4 t) (0.4% at 10 tau, measured). Asserted: the
     change decays like 1/t, is below 0.1% from 100 ramp times on, and the
