@@ -84,7 +84,7 @@ def cached_run(cache: Path, key: str, model: str, case) -> dict:
         return json.loads(path.read_text())
     try:
         data = run_model(model, case)
-    except Exception as error:  # a failed model is a row of the table, not the end of the sweep
+    except Exception as error:  # noqa: BLE001 (a failed model is a row of the table, not the end of the sweep)
         data = {"model": model, "error": f"{type(error).__name__}: {error}".splitlines()[0][:200],
                 "trace": traceback.format_exc(limit=3)}
     path.write_text(json.dumps(data))

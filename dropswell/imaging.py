@@ -118,7 +118,7 @@ def load_grayscale(path) -> np.ndarray:
         raise InputError("IMAGE", str(path), "an image file ending in " + ", ".join(IMAGE_SUFFIXES))
     try:
         image = io.imread(str(path))
-    except Exception as error:  # imageio / tifffile / PIL raise many kinds
+    except Exception as error:  # noqa: BLE001 (imageio / tifffile / PIL raise many kinds)
         raise InputError("IMAGE", str(path), f"a readable PNG, TIFF or JPEG image ({type(error).__name__})") from None
     image = np.asarray(image)
     if image.dtype == object or image.ndim not in (2, 3) or min(image.shape[:2]) < 8:

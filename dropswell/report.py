@@ -18,7 +18,6 @@ to the product's numbers.
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path

@@ -47,7 +47,6 @@ def build_result(problem, integrator, completed=True) -> RunResult:
     else:
         (tr, tz), (sr, sz) = problem.surface.top_surface(s["x"]), problem.surface.side_wall(s["x"])
     shape = classify_shape(tr, tz, sr, sz, case.sample.radius, case.sample.thickness)
-    t = integrator.timers
     loop = s["loop_s"]
     regime, regime_details = simulated_regime(case, s)
     diagnostics = {

@@ -82,8 +82,6 @@ _NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s
 
 def _parse_string(text: str, dimension: str, field: str) -> float:
     """``"<number> <unit>"`` -> SI magnitude; ``"<number>"`` is already SI."""
-    import pint
-
     dims, si_unit = DIMENSIONS[dimension]
     match = _NUMBER.match(text)
     if match is None:
@@ -105,7 +103,7 @@ def _parse_string(text: str, dimension: str, field: str) -> float:
         return float(quantity.to(si_unit).magnitude)
     except InputError:
         raise
-    except Exception:  # pint's parser raises many kinds (tokenize, attribute, key, ...)
+    except Exception:  # noqa: BLE001 (pint's parser raises many kinds: tokenize, attribute, key, ...)
         raise InputError(field, text, _expectation(dimension)) from None
 
 

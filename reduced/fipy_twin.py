@@ -112,7 +112,6 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
     K = permeance_coefficient(float(problem.J0), float(problem.surface_permeance), RT)
     J0, J_s = float(problem.J0), float(problem.J_wet)
     grid = fv1d.problem_mesh(problem)
-    H = problem.thickness
     mesh = fipy.Grid1D(dx=grid.widths)
     J = fipy.CellVariable(mesh=mesh, value=J0 if problem.initial is None else problem.initial, hasOld=True)
     coeff = fipy.FaceVariable(mesh=mesh, value=0.0)

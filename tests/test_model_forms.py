@@ -16,7 +16,7 @@ from hierarchy.case import load_case
 from hierarchy.classify import timescales
 from hierarchy.equilibrium import equilibrium_swelling
 from hierarchy.sorption import sorptivity
-from reduced import fv1d, fv1d_kernels as kernels
+from reduced import fv1d
 
 PUDDLE_ONE = ['train.contact="puddle"', "train.count=1", 'run.duration="60 s"', "run.output_times=[]"]
 
@@ -120,7 +120,6 @@ def test_mass_balance_with_finite_permeance_and_beta():
                                    'material.mobility_law="exponential"', "material.mobility_exponent=3"])
     result = fv1d.simulate(case)
     assert result.mass_balance_error < 1e-9, result.mass_balance_error
-    area = fv1d.column_area(case)
     inflow = result.diagnostics["inflow_volume_m3"]
     assert abs(result.absorbed_volume[-1] - inflow) < 1e-9 * inflow
 
