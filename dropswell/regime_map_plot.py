@@ -144,6 +144,23 @@ def plot_temporal(dataset, path: Path, thresholds, marks) -> Path:
     return path
 
 
+def _cap_note(ax, base: dict, thresholds, x_hi: float, y_hi: float) -> None:
+    """Where caps form (hierarchy.shape.cap_region, from the level-3 gallery):
+    in case vi when the footprint is below ~1.7 sqrt(D t) at the end of the
+    train. Written into the case-vi box, with this map's numbers."""
+    from hierarchy.shape import CAP_FOOTPRINT_RATIO, cap_footprint_limit
+
+    train, material = base["train"], base["material"]
+    t_train = float(train["count"]) * float(train["period"])
+    limit = float(cap_footprint_limit(float(material["diffusivity"]), t_train))
+    footprint = min(5e-3, float(base["sample"]["radius"]))
+    verdict = "caps expected" if footprint < limit else "no caps on this map"
+    ax.text(math.sqrt(thresholds.wide_ratio * x_hi), math.sqrt(thresholds.thick_ratio * y_hi),
+            f"caps need footprint < {CAP_FOOTPRINT_RATIO:.2g} sqrt(D t_train) = {limit * 1e3:.2g} mm;\nhere {footprint * 1e3:.2g} mm: "
+            f"{verdict}\n(level-3 gallery: docs/parts/shapes.md)", ha="center", va="center", fontsize=7,
+            color="#5a3d00", zorder=6, bbox={"facecolor": "#fff8e0", "alpha": 0.85, "edgecolor": "#c8a040", "pad": 2})
+
+
 def plot_geometric(dataset, path: Path, thresholds, marks) -> Path:
     from matplotlib.collections import LineCollection
     from matplotlib.colors import ListedColormap
@@ -215,6 +232,7 @@ def plot_geometric(dataset, path: Path, thresholds, marks) -> Path:
                     f"material {base['material']['name']}; {dataset.attrs['geometric_runs']} runs, effective "
                     f"{dataset.attrs['geometric_effective_resolution']} cells per axis")
         note = dataset.attrs.get("level2_validity", "")
+        _cap_note(ax, base, thresholds, x_hi, y_hi)
     else:
         subtitle = "LEVEL 2 NOT AVAILABLE: level-0 case regions only, no simulated shapes"
         note = dataset.attrs.get("level2_note", "")

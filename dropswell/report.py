@@ -443,7 +443,10 @@ def statements(runs: Runs, options: ReportOptions) -> list[dict]:
     add("shapes: mushroom ii, iii; mesa iv, v; cap vi", ", ".join(f"{n[5:]}: {s}" for n, s in PAPER_SHAPES.items()),
         "; ".join(f"{n[5:]}: " + "/".join(sorted(set(v.values()))) for n, v in shapes.items()),
         "; ".join(f"{n[5:]}: {'agrees' if set(v.values()) == {PAPER_SHAPES[n]} else 'disagrees'}" for n, v in shapes.items()),
-        "shape rule of hierarchy/shape.py applied to the profile at the end of the train")
+        "shape rule of hierarchy/shape.py applied to the profile at the end of the train; level 3 gives no cap in "
+        "the case-vi preset while the top is wet (a slightly domed mesa, flat part 0.60 of the half-height radius; "
+        "a cap after relaxation): caps form where the footprint is below ~1.7 sqrt(D t) "
+        "(hierarchy.shape.cap_region; gallery and profiles in docs/parts/shapes.md)")
     saturation = {}
     for name in CASES:
         case = load_case(name)
