@@ -487,6 +487,13 @@ def statements(runs: Runs, options: ReportOptions) -> list[dict]:
         "values per material/contact as in the column order; a drop of u_max by more than 2% counts as "
         "relaxation. With the puddle the solvent left after the train keeps swelling the sample; a wide "
         "sample needs hours (R_s^2/D_eff) to equilibrate laterally")
+    unstable = sorted(f"{base}/{m}/{c} from {_summary(record, 'post_instability_from_s'):.3g} s"
+                      for (base, m, c, _), record in runs.records.items()
+                      if record is not None and _summary(record, "post_instability", 0.0))
+    add("post-instability outputs (marked)", "-", "; ".join(unstable) if unstable else "none",
+        "marked: not mesh-converged" if unstable else "none",
+        "a run whose solver detected an instability (creasing of the swollen skin: summary.json instability) "
+        "reports the numbers after it as post-instability; they depend on the mesh and are not a prediction")
     return rows
 
 

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import types
 
 import numba
 import numpy as np
@@ -225,6 +227,28 @@ def compile_batch() -> None:
         _COMPILED = True
 
 
+def _serial_twin(dispatcher, name):
+    """The same loop compiled without ``parallel`` (``prange`` runs as ``range``),
+    under its own name so that numba's cache keeps the two apart."""
+    function = dispatcher.py_func
+    code = function.__code__.replace(co_name=name, co_qualname=name)
+    twin = types.FunctionType(code, function.__globals__, name, function.__defaults__, function.__closure__)
+    return numba.njit(cache=True)(twin)
+
+
+# numba's threading layers are not fork-safe: a process forked from one that has
+# already run a parallel kernel (the map's workers, when the map runs inside a
+# process that used this module before, e.g. the report or a test session) would
+# abort in its first parallel region. Such children run the serial twin; they
+# are the parallelism of the map themselves.
+_run_points_serial = _serial_twin(_run_points, "_run_points_serial")
+_IMPORT_PID = os.getpid()
+
+
+def _points_kernel():
+    return _run_points if os.getpid() == _IMPORT_PID else _run_points_serial
+
+
 def _run_compiled(problems, train_ends, base: Case, scratch_rows: int):
     count = len(problems)
     meshes = [fv1d.problem_mesh(p) for p in problems]
@@ -253,7 +277,7 @@ def _run_compiled(problems, train_ends, base: Case, scratch_rows: int):
     steps = np.zeros(count, dtype=np.int64)
     status = np.zeros(count, dtype=np.int64)
     tol_abs = float(first.tolerance) * (float(first.J_wet) - float(first.J0))
-    _run_points(cell_start, widths, distances, arr_start,
+    _points_kernel()(cell_start, widths, distances, arr_start,
                 np.concatenate(arr_list) if arr_list else np.zeros(0), out_start,
                 np.concatenate(out_list) if out_list else np.zeros(0), scalars,
                 np.ascontiguousarray(first.constants, dtype=np.float64), float(first.J0), float(first.J_wet),
