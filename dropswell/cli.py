@@ -33,6 +33,7 @@ COMMANDS = (
     "fit-diffusivity",
     "profile",
     "compare",
+    "calibrate",
 )
 
 

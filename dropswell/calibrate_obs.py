@@ -1,0 +1,310 @@
+"""Observation files for ``dropswell calibrate`` (format in docs/parts/calibrate.md).
+
+An observation names a case (preset or TOML file, relative to the observation
+file), optional ``--set`` overrides, a model, a quantity (optionally at a time)
+and a measured value with one standard deviation. Everything is checked when
+the file is read, so a bad file fails before any forward run (exit 2, the
+message names the observation and the field).
+
+:func:`predict` turns one forward run (the sweep store's record) into the
+observed quantity; ``prior`` observations compare a material parameter itself.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hierarchy.case import Case, load_case
+from hierarchy.errors import InputError
+
+RUN_MODELS = ("fv1d", "fv2d", "fe", "fipy1d")
+MODELS = RUN_MODELS + ("level0", "prior")
+# derived quantities -> pint dimension of their value
+DERIVED = {
+    "center_stretch": "dimensionless",
+    "max_stretch": "dimensionless",
+    "first_absorption_time": "[time]",
+    "J_eq_free": "dimensionless",
+    "absorbed_fraction": "dimensionless",
+    "uptake_curve": "[length] ** 3",
+}
+# timeseries.csv columns (read at ``time``) -> dimension
+TIMESERIES = {
+    "center_displacement_m": "[length]",
+    "max_displacement_m": "[length]",
+    "absorbed_volume_m3": "[length] ** 3",
+    "puddle_volume_m3": "[length] ** 3",
+}
+# numeric top-level keys of summary.json (sweep-flattened: timescales_<name> too)
+SUMMARY = {
+    "end_time_s": "[time]", "center_displacement_m": "[length]", "max_displacement_m": "[length]",
+    "dispensed_volume_m3": "[length] ** 3", "absorbed_volume_m3": "[length] ** 3",
+    "puddle_volume_m3": "[length] ** 3", "mass_balance_error": "dimensionless",
+    "final_mean_J": "dimensionless", "final_min_J": "dimensionless", "final_max_J": "dimensionless",
+    "quantized_final_J": "dimensionless", "train_end_max_displacement_m": "[length]",
+}
+# material keys a prior may constrain -> dimension
+PRIOR_KEYS = {
+    "material.diffusivity": "[length] ** 2 / [time]",
+    "material.chi": "dimensionless",
+    "material.shear_modulus": "[mass] / [length] / [time] ** 2",
+    "material.mobility_exponent": "dimensionless",
+    "material.surface_permeance": "[length] / [time]",
+}
+_KEYS = {"name", "case", "set", "model", "quantity", "time", "value", "sigma", "unit", "source",
+         "data", "relative_sigma"}
+_TIMED = set(TIMESERIES) | {"center_stretch", "max_stretch", "absorbed_fraction"}
+
+
+@dataclass
+class Observation:
+    name: str
+    case_source: str
+    overrides: tuple[str, ...]
+    model: str
+    quantity: str
+    value: np.ndarray  # SI; one entry, or one per point of an uptake curve
+    sigma: np.ndarray  # SI, same shape
+    time: float | None = None  # s
+    times: np.ndarray | None = None  # uptake curve: s
+    unit: str = ""
+    source: str = ""
+    case: Case | None = field(default=None, repr=False)
+
+    @property
+    def size(self) -> int:
+        return int(self.value.size)
+
+    def field_name(self, key: str) -> str:
+        return f"observation '{self.name}'.{key}"
+
+
+def _error(name, key, value, expected):
+    return InputError(f"observation '{name}'.{key}", value, expected)
+
+
+def _to_si(name, key, number, unit, dimension):
+    from hierarchy.units import registry
+
+    if isinstance(number, bool) or not isinstance(number, (int, float)) or not math.isfinite(number):
+        raise _error(name, key, number, "a finite number")
+    try:
+        quantity = registry().Quantity(float(number), unit or "dimensionless")
+        si = quantity.to_base_units()
+    except Exception as error:  # noqa: BLE001 (pint raises several types for a bad unit)
+        raise _error(name, "unit", unit, f"a unit pint knows ({type(error).__name__})") from None
+    matches = si.dimensionless if dimension == "dimensionless" else si.dimensionality == registry().get_dimensionality(dimension)
+    if not matches:
+        raise _error(name, "unit", unit, f"a unit of dimension {dimension}")
+    return float(si.magnitude)
+
+
+def _time_seconds(name, value):
+    from hierarchy.units import parse_quantity
+
+    try:
+        return parse_quantity(value, "time", "time")
+    except InputError as error:
+        raise _error(name, "time", value, error.expected) from None
+
+
+def _read_curve(name, path: Path, relative_sigma):
+    """An uptake curve: time_s, absorbed_volume_m3 and optionally sigma_m3."""
+    if not path.is_file():
+        raise _error(name, "data", str(path), "an existing CSV file (time_s,absorbed_volume_m3[,sigma_m3])")
+    with open(path, newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows or "time_s" not in rows[0] or "absorbed_volume_m3" not in rows[0]:
+        raise _error(name, "data", str(path), "columns time_s and absorbed_volume_m3")
+    try:
+        times = np.array([float(r["time_s"]) for r in rows])
+        values = np.array([float(r["absorbed_volume_m3"]) for r in rows])
+        sigmas = np.array([float(r["sigma_m3"]) for r in rows]) if "sigma_m3" in rows[0] else None
+    except (TypeError, ValueError):
+        raise _error(name, "data", str(path), "numbers in every row") from None
+    if sigmas is None:
+        if relative_sigma is None or not relative_sigma > 0:
+            raise _error(name, "relative_sigma", relative_sigma, "a positive relative sigma (or a sigma_m3 column)")
+        sigmas = relative_sigma * np.maximum(np.abs(values), 1e-3 * np.max(np.abs(values)))
+    if np.any(sigmas <= 0) or np.any(np.diff(times) <= 0):
+        raise _error(name, "data", str(path), "positive sigmas and increasing times")
+    return times, values, sigmas
+
+
+def _parse_one(index: int, raw, base_dir: Path) -> Observation:
+    if not isinstance(raw, dict):
+        raise InputError(f"observation[{index}]", raw, "a table")
+    name = raw.get("name", f"#{index + 1}")
+    if not isinstance(name, str) or not name:
+        raise InputError(f"observation[{index}].name", name, "a non-empty string")
+    unknown = sorted(set(raw) - _KEYS)
+    if unknown:
+        raise _error(name, unknown[0], raw[unknown[0]], "a known key: " + ", ".join(sorted(_KEYS)))
+    model = raw.get("model")
+    if model not in MODELS:
+        raise _error(name, "model", model, "one of: " + ", ".join(MODELS))
+    quantity = raw.get("quantity")
+    if not isinstance(quantity, str):
+        raise _error(name, "quantity", quantity, "a quantity name (see docs/parts/calibrate.md)")
+    if model == "prior":
+        dimension = PRIOR_KEYS.get(quantity)
+        if dimension is None:
+            raise _error(name, "quantity", quantity, "for model 'prior', one of: " + ", ".join(PRIOR_KEYS))
+    else:
+        dimension = DERIVED.get(quantity) or TIMESERIES.get(quantity) or SUMMARY.get(quantity)
+        if dimension is None and quantity.startswith("timescales_"):
+            dimension = "[time]"
+        if dimension is None:
+            known = sorted(DERIVED) + sorted(TIMESERIES) + sorted(SUMMARY) + ["timescales_<name>"]
+            raise _error(name, "quantity", quantity, "one of: " + ", ".join(known))
+        if model == "level0" and quantity != "J_eq_free":
+            raise _error(name, "quantity", quantity, "J_eq_free for model 'level0' (other quantities need a run)")
+    overrides = raw.get("set", [])
+    if not isinstance(overrides, list) or not all(isinstance(s, str) for s in overrides):
+        raise _error(name, "set", overrides, "a list of 'section.key=value' strings")
+    case_source = raw.get("case", "seed-disc")
+    if not isinstance(case_source, str):
+        raise _error(name, "case", case_source, "a case preset name or a .toml path")
+    from hierarchy import presets
+
+    if case_source not in presets.CASE_PRESETS:
+        case_source = str((base_dir / case_source).resolve())
+    try:
+        case = load_case(case_source, overrides)
+    except InputError as error:
+        raise _error(name, "case" if error.field == "case" else f"set ({error.field})", error.value,
+                     error.expected) from None
+    unit = raw.get("unit", "")
+    if not isinstance(unit, str):
+        raise _error(name, "unit", unit, "a unit string ('' = dimensionless)")
+    obs_time = None
+    if "time" in raw:
+        if quantity not in _TIMED:
+            raise _error(name, "time", raw["time"], f"no time for quantity {quantity!r}")
+        obs_time = _time_seconds(name, raw["time"])
+        if not 0 < obs_time <= case.run.duration * (1 + 1e-9):
+            raise _error(name, "time", raw["time"], f"a time within run.duration ({case.run.duration:g} s)")
+    if quantity == "first_absorption_time" and case.train.contact != "puddle":
+        raise _error(name, "set", overrides, "train.contact=puddle for first_absorption_time (a puddle must empty)")
+    if quantity == "uptake_curve":
+        if model not in RUN_MODELS:
+            raise _error(name, "model", model, "a run model (fv1d, fv2d, fe) for an uptake curve")
+        if not isinstance(raw.get("data"), str):
+            raise _error(name, "data", raw.get("data"), "a CSV path (relative to the observation file)")
+        times, values, sigmas = _read_curve(name, base_dir / raw["data"], raw.get("relative_sigma"))
+        if times[-1] > case.run.duration * (1 + 1e-9):
+            raise _error(name, "data", raw["data"], f"times within run.duration ({case.run.duration:g} s)")
+        return Observation(name, case_source, tuple(overrides), model, quantity, values, sigmas, None, times,
+                           unit, str(raw.get("source", "")), case)
+    for key in ("value", "sigma"):
+        if key not in raw:
+            raise _error(name, key, "(missing)", "a number in the observation's unit")
+    value = _to_si(name, "value", raw["value"], unit, dimension)
+    sigma = _to_si(name, "sigma", raw["sigma"], unit, dimension)
+    if not sigma > 0:
+        raise _error(name, "sigma", raw["sigma"], "a positive standard deviation")
+    source = raw.get("source", "")
+    if not isinstance(source, str):
+        raise _error(name, "source", source, "a string")
+    return Observation(name, case_source, tuple(overrides), model, quantity, np.array([value]), np.array([sigma]),
+                       obs_time, None, unit, source, case)
+
+
+def parse_observations(raw: dict, base_dir: Path | str = ".") -> list[Observation]:
+    items = raw.get("observation")
+    if not isinstance(items, list) or not items:
+        raise InputError("observation", items, "at least one [[observation]] table")
+    unknown = sorted(set(raw) - {"observation", "description"})
+    if unknown:
+        raise InputError(unknown[0], raw[unknown[0]], "only [[observation]] tables (and a description)")
+    observations = [_parse_one(k, item, Path(base_dir)) for k, item in enumerate(items)]
+    names = [o.name for o in observations]
+    for name in names:
+        if names.count(name) > 1:
+            raise InputError(f"observation '{name}'.name", name, "a name used once")
+    return observations
+
+
+def load_observations(path: Path | str) -> list[Observation]:
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise InputError("OBS.toml", str(path), f"a readable file ({error.strerror})") from None
+    except tomllib.TOMLDecodeError as error:
+        raise InputError("OBS.toml", str(path), f"valid TOML ({error})") from None
+    return parse_observations(raw, path.parent)
+
+
+# ---------------------------------------------------------------------------
+# a forward run -> the observed quantity
+# ---------------------------------------------------------------------------
+def _at(series: dict, column: str, t: float | None) -> float:
+    times = np.asarray(series["time_s"], float)
+    values = np.asarray(series[column], float)
+    if t is None:
+        return float(values[-1])
+    return float(np.interp(t, times, values))
+
+
+def first_absorption_time(series: dict, case: Case) -> float:
+    """The time the first droplet's puddle has gone (linear between the rows; the
+    models keep a row at each emptying event); ``nan`` if it never empties."""
+    times = np.asarray(series["time_s"], float)
+    puddle = np.asarray(series["puddle"], float)
+    first = case.train.arrival_times[0]
+    tiny = 1e-6 * case.train.droplet_volume
+    after = np.nonzero((times > first) & (puddle <= tiny))[0]
+    if after.size == 0:
+        return math.nan
+    k = int(after[0])
+    if k == 0 or puddle[k - 1] <= tiny:
+        return float(times[k])
+    # linear crossing of the tiny threshold between the last wet row and the first empty one
+    w = (puddle[k - 1] - tiny) / (puddle[k - 1] - puddle[k])
+    return float(times[k - 1] + w * (times[k] - times[k - 1]))
+
+
+_SERIES_COLUMN = {"center_displacement_m": "center", "max_displacement_m": "max",
+                  "absorbed_volume_m3": "absorbed", "puddle_volume_m3": "puddle"}
+
+
+def predict(obs: Observation, case: Case, record: dict | None) -> np.ndarray:
+    """The model's value of ``obs`` for the run ``record`` of ``case`` (SI);
+    ``nan`` entries when the run failed or the quantity is undefined."""
+    from hierarchy.equilibrium import equilibrium_swelling
+
+    if obs.quantity == "J_eq_free":
+        try:
+            return np.array([equilibrium_swelling(case.material, "free")])
+        except (ValueError, RuntimeError, InputError):
+            return np.array([math.nan])
+    if record is None or record.get("status") != "ok" or not record.get("series"):
+        return np.full(obs.size, math.nan)
+    series = {_SERIES_COLUMN.get(k, k): v for k, v in record["series"].items()}
+    thickness = case.sample.thickness
+    if obs.quantity == "center_stretch":
+        return np.array([1.0 + _at(series, "center", obs.time) / thickness])
+    if obs.quantity == "max_stretch":
+        return np.array([1.0 + _at(series, "max", obs.time) / thickness])
+    if obs.quantity == "first_absorption_time":
+        return np.array([first_absorption_time(series, case)])
+    if obs.quantity == "absorbed_fraction":
+        t = obs.time if obs.time is not None else float(series["time_s"][-1])
+        landed = sum(1 for a in case.train.arrival_times if a <= t + 1e-12) * case.train.droplet_volume
+        return np.array([_at(series, "absorbed", t) / landed if landed > 0 else math.nan])
+    if obs.quantity == "uptake_curve":
+        times = np.asarray(series["time_s"], float)
+        return np.interp(obs.times, times, np.asarray(series["absorbed"], float))
+    if obs.quantity in TIMESERIES:
+        return np.array([_at(series, _SERIES_COLUMN[obs.quantity], obs.time)])
+    summary = record.get("summary", {})
+    if obs.quantity not in summary:
+        raise _error(obs.name, "quantity", obs.quantity, "a numeric key of this model's summary.json")
+    return np.array([float(summary[obs.quantity])])

@@ -1,0 +1,115 @@
+"""``dropswell calibrate OBS.toml --vary NAME[=lo:hi],...``: fit material parameters
+to observations of several kinds (method in :mod:`dropswell.calibrate`, file
+format and examples in docs/parts/calibrate.md)."""
+
+from __future__ import annotations
+
+HELP = "fit material parameters to observations (95 % intervals, profile likelihood, held-out predictions)"
+DESCRIPTION = (
+    "Weighted least squares of material parameters (--vary) against the observations of OBS.toml "
+    "(format: docs/parts/calibrate.md). Forward runs are cached by content hash in DIR/points, so a "
+    "re-run reuses them. Prints best values with 95 % intervals (Jacobian and profile likelihood), the "
+    "correlation matrix, each observation's normalised residual, chi-square and its p-value."
+)
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("observations", metavar="OBS.toml", help="observation file (docs/parts/calibrate.md)")
+    parser.add_argument("--vary", required=True, metavar="NAME[=lo:hi],...",
+                        help="material keys to fit, e.g. material.diffusivity=1e-10:1e-7,material.chi")
+    parser.add_argument("--fix", default="", metavar="NAME=VALUE,...", help="material values set in every case")
+    parser.add_argument("--hold-out", dest="hold_out", action="append", default=[], metavar="NAME",
+                        help="fit without this observation and predict it (repeatable)")
+    parser.add_argument("--check-model", dest="check_model", choices=("fe", "fv2d", "fv1d"), default=None,
+                        help="re-evaluate the optimum with this model and report the change of each fitted quantity")
+    parser.add_argument("--no-profile", dest="profile", action="store_false",
+                        help="skip the profile-likelihood intervals (Jacobian intervals only)")
+    parser.add_argument("--workers", type=int, default=None, help="parallel forward runs (default: the cores)")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="run store, result.json and figures (default: calibrate-<OBS stem>)")
+
+
+def execute(args) -> dict:
+    import sys
+    from pathlib import Path
+
+    from hierarchy.errors import InputError
+
+    from dropswell import calibrate, calibrate_figures
+    from dropswell.calibrate_forward import Forward, parse_fix, parse_vary
+    from dropswell.calibrate_obs import load_observations
+    from dropswell.safe_io import OutputPathError, write_json
+    from dropswell.sweep import Store, default_workers
+
+    observations = load_observations(args.observations)
+    parameters = parse_vary(args.vary)
+    fixed = parse_fix(args.fix)
+    names = [o.name for o in observations]
+    for name in args.hold_out:
+        if name not in names:
+            raise InputError("--hold-out", name, "the name of an observation: " + ", ".join(names))
+    used = [o for o in observations if o.name not in args.hold_out]
+    held = [o for o in observations if o.name in args.hold_out]
+    if not used:
+        raise InputError("--hold-out", args.hold_out, "at least one observation left to fit")
+    workers = args.workers or default_workers()
+    if workers < 1:
+        raise InputError("--workers", workers, "a positive whole number")
+    out = Path(args.out or f"calibrate-{Path(args.observations).stem}")
+    store = Store(out)
+    forward = Forward(used, parameters, fixed, store, workers)
+    forward.values([calibrate.start_values(parameters, used[0].case)])  # bad cases fail before the fit
+    result = calibrate.fit(forward, do_profile=args.profile)
+    if held:
+        result["hold_out"] = calibrate.predict_held_out(result, Forward(held, parameters, fixed, store, workers))
+    if args.check_model:
+        result["check_model"] = calibrate.check_model(result, forward, args.check_model)
+    try:
+        result["figures"] = [str(p) for p in calibrate_figures.plot(result, out)]
+        write_json(out / "result.json", calibrate.public(result))
+    except OutputPathError as error:
+        raise InputError("--out", str(out), f"a writable directory ({error})") from None
+    if result["status"] != "ok":
+        for warning in result["warnings"] or [result["status"]]:
+            print(f"dropswell calibrate: warning: {warning}", file=sys.stderr)
+    result = calibrate.public(result)
+    result["units"] = "SI"
+    result["out"] = str(out)
+    return result
+
+
+def _fmt(v):
+    return "-" if v is None else f"{v:.4g}"
+
+
+def render(result: dict) -> str:
+    lines = [f"status: {result['status']}; chi-square {result['chi_square']:.4g} with {result['dof']} dof, "
+             f"p = {_fmt(result['p_value'])}"]
+    for name, p in result["parameters"].items():
+        prof = p.get("ci95_profile")
+        lines.append(f"  {name} = {p['value']:.4g}  95 % [{_fmt(p['ci95'][0])}, {_fmt(p['ci95'][1])}] (Jacobian)"
+                     + (f", [{_fmt(prof[0])}, {_fmt(prof[1])}] (profile)" if prof else ""))
+    names = list(result["correlation"])
+    if len(names) > 1:
+        lines.append("  correlation: " + "; ".join(
+            f"{a.split('.')[-1]}/{b.split('.')[-1]} {result['correlation'][a][b]:+.3f}"
+            for i, a in enumerate(names) for b in names[i + 1:]))
+    lines.append("  observation                                   value        sigma        fitted       residual")
+    for row in result["observations"]:
+        if isinstance(row["value"], list):
+            lines.append(f"  {row['name'][:44]:44s}  (curve, {len(row['value'])} points)            RMS {row['residual']:+.3f}")
+        else:
+            lines.append(f"  {row['name'][:44]:44s}  {row['value']:<11.4g}  {row['sigma']:<11.4g}  "
+                         f"{row['fitted']:<11.4g}  {row['residual']:+.3f}")
+    for row in result.get("hold_out", []):
+        lines.append(f"  held out {row['name']}: predicted {row['predicted']:.4g} "
+                     f"[{row['ci95_linear'][0]:.4g}, {row['ci95_linear'][1]:.4g}] (re-run at the ends "
+                     f"[{row['ci95_rerun'][0]:.4g}, {row['ci95_rerun'][1]:.4g}]), measured {row['value']:.4g} "
+                     f"+- {row['sigma']:.4g}: normalised error {row['normalised_error']:+.2f}")
+    for row in result.get("check_model", {}).get("observations", []):
+        lines.append(f"  {result['check_model']['model']} at the optimum: {row['name']}: {row['fitted']:.4g} -> "
+                     f"{_fmt(row['checked'])} (change {_fmt(row['change'])})")
+    runs = result["forward_runs"]
+    lines.append(f"  forward runs: {runs['computed']} computed, {runs['reused']} reused; figures: "
+                 + ", ".join(result.get("figures", [])))
+    return "\n".join(lines)
