@@ -114,7 +114,7 @@ def profile(problem: Problem, x_best, chi2_best, index, sd, jacobian, points_per
     p = problem.forward.parameters[index]
     lo, hi = p.bounds
     half = Z95 * sd if math.isfinite(sd) and sd > 0 else (hi - lo)
-    step = min(half, hi - lo) / 2.0
+    step = min(half / 2.0, (hi - lo) / 4.0)  # an undetermined parameter: quarters of its range
     free = np.ones(x_best.size, bool)
     free[index] = False
     fixed_j = jacobian[:, free] if free.any() else None
@@ -157,11 +157,14 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
     chi2 = float(fun @ fun)
     n, k = jac.shape
     singular = np.linalg.svd(jac, compute_uv=False) if k else np.array([])
-    rank_deficient = bool(k and (singular[-1] <= RANK_TOL * max(singular[0], 1e-300)))
+    rank_deficient = bool(k and (n < k or singular[-1] <= RANK_TOL * max(singular[0], 1e-300)))
     cov = np.linalg.pinv(jac.T @ jac)
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
     if rank_deficient:
-        sd = np.where(sd > 0, sd, math.inf)
+        # parameters with a component along an undetermined direction have no finite interval
+        _, s_full, vt = np.linalg.svd(jac, full_matrices=True)
+        null = vt[int(np.sum(s_full > RANK_TOL * max(s_full[0], 1e-300))):]
+        sd = np.where(np.max(np.abs(null), axis=0) > 1e-3, math.inf, sd)
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd, sd)
     warnings = []

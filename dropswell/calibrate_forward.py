@@ -3,17 +3,15 @@
 A :class:`Parameter` is a material key with bounds; positive scale parameters
 (D, G, k_s) are fitted in ln, the others linearly. :class:`Forward` turns
 parameter vectors into every observation's model values: each (case, model)
-is run once through the sweep machinery (``dropswell.sweep.compute``, two
-processes on two cores) and kept in the sweep store under its content hash,
-so a re-run, a profile or a hold-out reuses every run it has seen.
+is run once (``dropswell.runner.simulate``, a batch in forked processes on the
+cores) and kept in a sweep store (``dropswell.sweep.Store``) under the runner's
+content hash, so a re-run, a profile or a hold-out reuses every run it has seen.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from types import SimpleNamespace
-
 import numpy as np
 
 from hierarchy.case import load_case
@@ -135,11 +133,9 @@ class Forward:
 
     def _run(self, wanted) -> None:
         """Compute (in parallel) the (case, model) runs not yet in memory or the store."""
-        from .sweep import Point, compute, point_key
-
         tasks = {}
         for case, model in wanted:
-            key = point_key(case, model)
+            key = run_key(case, model)
             if key in self.records or key in tasks:
                 continue
             if self.store is not None:
@@ -151,35 +147,32 @@ class Forward:
             tasks[key] = (case, model)
         if not tasks:
             return
-        by_model = {}
-        for key, (case, model) in tasks.items():
-            by_model.setdefault(model, []).append(Point((), (), case, key))
-        if self.store is None:
-            from .sweep import evaluate_point
-
-            for key, (case, model) in tasks.items():
-                self.records[key] = evaluate_point(case, model)
+        items = list(tasks.items())
+        # one run of each model in this process first: forked workers then inherit the compiled
+        # kernels instead of each loading the numba cache again (seconds per batch)
+        first = {}
+        for key, (case, model) in items:
+            if model not in _WARM and model not in first.values():
+                first[key] = model
+        for key in first:
+            self._keep(key, evaluate(*tasks[key]))
+            _WARM.add(tasks[key][1])
+        rest = [(key, task) for key, task in items if key not in first]
+        if self.workers > 1 and len(rest) > 1:
+            for key, record in zip([k for k, _ in rest], _in_pool([t for _, t in rest], self.workers)):
+                self._keep(key, record)
         else:
-            from .sweep import evaluate_point
-
-            # one run of each model in this process first: the pool's forked workers then inherit the
-            # compiled kernels instead of each loading the numba cache again (seconds per batch)
-            for model, points in by_model.items():
-                if model not in _WARM:
-                    point = points.pop(0)
-                    record = evaluate_point(point.case, model) | {"key": point.key, "case": point.case.to_dict()}
-                    self.store.save(point.key, record)
-                    _WARM.add(model)
-            jobs = [(SimpleNamespace(model=model), points) for model, points in by_model.items() if points]
-            compute(jobs, self.store, workers=self.workers, progress=False, desc="calibrate")
-            for key in tasks:
-                self.records[key] = self.store.load(key)
+            for key, (case, model) in rest:
+                self._keep(key, evaluate(case, model))
         self.computed += len(tasks)
+
+    def _keep(self, key, record):
+        self.records[key] = record
+        if self.store is not None:
+            self.store.save(key, record)
 
     def values(self, xs) -> list[list[np.ndarray]]:
         """For each parameter vector: each observation's model value (SI arrays)."""
-        from .sweep import point_key
-
         all_cases = [self.cases(x) for x in xs]
         self._run([(c, o.model) for cases in all_cases for c, o in zip(cases, self.observations)
                    if o.model in RUN_MODELS and o.quantity != "J_eq_free"])
@@ -192,7 +185,7 @@ class Forward:
                     continue
                 record = None
                 if obs.model in RUN_MODELS and obs.quantity != "J_eq_free":
-                    key = point_key(case, obs.model)
+                    key = run_key(case, obs.model)
                     record = self.records.get(key)
                     if record is None or record.get("status") != "ok":
                         self.failed_runs.add(f"{obs.name}: {(record or {}).get('error', 'no record')}")
@@ -207,6 +200,61 @@ class Forward:
             r = np.concatenate([(m - o.value) / o.sigma for m, o in zip(row, self.observations)])
             result.append(np.where(np.isfinite(r), r, FAILED_RESIDUAL))
         return result
+
+
+def run_key(case, model: str) -> str:
+    """The store key of a forward run: the runner's content hash of the case and the model
+    version, under its own prefix (these records are lighter than a sweep point's)."""
+    from .runner import case_hash
+
+    return "calibrate-" + case_hash(case, model)
+
+
+def evaluate(case, model: str) -> dict:
+    """One forward run -> a JSON-ready record like a sweep point's (status, summary, series),
+    without the level-0 part of the summary: its similarity solution costs seconds per new
+    material, and no observation needs it. Model failures are recorded, not raised."""
+    import time
+
+    from hierarchy.errors import SolverError
+
+    from .runner import build_summary, simulate
+    from .sweep import _flatten, _series
+
+    started = time.perf_counter()
+    record = {"model": model, "status": "ok", "error": ""}
+    no_level0 = {"temporal_regime": "", "geometric_case": "", "timescales": {}, "quantized_final_J": math.nan}
+    try:
+        result = simulate(case, model)
+    except SolverError as error:
+        record.update(status="solver_error", error=str(error))
+    except InputError as error:
+        record.update(status="input_error", error=str(error))
+    else:
+        record["summary"] = _flatten(build_summary(result, no_level0))
+        record.update(_series(result))
+    record["elapsed_s"] = time.perf_counter() - started
+    return record
+
+
+def _evaluate_task(task):
+    return evaluate(*task)
+
+
+def _in_pool(tasks, workers: int) -> list[dict]:
+    """``evaluate`` over ``tasks`` in forked worker processes (Linux; the platform default elsewhere)."""
+    import concurrent.futures
+    import multiprocessing
+    import os
+    import sys
+
+    from .sweep import _exit_with_parent
+
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods and sys.platform.startswith("linux") else None)
+    with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context,
+                                                initializer=_exit_with_parent, initargs=(os.getpid(),)) as pool:
+        return list(pool.map(_evaluate_task, tasks))
 
 
 def _material_value(case, key: str) -> float:

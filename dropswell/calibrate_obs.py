@@ -41,13 +41,13 @@ TIMESERIES = {
     "absorbed_volume_m3": "[length] ** 3",
     "puddle_volume_m3": "[length] ** 3",
 }
-# numeric top-level keys of summary.json (sweep-flattened: timescales_<name> too)
+# numeric top-level keys of summary.json (the model's own; the level-0 keys are not computed)
 SUMMARY = {
     "end_time_s": "[time]", "center_displacement_m": "[length]", "max_displacement_m": "[length]",
     "dispensed_volume_m3": "[length] ** 3", "absorbed_volume_m3": "[length] ** 3",
     "puddle_volume_m3": "[length] ** 3", "mass_balance_error": "dimensionless",
     "final_mean_J": "dimensionless", "final_min_J": "dimensionless", "final_max_J": "dimensionless",
-    "quantized_final_J": "dimensionless", "train_end_max_displacement_m": "[length]",
+    "train_end_max_displacement_m": "[length]",
 }
 # material keys a prior may constrain -> dimension
 PRIOR_KEYS = {
@@ -158,10 +158,8 @@ def _parse_one(index: int, raw, base_dir: Path) -> Observation:
             raise _error(name, "quantity", quantity, "for model 'prior', one of: " + ", ".join(PRIOR_KEYS))
     else:
         dimension = DERIVED.get(quantity) or TIMESERIES.get(quantity) or SUMMARY.get(quantity)
-        if dimension is None and quantity.startswith("timescales_"):
-            dimension = "[time]"
         if dimension is None:
-            known = sorted(DERIVED) + sorted(TIMESERIES) + sorted(SUMMARY) + ["timescales_<name>"]
+            known = sorted(DERIVED) + sorted(TIMESERIES) + sorted(SUMMARY)
             raise _error(name, "quantity", quantity, "one of: " + ", ".join(known))
         if model == "level0" and quantity != "J_eq_free":
             raise _error(name, "quantity", quantity, "J_eq_free for model 'level0' (other quantities need a run)")

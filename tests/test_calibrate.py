@@ -1,0 +1,151 @@
+"""dropswell calibrate: observation files, recovery on independent synthetic data,
+non-identifiability, the paper's data file (cheap versions; the coverage study over
+30 noisy draws is the slow test in test_calibrate_coverage.py)."""
+
+from __future__ import annotations
+
+import json
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dropswell import calibrate
+from dropswell.calibrate_forward import Forward, parse_vary
+from dropswell.calibrate_obs import load_observations, parse_observations
+from dropswell.cli import main
+from hierarchy.case import load_case
+from hierarchy.errors import InputError
+
+ROOT = Path(__file__).resolve().parent.parent
+PUDDLE = ["train.contact=puddle", "train.count=1", "run.duration=40 s", 'run.output_times=["40 s"]']
+DISC_3MIN = ["run.duration=3 min", 'run.output_times=["3 min"]']
+# the independent "truth" solver: level 1 at 4x the mesh and a 100x tighter time tolerance
+FINE = ["numerics.resolution=4", "numerics.time_tolerance=1e-6"]
+
+
+def _write(tmp_path, text, name="obs.toml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text), encoding="utf-8")
+    return path
+
+
+GOOD = """
+[[observation]]
+name = "absorption"
+case = "seed-disc"
+set = {set}
+model = "{model}"
+quantity = "{quantity}"
+value = 13.5
+sigma = 1.5
+unit = "{unit}"
+"""
+
+
+@pytest.mark.parametrize("model, quantity, unit, field", [
+    ("fv9", "first_absorption_time", "s", "observation 'absorption'.model"),
+    ("fv1d", "wobble", "s", "observation 'absorption'.quantity"),
+    ("fv1d", "first_absorption_time", "parsecs per fortnight", "observation 'absorption'.unit"),
+    ("fv1d", "first_absorption_time", "mm", "observation 'absorption'.unit"),  # wrong dimension
+    ("level0", "max_stretch", "", "observation 'absorption'.quantity"),  # needs a run
+])
+def test_bad_observation_exits_2_naming_observation_and_field(tmp_path, capsys, model, quantity, unit, field):
+    path = _write(tmp_path, GOOD.format(set=json.dumps(PUDDLE), model=model, quantity=quantity, unit=unit))
+    assert main(["calibrate", str(path), "--vary", "material.diffusivity", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert field in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_missing_sigma_and_continuous_absorption_are_refused(tmp_path):
+    text = GOOD.format(set=json.dumps(PUDDLE), model="fv1d", quantity="first_absorption_time", unit="s")
+    with pytest.raises(InputError, match="'absorption'.sigma"):
+        load_observations(_write(tmp_path, text.replace("sigma = 1.5", "")))
+    # with continuous contact no puddle ever empties: refused before any run
+    with pytest.raises(InputError, match="'absorption'.set"):
+        load_observations(_write(tmp_path, GOOD.format(set="[]", model="fv1d", quantity="first_absorption_time",
+                                                       unit="s")))
+    with pytest.raises(InputError, match="--vary"):
+        parse_vary("material.wobble")
+
+
+def test_paper_file_parses_with_sources_and_si_values():
+    obs = load_observations(ROOT / "docs" / "data" / "phadnis2018.toml")
+    by_name = {o.name: o for o in obs}
+    assert len(obs) == 6 and all(o.source.startswith("Phadnis et al. 2018") for o in obs)
+    # ranges: midpoint and half range (12-15 s); the 95 % CI of D: half width / 1.96
+    assert by_name["seed-cylinder first-droplet absorption time"].value[0] == 13.5
+    assert by_name["seed-cylinder first-droplet absorption time"].sigma[0] == 1.5
+    assert by_name["ATR-FTIR diffusivity"].sigma[0] == pytest.approx((7.0e-9 - 2.6e-9) / 2 / 1.96, rel=2e-3)
+    assert by_name["seed-disc max stretch at 7 min"].time == 420.0
+
+
+def _synthetic(D, chi):
+    """Observations of a known material made by the fine level-1 solver (not the forward model)."""
+    from dropswell.calibrate_obs import predict
+    from dropswell.calibrate_forward import evaluate as evaluate_point
+    from hierarchy.equilibrium import equilibrium_swelling
+
+    truth = [f"material.diffusivity={D!r}", f"material.chi={chi!r}"]
+    absorb = load_case("seed-disc", PUDDLE + FINE + truth)
+    stretch = load_case("seed-disc", DISC_3MIN + FINE + truth)
+    raw = {"observation": [
+        {"name": "J_eq", "case": "seed-disc", "model": "level0", "quantity": "J_eq_free",
+         "value": equilibrium_swelling(absorb.material, "free"), "sigma": 0.05},
+        {"name": "absorption", "case": "seed-disc", "set": PUDDLE, "model": "fv1d",
+         "quantity": "first_absorption_time", "value": 1.0, "sigma": 0.5, "unit": "s"},
+        {"name": "stretch", "case": "seed-disc", "set": DISC_3MIN, "model": "fv1d", "quantity": "max_stretch",
+         "time": "3 min", "value": 1.0, "sigma": 0.01},
+    ]}
+    obs = parse_observations(raw)
+    obs[1].value = predict(obs[1], absorb, evaluate_point(absorb, "fv1d"))
+    obs[2].value = predict(obs[2], stretch, evaluate_point(stretch, "fv1d"))
+    return obs
+
+
+def test_recovers_d_and_chi_from_an_independent_fine_solver():
+    D, chi = 3.0e-9, 0.62
+    obs = _synthetic(D, chi)
+    forward = Forward(obs, parse_vary("material.diffusivity=1e-10:1e-7,material.chi=0:1.2"))
+    result = calibrate.fit(forward, x0=np.array([math.log(8e-9), 0.45]))
+    p = result["parameters"]
+    assert result["status"] == "ok"
+    for name, truth in (("material.diffusivity", D), ("material.chi", chi)):
+        lo, hi = p[name]["ci95"]
+        plo, phi = p[name]["ci95_profile"]
+        # the truth inside both 95 % intervals (noise-free data: only the forward model's
+        # discretisation error, which the sigmas dominate)
+        assert lo < truth < hi and plo < truth < phi, (name, p[name])
+    # D to better than 10 % (sigma of the absorption time 0.5 s of ~10 s: ~5 % in t ~ 5 % in D)
+    assert p["material.diffusivity"]["value"] == pytest.approx(D, rel=0.1)
+    assert result["chi_square"] < 1.0  # noise-free: only the resolution difference remains
+    assert abs(result["correlation"]["material.chi"]["material.diffusivity"]) < 1.0
+
+
+def test_one_absorption_time_cannot_give_d_and_chi():
+    obs = _synthetic(3.0e-9, 0.62)[1:2]
+    forward = Forward(obs, parse_vary("material.diffusivity=1e-10:1e-7,material.chi=0:1.2"))
+    result = calibrate.fit(forward, x0=np.array([math.log(5e-9), 0.6]))
+    assert result["status"] == "not identifiable"
+    assert any("not identifiable" in w for w in result["warnings"])
+    # one number, two parameters: no finite Jacobian interval, and chi's profile (D re-fitted)
+    # stays within 3.84 of the minimum down to chi = 0
+    assert all(math.isinf(p["sd_internal"]) for p in result["parameters"].values())
+    chi = result["parameters"]["material.chi"]
+    assert chi["ci95_profile_open"][0] and chi["ci95_profile"][0] == 0.0
+
+
+def test_a_parameter_no_observation_depends_on_has_a_flat_profile():
+    obs = _synthetic(3.0e-9, 0.62)[0:1]  # J_eq alone: independent of D
+    forward = Forward(obs, parse_vary("material.diffusivity=1e-10:1e-7,material.chi=0:1.2"))
+    result = calibrate.fit(forward, x0=np.array([math.log(5e-9), 0.5]))
+    D = result["parameters"]["material.diffusivity"]
+    assert result["status"] == "not identifiable"
+    assert D["ci95_profile_open"] == [True, True] and D["ci95_profile"] == [1e-10, 1e-7]
+    # flat: the profile is exactly zero (J_eq does not depend on D at all)
+    assert max(result["profiles"]["material.diffusivity"]["delta_chi_square"]) < 1e-12
+    # chi itself is determined: J_eq to 0.05 gives chi to ~0.01
+    chi = result["parameters"]["material.chi"]
+    assert chi["ci95"][1] - chi["ci95"][0] < 0.05
