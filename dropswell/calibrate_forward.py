@@ -93,13 +93,6 @@ def parse_fix(text: str) -> list[str]:
     return overrides
 
 
-def parameter_overrides(parameters, values) -> list[str]:
-    overrides = [f"{p.name}={float(v)!r}" for p, v in zip(parameters, values)]
-    if any(p.name == "material.mobility_exponent" for p in parameters):
-        overrides.append('material.mobility_law="exponential"')
-    return overrides
-
-
 def start_values(parameters, case) -> np.ndarray:
     """The first observation's material values, moved inside the bounds."""
     x = []
@@ -122,14 +115,26 @@ class Forward:
         self.store = store
         self.workers = workers
         self.records: dict[str, dict] = {}
+        self._base = None
         self.computed = 0
         self.reused = 0
         self.failed_runs: set[str] = set()
 
     def cases(self, x) -> list:
-        values = [p.to_value(v) for p, v in zip(self.parameters, x)]
-        overrides = self.fixed + parameter_overrides(self.parameters, values)
-        return [load_case(o.case_source, list(o.overrides) + overrides) for o in self.observations]
+        """Each observation's case at parameters ``x``: its file case (parsed once) with the
+        material's fields replaced (the Material validates itself; parsing units again for every
+        vector cost more than a level-1 run)."""
+        import dataclasses
+
+        if self._base is None:
+            self._base = [load_case(o.case_source, list(o.overrides) + self.fixed) for o in self.observations]
+        changes = {p.name.split(".", 1)[1]: float(p.to_value(v)) for p, v in zip(self.parameters, x)}
+        if "mobility_exponent" in changes:
+            changes["mobility_law"] = "exponential"
+        try:
+            return [dataclasses.replace(c, material=dataclasses.replace(c.material, **changes)) for c in self._base]
+        except (ValueError, TypeError) as error:
+            raise InputError("--vary", changes, f"values the material accepts ({error})") from None
 
     def _run(self, wanted) -> None:
         """Compute (in parallel) the (case, model) runs not yet in memory or the store."""

@@ -1,0 +1,130 @@
+"""Coverage of `dropswell calibrate`'s 95 % intervals on synthetic observations.
+
+The observations are made by an independent, converged solver (level 1 at 4x the mesh and a
+time tolerance of 1e-6), the forward model is level 1 at its default resolution, and each
+draw adds Gaussian noise of the stated sigmas. For each setup and draw the fit's Jacobian and
+profile intervals are checked against the truth.
+
+    python benchmarks/calibrate_coverage.py [DRAWS] [SETUP ...]     (setups: two three)
+
+Prints, per setup, the coverage rate of each parameter's intervals and their median widths;
+the numbers in docs/parts/calibrate.md come from this script.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import math
+import sys
+
+import numpy as np
+
+PUDDLE = ["train.contact=puddle", "train.count=1", "run.duration=40 s", 'run.output_times=["40 s"]']
+FINE = ["numerics.resolution=4", "numerics.time_tolerance=1e-6"]
+TRUTH = {"material.diffusivity": 3.0e-9, "material.chi": 0.62, "material.shear_modulus": 1.2e5}
+
+
+def _stretch(minutes):
+    return [f"run.duration={minutes} min", f'run.output_times=["{minutes} min"]']
+
+
+# name -> (varied parameters with bounds, observations: (name, set, model, quantity, time, sigma))
+SETUPS = {
+    "two": ("material.diffusivity=1e-10:1e-7,material.chi=0:1.2", [
+        ("J_eq", [], "level0", "J_eq_free", None, 0.05),
+        ("absorption", PUDDLE, "fv1d", "first_absorption_time", None, 0.5),
+        ("stretch 3 min", _stretch(3), "fv1d", "max_stretch", "3 min", 0.01),
+    ]),
+    # G moves the laterally constrained swelling at a fixed J_eq only weakly (13x in G: 2 % in
+    # the 40-min stretch), so this setup needs tight stretches to determine it
+    "three": ("material.diffusivity=1e-10:1e-7,material.chi=0:1.2,material.shear_modulus=1e4:1e6", [
+        ("J_eq", [], "level0", "J_eq_free", None, 0.01),
+        ("absorption", PUDDLE, "fv1d", "first_absorption_time", None, 0.5),
+        ("stretch 3 min", _stretch(3), "fv1d", "max_stretch", "3 min", 0.005),
+        ("stretch 40 min", _stretch(40) + ["train.count=200"], "fv1d", "max_stretch", "40 min", 0.002),
+    ]),
+}
+
+
+def observations(setup: str):
+    """The setup's observations with their noise-free values from the fine solver."""
+    from dropswell.calibrate_forward import evaluate, parse_vary
+    from dropswell.calibrate_obs import parse_observations, predict
+    from hierarchy.case import load_case
+
+    vary, spec = SETUPS[setup]
+    names = [p.name for p in parse_vary(vary)]
+    truth = [f"{n}={TRUTH[n]!r}" for n in names]
+    raw = {"observation": [
+        {"name": n, "case": "seed-disc", "set": s, "model": m, "quantity": q, "value": 1.0, "sigma": sig}
+        | ({"time": t} if t else {}) | ({"unit": "s"} if q == "first_absorption_time" else {})
+        for n, s, m, q, t, sig in spec]}
+    obs = parse_observations(raw)
+    for o in obs:
+        case = load_case("seed-disc", list(o.overrides) + FINE + truth)
+        o.value = predict(o, case, None if o.model == "level0" else evaluate(case, o.model))
+    return vary, obs
+
+
+def one_draw(args):
+    setup, seed = args
+    import copy
+
+    from dropswell import calibrate
+    from dropswell.calibrate_forward import Forward, parse_vary
+
+    vary, clean = observations(setup)
+    rng = np.random.default_rng(seed)
+    obs = copy.deepcopy(clean)
+    for o in obs:
+        o.value = o.value + o.sigma * rng.standard_normal(o.size)
+    params = parse_vary(vary)
+    result = calibrate.fit(Forward(obs, params))
+    out = {"status": result["status"], "chi_square": result["chi_square"]}
+    for p in params:
+        entry = result["parameters"][p.name]
+        truth = TRUTH[p.name]
+        out[p.name] = {
+            "value": entry["value"], "ci95": entry["ci95"], "ci95_profile": entry["ci95_profile"],
+            "covered": entry["ci95"][0] <= truth <= entry["ci95"][1],
+            "covered_profile": entry["ci95_profile"][0] <= truth <= entry["ci95_profile"][1],
+        }
+    return out
+
+
+def coverage(setup: str, draws: int = 30, workers: int = 2) -> dict:
+    tasks = [(setup, 1000 + k) for k in range(draws)]
+    with concurrent.futures.ProcessPoolExecutor(workers) as pool:
+        results = list(pool.map(one_draw, tasks))
+    vary = SETUPS[setup][0]
+    summary = {"setup": setup, "draws": draws, "truth": {}, "statuses": {}}
+    for r in results:
+        summary["statuses"][r["status"]] = summary["statuses"].get(r["status"], 0) + 1
+    for name in [item.split("=")[0] for item in vary.split(",")]:
+        rows = [r[name] for r in results]
+        log = name != "material.chi"
+
+        def width(ci):
+            return math.log(ci[1] / ci[0]) if log else ci[1] - ci[0]
+
+        summary["truth"][name] = {
+            "truth": TRUTH[name],
+            "coverage_jacobian": float(np.mean([r["covered"] for r in rows])),
+            "coverage_profile": float(np.mean([r["covered_profile"] for r in rows])),
+            "median_width_jacobian": float(np.median([width(r["ci95"]) for r in rows])),
+            "median_width_profile": float(np.median([width(r["ci95_profile"]) for r in rows])),
+            "width_unit": "ln (ratio hi/lo)" if log else "absolute",
+        }
+    return summary
+
+
+def main():
+    draws = int(sys.argv[1]) if len(sys.argv) > 1 else 30
+    setups = sys.argv[2:] or list(SETUPS)
+    for setup in setups:
+        print(json.dumps(coverage(setup, draws), indent=1), flush=True)
+
+
+if __name__ == "__main__":
+    main()
