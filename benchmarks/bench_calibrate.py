@@ -22,6 +22,10 @@ VARY = "material.diffusivity=1e-10:1e-7,material.chi=0:1.5,material.shear_modulu
 
 
 def run(out: Path) -> tuple[float, dict]:
+    """Wall time and result of one command; the CPU time of the process tree goes in result["cpu_s"]."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "dropswell.cli", "calibrate", str(ROOT / "docs/data/phadnis2018.toml"),
                            "--vary", VARY, "--workers", "2", "--out", str(out), "--json"],
@@ -29,7 +33,10 @@ def run(out: Path) -> tuple[float, dict]:
     elapsed = time.perf_counter() - started
     if proc.returncode not in (0,):
         raise SystemExit(proc.stderr[-2000:])
-    return elapsed, json.loads(proc.stdout)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    result = json.loads(proc.stdout)
+    result["cpu_s"] = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    return elapsed, result
 
 
 def main() -> None:
@@ -37,9 +44,9 @@ def main() -> None:
     shutil.rmtree(out, ignore_errors=True)
     cold, result = run(out)
     warm, again = run(out)
-    print(f"cold store: {cold:.1f} s ({result['forward_runs']['computed']} runs computed), status {result['status']}, "
+    print(f"cold store: {cold:.1f} s wall, {result['cpu_s']:.1f} s CPU ({result['forward_runs']['computed']} runs computed), status {result['status']}, "
           f"chi-square {result['chi_square']:.3g}")
-    print(f"warm store: {warm:.1f} s ({again['forward_runs']['computed']} computed, {again['forward_runs']['reused']} reused)")
+    print(f"warm store: {warm:.1f} s wall, {again['cpu_s']:.1f} s CPU ({again['forward_runs']['computed']} computed, {again['forward_runs']['reused']} reused)")
     for name, p in result["parameters"].items():
         print(f"  {name} = {p['value']:.4g} ci95 {p['ci95']} profile {p.get('ci95_profile')}")
 

@@ -1,0 +1,154 @@
+"""What explains the measurements: each model form calibrated to the paper's observations.
+
+    python -m dropswell.calibrate_explain [--forms hong,exponential,...] [--out docs/parts/what-explains.md]
+                                          [--store DIR] [--no-profile]
+
+For each model form (Hong drained; exponential mobility; flux-limited surface; both) the
+parameters of :data:`FORMS` are fitted to docs/data/phadnis2018.toml (all observations),
+then fitted again without the seed-cylinder centre stretch and that stretch predicted
+(linearised 95 % interval, re-run at its ends). The page is written as markdown with the
+JSON beside it (docs/data/what-explains.json); `dropswell report` links the page.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "docs" / "data" / "phadnis2018.toml"
+HELD_OUT = "seed-cylinder centre stretch at 10 min"
+# form -> (varied parameters with bounds, fixed values, what it is)
+FORMS = {
+    "hong": ("material.diffusivity=1e-10:1e-7,material.chi=0:1.5,material.shear_modulus=1e4:1e6", "",
+             "Hong drained: D J-independent in the Hong law, drained wetted surface"),
+    "exponential": ("material.diffusivity=1e-11:1e-7,material.chi=0:1.5,material.mobility_exponent=0:15",
+                    "", "exponential mobility D exp(beta phi), drained surface, G as in the case (75 kPa)"),
+    "surface": ("material.diffusivity=1e-10:1e-7,material.chi=0:1.5,material.surface_permeance=1e-9:1e-3",
+                "", "flux-limited surface (permeance k_s), Hong mobility, G as in the case"),
+    "both": ("material.diffusivity=1e-11:1e-7,material.chi=0:1.5,material.mobility_exponent=0:15,"
+             "material.surface_permeance=1e-9:1e-3", "", "exponential mobility and flux-limited surface"),
+}
+# plausible ranges (SI) and where they come from
+PLAUSIBLE = {
+    "material.shear_modulus": (2.5e4, 2.5e5, "the paper's 75 kPa for 33:1 PDMS (its ref. 57, Chen, Auernhammer and "
+                               "Bonaccorso, Soft Matter 2011), a factor 3 either way for cure and batch"),
+    "material.diffusivity": (1.0e-9, 1.0e-8, "the paper's ATR-FTIR 95 % interval 2.6-7.0e-9 m^2/s and the 4.0e-9 "
+                             "m^2/s it quotes for 10:1 PDMS, widened to a decade"),
+    "material.chi": (0.3, 0.8, "0.4 quoted by the paper (its ref. 58, Orwoll and Arnold) to the 0.66 that "
+                     "reproduces J_eq = 2.71 with G = 75 kPa"),
+    "material.mobility_exponent": (0.0, 10.0, "assumed, no source checked here: concentration-dependent "
+                                   "diffusivities of alkanes in silicone rise by one to a few decades from dry "
+                                   "to swollen"),
+    "material.surface_permeance": (1e-7, math.inf, "assumed: a surface limit slower than ~1e-7 m/s would make "
+                                   "the first droplet's absorption surface-controlled (t_a ~ h/k_s ~ minutes)"),
+}
+
+
+def calibrate_form(form: str, store_dir: Path, profile: bool = True, workers: int | None = None) -> dict:
+    from . import calibrate
+    from .calibrate_forward import Forward, parse_fix, parse_vary
+    from .calibrate_obs import load_observations
+    from .sweep import Store, default_workers
+
+    vary, fix, what = FORMS[form]
+    observations = load_observations(DATA)
+    params = parse_vary(vary)
+    store = Store(store_dir)
+    workers = workers or default_workers()
+    started = time.perf_counter()
+    full = calibrate.fit(Forward(observations, params, parse_fix(fix), store, workers), do_profile=profile)
+    used = [o for o in observations if o.name != HELD_OUT]
+    held = [o for o in observations if o.name == HELD_OUT]
+    partial = calibrate.fit(Forward(used, params, parse_fix(fix), store, workers), do_profile=False)
+    prediction = calibrate.predict_held_out(partial, Forward(held, params, parse_fix(fix), store, workers))
+    result = calibrate.public(full)
+    result |= {"form": form, "what": what, "vary": vary, "hold_out": prediction,
+               "hold_out_fit": {k: v["value"] for k, v in partial["parameters"].items()},
+               "wall_time_s": time.perf_counter() - started}
+    result["verdict"] = verdict(result)
+    return result
+
+
+def verdict(result: dict) -> dict:
+    within = all(abs(row["residual"]) <= 2.0 for row in result["observations"])
+    implausible = [name for name, p in result["parameters"].items()
+                   if not PLAUSIBLE[name][0] <= p["value"] <= PLAUSIBLE[name][1]]
+    worst = max(result["observations"], key=lambda row: abs(row["residual"]))
+    return {"all_within_2_sigma": within, "implausible": implausible, "worst": worst["name"],
+            "worst_residual": worst["residual"], "explains": within and not implausible}
+
+
+def _fmt(v, digits=3):
+    if v is None:
+        return "-"
+    return f"{v:.{digits}g}"
+
+
+def render(results: list[dict], missing: list[str]) -> str:
+    lines = ["# What explains the measurements", "",
+             "Generated by `python -m dropswell.calibrate_explain` (do not edit): each model form calibrated by "
+             "`dropswell calibrate` to the paper's experimental observations "
+             "([docs/data/phadnis2018.toml](../data/phadnis2018.toml); method in [calibrate.md](calibrate.md)), "
+             "then re-fitted without the seed-cylinder centre stretch and that stretch predicted. "
+             "Stretches from level 2 (fv2d), absorption times from level 1 (fv1d; the puddle's diffusion length "
+             "is far below its radius), J_eq in closed form.", ""]
+    for r in results:
+        lines += [f"## {r['form']}: {r['what']}", "",
+                  f"status **{r['status']}**, chi-square {r['chi_square']:.3g} with {r['dof']} dof "
+                  f"(p = {_fmt(r['p_value'])}); {r['forward_runs']['computed']} forward runs computed, "
+                  f"{r['forward_runs']['reused']} reused, {r['wall_time_s'] / 60:.1f} min.", "",
+                  "| parameter | best | 95 % (Jacobian) | 95 % (profile) | plausible | source of the range |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        for name, p in r["parameters"].items():
+            lo, hi, source = PLAUSIBLE[name]
+            prof = p.get("ci95_profile")
+            lines.append(f"| {name} | {_fmt(p['value'])} | {_fmt(p['ci95'][0])} .. {_fmt(p['ci95'][1])} | "
+                         + (f"{_fmt(prof[0])} .. {_fmt(prof[1])}" if prof else "-")
+                         + f" | {_fmt(lo)} .. {_fmt(hi)} | {source} |")
+        lines += ["", "| observation | measured | sigma | fitted | (fitted - measured)/sigma |", "| --- | --- | --- | --- | --- |"]
+        for row in r["observations"]:
+            lines.append(f"| {row['name']} | {_fmt(row['value'])} | {_fmt(row['sigma'])} | {_fmt(row['fitted'], 4)} | "
+                         f"{row['residual']:+.2f} |")
+        for h in r["hold_out"]:
+            lines += ["", f"Held out **{h['name']}**: fitted to the other observations "
+                      f"({', '.join(f'{k.split(chr(46))[-1]} = {_fmt(v)}' for k, v in r['hold_out_fit'].items())}), "
+                      f"predicted {h['predicted']:.4g}, 95 % {h['ci95_linear'][0]:.4g} .. {h['ci95_linear'][1]:.4g} "
+                      f"(re-run at the ends: {h['ci95_rerun'][0]:.4g} .. {h['ci95_rerun'][1]:.4g}); measured "
+                      f"{h['value']:.4g} +- {h['sigma']:.3g}: normalised error {h['normalised_error']:+.2f}."]
+        v = r["verdict"]
+        lines += ["", f"Verdict: {'every observation within 2 sigma' if v['all_within_2_sigma'] else 'not every observation within 2 sigma'}"
+                  f"; worst: {v['worst']} ({v['worst_residual']:+.2f} sigma)"
+                  + (f"; outside the plausible range: {', '.join(v['implausible'])}" if v["implausible"] else "")
+                  + (f"; warnings: {'; '.join(r['warnings'])}" if r["warnings"] else "") + ".", ""]
+    if missing:
+        lines += ["## Not computed", "", "Forms not in this page: " + ", ".join(missing)
+                  + " (see the closing note of the calibration work in calibrate.md).", ""]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> None:
+    from .safe_io import write_json, write_text
+
+    parser = argparse.ArgumentParser(prog="python -m dropswell.calibrate_explain")
+    parser.add_argument("--forms", default=",".join(FORMS))
+    parser.add_argument("--out", default=str(ROOT / "docs" / "parts" / "what-explains.md"))
+    parser.add_argument("--store", default="calibrate-explain-store")
+    parser.add_argument("--no-profile", dest="profile", action="store_false")
+    args = parser.parse_args(argv)
+    forms = [f for f in args.forms.split(",") if f]
+    results = []
+    json_path = ROOT / "docs" / "data" / "what-explains.json"
+    for form in forms:
+        results.append(calibrate_form(form, Path(args.store), args.profile))
+        print(f"{form}: status {results[-1]['status']}, chi-square {results[-1]['chi_square']:.3g}, "
+              f"{results[-1]['wall_time_s']:.0f} s", flush=True)
+        missing = [f for f in FORMS if f not in [r["form"] for r in results]]
+        write_json(json_path, results)
+        write_text(args.out, render(results, missing))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
