@@ -5,7 +5,7 @@ time tolerance of 1e-6), the forward model is level 1 at its default resolution,
 draw adds Gaussian noise of the stated sigmas. For each setup and draw the fit's Jacobian and
 profile intervals are checked against the truth.
 
-    python benchmarks/calibrate_coverage.py [DRAWS] [SETUP ...]     (setups: two three)
+    python benchmarks/calibrate_coverage.py [DRAWS] [SETUP ...]     (setups: two three beta surface)
 
 Prints, per setup, the coverage rate of each parameter's intervals and their median widths;
 the numbers in docs/parts/calibrate.md come from this script.
@@ -21,8 +21,10 @@ import sys
 import numpy as np
 
 PUDDLE = ["train.contact=puddle", "train.count=1", "run.duration=40 s", 'run.output_times=["40 s"]']
+PUDDLE_60 = ["train.contact=puddle", "train.count=1", "run.duration=60 s", 'run.output_times=["60 s"]']
 FINE = ["numerics.resolution=4", "numerics.time_tolerance=1e-6"]
-TRUTH = {"material.diffusivity": 3.0e-9, "material.chi": 0.62, "material.shear_modulus": 1.2e5}
+TRUTH = {"material.diffusivity": 3.0e-9, "material.chi": 0.62, "material.shear_modulus": 1.2e5,
+         "material.mobility_exponent": 2.0, "material.surface_permeance": 3.0e-5}
 
 
 def _stretch(minutes):
@@ -44,6 +46,17 @@ SETUPS = {
         ("stretch 3 min", _stretch(3), "fv1d", "max_stretch", "3 min", 0.005),
         ("stretch 40 min", _stretch(40) + ["train.count=200"], "fv1d", "max_stretch", "40 min", 0.002),
     ]),
+    # the model forms: D with beta, D with k_s (chi as in the case)
+    "beta": ("material.diffusivity=1e-10:1e-7,material.mobility_exponent=0:8", [
+        ("absorption", PUDDLE_60, "fv1d", "first_absorption_time", None, 0.5),
+        ("stretch 1 min", _stretch(1), "fv1d", "max_stretch", "1 min", 0.01),
+        ("stretch 3 min", _stretch(3), "fv1d", "max_stretch", "3 min", 0.01),
+    ]),
+    "surface": ("material.diffusivity=1e-10:1e-7,material.surface_permeance=1e-6:1e-3", [
+        ("absorption", PUDDLE_60, "fv1d", "first_absorption_time", None, 0.5),
+        ("stretch 1 min", _stretch(1), "fv1d", "max_stretch", "1 min", 0.01),
+        ("stretch 3 min", _stretch(3), "fv1d", "max_stretch", "3 min", 0.01),
+    ]),
 }
 
 
@@ -56,6 +69,8 @@ def observations(setup: str):
     vary, spec = SETUPS[setup]
     names = [p.name for p in parse_vary(vary)]
     truth = [f"{n}={TRUTH[n]!r}" for n in names]
+    if "material.mobility_exponent" in names:
+        truth.append('material.mobility_law="exponential"')
     raw = {"observation": [
         {"name": n, "case": "seed-disc", "set": s, "model": m, "quantity": q, "value": 1.0, "sigma": sig}
         | ({"time": t} if t else {}) | ({"unit": "s"} if q == "first_absorption_time" else {})
@@ -103,7 +118,7 @@ def coverage(setup: str, draws: int = 30, workers: int = 2) -> dict:
         summary["statuses"][r["status"]] = summary["statuses"].get(r["status"], 0) + 1
     for name in [item.split("=")[0] for item in vary.split(",")]:
         rows = [r[name] for r in results]
-        log = name != "material.chi"
+        log = name not in ("material.chi", "material.mobility_exponent")
 
         def width(ci):
             return math.log(ci[1] / ci[0]) if log else ci[1] - ci[0]

@@ -11,8 +11,8 @@ Method (docs/parts/calibrate.md):
   chi^2/dof), 95 % interval ``x +- 1.96 sd`` mapped back (asymmetric in ln);
 * profile likelihood: for each parameter, ``chi^2`` minimised over the others on a
   grid, interval where ``chi^2 - chi^2_min <= 3.84`` (the other parameters
-  re-fitted with the Jacobian of the optimum, so a profile point is an upper
-  bound of the exact profile and the interval is, if anything, too wide);
+  re-fitted with the Jacobian of the optimum, and with fresh Jacobians where that
+  leaves a point beyond 3.84: a frozen Jacobian overestimates the profile);
 * status ``not identifiable`` when a profile stays below 3.84 up to both bounds
   or the Jacobian is rank deficient; ``at bound`` when a best value is on a bound;
   ``not converged`` when the optimiser gave up.
@@ -29,6 +29,7 @@ from .calibrate_forward import Forward, start_values
 STEP = 0.02  # forward-difference step in internal units (2 % in ln; the runs are deterministic)
 Z95 = 1.959963984540054
 DCHI2_95 = 3.841458820694124  # chi-square(1) quantile 0.95
+REFINE = 3  # bisections of a profile step that jumps far past 3.84
 RANK_TOL = 1e-6  # singular value ratio below which a direction counts as undetermined
 
 
@@ -120,6 +121,21 @@ def profile(problem: Problem, x_best, chi2_best, index, sd, jacobian, points_per
     fixed_j = jacobian[:, free] if free.any() else None
     grid, delta = [x_best[index]], [0.0]
     ends = []
+
+    def refit(x, value):
+        """The others re-fitted at parameter ``index`` = ``value``: cheaply with the optimum's Jacobian,
+        and, where that leaves the point beyond 3.84, again with fresh Jacobians (a frozen Jacobian
+        overestimates the profile where the problem is curved, which would shorten the interval)."""
+        x = x.copy()
+        x[index] = value
+        x, r, _ = _least_squares(problem, x, free, fixed_j, max_nfev=6)
+        d = float(r @ r) - chi2_best
+        if d >= DCHI2_95 and free.any():
+            x2, r2, _ = _least_squares(problem, x, free, None, max_nfev=8)
+            if float(r2 @ r2) - chi2_best < d:
+                x, d = x2, float(r2 @ r2) - chi2_best
+        return x, d
+
     for sign in (-1.0, 1.0):
         x = x_best.copy()
         end = None
@@ -129,14 +145,25 @@ def profile(problem: Problem, x_best, chi2_best, index, sd, jacobian, points_per
             target = x_best[index] + sign * (k * step if k <= points_per_side else math.inf)
             at_bound = target <= lo or target >= hi
             target = min(max(target, lo), hi)
-            x[index] = target
-            x, r, _ = _least_squares(problem, x, free, fixed_j, max_nfev=6)
-            d = float(r @ r) - chi2_best
+            x, d = refit(x, target)
             grid.append(target)
             delta.append(d)
             if d >= DCHI2_95:
-                w = (DCHI2_95 - previous[1]) / (d - previous[1]) if d > previous[1] else 1.0
-                end = previous[0] + w * (target - previous[0])
+                # a large jump past 3.84 (a coarse step, or a failed run): bisect before interpolating
+                inside, outside = previous, (target, d)
+                for _ in range(REFINE):
+                    if outside[1] <= 3 * DCHI2_95:
+                        break
+                    mid = 0.5 * (inside[0] + outside[0])
+                    x, dm = refit(x, mid)
+                    grid.append(mid)
+                    delta.append(dm)
+                    if dm >= DCHI2_95:
+                        outside = (mid, dm)
+                    else:
+                        inside = (mid, dm)
+                w = (DCHI2_95 - inside[1]) / (outside[1] - inside[1]) if outside[1] > inside[1] else 1.0
+                end = inside[0] + w * (outside[0] - inside[0])
                 break
             previous = (target, d)
             if at_bound:

@@ -149,3 +149,16 @@ def test_a_parameter_no_observation_depends_on_has_a_flat_profile():
     # chi itself is determined: J_eq to 0.05 gives chi to ~0.01
     chi = result["parameters"]["material.chi"]
     assert chi["ci95"][1] - chi["ci95"][0] < 0.05
+
+
+def test_beta_and_surface_permeance_from_one_absorption_time_are_not_identifiable():
+    raw = {"observation": [{"name": "absorption", "case": "seed-disc",
+                            "set": PUDDLE[:2] + ["run.duration=60 s", 'run.output_times=["60 s"]'],
+                            "model": "fv1d", "quantity": "first_absorption_time", "value": 13.5, "sigma": 1.5,
+                            "unit": "s"}]}
+    forward = Forward(parse_observations(raw),
+                      parse_vary("material.mobility_exponent=0:8,material.surface_permeance=1e-5:1e-3"))
+    result = calibrate.fit(forward, x0=np.array([2.0, math.log(1e-4)]), do_profile=False)
+    # one number cannot fix two parameters: reported as such, with no finite Jacobian interval
+    assert result["status"] == "not identifiable"
+    assert all(math.isinf(p["sd_internal"]) for p in result["parameters"].values())
