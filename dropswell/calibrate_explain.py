@@ -129,6 +129,32 @@ def render(results: list[dict], missing: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def report_section(json_path: Path | str | None = None) -> list[str]:
+    """The report's section: one line per model form from the generated JSON, and the link."""
+    import json
+
+    path = Path(json_path) if json_path else ROOT / "docs" / "data" / "what-explains.json"
+    lines = ["## What explains the measurements", ""]
+    try:
+        results = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return lines + ["Not generated yet: `python -m dropswell.calibrate_explain` writes "
+                        "[parts/what-explains.md](parts/what-explains.md).", ""]
+    lines += ["Each model form calibrated to the paper's experimental observations (docs/data/phadnis2018.toml) "
+              "by `dropswell calibrate`; details, intervals and plausible ranges in "
+              "[parts/what-explains.md](parts/what-explains.md).", "",
+              "| form | status | chi-square (dof) | worst observation (sigma) | held-out cylinder stretch: predicted "
+              "(measured 1.1 +- 0.05) | explains all within 2 sigma, plausible |", "| --- | --- | --- | --- | --- | --- |"]
+    for r in results:
+        v = r["verdict"]
+        held = r["hold_out"][0] if r.get("hold_out") else None
+        lines.append(f"| {r['form']} | {r['status']} | {r['chi_square']:.3g} ({r['dof']}) | {v['worst']} "
+                     f"({v['worst_residual']:+.2f}) | "
+                     + (f"{held['predicted']:.3g} ({held['normalised_error']:+.2f})" if held else "-")
+                     + f" | {'yes' if v['explains'] else 'no'} |")
+    return lines + [""]
+
+
 def main(argv=None) -> None:
     from .safe_io import write_json, write_text
 

@@ -703,6 +703,9 @@ def render_markdown(result: dict, options: ReportOptions, out_dir: Path) -> str:
         "",
     ]
     lines += _cross_model_table(out_dir)
+    from .calibrate_explain import report_section  # "What explains the measurements" (docs/parts/what-explains.md)
+
+    lines += report_section()
     if result["failed_runs"]:
         lines += ["## Runs that failed", ""] + [f"* {line}" for line in result["failed_runs"]] + [""]
     return "\n".join(lines) + "\n"
