@@ -162,3 +162,21 @@ def test_beta_and_surface_permeance_from_one_absorption_time_are_not_identifiabl
     # one number cannot fix two parameters: reported as such, with no finite Jacobian interval
     assert result["status"] == "not identifiable"
     assert all(math.isinf(p["sd_internal"]) for p in result["parameters"].values())
+
+
+def test_held_out_stretch_is_predicted_within_its_interval_and_check_model_plumbing():
+    obs = _synthetic(3.0e-9, 0.62)
+    params = parse_vary("material.diffusivity=1e-10:1e-7,material.chi=0:1.2")
+    fitted = calibrate.fit(Forward(obs[:2], params), x0=np.array([math.log(5e-9), 0.6]), do_profile=False)
+    (row,) = calibrate.predict_held_out(fitted, Forward(obs[2:], params))
+    lo, hi = row["ci95_linear"]
+    assert lo < row["predicted"] < hi
+    # the fine solver's stretch lies within the propagated interval (J_eq to 0.05 and t_a to 0.5 s
+    # leave the 3-min stretch uncertain by ~0.02, the mesh difference is ~1e-3)
+    assert lo < row["value"] < hi
+    # the re-runs at the interval ends bracket the prediction (the prediction is monotone along them)
+    assert row["ci95_rerun"][0] < row["predicted"] < row["ci95_rerun"][1]
+    assert abs(row["normalised_error"]) < 2.0
+    # check-model with the forward model itself changes nothing (same runs, same quantity)
+    check = calibrate.check_model(fitted, Forward(obs[:2], params), "fv1d")
+    assert [r["change"] for r in check["observations"]] == [0.0]
