@@ -20,10 +20,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "docs" / "data" / "phadnis2018.toml"
 HELD_OUT = "seed-cylinder centre stretch at 10 min"
-# form -> (varied parameters with bounds, fixed values, what it is)
+# form -> (varied parameters with bounds, fixed values, what it is). G stays at the case's 75 kPa
+# (measured separately, the paper's ref. 57): at a fixed J_eq it moves the constrained swelling only
+# weakly (13x in G: 2 % in a saturated film's stretch, docs/parts/calibrate.md), so these data cannot fix it.
 FORMS = {
-    "hong": ("material.diffusivity=1e-10:1e-7,material.chi=0:1.5,material.shear_modulus=1e4:1e6", "",
-             "Hong drained: D J-independent in the Hong law, drained wetted surface"),
+    "hong": ("material.diffusivity=1e-10:1e-7,material.chi=0:1.5", "",
+             "Hong drained: the Hong mobility with a constant D, drained wetted surface"),
     "exponential": ("material.diffusivity=1e-11:1e-7,material.chi=0:1.5,material.mobility_exponent=0:15",
                     "", "exponential mobility D exp(beta phi), drained surface, G as in the case (75 kPa)"),
     "surface": ("material.diffusivity=1e-10:1e-7,material.chi=0:1.5,material.surface_permeance=1e-9:1e-3",
@@ -47,7 +49,8 @@ PLAUSIBLE = {
 }
 
 
-def calibrate_form(form: str, store_dir: Path, profile: bool = True, workers: int | None = None) -> dict:
+def calibrate_form(form: str, store_dir: Path, profile: bool = True, workers: int | None = None,
+                   numerics=()) -> dict:
     from . import calibrate
     from .calibrate_forward import Forward, parse_fix, parse_vary
     from .calibrate_obs import load_observations
@@ -56,14 +59,15 @@ def calibrate_form(form: str, store_dir: Path, profile: bool = True, workers: in
     vary, fix, what = FORMS[form]
     observations = load_observations(DATA)
     params = parse_vary(vary)
+    fix = parse_fix(fix) + list(numerics)
     store = Store(store_dir)
     workers = workers or default_workers()
     started = time.perf_counter()
-    full = calibrate.fit(Forward(observations, params, parse_fix(fix), store, workers), do_profile=profile)
+    full = calibrate.fit(Forward(observations, params, fix, store, workers), do_profile=profile)
     used = [o for o in observations if o.name != HELD_OUT]
     held = [o for o in observations if o.name == HELD_OUT]
-    partial = calibrate.fit(Forward(used, params, parse_fix(fix), store, workers), do_profile=False)
-    prediction = calibrate.predict_held_out(partial, Forward(held, params, parse_fix(fix), store, workers))
+    partial = calibrate.fit(Forward(used, params, fix, store, workers), do_profile=False)
+    prediction = calibrate.predict_held_out(partial, Forward(held, params, fix, store, workers))
     result = calibrate.public(full)
     result |= {"form": form, "what": what, "vary": vary, "hold_out": prediction,
                "hold_out_fit": {k: v["value"] for k, v in partial["parameters"].items()},
@@ -99,7 +103,8 @@ def render(results: list[dict], missing: list[str]) -> str:
         lines += [f"## {r['form']}: {r['what']}", "",
                   f"status **{r['status']}**, chi-square {r['chi_square']:.3g} with {r['dof']} dof "
                   f"(p = {_fmt(r['p_value'])}); {r['forward_runs']['computed']} forward runs computed, "
-                  f"{r['forward_runs']['reused']} reused, {r['wall_time_s'] / 60:.1f} min.", "",
+                  f"{r['forward_runs']['reused']} reused, {r['wall_time_s'] / 60:.1f} min"
+                  + (f" (forward runs with {', '.join(r['numerics'])})" if r.get("numerics") else "") + ".", "",
                   "| parameter | best | 95 % (Jacobian) | 95 % (profile) | plausible | source of the range |",
                   "| --- | --- | --- | --- | --- | --- |"]
         for name, p in r["parameters"].items():
@@ -163,12 +168,16 @@ def main(argv=None) -> None:
     parser.add_argument("--out", default=str(ROOT / "docs" / "parts" / "what-explains.md"))
     parser.add_argument("--store", default="calibrate-explain-store")
     parser.add_argument("--no-profile", dest="profile", action="store_false")
+    parser.add_argument("--resolution", type=float, default=None,
+                        help="numerics.resolution of every forward run (default: the models' 1)")
     args = parser.parse_args(argv)
     forms = [f for f in args.forms.split(",") if f]
     results = []
     json_path = ROOT / "docs" / "data" / "what-explains.json"
     for form in forms:
-        results.append(calibrate_form(form, Path(args.store), args.profile))
+        numerics = [f"numerics.resolution={args.resolution!r}"] if args.resolution else []
+        results.append(calibrate_form(form, Path(args.store), args.profile, numerics=numerics))
+        results[-1]["numerics"] = numerics
         print(f"{form}: status {results[-1]['status']}, chi-square {results[-1]['chi_square']:.3g}, "
               f"{results[-1]['wall_time_s']:.0f} s", flush=True)
         missing = [f for f in FORMS if f not in [r["form"] for r in results]]
