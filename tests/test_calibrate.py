@@ -180,3 +180,49 @@ def test_held_out_stretch_is_predicted_within_its_interval_and_check_model_plumb
     # check-model with the forward model itself changes nothing (same runs, same quantity)
     check = calibrate.check_model(fitted, Forward(obs[:2], params), "fv1d")
     assert [r["change"] for r in check["observations"]] == [0.0]
+
+
+JEQ = """
+[[observation]]
+name = "J_eq"
+case = "seed-disc"
+model = "level0"
+quantity = "J_eq_free"
+value = 2.71
+sigma = 0.05
+
+[[observation]]
+name = "J_eq again"
+case = "seed-disc"
+model = "level0"
+quantity = "J_eq_free"
+value = 2.75
+sigma = 0.05
+"""
+
+
+def test_cli_json_has_the_issue_keys_in_si_and_writes_its_files(tmp_path, capsys):
+    path = _write(tmp_path, JEQ)
+    out = tmp_path / "out"
+    assert main(["calibrate", str(path), "--vary", "material.chi=0:1.5", "--out", str(out), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["status"] == "ok"
+    chi = result["parameters"]["material.chi"]
+    assert set(chi) >= {"value", "ci95", "ci95_profile"}
+    # two measurements of J_eq (2.71, 2.75, sigma 0.05): the fit sits at their mean, 2.73
+    # (J_eq is close to linear in chi over this range)
+    fitted = [row["fitted"] for row in result["observations"]]
+    assert fitted[0] == pytest.approx(2.73, abs=2e-3)
+    assert {"name", "value", "sigma", "fitted", "residual"} <= set(result["observations"][0])
+    assert result["chi_square"] == pytest.approx(2 * 0.4 ** 2, rel=0.02)  # residuals -+0.4
+    assert result["dof"] == 1 and 0 < result["p_value"] < 1
+    assert result["correlation"]["material.chi"]["material.chi"] == pytest.approx(1.0)
+    assert (out / "result.json").is_file() and (out / "calibrate_fit.png").is_file()
+    assert (out / "calibrate_profiles.png").is_file()
+
+
+def test_hold_out_of_an_unknown_observation_exits_2(tmp_path, capsys):
+    path = _write(tmp_path, JEQ)
+    assert main(["calibrate", str(path), "--vary", "material.chi", "--hold-out", "nope",
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "--hold-out" in capsys.readouterr().err
