@@ -226,3 +226,13 @@ def test_hold_out_of_an_unknown_observation_exits_2(tmp_path, capsys):
     assert main(["calibrate", str(path), "--vary", "material.chi", "--hold-out", "nope",
                  "--out", str(tmp_path / "o")]) == 2
     assert "--hold-out" in capsys.readouterr().err
+
+
+def test_fitted_preset_loads_with_the_calibrated_form():
+    from hierarchy.equilibrium import equilibrium_swelling
+
+    material = load_case("seed-disc", ["material.preset=pdms33-hexane-fitted"]).material
+    assert material.mobility_law == "exponential" and material.mobility_exponent == pytest.approx(6.2)
+    assert material.surface_permeance == pytest.approx(4.92e-5)
+    # its chi reproduces the measured J_eq = 2.71 within the observation's sigma (0.1): the fit gave 2.717
+    assert equilibrium_swelling(material, "free") == pytest.approx(2.717, abs=0.005)
