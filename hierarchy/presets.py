@@ -65,7 +65,8 @@ MATERIAL_PRESETS: dict[str, dict] = {
             "As pdms33-hexane, with the exponential mobility D exp(beta phi) and a flux-limited surface "
             "calibrated by `dropswell calibrate` to the paper's measurements (docs/data/phadnis2018.toml: "
             "J_eq, first-droplet absorption times, both stretches, the ATR-FTIR D; docs/parts/what-explains.md): "
-            "every observation within 2 sigma (chi-square 2.1, 2 dof), fitted with fv2d at resolution 0.5. "
+            "every observation within 2 sigma (chi-square 2.1, 2 dof), fitted with fv2d at resolution 0.5 "
+            "(2.05 at the default resolution). "
             "D and chi are well determined (95 %: 2.9-7.4e-9 m^2/s, 0.64-0.68); beta and k_s only together "
             "(correlation -0.995; each alone spans most of its range)."
         ),
