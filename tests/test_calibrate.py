@@ -236,3 +236,18 @@ def test_fitted_preset_loads_with_the_calibrated_form():
     assert material.surface_permeance == pytest.approx(4.92e-5)
     # its chi reproduces the measured J_eq = 2.71 within the observation's sigma (0.1): the fit gave 2.717
     assert equilibrium_swelling(material, "free") == pytest.approx(2.717, abs=0.005)
+
+
+def test_report_section_and_fitted_preset_agree_with_the_generated_study():
+    from dropswell.calibrate_explain import report_section
+
+    study = json.loads((ROOT / "docs" / "data" / "what-explains.json").read_text())
+    lines = report_section()
+    assert lines[0] == "## What explains the measurements"
+    assert sum(line.startswith(f"| {r['form']} |") for r in study for line in lines) == len(study)
+    both = next(r for r in study if r["form"] == "both")
+    assert both["verdict"]["explains"] and all(abs(o["residual"]) <= 2 for o in both["observations"])
+    material = load_case("seed-disc", ["material.preset=pdms33-hexane-fitted"]).material.to_dict()
+    for name, entry in both["parameters"].items():
+        # the preset quotes the study's best values to 3 significant digits
+        assert material[name.split(".", 1)[1]] == pytest.approx(entry["value"], rel=2e-3), name
