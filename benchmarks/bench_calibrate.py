@@ -29,7 +29,7 @@ def run(out: Path) -> tuple[float, dict]:
     started = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "dropswell.cli", "calibrate", str(ROOT / "docs/data/phadnis2018.toml"),
                            "--vary", VARY, "--workers", "2", "--out", str(out), "--json"],
-                          capture_output=True, text=True, cwd=ROOT)
+                          capture_output=True, text=True, cwd=ROOT, check=False)
     elapsed = time.perf_counter() - started
     if proc.returncode not in (0,):
         raise SystemExit(proc.stderr[-2000:])

@@ -120,7 +120,7 @@ def coverage(setup: str, draws: int = 30, workers: int = 2) -> dict:
         rows = [r[name] for r in results]
         log = name not in ("material.chi", "material.mobility_exponent")
 
-        def width(ci):
+        def width(ci, log=log):
             return math.log(ci[1] / ci[0]) if log else ci[1] - ci[0]
 
         summary["truth"][name] = {

@@ -273,7 +273,7 @@ def predict_held_out(fitted: dict, held: Forward) -> list[dict]:
     95 % interval, checked by re-running at the two ends of the interval (the parameter
     vectors x* +- 1.96 C g / sqrt(g C g), where the linear prediction is at its ends)."""
     x, cov = fitted["_x"], fitted["_cov"]
-    h, _, hi = _steps(held, x)
+    h, _, _ = _steps(held, x)
     shifted = []
     for i in range(x.size):
         y = x.copy()

@@ -84,8 +84,8 @@ def test_paper_file_parses_with_sources_and_si_values():
 
 def _synthetic(D, chi):
     """Observations of a known material made by the fine level-1 solver (not the forward model)."""
-    from dropswell.calibrate_obs import predict
     from dropswell.calibrate_forward import evaluate as evaluate_point
+    from dropswell.calibrate_obs import predict
     from hierarchy.equilibrium import equilibrium_swelling
 
     truth = [f"material.diffusivity={D!r}", f"material.chi={chi!r}"]

@@ -25,6 +25,7 @@
 
 # %%
 import json
+import shutil
 import textwrap
 from contextlib import redirect_stdout
 from io import StringIO
@@ -34,7 +35,6 @@ from dropswell.calibrate_forward import evaluate
 from dropswell.calibrate_obs import load_observations, predict
 from dropswell.cli import main
 from hierarchy.case import load_case
-from hierarchy.equilibrium import equilibrium_swelling
 
 TRUTH = {"material.diffusivity": 3.0e-9, "material.chi": 0.62}
 FINE = ["numerics.resolution=4", "numerics.time_tolerance=1e-6"]
@@ -126,8 +126,6 @@ for name, p in result["parameters"].items():
     assert p["ci95"][0] < TRUTH[name] < p["ci95"][1]
     assert p["ci95_profile"][0] < TRUTH[name] < p["ci95_profile"][1]
 assert result["chi_square"] < 1.0  # noise-free data: only the mesh difference remains
-
-import shutil  # noqa: E402
 
 for figure in ("calibrate_fit.png", "calibrate_profiles.png"):
     shutil.copy(Path("calibrate-out") / figure, figure)

@@ -33,13 +33,12 @@ def execute(args) -> dict:
     import sys
     from pathlib import Path
 
-    from hierarchy.errors import InputError
-
     from dropswell import calibrate, calibrate_figures
     from dropswell.calibrate_forward import Forward, parse_fix, parse_vary
     from dropswell.calibrate_obs import load_observations
     from dropswell.safe_io import OutputPathError, write_json
     from dropswell.sweep import Store, default_workers
+    from hierarchy.errors import InputError
 
     observations = load_observations(args.observations)
     parameters = parse_vary(args.vary)
