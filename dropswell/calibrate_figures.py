@@ -28,7 +28,7 @@ def plot(result: dict, out_dir: Path | str) -> list[Path]:
         ax.plot([row["residual"]], [k], "D" if held else "x", color="tab:red" if held else "tab:blue", ms=8)
     ax.axvspan(-2, 2, color="0.92", zorder=0)
     ax.set_yticks(range(len(rows)), [("held out: " if r.get("held") else "") + r["name"] for r in rows], fontsize=8)
-    ax.set_xlabel("(model - measured) / sigma   (bar: the measurement's +-1 sigma; grey: +-2 sigma)")
+    ax.set_xlabel("(model - measured) / sigma  (bar: +-1 sigma, grey: +-2 sigma)")
     ax.set_title(f"status {result['status']}, chi-square {result['chi_square']:.3g} ({result['dof']} dof)", fontsize=9)
     path = out_dir / "calibrate_fit.png"
     with atomic_path(path) as tmp:
@@ -46,8 +46,14 @@ def plot(result: dict, out_dir: Path | str) -> list[Path]:
             ax.axvline(entry["value"], color="0.5", lw=0.8)
             for end in entry["ci95"]:
                 ax.axvline(end, color="tab:green", lw=0.8, ls="--")
-            if entry["scale"] == "log":
-                ax.set_xscale("log")
+            values = np.asarray(curve["values"], float)
+            if entry["scale"] == "log" and values.min() > 0 and values.max() / values.min() > 10:
+                ax.set_xscale("log")  # only a wide (e.g. undetermined) profile needs decades
+            else:
+                from matplotlib.ticker import MaxNLocator
+
+                ax.xaxis.set_major_locator(MaxNLocator(4))
+                ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))
             ax.set_ylim(0, max(6.0, min(20.0, np.nanmax(curve["delta_chi_square"]) * 1.05)))
             ax.set_xlabel(name)
             ax.set_ylabel("chi-square - minimum")
