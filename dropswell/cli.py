@@ -37,6 +37,7 @@ COMMANDS = (
     "fit-diffusivity",
     "profile",
     "compare",
+    "calibrate",
 )
 
 

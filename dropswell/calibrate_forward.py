@@ -1,0 +1,267 @@
+"""Parameters and forward runs of ``dropswell calibrate``.
+
+A :class:`Parameter` is a material key with bounds; positive scale parameters
+(D, G, k_s) are fitted in ln, the others linearly. :class:`Forward` turns
+parameter vectors into every observation's model values: each (case, model)
+is run once (``dropswell.runner.simulate``, a batch in forked processes on the
+cores) and kept in a sweep store (``dropswell.sweep.Store``) under the runner's
+content hash, so a re-run, a profile or a hold-out reuses every run it has seen.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hierarchy.case import load_case
+from hierarchy.errors import InputError
+
+from .calibrate_obs import RUN_MODELS, Observation, predict
+
+# key -> (default lower, default upper, fitted in ln?)
+PARAMETERS = {
+    "material.diffusivity": (1e-11, 1e-6, True),
+    "material.shear_modulus": (1e3, 1e7, True),
+    "material.surface_permeance": (1e-9, 1e-2, True),
+    "material.chi": (0.0, 1.5, False),
+    "material.mobility_exponent": (0.0, 20.0, False),
+}
+UNITS = {"material.diffusivity": "m^2/s", "material.shear_modulus": "Pa", "material.surface_permeance": "m/s",
+         "material.chi": "", "material.mobility_exponent": ""}
+_WARM: set[str] = set()  # models already run in this process
+FAILED_RESIDUAL = 30.0  # normalised residual charged for a failed run (bounded, so the optimiser steps back)
+
+
+@dataclass
+class Parameter:
+    name: str
+    lower: float
+    upper: float
+    log: bool
+
+    def to_internal(self, value: float) -> float:
+        return math.log(value) if self.log else value
+
+    def to_value(self, x: float) -> float:
+        return math.exp(x) if self.log else x
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        return self.to_internal(self.lower), self.to_internal(self.upper)
+
+
+def _si(name: str, text: str, field_name: str) -> float:
+    from hierarchy.case import _MATERIAL_FIELDS
+    from hierarchy.units import parse_quantity
+
+    return parse_quantity(text.strip(), _MATERIAL_FIELDS[name.split(".", 1)[1]], field_name)
+
+
+def parse_vary(text: str) -> list[Parameter]:
+    """``NAME[=lo:hi],...`` -> parameters (bounds in SI or with units)."""
+    parameters = []
+    for item in [s for s in (text or "").split(",") if s.strip()]:
+        name, _, bounds = item.partition("=")
+        name = name.strip()
+        if name not in PARAMETERS:
+            raise InputError("--vary", name, "one of: " + ", ".join(PARAMETERS))
+        lower, upper, log = PARAMETERS[name]
+        if bounds:
+            lo_text, sep, hi_text = bounds.partition(":")
+            if not sep:
+                raise InputError(f"--vary {name}", bounds, "bounds as lo:hi")
+            lower, upper = _si(name, lo_text, f"--vary {name}"), _si(name, hi_text, f"--vary {name}")
+        if not lower < upper or (log and not lower > 0):
+            raise InputError(f"--vary {name}", bounds, "lo < hi (and lo > 0 for " + name + ")")
+        if any(p.name == name for p in parameters):
+            raise InputError("--vary", name, "each parameter once")
+        parameters.append(Parameter(name, lower, upper, log))
+    if not parameters:
+        raise InputError("--vary", text, "at least one NAME[=lo:hi]")
+    return parameters
+
+
+def parse_fix(text: str) -> list[str]:
+    """``NAME=VALUE,...`` -> ``--set`` overrides applied to every observation's case."""
+    overrides = []
+    for item in [s for s in (text or "").split(",") if s.strip()]:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip().startswith("material."):
+            raise InputError("--fix", item, "material.KEY=VALUE")
+        overrides.append(f"{name.strip()}={value.strip()}")
+    return overrides
+
+
+def start_values(parameters, case) -> np.ndarray:
+    """The first observation's material values, moved inside the bounds."""
+    x = []
+    for p in parameters:
+        value = float(case.material.to_dict().get(p.name.split(".", 1)[1], math.nan))
+        if not math.isfinite(value) or not p.lower <= value <= p.upper:
+            value = math.sqrt(p.lower * p.upper) if p.log else 0.5 * (p.lower + p.upper)
+        x.append(p.to_internal(value))
+    return np.array(x)
+
+
+class Forward:
+    """Observations' model values for parameter vectors (internal coordinates)."""
+
+    def __init__(self, observations: list[Observation], parameters: list[Parameter], fixed=(), store=None,
+                 workers: int = 1):
+        self.observations = observations
+        self.parameters = parameters
+        self.fixed = list(fixed)
+        self.store = store
+        self.workers = workers
+        self.records: dict[str, dict] = {}
+        self._base = None
+        self.computed = 0
+        self.reused = 0
+        self.failed_runs: set[str] = set()
+
+    def cases(self, x) -> list:
+        """Each observation's case at parameters ``x``: its file case (parsed once) with the
+        material's fields replaced (the Material validates itself; parsing units again for every
+        vector cost more than a level-1 run)."""
+        import dataclasses
+
+        if self._base is None:
+            self._base = [load_case(o.case_source, list(o.overrides) + self.fixed) for o in self.observations]
+        changes = {p.name.split(".", 1)[1]: float(p.to_value(v)) for p, v in zip(self.parameters, x)}
+        if "mobility_exponent" in changes:
+            changes["mobility_law"] = "exponential"
+        try:
+            return [dataclasses.replace(c, material=dataclasses.replace(c.material, **changes)) for c in self._base]
+        except (ValueError, TypeError) as error:
+            raise InputError("--vary", changes, f"values the material accepts ({error})") from None
+
+    def _run(self, wanted) -> None:
+        """Compute (in parallel) the (case, model) runs not yet in memory or the store."""
+        tasks = {}
+        for case, model in wanted:
+            key = run_key(case, model)
+            if key in self.records or key in tasks:
+                continue
+            if self.store is not None:
+                record = self.store.load(key)
+                if record is not None and record.get("status") in self.store.FINAL:
+                    self.records[key] = record
+                    self.reused += 1
+                    continue
+            tasks[key] = (case, model)
+        if not tasks:
+            return
+        items = list(tasks.items())
+        # one run of each model in this process first: forked workers then inherit the compiled
+        # kernels instead of each loading the numba cache again (seconds per batch)
+        first = {}
+        for key, (case, model) in items:
+            if model not in _WARM and model not in first.values():
+                first[key] = model
+        for key in first:
+            self._keep(key, evaluate(*tasks[key]))
+            _WARM.add(tasks[key][1])
+        rest = [(key, task) for key, task in items if key not in first]
+        if self.workers > 1 and len(rest) > 1:
+            for key, record in zip([k for k, _ in rest], _in_pool([t for _, t in rest], self.workers)):
+                self._keep(key, record)
+        else:
+            for key, (case, model) in rest:
+                self._keep(key, evaluate(case, model))
+        self.computed += len(tasks)
+
+    def _keep(self, key, record):
+        self.records[key] = record
+        if self.store is not None:
+            self.store.save(key, record)
+
+    def values(self, xs) -> list[list[np.ndarray]]:
+        """For each parameter vector: each observation's model value (SI arrays)."""
+        all_cases = [self.cases(x) for x in xs]
+        self._run([(c, o.model) for cases in all_cases for c, o in zip(cases, self.observations)
+                   if o.model in RUN_MODELS and o.quantity != "J_eq_free"])
+        out = []
+        for x, cases in zip(xs, all_cases):
+            row = []
+            for case, obs in zip(cases, self.observations):
+                if obs.model == "prior":
+                    row.append(np.array([_material_value(case, obs.quantity)]))
+                    continue
+                record = None
+                if obs.model in RUN_MODELS and obs.quantity != "J_eq_free":
+                    key = run_key(case, obs.model)
+                    record = self.records.get(key)
+                    if record is None or record.get("status") != "ok":
+                        self.failed_runs.add(f"{obs.name}: {(record or {}).get('error', 'no record')}")
+                row.append(predict(obs, case, record))
+            out.append(row)
+        return out
+
+    def residuals(self, xs) -> list[np.ndarray]:
+        """Normalised residuals (model - value) / sigma, failed runs charged FAILED_RESIDUAL."""
+        result = []
+        for row in self.values(xs):
+            r = np.concatenate([(m - o.value) / o.sigma for m, o in zip(row, self.observations)])
+            result.append(np.where(np.isfinite(r), r, FAILED_RESIDUAL))
+        return result
+
+
+def run_key(case, model: str) -> str:
+    """The store key of a forward run: the runner's content hash of the case and the model
+    version, under its own prefix (these records are lighter than a sweep point's)."""
+    from .runner import case_hash
+
+    return "calibrate-" + case_hash(case, model)
+
+
+def evaluate(case, model: str) -> dict:
+    """One forward run -> a JSON-ready record like a sweep point's (status, summary, series),
+    without the level-0 part of the summary: its similarity solution costs seconds per new
+    material, and no observation needs it. Model failures are recorded, not raised."""
+    import time
+
+    from hierarchy.errors import SolverError
+
+    from .runner import build_summary, simulate
+    from .sweep import _flatten, _series
+
+    started = time.perf_counter()
+    record = {"model": model, "status": "ok", "error": ""}
+    no_level0 = {"temporal_regime": "", "geometric_case": "", "timescales": {}, "quantized_final_J": math.nan}
+    try:
+        result = simulate(case, model)
+    except SolverError as error:
+        record.update(status="solver_error", error=str(error))
+    except InputError as error:
+        record.update(status="input_error", error=str(error))
+    else:
+        record["summary"] = _flatten(build_summary(result, no_level0))
+        record.update(_series(result))
+    record["elapsed_s"] = time.perf_counter() - started
+    return record
+
+
+def _evaluate_task(task):
+    return evaluate(*task)
+
+
+def _in_pool(tasks, workers: int) -> list[dict]:
+    """``evaluate`` over ``tasks`` in forked worker processes (Linux; the platform default elsewhere)."""
+    import concurrent.futures
+    import multiprocessing
+    import os
+    import sys
+
+    from .sweep import _exit_with_parent
+
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods and sys.platform.startswith("linux") else None)
+    with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context,
+                                                initializer=_exit_with_parent, initargs=(os.getpid(),)) as pool:
+        return list(pool.map(_evaluate_task, tasks))
+
+
+def _material_value(case, key: str) -> float:
+    return float(case.material.to_dict()[key.split(".", 1)[1]])
