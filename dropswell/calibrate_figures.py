@@ -11,14 +11,13 @@ from .safe_io import atomic_path
 
 
 def plot(result: dict, out_dir: Path | str) -> list[Path]:
-    from .figures import _pyplot
+    from .plot import subplots
 
-    plt = _pyplot()
     out_dir = Path(out_dir)
     written = []
     rows = result["observations"] + [dict(r, fitted=r["predicted"], residual=r["normalised_error"], held=True)
                                      for r in result.get("hold_out", [])]
-    fig, ax = plt.subplots(figsize=(7, 0.45 * len(rows) + 1.6), constrained_layout=True)
+    fig, ax = subplots(figsize=(7, 0.45 * len(rows) + 1.6), constrained_layout=True)
     for k, row in enumerate(rows):
         held = row.get("held", False)
         if isinstance(row["value"], list):  # a curve: its RMS residual
@@ -33,11 +32,10 @@ def plot(result: dict, out_dir: Path | str) -> list[Path]:
     path = out_dir / "calibrate_fit.png"
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
     written.append(path)
     profiles = result.get("profiles") or {}
     if profiles:
-        fig, axes = plt.subplots(1, len(profiles), figsize=(3.6 * len(profiles), 3.2), constrained_layout=True,
+        fig, axes = subplots(1, len(profiles), figsize=(3.6 * len(profiles), 3.2), constrained_layout=True,
                                  squeeze=False)
         for ax, (name, curve) in zip(axes[0], profiles.items()):
             entry = result["parameters"][name]
@@ -61,6 +59,5 @@ def plot(result: dict, out_dir: Path | str) -> list[Path]:
         path = out_dir / "calibrate_profiles.png"
         with atomic_path(path) as tmp:
             fig.savefig(tmp, dpi=110, format="png")
-        plt.close(fig)
         written.append(path)
     return written
