@@ -16,8 +16,9 @@ before each next arrival (and at the train end), and their quantum.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
+
+import numpy as np
 
 # "nearly uniform": spread below this fraction of one droplet's quantum
 UNIFORM_FRACTION = 0.1
@@ -39,24 +40,26 @@ def simulated_regime(arrivals: Sequence[float], train_end: float, emptied_at: Se
     emptied; ``spreads_before_next[k]``: ``max J - min J`` just before droplet
     ``k + 1`` lands (the last entry: at the train end), NaN where unknown.
     """
-    arrivals = [float(t) for t in arrivals]
-    bounds = arrivals[1:] + [float(train_end)]
-    if len(spreads_before_next) != len(bounds):
-        raise ValueError(f"{len(spreads_before_next)} spreads for {len(bounds)} intervals between arrivals")
-    emptied_at = [float(t) for t in emptied_at]
-    absorbed = [any(t_k < t <= t_next for t in emptied_at) for t_k, t_next in zip(arrivals, bounds)]
-    relative = [float(s) / quantum for s in spreads_before_next]
-    if not any(t < train_end for t in emptied_at):
+    arrivals = np.asarray(arrivals, dtype=float)
+    bounds = np.append(arrivals[1:], float(train_end))
+    if len(spreads_before_next) != bounds.size:
+        raise ValueError(f"{len(spreads_before_next)} spreads for {bounds.size} intervals between arrivals")
+    emptied_at = np.sort(np.asarray(emptied_at, dtype=float))
+    # absorbed before the next: an emptying instant in (t_k, t_next] (sorted search: 1e5 droplets in ms)
+    absorbed = (np.searchsorted(emptied_at, bounds, side="right")
+                - np.searchsorted(emptied_at, arrivals, side="right")) > 0
+    relative = np.asarray(spreads_before_next, dtype=float) / quantum
+    if not np.any(emptied_at < train_end):
         regime = "flooding"
-    elif all(absorbed) and all(s <= uniform_fraction for s in relative):  # NaN compares False: not uniform
+    elif np.all(absorbed) and np.all(relative <= uniform_fraction):  # NaN compares False: not uniform
         regime = "quantized"
     else:
         regime = "matched"
-    finite = [s for s in relative if not math.isnan(s)]
+    finite = relative[~np.isnan(relative)]
     return regime, {
-        "droplets_absorbed_before_next": int(sum(absorbed)),
-        "droplets": len(arrivals),
-        "max_spread_before_next_over_quantum": max(finite) if finite else float("nan"),
+        "droplets_absorbed_before_next": int(np.count_nonzero(absorbed)),
+        "droplets": int(arrivals.size),
+        "max_spread_before_next_over_quantum": float(finite.max()) if finite.size else float("nan"),
         "uniform_fraction": uniform_fraction,
         "quantum_J": quantum,
     }

@@ -362,17 +362,26 @@ def simulated_regime(case: Case, solution: ColumnSolution) -> tuple[str, dict]:
         dispensed = train.droplet_volume * np.searchsorted(np.asarray(arrivals), times, side="right")
         reported = dispensed - area * solution.displacement
         empty_times = times[reported <= 0.0]
-    spreads = []
-    for t_next in arrivals[1:] + [train_end]:
-        before = np.nonzero(np.isclose(times, t_next, rtol=0, atol=1e-12 * max(t_next, 1.0))
-                            & ((flags & (kernels.FLAG_BEFORE_ARRIVAL | kernels.FLAG_OUTPUT | kernels.FLAG_STEP
-                                         | kernels.FLAG_EMPTIED)) != 0))[0]
-        if before.size:
-            row = solution.history[before[0]]
-            spreads.append(float(row[kernels.COL_JMAX] - row[kernels.COL_JMIN]))
-        else:
-            spreads.append(float("nan"))
+    candidates = np.nonzero((flags & (kernels.FLAG_BEFORE_ARRIVAL | kernels.FLAG_OUTPUT | kernels.FLAG_STEP
+                                      | kernels.FLAG_EMPTIED)) != 0)[0]
+    spreads = _spreads_at(times, solution.history, candidates, np.asarray(arrivals[1:] + [train_end], dtype=float))
     return regime_rule(arrivals, train_end, empty_times, spreads, quantum)
+
+
+def _spreads_at(times, history, candidates, instants) -> np.ndarray:
+    """``max J - min J`` of the first candidate row at each instant (within
+    1e-12 relative; NaN where there is none). The history's times never decrease,
+    so a sorted search finds the rows (a train of 1e5 droplets in milliseconds)."""
+    cand_t = times[candidates]
+    tol = 1e-12 * np.maximum(instants, 1.0)
+    first = np.searchsorted(cand_t, instants - tol, side="left")
+    inside = first < cand_t.size
+    found = np.zeros(instants.size, dtype=bool)
+    found[inside] = np.abs(cand_t[first[inside]] - instants[inside]) <= tol[inside]
+    spreads = np.full(instants.size, np.nan)
+    rows = history[candidates[first[found]]]
+    spreads[found] = rows[:, kernels.COL_JMAX] - rows[:, kernels.COL_JMIN]
+    return spreads
 
 
 def _surface_parts(case: Case, u: float):

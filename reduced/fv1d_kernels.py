@@ -320,7 +320,7 @@ def _record_step(args, t, q, wet, inflow, flag):
     return _record(hist, counters, t, _content(J, h, J0), q, wet, inflow, J, flag)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # nogil: the progress heartbeat (dropswell.progress) speaks during a long run
 def run_column(J, h, dist, c, J0, J_wet, mode, arrivals, droplet_height, contact_end,
                output_times, t_end, ramp, tol_abs, dt_first, dt_max, fixed_dt, max_steps,
                growth_max, hist, profiles, counters, state):

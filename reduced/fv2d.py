@@ -460,10 +460,14 @@ def simulated_regime(case: Case, solution: Solution) -> tuple[str, dict]:
     else:
         dispensed = train.droplet_volume * np.searchsorted(np.asarray(arrivals), times, side="right")
         empty_times = times[(dispensed - hist[:, kernels.COL_V]) <= 0.0]
-    spreads = []
-    for t_next in arrivals[1:] + [train_end]:
-        at = np.nonzero(np.isclose(times, t_next, rtol=0, atol=1e-12 * max(t_next, 1.0)))[0]
-        spreads.append(float(hist[at[0], kernels.COL_JMAX] - hist[at[0], kernels.COL_JMIN]) if at.size else float("nan"))
+    instants = np.asarray(arrivals[1:] + [train_end], dtype=float)
+    tol = 1e-12 * np.maximum(instants, 1.0)
+    first = np.searchsorted(times, instants - tol, side="left")  # the history's times never decrease
+    inside = first < times.size
+    found = np.zeros(instants.size, dtype=bool)
+    found[inside] = np.abs(times[first[inside]] - instants[inside]) <= tol[inside]
+    spreads = np.full(instants.size, np.nan)
+    spreads[found] = hist[first[found], kernels.COL_JMAX] - hist[first[found], kernels.COL_JMIN]
     return regime_rule(arrivals, train_end, empty_times, spreads, quantum)
 
 

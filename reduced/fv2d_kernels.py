@@ -759,7 +759,7 @@ def _record_step(args, t, q, wet, inflow, flag):
     return _record(hist, counters, t, q, wet, inflow, J, V, J0, u, flag)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # nogil: the progress heartbeat (dropswell.progress) speaks during a segment
 def run_segment(J, t_stop, V, c, J0, kmap, rf, W, side_free, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw,
                 mode, arrivals, droplet_volume, contact_end, t_end, ramp, tol_abs, dt_first, dt_max, fixed_dt,
                 max_steps, growth_max, closure, Jwet, Jstart, hist, counters, state, implicit):

@@ -36,3 +36,21 @@ def test_a_pipe_gets_lines_and_a_terminal_a_bar():
     update, close = progress_display("z", 1.0, Pipe(), interval_s=10.0)
     assert callable(update)
     close()
+
+
+def test_heartbeat_speaks_while_a_compiled_level1_run_holds_the_cpu():
+    """The level-1 kernel releases the GIL (nogil), so the heartbeat prints while
+    one long compiled call runs (a 40000-droplet train: about a second of kernel)."""
+    from hierarchy.case import load_case
+    from reduced import fv1d
+
+    case = load_case("seed-disc", ["train.contact=puddle", "train.count=40000", "train.period=2 s"])
+    fv1d.simulate(load_case("seed-disc", ["train.count=2"]))  # compile (or load the cache) outside the timing
+    stream = io.StringIO()
+    started = time.perf_counter()
+    with ProgressLines("run", case.run.duration, stream, interval_s=0.05):
+        fv1d.simulate(case)
+    elapsed = time.perf_counter() - started
+    lines = [line for line in stream.getvalue().splitlines() if "(still running)" in line]
+    # at least half of the intervals the run lasted got their line
+    assert len(lines) >= max(1, int(0.5 * elapsed / 0.05) - 2), (elapsed, len(lines))
