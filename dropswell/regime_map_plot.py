@@ -155,9 +155,9 @@ def _cap_note(ax, base: dict, thresholds, x_hi: float, y_hi: float) -> None:
     limit = float(cap_footprint_limit(float(material["diffusivity"]), t_train))
     footprint = min(5e-3, float(base["sample"]["radius"]))
     verdict = "caps expected" if footprint < limit else "no caps on this map"
-    ax.text(math.sqrt(thresholds.wide_ratio * x_hi), math.sqrt(thresholds.thick_ratio * y_hi),
+    ax.text(math.sqrt(thresholds.wide_ratio * x_hi), thresholds.thick_ratio * 1.08,
             f"caps need footprint < {CAP_FOOTPRINT_RATIO:.2g} sqrt(D t_train) = {limit * 1e3:.2g} mm;\nhere {footprint * 1e3:.2g} mm: "
-            f"{verdict}\n(level-3 gallery: docs/parts/shapes.md)", ha="center", va="center", fontsize=7,
+            f"{verdict}\n(level-3 gallery: docs/parts/shapes.md)", ha="center", va="bottom", fontsize=7,
             color="#5a3d00", zorder=6, bbox={"facecolor": "#fff8e0", "alpha": 0.85, "edgecolor": "#c8a040", "pad": 2})
 
 
