@@ -52,9 +52,6 @@ import numpy as np
 
 from hierarchy.errors import InputError
 
-LEVEL2_VALIDITY_PLACEHOLDER = (
-    "Level-2 validity against level 3 (cross-model table, docs/validation.md): [statement pending]"
-)
 # bumped when the map's own rules change (refinement, block layout, stored variables)
 MAP_VERSION = 2
 REFINEMENT_RULE = ("quadtree: split every cell whose four corner runs disagree in simulated shape class "
@@ -252,25 +249,21 @@ def _level2_status(model: str) -> tuple[bool, str]:
         return False, str(error)
     except ImportError as error:
         return False, f"model {model} cannot be imported ({error})"
-    if not hasattr(module, "simulate"):
-        return False, f"model {model} is not implemented yet"
+    del module  # importable and with simulate(): model_module checked it
     return True, ""
 
 
 def validity_statement(model: str) -> str:
-    """Level-2 validity statement: ``reduced.fv2d.VALIDITY`` when the model provides one."""
+    """What the shapes of the geometric map are worth: level 2's measured validity
+    against level 3 (``reduced.fv2d.VALIDITY``), or the FE as the reference."""
     if model == "fv2d":
-        try:
-            from reduced import fv2d
+        from reduced import fv2d
 
-            text = getattr(fv2d, "VALIDITY", None)
-            if isinstance(text, str) and text.strip():
-                return text.strip()
-        except ImportError:
-            pass
+        return fv2d.VALIDITY.strip()
     if model == "fe":
         return "Level 3 (large-deformation FE) is the hierarchy's reference model."
-    return LEVEL2_VALIDITY_PLACEHOLDER
+    return (f"{model}: no measured validity against level 3 for the shapes of this map "
+            "(docs/parts/cross-model-table.md compares fv2d and fv1d with the FE)")
 
 
 def _content_hash(payload: dict) -> str:

@@ -49,7 +49,7 @@ def model_module(name: str):
             raise InputError("--model", name, f"an available model (module {MODELS[name]} is not installed)") from None
         raise
     if not hasattr(module, "simulate"):
-        raise InputError("--model", name, "an available model (this one is not implemented yet)")
+        raise InputError("--model", name, f"a model module with simulate(case, options) ({MODELS[name]} has none)")
     return module
 
 
