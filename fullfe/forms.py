@@ -284,6 +284,22 @@ class Discretisation:
         return K[: self.n_u, : self.n_u]
 
 
+def _facet_mapping(mesh):
+    """The mesh's isoparametric mapping with an inverse solved to 1e-9 in
+    reference coordinates instead of scikit-fem's 1e-12: on the thin elements
+    under a wet top (heights ~1e-5 of the coordinates: seed-cylinder with the
+    0.029 s ramp) the round-off of ``x - F(X)`` divided by the element size
+    exceeds 1e-12 and the exact first iterate (the elements are rectangles) is
+    never accepted. 1e-9 of an element is far below every other error."""
+    from skfem.mapping import MappingIsoparametric
+
+    class _Mapping(MappingIsoparametric):
+        def invF(self, x, tind=None, newton_max_iters=50, newton_tol=1e-9):
+            return super().invF(x, tind=tind, newton_max_iters=newton_max_iters, newton_tol=newton_tol)
+
+    return _Mapping(mesh, mesh.elem(), mesh.bndelem)
+
+
 class WetSurface:
     """The flux-limited wetted surface: a Robin term on the solvent rows.
 
@@ -306,8 +322,11 @@ class WetSurface:
         mesh = disc.section.mesh
         self.disc = disc
         self.biot = float(biot)
-        self.ubasis = FacetBasis(mesh, ElementVector(ElementQuad2()), facets=facets, intorder=INTORDER)
-        self.mbasis = FacetBasis(mesh, ElementQuad1(), facets=facets, quadrature=self.ubasis.quadrature)
+        mapping = _facet_mapping(mesh)
+        self.ubasis = FacetBasis(mesh, ElementVector(ElementQuad2()), mapping=mapping, facets=facets,
+                                 intorder=INTORDER)
+        self.mbasis = FacetBasis(mesh, ElementQuad1(), mapping=mapping, facets=facets,
+                                 quadrature=self.ubasis.quadrature)
         r_q = self.ubasis.global_coordinates().value[0]  # (nf, nq), > 0 on every wettable facet
         self.weight = 2.0 * np.pi * r_q * self.ubasis.dx
         normal = self.ubasis.normals.value  # (2, nf, nq), outward
