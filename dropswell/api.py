@@ -15,21 +15,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from hierarchy.case import Case, apply_overrides, build_case, raw_case
+from hierarchy.case import Case, apply_overrides, build_case, raw_case, toml_value
 from hierarchy.results import RunOptions, RunResult, RunState
 
 from .runner import DEFAULT_MODEL
-
-
-def _toml_text(value) -> str:
-    """A value as ``--set`` parses it (TOML syntax: strings quoted)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_text(v) for v in value) + "]"
-    return repr(value) if isinstance(value, float) else str(value)
 
 
 def load_case(source: str = "seed-disc", *, material: str | None = None, overrides=(), **changes) -> Case:
@@ -57,9 +46,9 @@ def load_case(source: str = "seed-disc", *, material: str | None = None, overrid
     raw, name = raw_case(source)
     texts = []
     if material is not None:
-        texts.append(f"material.preset={_toml_text(material)}")
+        texts.append(f"material.preset={toml_value(material)}")
     texts.extend(overrides)
-    texts.extend(f"{key}={_toml_text(value)}" for key, value in changes.items())
+    texts.extend(f"{key}={toml_value(value)}" for key, value in changes.items())
     if material is not None:
         # a material preset replaces the whole material table of the case
         raw = dict(raw)

@@ -29,6 +29,7 @@ does not fit in the run (an explicit ``run.duration``) is reported by
 from __future__ import annotations
 
 import copy
+import json
 import dataclasses
 import math
 import tomllib
@@ -663,6 +664,22 @@ _FIELD_TYPES.update({
 # ---------------------------------------------------------------------------
 # files, presets, overrides
 # ---------------------------------------------------------------------------
+def toml_value(value) -> str:
+    """A Python value as TOML text, so that :func:`parse_override` gives it back
+    unchanged (the inverse used by sweeps and the Python API to build ``--set``)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)  # shortest round-trip form
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(item) for item in value) + "]"
+    raise InputError("value", repr(value), "numbers, strings or lists of them")
+
+
 def parse_override(text: str) -> tuple[list[str], object]:
     """``"section.key=value"`` -> (``["section", "key"]``, value parsed like TOML,
     or the bare string when it is not a TOML value, e.g. ``2 mm``)."""

@@ -42,7 +42,7 @@ def examples(n):
 # ---------------------------------------------------------------------------
 def toml_value(value) -> str:
     """As the sweep module writes overrides, plus nan/inf and inline tables."""
-    from dropswell.sweep import _toml_value
+    from hierarchy.case import toml_value
 
     if isinstance(value, float) and not math.isfinite(value):
         return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
@@ -50,7 +50,7 @@ def toml_value(value) -> str:
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
     if isinstance(value, dict):
         return "{" + ", ".join(f"{json.dumps(str(k))} = {toml_value(v)}" for k, v in value.items()) + "}"
-    return _toml_value(value)
+    return toml_value(value)
 
 
 def toml_text(raw: dict) -> str:

@@ -68,7 +68,6 @@ from .spec import (  # noqa: F401 (the package's namespace)
     _range_axis,
     _resolve,
     _resolved_value,
-    _toml_value,
     load_sweep,
     make_sweep,
     parse_sweep,

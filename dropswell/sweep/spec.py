@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hierarchy.case import TABLES, Case, apply_overrides, build_case, raw_case
+from hierarchy.case import TABLES, Case, apply_overrides, build_case, raw_case, toml_value
 from hierarchy.errors import InputError
 from hierarchy.results import SERIES as RESULT_SERIES
 
@@ -97,23 +97,8 @@ class Sweep:
         }
 
 
-def _toml_value(value) -> str:
-    """A Python value as TOML text, so that ``parse_override`` gives it back unchanged."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)  # shortest round-trip form
-    if isinstance(value, str):
-        return json.dumps(value)  # a TOML basic string
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(item) for item in value) + "]"
-    raise InputError("sweep", repr(value), "values that are numbers, strings or lists of them")
-
-
 def _override_text(key: str, value) -> str:
-    return f"{key}={_toml_value(value)}"
+    return f"{key}={toml_value(value)}"
 
 
 def _resolve(base_raw: dict, overrides, name: str) -> Case:
