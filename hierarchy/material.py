@@ -26,6 +26,14 @@ REFERENCE_SWELLING_RANGE = (1.0, 1.5)
 MOBILITY_LAWS = ("hong", "exponential")
 
 
+
+# The order of ``Material.constants()`` (the compiled kernels' material array),
+# written once: kernels and wrappers read ``c[C_CHI]``, ``c[C_D]``, ...
+CONSTANT_NAMES = ("chi", "shear_modulus", "RT", "molar_volume", "reference_stretch", "diffusivity")
+CONSTANT_INDEX = {name: k for k, name in enumerate(CONSTANT_NAMES)}
+C_CHI, C_G, C_RT, C_OMEGA, C_L0, C_D = range(len(CONSTANT_NAMES))
+
+
 @dataclass(frozen=True)
 class Material:
     """Elastomer + solvent. All fields SI."""
@@ -121,11 +129,10 @@ class Material:
 
     def constants(self) -> np.ndarray:
         """``[chi, G, RT, Omega, l0, D]`` as a float64 array, the argument order
-        of the constrained-layer functions (what compiled kernels receive)."""
-        return np.array(
-            [self.chi, self.shear_modulus, self.RT, self.molar_volume, self.reference_stretch, self.diffusivity],
-            dtype=np.float64,
-        )
+        of the constrained-layer functions (what compiled kernels receive); read
+        an entry by its name in :data:`CONSTANT_INDEX` (``c[C_D]``), never by a
+        bare number."""
+        return np.array([getattr(self, name) for name in CONSTANT_NAMES], dtype=np.float64)
 
     # ---- bound constitutive functions ---------------------------------------
     def free_chemical_potential(self, J):

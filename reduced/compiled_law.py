@@ -26,6 +26,7 @@ import numba
 import numpy as np
 
 from hierarchy import constitutive as _law
+from hierarchy.material import C_CHI, C_D, C_G, C_L0, C_OMEGA, C_RT  # noqa: F401 (re-exported for the kernels)
 
 # callees before callers
 _ORDER = (
