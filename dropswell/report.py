@@ -9,8 +9,9 @@ report (``dropswell report --out docs``).
 Contents (issue 7): timescales and regimes of both experiments (level 0 and
 simulated); seed-cylinder (case iii) and seed-disc (case v) profiles at the
 paper's times with the band for ``D`` in [2.6e-9, 7.0e-9] m^2/s and the line
-for 6.1e-9, and side views; cases ii–vi after 30 droplets (shapes and max
-displacement against t*); the regime maps; each for both material presets and
+for each material's own D (6.1e-9; fitted 4.68e-9), and side views; cases ii–vi after 30 droplets (shapes and max
+displacement against t*); the regime maps; each for the three material presets
+(published, calibrated, fitted) and
 both contact models; and the table of the paper's quantitative statements next
 to the product's numbers.
 """
@@ -19,28 +20,31 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from hierarchy.case import load_case
 from hierarchy.classify import classify
-from hierarchy.equilibrium import equilibrium_stretch, equilibrium_swelling
+from hierarchy.equilibrium import equilibrium_swelling
 
+from . import report_claims
 from .plot import subplots
+from .report_claims import CASES, PAPER_SHAPES
+from .report_records import MATERIALS, Runs, is_ok, nominal_diffusivity, profile_near, series, summary_value
 
-MATERIALS = {"published": "pdms33-hexane", "calibrated": "pdms33-hexane-calibrated"}
 CONTACTS = ("continuous", "puddle")
-DIFFUSIVITIES = ("2.6e-9 m^2/s", "6.1e-9 m^2/s", "7.0e-9 m^2/s")
-NOMINAL_D = 6.1e-9
+# the band over D of the experiments' profiles (the ATR-FTIR interval); each material's own D is the line
+BAND_DIFFUSIVITIES = (2.6e-9, 7.0e-9)
+
+
+def _diffusivities(material: str, band: bool = False) -> list[str]:
+    """``material.diffusivity`` values of a material's runs: its own D (and the band's ends)."""
+    values = [BAND_DIFFUSIVITIES[0], nominal_diffusivity(material), BAND_DIFFUSIVITIES[1]] if band else [
+        nominal_diffusivity(material)]
+    return [f"{value!r} m^2/s" for value in values]
 EXPERIMENTS = {"seed-cylinder": "iii", "seed-disc": "v"}
-CASES = ("case-ii", "case-iii", "case-iv", "case-v", "case-vi")
-PAPER_SHAPES = {"case-ii": "mushroom", "case-iii": "mushroom", "case-iv": "mesa", "case-v": "mesa", "case-vi": "cap"}
-# growth of the max displacement over the last quarter of the train, relative
-# to its train-end value, below which it counts as saturating (a sqrt(t) growth
-# gives 1 - sqrt(0.75) = 0.134)
-SATURATION_GROWTH = 0.05
 
 
 FE_REPORT_RESOLUTION = 0.5
@@ -78,16 +82,6 @@ class ReportOptions:
         return [f"numerics.resolution={resolution}"] if resolution is not None else []
 
 
-@dataclass
-class Runs:
-    """Records of finished points, looked up by (base, material, contact, D)."""
-
-    records: dict = field(default_factory=dict)
-
-    def get(self, base, material, contact, diffusivity=NOMINAL_D):
-        return self.records.get((base, material, contact, float(diffusivity)))
-
-
 def _combos(options):
     return [(m, c) for m in options.materials for c in options.contacts]
 
@@ -101,21 +95,21 @@ def _sweeps(options: ReportOptions):
         base_set = [f"material.preset={MATERIALS[material]}", f"train.contact={contact}", *options.overrides()]
         for experiment in EXPERIMENTS:
             sweeps.append(((experiment, material, contact), make_sweep(
-                experiment, options.model, {"material.diffusivity": list(DIFFUSIVITIES)}, base_set)))
+                experiment, options.model, {"material.diffusivity": _diffusivities(material, band=True)}, base_set)))
         for case in CASES:
             sweeps.append(((case, material, contact), make_sweep(
-                case, options.model, {"material.diffusivity": [DIFFUSIVITIES[1]]}, base_set)))
+                case, options.model, {"material.diffusivity": _diffusivities(material)}, base_set)))
     # simulated regimes of the experiments with the supply-limited puddle (level 1) and the
     # first droplet on a fresh sample
     for material in options.materials:
         for experiment in EXPERIMENTS:
             base_set = [f"material.preset={MATERIALS[material]}", "train.contact=puddle"]
             sweeps.append(((experiment, material, "puddle-fv1d"), make_sweep(
-                experiment, "fv1d", {"material.diffusivity": [DIFFUSIVITIES[1]]}, base_set)))
+                experiment, "fv1d", {"material.diffusivity": _diffusivities(material)}, base_set)))
         first = [f"material.preset={MATERIALS[material]}", "train.contact=puddle", "train.count=1",
                  "run.duration=60 s", "run.output_times=[]", "numerics.resolution=4"]
         sweeps.append((("first-droplet", material, "puddle-fv1d"), make_sweep(
-            "seed-disc", "fv1d", {"material.diffusivity": [DIFFUSIVITIES[1]]}, first)))
+            "seed-disc", "fv1d", {"material.diffusivity": _diffusivities(material)}, first)))
     return sweeps
 
 
@@ -139,37 +133,6 @@ def compute_runs(out_dir: Path, options: ReportOptions) -> tuple[Runs, dict]:
     return runs, counts
 
 
-# ---------------------------------------------------------------------------
-# reading records
-# ---------------------------------------------------------------------------
-def _ok(record) -> bool:
-    return record is not None and record.get("status") == "ok"
-
-
-def _summary(record, key, default=float("nan")):
-    if record is None or "summary" not in record:
-        return default
-    return record["summary"].get(key, default)
-
-
-def _series(record):
-    series = record["series"]
-    return {k: np.asarray(v, dtype=float) for k, v in series.items()}
-
-
-def _profile(record, time_s):
-    """(r, z) of the stored profile nearest to ``time_s``."""
-    profiles = record.get("profiles") or []
-    if not profiles:
-        return None
-    best = min(profiles, key=lambda p: abs(p["time_s"] - time_s))
-    return best["time_s"], np.asarray(best["r_m"]), np.asarray(best["z_m"])
-
-
-def _value_at(times, values, t):
-    return float(np.interp(t, times, values))
-
-
 def _top_part(r, z):
     """The top surface: from the axis while r increases (the side wall follows)."""
     stop = len(r)
@@ -188,7 +151,7 @@ def _combo_label(material, contact):
 
 
 def plot_experiment_profiles(runs: Runs, experiment: str, options: ReportOptions, path: Path) -> Path:
-    """Paper Fig. 3b / 4b: top profiles at the output times, band over D, line at 6.1e-9."""
+    """Paper Fig. 3b / 4b: top profiles at the output times, band over D, line at the material's own D."""
     case = load_case(experiment)
     times = case.run.output_times
     combos = _combos(options)
@@ -200,10 +163,10 @@ def plot_experiment_profiles(runs: Runs, experiment: str, options: ReportOptions
             ax = axes[row, col]
             ax.plot([0, R, R], [H, H, 0], color="0.7", lw=0.8, ls=":")
             curves = []
-            for D in (2.6e-9, 7.0e-9):
+            for D in BAND_DIFFUSIVITIES:
                 record = runs.get(experiment, material, contact, D)
-                if _ok(record):
-                    _, r, z = _profile(record, t)
+                if is_ok(record):
+                    _, r, z = profile_near(record, t)
                     curves.append((r * 1e3, z * 1e3))
                     ax.plot(r * 1e3, z * 1e3, color="c", lw=0.8)
             if len(curves) == 2:
@@ -211,10 +174,10 @@ def plot_experiment_profiles(runs: Runs, experiment: str, options: ReportOptions
                 grid = np.linspace(0, min(r1.max(), r2.max()), 200)
                 ax.fill_between(grid, np.interp(grid, r1, z1), np.interp(grid, r2, z2), color="c", alpha=0.35,
                                 lw=0, label="D = 2.6e-9 ... 7.0e-9 m²/s")
-            record = runs.get(experiment, material, contact, NOMINAL_D)
-            if _ok(record):
-                t_found, r, z = _profile(record, t)
-                ax.plot(r * 1e3, z * 1e3, color="k", lw=1.2, label="D = 6.1e-9 m²/s")
+            record = runs.get(experiment, material, contact)
+            if is_ok(record):
+                t_found, r, z = profile_near(record, t)
+                ax.plot(r * 1e3, z * 1e3, color="k", lw=1.2, label=f"D = {nominal_diffusivity(material):.3g} m²/s")
                 # zoom on the swollen region: the top and the upper side wall
                 rise = max(float(z.max()) * 1e3 - H, 1e-3 * H)
                 ax.set_ylim(max(0.0, H - max(4 * rise, 0.1 * H)), H + 1.3 * rise)
@@ -243,9 +206,9 @@ def _silhouette(ax, r, z, color="0.4"):
 
 def _shape_panel(ax, case, record, time_s, lw):
     """Mirrored silhouette of the run at ``time_s`` over the reference outline; z (m) or None."""
-    if not _ok(record):
+    if not is_ok(record):
         return None
-    _, r, z = _profile(record, time_s)
+    _, r, z = profile_near(record, time_s)
     _silhouette(ax, r * 1e3, z * 1e3)
     R, H = case.sample.radius * 1e3, case.sample.thickness * 1e3
     ax.plot([-R, -R, R, R], [0, H, H, 0], color="r", lw=lw, ls="--")
@@ -253,14 +216,14 @@ def _shape_panel(ax, case, record, time_s, lw):
 
 
 def plot_side_views(runs: Runs, experiment: str, options: ReportOptions, path: Path) -> Path:
-    """Paper Fig. 3a / 4a: side views (mirrored silhouettes) at the output times, D = 6.1e-9."""
+    """Paper Fig. 3a / 4a: side views (mirrored silhouettes) at the output times, the material's own D."""
     case = load_case(experiment)
     times = case.run.output_times
     combos = _combos(options)
     fig, axes = subplots(len(combos), len(times), figsize=(3.0 * len(times), 2.0 * len(combos)),
                              squeeze=False, constrained_layout=True)
     for row, (material, contact) in enumerate(combos):
-        record = runs.get(experiment, material, contact, NOMINAL_D)
+        record = runs.get(experiment, material, contact)
         for col, t in enumerate(times):
             ax = axes[row, col]
             _shape_panel(ax, case, record, t, lw=0.6)
@@ -271,7 +234,7 @@ def plot_side_views(runs: Runs, experiment: str, options: ReportOptions, path: P
             if col == 0:
                 ax.set_ylabel(f"{material}\n{contact}\nz (mm)", fontsize=7)
     fig.suptitle(f"{experiment}: side views (grey: swollen, red dashed: reference), model {options.model}, "
-                 "D = 6.1e-9 m²/s", fontsize=9)
+                 "each material's own D", fontsize=9)
     fig.savefig(path, dpi=100)
     return path
 
@@ -289,8 +252,8 @@ def plot_case_shapes(runs: Runs, options: ReportOptions, path: Path) -> Path:
             z = _shape_panel(ax, case, record, case.train.end_time, lw=0.5)
             if z is not None:
                 ax.set_ylim(0, max(z.max() * 1e3 * 1.15, case.sample.thickness * 1e3 * 1.3))
-                shape = _summary(record, "shape", "?")
-                ax.text(0.02, 0.95, f"{shape}\nu_max at train end {_summary(record, 'train_end_max_displacement_m') * 1e3:.2f} mm",
+                shape = summary_value(record, "shape", "?")
+                ax.text(0.02, 0.95, f"{shape}\nu_max at train end {summary_value(record, 'train_end_max_displacement_m') * 1e3:.2f} mm",
                         transform=ax.transAxes, va="top", fontsize=7)
             ax.tick_params(labelsize=6)
             if row == 0:
@@ -312,11 +275,11 @@ def plot_case_growth(runs: Runs, options: ReportOptions, path: Path) -> Path:
         ax = axes[0, col]
         for k, name in enumerate(CASES):
             record = runs.get(name, material, contact)
-            if not _ok(record):
+            if not is_ok(record):
                 continue
             case = load_case(name)
-            series = _series(record)
-            ax.plot(series["time_s"] / case.train.end_time, series["max_displacement_m"] * 1e3, color=f"C{k}",
+            growth = series(record)
+            ax.plot(growth["time_s"] / case.train.end_time, growth["max_displacement_m"] * 1e3, color=f"C{k}",
                     label=name)
         ax.axvline(1.0, color="0.6", lw=0.8, ls="--")
         ax.set_xlabel("t* = t / (count × period)")
@@ -350,151 +313,17 @@ def level0_table(options: ReportOptions, runs: Runs) -> list[dict]:
                 "period_s": case.train.period,
                 "equilibration_s": level0["timescales"]["equilibration_s"],
                 "regime_level0": level0["temporal_regime"],
-                "regime_fv1d_puddle": _summary(record, "temporal_regime", "failed"),
+                "regime_fv1d_puddle": summary_value(record, "temporal_regime", "failed"),
                 "geometric_case": level0["geometric_case"],
             })
     return rows
 
 
-def _first_emptying(record):
-    if not _ok(record):
-        return float("nan")
-    series = _series(record)
-    empty = series["time_s"][(series["time_s"] > 0) & (series["puddle_volume_m3"] <= 1e-12 * 1e-8)]
-    return float(empty[0]) if empty.size else float("nan")
-
-
-def _judge(value, agrees: bool) -> str:
-    """'agrees' / 'disagrees', or 'no result' when the run is missing or failed (NaN)."""
-    if isinstance(value, float) and value != value:
-        return "no result"
-    return "agrees" if agrees else "disagrees"
-
-
 def statements(runs: Runs, options: ReportOptions) -> list[dict]:
-    """The paper's quantitative statements next to the product's numbers."""
-    rows = []
-
-    def add(statement, paper, product, verdict, reason):
-        rows.append({"statement": statement, "paper": paper, "product": product, "verdict": verdict,
-                     "reason": reason})
-
-    published = load_case("seed-disc").material
-    calibrated = load_case("seed-disc", ["material.preset=pdms33-hexane-calibrated"]).material
-    J_pub, J_cal = equilibrium_swelling(published, "free"), equilibrium_swelling(calibrated, "free")
-    add("free-swelling J_eq and lambda_eq", "J_eq = 2.71, lambda_eq = 1.39",
-        f"published: {J_pub:.2f}, {equilibrium_stretch(published, J_pub):.2f}; calibrated: {J_cal:.2f}, "
-        f"{equilibrium_stretch(calibrated, J_cal):.3f}",
-        "published: disagrees (x%.1f); calibrated: agrees (by construction)" % (J_pub / 2.71),
-        "chi = 0.4 with G = 75 kPa cannot give 2.71; chi = %.3f does" % calibrated.chi)
-
-    t_level0 = {m: classify(load_case("seed-disc", [f"material.preset={MATERIALS[m]}"]))["timescales"]["absorption_s"]
-                for m in options.materials}
-    t_fv1d = {m: _first_emptying(runs.get("first-droplet", m, "puddle-fv1d")) for m in options.materials}
-    inside = {m: 12.0 <= t_fv1d[m] <= 15.0 for m in options.materials}
-    add("first droplets absorbed in", "12–15 s",
-        "; ".join(f"{m}: {t_level0[m]:.1f} s (level 0), {t_fv1d[m]:.1f} s (fv1d puddle)" for m in options.materials),
-        "; ".join(f"{m}: {'agrees' if inside[m] else 'disagrees'}" for m in options.materials),
-        "t_a = (v/(S sqrt D))^2 scales as 1/S^2: the two parameter sets bracket the measurement")
-    # D implied by the measured absorption time through the sorptivity
-    implied = {}
-    for m in options.materials:
-        case = load_case("seed-disc", [f"material.preset={MATERIALS[m]}"])
-        S = classify(case)["timescales"]["sorptivity"]
-        v = case.train.droplet_volume / case.train.footprint_area
-        implied[m] = (v ** 2 / (S ** 2 * 15.0), v ** 2 / (S ** 2 * 12.0))
-    add("diffusion coefficient within the ATR interval", "D = 6.1e-9 in [2.6e-9, 7.0e-9] m²/s",
-        "; ".join(f"{m}: D implied by t_a = 12–15 s is {lo:.2e}–{hi:.2e}" for m, (lo, hi) in implied.items()),
-        "; ".join(f"{m}: {'agrees' if (2.6e-9 <= lo and hi <= 7.0e-9) else 'partly outside'}"
-                  for m, (lo, hi) in implied.items()),
-        "the absorption time of the first droplet measures S^2 D; S depends on chi")
-
-    def per_combo(fn):
-        return {(m, c): fn(m, c) for m, c in _combos(options)}
-
-    def fmt(values, unit="", scale=1.0, digits=3):
-        return "; ".join(f"{m}/{c}: {v * scale:.{digits}g}{unit}" for (m, c), v in values.items())
-
-    cylinder = load_case("seed-cylinder")
-    centre_stretch = per_combo(lambda m, c: 1 + _summary(runs.get("seed-cylinder", m, c), "center_displacement_m")
-                               / cylinder.sample.thickness)
-    add("case iii centre stretch after 10 min", "about 1.1", fmt(centre_stretch),
-        "; ".join(f"{m}/{c}: {_judge(v, abs(v - 1.1) <= 0.05)}" for (m, c), v in centre_stretch.items()),
-        "(delta + u_centre)/delta of the cylinder; |difference| <= 0.05 counts as agreement")
-    umax_iii = per_combo(lambda m, c: _summary(runs.get("seed-cylinder", m, c), "max_displacement_m"))
-    add("case iii max displacement", "about 1 mm", fmt(umax_iii, " mm", 1e3),
-        "; ".join(f"{m}/{c}: {_judge(v, 0.8e-3 <= v <= 1.2e-3)}" for (m, c), v in umax_iii.items()),
-        "within ±20% counts as agreement")
-    umax_iv = per_combo(lambda m, c: _summary(runs.get("case-iv", m, c), "train_end_max_displacement_m"))
-    add("case iv max displacement", "0.18 mm", fmt(umax_iv, " mm", 1e3),
-        "; ".join(f"{m}/{c}: {_judge(v, abs(v - 0.18e-3) <= 0.036e-3)}" for (m, c), v in umax_iv.items()),
-        "within ±20%; a 0.1 mm film swollen to the constrained J_eq rises (J_eq - J0) x 0.1 mm / J0")
-    disc = load_case("seed-disc")
-    stretch_v = per_combo(lambda m, c: 1 + _summary(runs.get("seed-disc", m, c), "max_displacement_m")
-                          / disc.sample.thickness)
-    add("case v max stretch", "1.5 ± 0.1", fmt(stretch_v),
-        "; ".join(f"{m}/{c}: {_judge(v, abs(v - 1.5) <= 0.1)}" for (m, c), v in stretch_v.items()),
-        "(delta + u_max)/delta of the disc at 7 min")
-    imbibed = per_combo(lambda m, c: _summary(runs.get("seed-disc", m, c), "absorbed_volume_m3") / disc.train.dispensed_volume)
-    add("case v imbibed fraction of 280 uL in 7 min", "97%", fmt(imbibed, "", 100, 3) + " (%)",
-        "; ".join(f"{m}/{c}: {_judge(v, abs(v - 0.97) <= 0.05)}" for (m, c), v in imbibed.items()),
-        "the paper's FE used a time-averaged contact area tuned to imbibe 97%; the puddle model is supply-limited")
-    shapes = {name: per_combo(lambda m, c, name=name: _summary(runs.get(name, m, c), "shape", "failed")) for name in CASES}
-    add("shapes: mushroom ii, iii; mesa iv, v; cap vi", ", ".join(f"{n[5:]}: {s}" for n, s in PAPER_SHAPES.items()),
-        "; ".join(f"{n[5:]}: " + "/".join(sorted(set(v.values()))) for n, v in shapes.items()),
-        "; ".join(f"{n[5:]}: {'agrees' if set(v.values()) == {PAPER_SHAPES[n]} else 'disagrees'}" for n, v in shapes.items()),
-        "shape rule of hierarchy/shape.py applied to the profile at the end of the train; level 3 gives no cap in "
-        "the case-vi preset while the top is wet (a slightly domed mesa, flat part 0.60 of the half-height radius; "
-        "a cap after relaxation): caps form where the footprint is below ~1.7 sqrt(D t) "
-        "(hierarchy.shape.cap_region; gallery and profiles in docs/parts/shapes.md)")
-    saturation = {}
-    for name in CASES:
-        case = load_case(name)
-        def growth(m, c, case=case, name=name):
-            record = runs.get(name, m, c)
-            if not _ok(record):
-                return float("nan")
-            s = _series(record)
-            end = case.train.end_time
-            u_end = _value_at(s["time_s"], s["max_displacement_m"], end)
-            u_before = _value_at(s["time_s"], s["max_displacement_m"], 0.75 * end)
-            return (u_end - u_before) / u_end if u_end > 0 else float("nan")
-        saturation[name] = per_combo(growth)
-    expected_saturating = {"case-ii": False, "case-iii": False, "case-iv": True, "case-v": True, "case-vi": True}
-    add("max displacement saturates in iv–vi, not in ii–iii",
-        "saturating: iv, v, vi; growing: ii, iii",
-        "; ".join(f"{n[5:]}: growth over the last quarter of the train "
-                  + "/".join(f"{v * 100:.0f}%" for v in saturation[n].values()) for n in CASES),
-        "; ".join(f"{n[5:]}: {'agrees' if all((v < SATURATION_GROWTH) == expected_saturating[n] for v in saturation[n].values()) else 'disagrees'}"
-                  for n in CASES),
-        f"saturating = growth below {SATURATION_GROWTH:.0%} (a sqrt(t) growth gives 13%)")
-    relax = {}
-    for name in CASES:
-        case = load_case(name)
-        def ratio(m, c, case=case, name=name):
-            record = runs.get(name, m, c)
-            if not _ok(record):
-                return float("nan")
-            s = _series(record)
-            return _summary(record, "max_displacement_m") / _value_at(s["time_s"], s["max_displacement_m"], case.train.end_time)
-        relax[name] = per_combo(ratio)
-    add("features dissipate after the train", "localized features relax (Fig. 5b)",
-        "; ".join(f"{n[5:]}: u_max(20 min)/u_max(train end) " + "/".join(f"{v:.2f}" for v in relax[n].values())
-                  for n in CASES),
-        "; ".join(f"{n[5:]}: " + ", ".join(
-            f"{c} {'agrees' if all(v < 0.98 for (m, cc), v in relax[n].items() if cc == c) else 'disagrees'}"
-            for c in options.contacts) for n in CASES),
-        "values per material/contact as in the column order; a drop of u_max by more than 2% counts as "
-        "relaxation. With the puddle the solvent left after the train keeps swelling the sample; a wide "
-        "sample needs hours (R_s^2/D_eff) to equilibrate laterally")
-    unstable = sorted(f"{base}/{m}/{c} from {_summary(record, 'post_instability_from_s'):.3g} s"
-                      for (base, m, c, _), record in runs.records.items()
-                      if record is not None and _summary(record, "post_instability", 0.0))
-    add("post-instability outputs (marked)", "-", "; ".join(unstable) if unstable else "none",
-        "marked: not mesh-converged" if unstable else "none",
-        "a run whose solver detected an instability (creasing of the swollen skin: summary.json instability) "
-        "reports the numbers after it as post-instability; they depend on the mesh and are not a prediction")
-    return rows
+    """The paper's quantitative statements next to the product's numbers: the
+    table of claims of :mod:`dropswell.report_claims`, for this report's
+    materials and contact models."""
+    return report_claims.statements(runs, options.materials, options.contacts)
 
 
 def discussion(runs: Runs, options: ReportOptions) -> list[str]:
@@ -531,7 +360,7 @@ def discussion(runs: Runs, options: ReportOptions) -> list[str]:
         for material in options.materials:
             for contact in options.contacts:
                 record = runs.get(name, material, contact)
-                cells.append(f"{_summary(record, 'max_displacement_m') * 1e3:.3f}")
+                cells.append(f"{summary_value(record, 'max_displacement_m') * 1e3:.3f}")
         rows.append("| " + " | ".join(cells) + " |")
     header = "| case | " + " | ".join(f"{m}/{c}" for m in options.materials for c in options.contacts) + " |"
     lines += ["Max axial displacement at the end of each run (mm):", "", header,
@@ -539,8 +368,8 @@ def discussion(runs: Runs, options: ReportOptions) -> list[str]:
     ratios = []
     for name in (*EXPERIMENTS, *CASES):
         for material in options.materials:
-            a = _summary(runs.get(name, material, "puddle"), "absorbed_volume_m3")
-            b = _summary(runs.get(name, material, "continuous"), "absorbed_volume_m3")
+            a = summary_value(runs.get(name, material, "puddle"), "absorbed_volume_m3")
+            b = summary_value(runs.get(name, material, "continuous"), "absorbed_volume_m3")
             if b and b == b:
                 ratios.append((name, material, a / b))
     if ratios:
@@ -612,7 +441,7 @@ def build_report(out_dir: Path | str, options: ReportOptions = ReportOptions()) 
     table = statements(runs, options)
     discussion_lines = discussion(runs, options)
     failed = sorted({f"{k[0]}/{k[1]}/{k[2]}/D={k[3]:.2g}: {r.get('error', 'missing') if r else 'missing'}"
-                     for k, r in runs.records.items() if not _ok(r)})
+                     for k, r in runs.records.items() if not is_ok(r)})
     result = {
         "software_version": __version__, "options": {k: str(v) for k, v in asdict(options).items()},
         "level0": level0, "statements": table, "discussion": discussion_lines, "figures": {k: str(v) for k, v in figures.items()},
@@ -672,7 +501,7 @@ def render_markdown(result: dict, options: ReportOptions, out_dir: Path) -> str:
         "## 2. Case iii: seed-cylinder",
         "",
         figure("seed-cylinder_profiles", "Top surface and side wall at 2, 5, 7, 10 min; band: D from 2.6e-9 to "
-               "7.0e-9 m²/s, line: 6.1e-9 (paper Fig. 3b)"),
+               "7.0e-9 m²/s, line: the material's own D (6.1e-9; fitted: 4.68e-9) (paper Fig. 3b)"),
         figure("seed-cylinder_side_views", "Side views at the same times (paper Fig. 3a)"),
         "## 3. Case v: seed-disc",
         "",
@@ -692,7 +521,7 @@ def render_markdown(result: dict, options: ReportOptions, out_dir: Path) -> str:
         "Each row for the material presets (" + ", ".join(options.materials) + ") and contact models ("
         + ", ".join(options.contacts) + ") of this run; continuous is the paper's model, puddle the supply-limited one.",
         "",
-        _markdown_table(result["statements"], ["statement", "paper", "product", "verdict", "reason"]),
+        _markdown_table(result["statements"], ["statement", "paper", "agreement", "product", "verdict", "reason"]),
         "",
     ]
     lines += result["discussion"]

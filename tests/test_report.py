@@ -35,7 +35,7 @@ def test_every_figure_and_table_is_produced(quick_report):
                            "case v imbibed", "shapes:", "saturates", "dissipate", "diffusion coefficient"]
     for phrase in statements_required:
         assert any(phrase in row["statement"] for row in result["statements"]), phrase
-    assert len(result["level0"]) == 4  # two experiments x two materials
+    assert len(result["level0"]) == 2 * 3  # two experiments x three materials (published, calibrated, fitted)
 
 
 def test_table_numbers_come_from_the_runs(quick_report):
@@ -56,3 +56,30 @@ def test_table_numbers_come_from_the_runs(quick_report):
     changed = next(r for r in statements(doctored, options) if r["statement"] == "case iii max displacement")
     assert "published/continuous: 1 mm" in changed["product"]
     assert changed["verdict"].startswith("published/continuous: agrees")
+
+
+def test_each_agreement_rule_can_fail():
+    """The table of claims' rules (dropswell.report_claims.Agreement), at and beyond their edges."""
+    from dropswell.report_claims import Agreement
+
+    assert Agreement("absolute", 1.5, 0.1).holds(1.6) and not Agreement("absolute", 1.5, 0.1).holds(1.61)
+    assert Agreement("relative", 1e-3, 0.2).holds(0.8e-3) and not Agreement("relative", 1e-3, 0.2).holds(0.79e-3)
+    assert Agreement("interval", (12.0, 15.0)).holds(12.0) and not Agreement("interval", (12.0, 15.0)).holds(15.1)
+    # an interval value must lie inside the paper's interval as a whole
+    assert not Agreement("interval", (2.6e-9, 7e-9)).holds((2.0e-9, 5e-9))
+    assert Agreement("below", 0.05).holds(0.049) and not Agreement("below", 0.05).holds(0.05)
+    assert Agreement("not below", 0.05).holds(0.05) and not Agreement("not below", 0.05).holds(0.049)
+    assert Agreement("equal", "cap").holds("cap") and not Agreement("equal", "cap").holds("mesa")
+    assert Agreement("absolute", 1.5, 0.1).text() == "1.5 ± 0.1"
+
+
+def test_claims_without_runs_say_no_result():
+    """A missing run is 'no result', never a verdict (claims that read only the material still judge)."""
+    from dropswell.report_claims import CLAIMS, statements
+
+    rows = statements(Runs(), ("published",), ("continuous",))
+    by_statement = {row["statement"]: row for row in rows}
+    assert len(rows) == len(CLAIMS) + 1
+    assert by_statement["case v max stretch"]["verdict"] == "published/continuous: no result"
+    assert by_statement["shapes: case vi"]["verdict"] == "published/continuous: disagrees"  # "failed" is not "cap"
+    assert by_statement["free-swelling J_eq"]["verdict"] == "published: disagrees"  # chi = 0.4: J_eq far above 2.71

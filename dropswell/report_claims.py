@@ -1,0 +1,297 @@
+"""The paper's quantitative statements as a table of claims (section 6 of the
+validation report).
+
+Each :class:`Claim` is data: the statement, the paper's words, where the
+product's number comes from (an extractor over the report's runs), the
+paper's value and the tolerance that counts as agreement (an
+:class:`Agreement`), and why that tolerance. :func:`statements` evaluates
+every claim for the report's materials (and contact models) and writes one
+row each: the numbers in ``product``, the verdict per material/contact in
+``verdict``, the rule in ``agreement``. Nothing in a row is typed: change a
+record and the row follows (``tests/test_report.py``).
+
+The claims are the paper's (Phadnis et al. 2018): the free-swelling test,
+the first droplets' absorption time, the ATR-FTIR diffusivity, the case iii
+and case v measurements, the shapes of cases ii-vi, their saturation and
+relaxation (docs/validation.md, section 6).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from hierarchy.case import load_case
+from hierarchy.classify import classify
+from hierarchy.equilibrium import equilibrium_stretch, equilibrium_swelling
+
+from .report_records import MATERIALS, Runs, first_emptying, is_ok, series, summary_value, value_at
+
+CASES = ("case-ii", "case-iii", "case-iv", "case-v", "case-vi")
+PAPER_SHAPES = {"case-ii": "mushroom", "case-iii": "mushroom", "case-iv": "mesa", "case-v": "mesa", "case-vi": "cap"}
+# growth of the max displacement over the last quarter of the train, relative
+# to its train-end value, below which it counts as saturating (a sqrt(t) growth
+# gives 1 - sqrt(0.75) = 0.134)
+SATURATION_GROWTH = 0.05
+# u_max at the end of the run over u_max at the train's end below which a feature relaxed
+RELAXED_RATIO = 0.98
+
+
+@dataclass(frozen=True)
+class Agreement:
+    """When a value agrees with the paper.
+
+    ``kind``: ``"absolute"`` (``|x - target| <= tolerance``), ``"relative"``
+    (``|x - target| <= tolerance |target|``), ``"interval"`` (``target[0] <= x
+    <= target[1]``; an interval value ``(lo, hi)`` must lie inside), ``"below"``
+    (``x < target``), ``"not below"`` (``x >= target``), ``"equal"`` (categories).
+    """
+
+    kind: str
+    target: object
+    tolerance: float = 0.0
+
+    def holds(self, value) -> bool:
+        if self.kind == "equal":
+            return value == self.target
+        if self.kind == "interval":
+            lo, hi = self.target
+            values = value if isinstance(value, tuple) else (value,)
+            return all(lo <= v <= hi for v in values)
+        # (1 + 1e-9): a value on the edge of the band, such as 1.6 for 1.5 ± 0.1, agrees despite round-off
+        if self.kind == "absolute":
+            return abs(value - self.target) <= self.tolerance * (1 + 1e-9)
+        if self.kind == "relative":
+            return abs(value - self.target) <= self.tolerance * abs(self.target) * (1 + 1e-9)
+        if self.kind == "below":
+            return value < self.target
+        if self.kind == "not below":
+            return value >= self.target
+        raise ValueError(f"unknown agreement kind {self.kind!r}")
+
+    def text(self, unit: str = "", scale: float = 1.0) -> str:
+        """The rule in words, in the claim's display unit."""
+        if self.kind == "equal":
+            return f"= {self.target}"
+        if self.kind == "interval":
+            lo, hi = self.target
+            return f"in [{lo * scale:g}, {hi * scale:g}]{unit}"
+        if self.kind == "absolute":
+            return f"{self.target * scale:g} ± {self.tolerance * scale:g}{unit}"
+        if self.kind == "relative":
+            return f"{self.target * scale:g}{unit} ± {self.tolerance:.0%}"
+        return f"{'<' if self.kind == 'below' else '>='} {self.target * scale:g}{unit}"
+
+
+def _missing(value) -> bool:
+    if isinstance(value, tuple):
+        return any(_missing(v) for v in value)
+    return isinstance(value, float) and math.isnan(value)
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One quantitative statement of the paper and how the product checks it.
+
+    ``extract(runs, material, contact)`` returns the product's value (``contact``
+    is None for a claim ``per = "material"``, which does not depend on the
+    contact model); NaN when the run is missing or failed.
+    """
+
+    statement: str
+    paper: str
+    extract: Callable
+    agreement: Agreement
+    reason: str
+    per: str = "combo"  # "combo": every material x contact; "material": every material
+    unit: str = ""
+    scale: float = 1.0
+    digits: int = 3
+
+    def format(self, value) -> str:
+        if isinstance(value, str):
+            return value
+        if isinstance(value, tuple):
+            return "–".join(f"{v * self.scale:.{self.digits}g}" for v in value) + self.unit
+        return f"{value * self.scale:.{self.digits}g}{self.unit}"
+
+    def evaluate(self, runs: Runs, materials, contacts) -> dict:
+        keys = ([(m, None) for m in materials] if self.per == "material"
+                else [(m, c) for m in materials for c in contacts])
+        values = {key: self.extract(runs, *key) for key in keys}
+        label = {key: key[0] if key[1] is None else f"{key[0]}/{key[1]}" for key in keys}
+        verdicts = {key: "no result" if _missing(v) else ("agrees" if self.agreement.holds(v) else "disagrees")
+                    for key, v in values.items()}
+        return {
+            "statement": self.statement, "paper": self.paper,
+            "agreement": self.agreement.text(self.unit, self.scale),
+            "product": "; ".join(f"{label[k]}: {self.format(v)}" for k, v in values.items()),
+            "verdict": "; ".join(f"{label[k]}: {verdicts[k]}" for k in keys),
+            "reason": self.reason,
+        }
+
+
+# ---------------------------------------------------------------------------
+# extractors: a number read off the report's runs (or the material itself)
+# ---------------------------------------------------------------------------
+def _material(material):
+    return load_case("seed-disc", [f"material.preset={MATERIALS[material]}"]).material
+
+
+def free_swelling(runs, material, contact=None):
+    return equilibrium_swelling(_material(material), "free")
+
+
+def free_stretch(runs, material, contact=None):
+    m = _material(material)
+    return equilibrium_stretch(m, equilibrium_swelling(m, "free"))
+
+
+def first_absorption_level0(runs, material, contact=None):
+    return classify(load_case("seed-disc", [f"material.preset={MATERIALS[material]}"]))["timescales"]["absorption_s"]
+
+
+def first_absorption_level1(runs, material, contact=None):
+    return first_emptying(runs.get("first-droplet", material, "puddle-fv1d"))
+
+
+def implied_diffusivity(runs, material, contact=None, times=(15.0, 12.0)):
+    """D = (v / (S t_a))^2 for the measured 12-15 s: the absorption time measures S^2 D."""
+    case = load_case("seed-disc", [f"material.preset={MATERIALS[material]}"])
+    sorptivity = classify(case)["timescales"]["sorptivity"]
+    v = case.train.droplet_volume / case.train.footprint_area
+    return tuple(v ** 2 / (sorptivity ** 2 * t) for t in times)
+
+
+def stretch(case_name, displacement_key):
+    """(thickness + u)/thickness of a case's run, ``u`` a summary key."""
+    thickness = load_case(case_name).sample.thickness
+
+    def extract(runs, material, contact):
+        return 1.0 + summary_value(runs.get(case_name, material, contact), displacement_key) / thickness
+    return extract
+
+
+def summary_of(case_name, key):
+    def extract(runs, material, contact):
+        return summary_value(runs.get(case_name, material, contact), key)
+    return extract
+
+
+def imbibed_fraction(case_name):
+    dispensed = load_case(case_name).train.dispensed_volume
+
+    def extract(runs, material, contact):
+        return summary_value(runs.get(case_name, material, contact), "absorbed_volume_m3") / dispensed
+    return extract
+
+
+def shape_of(case_name):
+    def extract(runs, material, contact):
+        return summary_value(runs.get(case_name, material, contact), "shape", "failed")
+    return extract
+
+
+def late_growth(case_name):
+    """Growth of u_max over the last quarter of the train, relative to its train-end value."""
+    end = load_case(case_name).train.end_time
+
+    def extract(runs, material, contact):
+        record = runs.get(case_name, material, contact)
+        if not is_ok(record):
+            return float("nan")
+        s = series(record)
+        u_end = value_at(s["time_s"], s["max_displacement_m"], end)
+        u_before = value_at(s["time_s"], s["max_displacement_m"], 0.75 * end)
+        return (u_end - u_before) / u_end if u_end > 0 else float("nan")
+    return extract
+
+
+def relaxation(case_name):
+    """u_max at the end of the run over u_max at the train's end."""
+    end = load_case(case_name).train.end_time
+
+    def extract(runs, material, contact):
+        record = runs.get(case_name, material, contact)
+        if not is_ok(record):
+            return float("nan")
+        s = series(record)
+        return summary_value(record, "max_displacement_m") / value_at(s["time_s"], s["max_displacement_m"], end)
+    return extract
+
+
+# ---------------------------------------------------------------------------
+# the claims
+# ---------------------------------------------------------------------------
+SHAPE_REASON = (
+    "shape rule of hierarchy/shape.py applied to the profile at the end of the train; level 3 gives no cap in "
+    "the case-vi preset while the top is wet (a slightly domed mesa, flat part 0.60 of the half-height radius; "
+    "a cap after relaxation): caps form where the footprint is below ~1.7 sqrt(D t) "
+    "(hierarchy.shape.cap_region; gallery and profiles in docs/parts/shapes.md)")
+SATURATING = {"case-ii": False, "case-iii": False, "case-iv": True, "case-v": True, "case-vi": True}
+
+CLAIMS: tuple[Claim, ...] = (
+    Claim("free-swelling J_eq", "J_eq = 2.71", free_swelling, Agreement("absolute", 2.71, 0.05),
+          "chi = 0.4 with G = 75 kPa cannot give 2.71; the calibrated chi does (by construction); "
+          "± 0.05 is the last digit quoted", per="material"),
+    Claim("free-swelling lambda_eq", "lambda_eq = 1.39", free_stretch, Agreement("absolute", 1.39, 0.01),
+          "lambda = J^(1/3); ± 0.01 is the last digit quoted", per="material"),
+    Claim("first droplets absorbed in (level 0)", "12–15 s", first_absorption_level0,
+          Agreement("interval", (12.0, 15.0)),
+          "t_a = (v/(S sqrt D))^2 scales as 1/S^2: the two parameter sets bracket the measurement",
+          per="material", unit=" s"),
+    Claim("first droplets absorbed in (level 1, puddle)", "12–15 s", first_absorption_level1,
+          Agreement("interval", (12.0, 15.0)),
+          "the first puddle's emptying on a fresh seed-disc sample, level 1 at resolution 4",
+          per="material", unit=" s"),
+    Claim("diffusion coefficient within the ATR interval", "D = 6.1e-9 in [2.6e-9, 7.0e-9] m²/s",
+          implied_diffusivity, Agreement("interval", (2.6e-9, 7.0e-9)),
+          "D implied by t_a = 12–15 s through the sorptivity: the absorption time of the first droplet "
+          "measures S^2 D; S depends on chi", per="material", unit=" m²/s"),
+    Claim("case iii centre stretch after 10 min", "about 1.1", stretch("seed-cylinder", "center_displacement_m"),
+          Agreement("absolute", 1.1, 0.05),
+          "(delta + u_centre)/delta of the cylinder; 'about' read as ± 0.05"),
+    Claim("case iii max displacement", "about 1 mm", summary_of("seed-cylinder", "max_displacement_m"),
+          Agreement("relative", 1e-3, 0.2), "'about' read as ± 20%", unit=" mm", scale=1e3),
+    Claim("case iv max displacement", "0.18 mm", summary_of("case-iv", "train_end_max_displacement_m"),
+          Agreement("relative", 0.18e-3, 0.2),
+          "± 20%; a 0.1 mm film swollen to the constrained J_eq rises (J_eq - J0) x 0.1 mm / J0",
+          unit=" mm", scale=1e3),
+    Claim("case v max stretch", "1.5 ± 0.1", stretch("seed-disc", "max_displacement_m"),
+          Agreement("absolute", 1.5, 0.1), "(delta + u_max)/delta of the disc at 7 min; the paper's ± 0.1"),
+    Claim("case v imbibed fraction of 280 uL in 7 min", "97%", imbibed_fraction("seed-disc"),
+          Agreement("absolute", 0.97, 0.05),
+          "the paper's FE used a time-averaged contact area tuned to imbibe 97%; the puddle model is "
+          "supply-limited; ± 5 points", unit=" %", scale=100),
+    *(Claim(f"shapes: case {name[5:]}", PAPER_SHAPES[name], shape_of(name), Agreement("equal", PAPER_SHAPES[name]),
+            SHAPE_REASON) for name in CASES),
+    *(Claim(f"case {name[5:]} max displacement {'saturates' if SATURATING[name] else 'keeps growing'} during the train",
+            "saturating: iv, v, vi; growing: ii, iii", late_growth(name),
+            Agreement("below" if SATURATING[name] else "not below", SATURATION_GROWTH),
+            f"growth of u_max over the last quarter of the train; saturating = below {SATURATION_GROWTH:.0%} "
+            "(a sqrt(t) growth gives 13%)", unit=" %", scale=100, digits=2) for name in CASES),
+    *(Claim(f"case {name[5:]} features dissipate after the train", "localized features relax (Fig. 5b)",
+            relaxation(name), Agreement("below", RELAXED_RATIO),
+            "u_max(end of run)/u_max(train end); a drop by more than 2% counts as relaxation. With the puddle "
+            "the solvent left after the train keeps swelling the sample; a wide sample needs hours "
+            "(R_s^2/D_eff) to equilibrate laterally") for name in CASES),
+)
+
+
+def instability_row(runs: Runs) -> dict:
+    """Not a claim: the runs whose solver detected an instability (their later outputs are marked)."""
+    unstable = sorted(f"{base}/{m}/{c} from {summary_value(record, 'post_instability_from_s'):.3g} s"
+                      for (base, m, c, _), record in runs.records.items()
+                      if record is not None and summary_value(record, "post_instability", 0.0))
+    return {"statement": "post-instability outputs (marked)", "paper": "-", "agreement": "-",
+            "product": "; ".join(unstable) if unstable else "none",
+            "verdict": "marked: not mesh-converged" if unstable else "none",
+            "reason": "a run whose solver detected an instability (creasing of the swollen skin: summary.json "
+                      "instability) reports the numbers after it as post-instability; they depend on the mesh "
+                      "and are not a prediction"}
+
+
+def statements(runs: Runs, materials, contacts, claims=CLAIMS) -> list[dict]:
+    """One row per claim (statement, paper, agreement, product, verdict, reason), then the instability note."""
+    return [claim.evaluate(runs, materials, contacts) for claim in claims] + [instability_row(runs)]
