@@ -215,6 +215,15 @@ def _shape_panel(ax, case, record, time_s, lw):
     return z
 
 
+def _label_panel(ax, row, col, title, material, contact):
+    """A side-view panel of a (material, contact) x (time or case) grid: column titles on top, row labels left."""
+    ax.tick_params(labelsize=6)
+    if row == 0:
+        ax.set_title(title, fontsize=8)
+    if col == 0:
+        ax.set_ylabel(f"{material}\n{contact}\nz (mm)", fontsize=7)
+
+
 def plot_side_views(runs: Runs, experiment: str, options: ReportOptions, path: Path) -> Path:
     """Paper Fig. 3a / 4a: side views (mirrored silhouettes) at the output times, the material's own D."""
     case = load_case(experiment)
@@ -228,11 +237,7 @@ def plot_side_views(runs: Runs, experiment: str, options: ReportOptions, path: P
             ax = axes[row, col]
             _shape_panel(ax, case, record, t, lw=0.6)
             ax.set_aspect("equal")
-            ax.tick_params(labelsize=6)
-            if row == 0:
-                ax.set_title(f"t = {t / 60:g} min", fontsize=8)
-            if col == 0:
-                ax.set_ylabel(f"{material}\n{contact}\nz (mm)", fontsize=7)
+            _label_panel(ax, row, col, f"t = {t / 60:g} min", material, contact)
     fig.suptitle(f"{experiment}: side views (grey: swollen, red dashed: reference), model {options.model}, "
                  "each material's own D", fontsize=9)
     fig.savefig(path, dpi=100)
@@ -255,11 +260,7 @@ def plot_case_shapes(runs: Runs, options: ReportOptions, path: Path) -> Path:
                 shape = summary_value(record, "shape", "?")
                 ax.text(0.02, 0.95, f"{shape}\nu_max at train end {summary_value(record, 'train_end_max_displacement_m') * 1e3:.2f} mm",
                         transform=ax.transAxes, va="top", fontsize=7)
-            ax.tick_params(labelsize=6)
-            if row == 0:
-                ax.set_title(f"{name} (paper: {PAPER_SHAPES[name]})", fontsize=8)
-            if col == 0:
-                ax.set_ylabel(f"{material}\n{contact}\nz (mm)", fontsize=7)
+            _label_panel(ax, row, col, f"{name} (paper: {PAPER_SHAPES[name]})", material, contact)
     fig.suptitle(f"Cases ii–vi at the end of the 30-droplet train (model {options.model}); "
                  "vertical axis stretched for the thin samples", fontsize=9)
     fig.savefig(path, dpi=100)

@@ -193,32 +193,34 @@ def shape_of(case_name):
     return extract
 
 
-def late_growth(case_name):
-    """Growth of u_max over the last quarter of the train, relative to its train-end value."""
+def _train_series(case_name, quantity):
+    """An extractor of ``quantity(record, series, train_end)`` for a case's run (NaN without a run)."""
     end = load_case(case_name).train.end_time
 
     def extract(runs, material, contact):
         record = runs.get(case_name, material, contact)
-        if not is_ok(record):
-            return float("nan")
-        s = series(record)
-        u_end = value_at(s["time_s"], s["max_displacement_m"], end)
-        u_before = value_at(s["time_s"], s["max_displacement_m"], 0.75 * end)
-        return (u_end - u_before) / u_end if u_end > 0 else float("nan")
+        return quantity(record, series(record), end) if is_ok(record) else float("nan")
     return extract
+
+
+def _late_growth(record, s, end):
+    u_end = value_at(s["time_s"], s["max_displacement_m"], end)
+    u_before = value_at(s["time_s"], s["max_displacement_m"], 0.75 * end)
+    return (u_end - u_before) / u_end if u_end > 0 else float("nan")
+
+
+def _relaxation(record, s, end):
+    return summary_value(record, "max_displacement_m") / value_at(s["time_s"], s["max_displacement_m"], end)
+
+
+def late_growth(case_name):
+    """Growth of u_max over the last quarter of the train, relative to its train-end value."""
+    return _train_series(case_name, _late_growth)
 
 
 def relaxation(case_name):
     """u_max at the end of the run over u_max at the train's end."""
-    end = load_case(case_name).train.end_time
-
-    def extract(runs, material, contact):
-        record = runs.get(case_name, material, contact)
-        if not is_ok(record):
-            return float("nan")
-        s = series(record)
-        return summary_value(record, "max_displacement_m") / value_at(s["time_s"], s["max_displacement_m"], end)
-    return extract
+    return _train_series(case_name, _relaxation)
 
 
 # ---------------------------------------------------------------------------
