@@ -66,24 +66,25 @@ RUNS: dict[str, tuple[str, tuple[str, ...]]] = {
 
 def _parts_fe(case):
     """Run the FE and return {time: (top_r, top_z, side_r, side_z)} incl. the train end."""
-    from fullfe.solver import Integrator, Problem
+    from fullfe.problem import FEProblem
+    from fullfe.solver import Integrator
     from hierarchy.equilibrium import equilibrium_swelling
     from hierarchy.results import RunOptions
     from hierarchy.sorption import check_positive_diffusivity
 
     m = case.material
     check_positive_diffusivity(m, m.reference_swelling, equilibrium_swelling(m, "lateral"))
-    problem = Problem(case)
+    problem = FEProblem(case)
     integrator = Integrator(problem, RunOptions())
     integrator.fresh_state()
     integrator.run()
-    s = integrator.state
+    record = integrator.state.record
     n_top = problem.surface.top[0].shape[1]
     out = {}
-    for t, (r, z) in s["profiles"].items():
+    for t, (r, z) in record.profiles.items():
         out[float(t)] = (r[:n_top], z[:n_top], r[n_top:], z[n_top:])
-    if s["shape_profile"] is not None:
-        (tr, tz), (sr, sz) = s["shape_profile"]
+    if record.shape_profile is not None:
+        (tr, tz), (sr, sz) = record.shape_profile
         out.setdefault(float(min(case.train.end_time, case.run.duration)), (tr, tz, sr, sz))
     return out
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from hierarchy.case import Case, case_warnings
 from hierarchy.classify import classify
-from hierarchy.errors import InputError, SolverError
+from hierarchy.errors import CheckpointError, InputError, SolverError
 from hierarchy.results import RunOptions, RunResult
 
 # model name -> module exposing simulate(case, options) -> RunResult
@@ -185,6 +185,8 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
     level0 = classify(case)
     try:
         result = module.simulate(case, options)
+    except CheckpointError as error:  # the model knows the versions, the runner the file
+        raise error.for_file(checkpoint_path) from None
     except SolverError as error:
         close()
         if isinstance(error.state, RunResult):

@@ -31,3 +31,25 @@ class SolverError(RuntimeError):
         self.time_reached = time_reached
         self.state = state
         super().__init__(message)
+
+
+class CheckpointError(InputError):
+    """A stored checkpoint of another format version (or not a checkpoint of
+    this model): refused rather than resumed from a state of another layout.
+
+    ``found``: the version found (an int) or what the stored object is (a
+    phrase). ``source`` names the file when the caller knows it (:meth:`for_file`: the
+    runner does); the model that reads the checkpoint only knows the versions.
+    """
+
+    def __init__(self, found, expected: int, source: str = "the checkpoint"):
+        self.found, self.expected_version, self.source = found, expected, source
+        found_text = f"a checkpoint of format version {found}" if isinstance(found, int) else str(found)
+        ValueError.__init__(self, f"--resume: {source} is {found_text}; this dropswell reads format version "
+                                  f"{expected}: delete it or run without --resume")
+        self.field, self.value = "--resume", source
+        self.expected = f"a checkpoint of format version {expected}"
+
+    def for_file(self, path) -> CheckpointError:
+        """The same refusal naming the checkpoint file."""
+        return CheckpointError(self.found, self.expected_version, str(path))

@@ -24,7 +24,7 @@ from hierarchy.case import load_case
 from fullfe.forms import Discretisation
 from fullfe.mesh import build_mesh, graded_points
 from fullfe.output import drained_stability
-from fullfe.solver import Problem
+from fullfe.problem import FEProblem
 
 
 def _small(overrides=()):
@@ -151,7 +151,7 @@ def test_hoop_terms_only_at_interior_points_and_regular_at_axis():
 
 def test_axis_dofs_are_fixed_radially():
     case = load_case("seed-cylinder", ["numerics.resolution=0.15"])
-    problem = Problem(case)
+    problem = FEProblem(case)
     d = problem.disc
     on_axis = (np.abs(d.u_location[0]) < 1e-12) & (d.u_component == 0)
     assert np.all(np.isin(np.nonzero(on_axis)[0], problem.fixed_u))
@@ -239,7 +239,7 @@ def test_zero_beta_and_drained_surface_are_todays_equations_to_the_bit():
     R_b, K_b = disc_b.assemble(x, J_old, 1e-2)
     assert np.array_equal(R, R_b)
     assert (K != K_b).nnz == 0
-    assert Problem(case_b).wet_surface is None
+    assert FEProblem(case_b).wet_surface is None
 
 
 def test_mobility_factor_multiplies_the_flux_rows():

@@ -90,10 +90,10 @@ def test_column_top_stays_flat_and_matches_level1_on_the_axis(column_run):
 
 
 def test_viscous_regularisation_changes_the_column_little(column_run, monkeypatch):
-    import fullfe.solver
+    import fullfe.problem
 
     case, res = column_run
-    monkeypatch.setattr(fullfe.solver, "VISCOUS_FRACTION", 0.0)
+    monkeypatch.setattr(fullfe.problem, "VISCOUS_FRACTION", 0.0)
     plain = fullfe.simulate(case)
     assert plain.diagnostics["viscous_time_s"] == 0.0
     i, j = _at(res, 60.0), _at(plain, 60.0)
@@ -152,7 +152,7 @@ def test_resume_gives_the_same_summary():
 
     with pytest.raises(_Killed):
         fullfe.simulate(case, RunOptions(save_checkpoint=save, checkpoint_interval_s=0.0, progress=kill_after_half))
-    assert store["last"]["state"]["t"] > 0.5 * case.run.duration
+    assert store["last"]["state"]["step"]["t"] > 0.5 * case.run.duration
     resumed = fullfe.simulate(case, RunOptions(resume=True, load_checkpoint=lambda: store["last"], save_checkpoint=save))
     for name in ("center_displacement", "max_displacement", "absorbed_volume"):
         assert getattr(resumed, name)[-1] == pytest.approx(getattr(full, name)[-1], rel=1e-8, abs=1e-20)

@@ -114,11 +114,11 @@ def test_published_disc_runs_without_viscosity_and_viscosity_changes_little(monk
     the viscous regularisation (element-scale skin buckling); on Q2/Q1 it runs.
     Measured 2026-12-14 at resolution 0.5, 60 s: absorbed volume and max
     displacement within 0.01% of the regularised run."""
-    import fullfe.solver
+    import fullfe.problem
 
     case = load_case("seed-disc", ["numerics.resolution=0.5", "run.duration=60 s", "run.output_times=['60 s']"])
     regularised = fullfe.simulate(case)
-    monkeypatch.setattr(fullfe.solver, "VISCOUS_FRACTION", 0.0)
+    monkeypatch.setattr(fullfe.problem, "VISCOUS_FRACTION", 0.0)
     plain = fullfe.simulate(case)
     assert plain.completed and plain.diagnostics["viscous_time_s"] == 0.0
     assert plain.absorbed_volume[-1] == pytest.approx(regularised.absorbed_volume[-1], rel=2e-3)
