@@ -39,16 +39,24 @@ docs/parts/fe.md).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from hierarchy.case import Case
+    from hierarchy.material import Material
+
+    from .forms import Discretisation
 
 DEFAULT_RAMP_FRACTION = 1e-4  # of R_d^2 / D (the first-droplet study in docs/parts/fe.md)
 
 
-def _close(a, b, scale=1.0):
+def _close(a: np.ndarray, b: float, scale: float = 1.0) -> np.ndarray:
     return np.abs(a - b) <= 1e-9 * scale
 
 
-def displacement_dirichlet(disc, case) -> np.ndarray:
+def displacement_dirichlet(disc: Discretisation, case: Case) -> np.ndarray:
     sec = disc.section
     r, z = disc.u_location
     comp = disc.u_component
@@ -63,7 +71,7 @@ def displacement_dirichlet(disc, case) -> np.ndarray:
     return np.nonzero(fixed)[0]
 
 
-def wet_mu_dofs(disc, case) -> np.ndarray:
+def wet_mu_dofs(disc: Discretisation, case: Case) -> np.ndarray:
     """Global indices (in the full unknown vector) of the wetted mu dofs."""
     sec = disc.section
     r, z = disc.m_location
@@ -77,7 +85,7 @@ def wet_mu_dofs(disc, case) -> np.ndarray:
     return np.nonzero(wet)[0] + disc.n_u
 
 
-def wet_facets(disc, case) -> np.ndarray:
+def wet_facets(disc: Discretisation, case: Case) -> np.ndarray:
     """Boundary facets of the wetted set (both ends wet): where the Robin term lives."""
     sec = disc.section
     mesh = sec.mesh
@@ -93,7 +101,7 @@ def wet_facets(disc, case) -> np.ndarray:
     return np.intersect1d(np.nonzero(wet)[0], mesh.boundary_facets())
 
 
-def ramped_potential(J_start, J_wet, fraction, material):
+def ramped_potential(J_start: np.ndarray, J_wet: float, fraction: float, material: Material) -> np.ndarray:
     """Prescribed ``mu / RT`` on the wet dofs at a ramp ``fraction`` in [0, 1]."""
     if fraction >= 1.0:
         return np.zeros_like(J_start)
@@ -101,7 +109,7 @@ def ramped_potential(J_start, J_wet, fraction, material):
     return material.lateral_chemical_potential(J) / material.RT
 
 
-def ramp_time(case) -> float:
+def ramp_time(case: Case) -> float:
     """Wetting ramp in seconds (``numerics.wet_ramp_time`` or the default)."""
     if case.numerics.wet_ramp_time is not None:
         return float(case.numerics.wet_ramp_time)

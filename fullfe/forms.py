@@ -51,11 +51,21 @@ hoop contribution ``P_tt v_r / r * r`` is regular.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import scipy.sparse as sp
 from skfem import CellBasis, ElementQuad1, ElementQuad2, ElementVector
 
 from hierarchy import constitutive as law
+
+if TYPE_CHECKING:
+    from skfem import MeshQuad
+    from skfem.mapping import MappingIsoparametric
+
+    from hierarchy.material import Material
+
+    from .mesh import SectionMesh
 
 # 3x3 Gauss points: full integration of Q2 (2x2 leaves hourglass modes, which
 # showed as spurious negative drained eigenvalues on the column)
@@ -70,7 +80,7 @@ HESSIAN_J = [(0, 3, 4, 1), (0, 4, 3, 1), (1, 2, 4, -1), (1, 4, 2, -1), (2, 1, 4,
 class Discretisation:
     """Bases, precomputed quadrature arrays and the CSR scatter map."""
 
-    def __init__(self, section, material):
+    def __init__(self, section: SectionMesh, material: Material):
         mesh = section.mesh
         self.section = section
         self.ubasis = CellBasis(mesh, ElementVector(ElementQuad2()), intorder=INTORDER)
@@ -122,7 +132,7 @@ class Discretisation:
         self.beta = material.mobility_beta  # exponential mobility law (0: Hong)
 
     # ------------------------------------------------------------------ scatter
-    def _build_scatter(self):
+    def _build_scatter(self) -> None:
         d = self.dofs
         nloc, ne = d.shape
         rows = np.broadcast_to(d[:, None, :], (nloc, nloc, ne)).ravel()
@@ -135,46 +145,48 @@ class Discretisation:
         self._indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
         self._nnz = unique.size
 
-    def _matrix(self, Ke):
+    def _matrix(self, Ke: np.ndarray) -> sp.csr_matrix:
         """CSR from element matrices ``Ke`` of shape (22, 22, ne)."""
         data = np.bincount(self._slot, weights=Ke.ravel(), minlength=self._nnz)
         return sp.csr_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
 
     # --------------------------------------------------------------- kinematics
-    def deformation(self, x):
+    def deformation(self, x: np.ndarray) -> np.ndarray:
         """Dry-referenced ``F`` components (5, ne, nq) at the quadrature points."""
         u_loc = x[self.u_dofs]  # (18, ne)
         grad = np.einsum("bkeq,be->keq", self.B, u_loc)
         return self.l0 * (IDENTITY5[:, None, None] + grad)
 
     @staticmethod
-    def jacobian_determinant(F):
+    def jacobian_determinant(F: np.ndarray) -> np.ndarray:
         return (F[0] * F[3] - F[1] * F[2]) * F[4]
 
-    def volume_ratio(self, x):
+    def volume_ratio(self, x: np.ndarray) -> np.ndarray:
         """Dry-referenced ``J`` at the quadrature points."""
         return self.jacobian_determinant(self.deformation(x))
 
-    def admissible(self, x, margin=1e-9):
+    def admissible(self, x: np.ndarray, margin: float = 1e-9) -> bool:
         """``J > 1`` (and positive in-plane and hoop stretches) at every quadrature point."""
         F = self.deformation(x)
         planar = F[0] * F[3] - F[1] * F[2]
         J = planar * F[4]
         return bool(np.all(planar > 0) and np.all(F[4] > 0) and np.all(J > 1.0 + margin))
 
-    def m_at_quadrature(self, x):
+    def m_at_quadrature(self, x: np.ndarray) -> np.ndarray:
         return np.einsum("ieq,ie->eq", self.N, x[self.m_dofs])
 
     # -------------------------------------------------------------- integrals
-    def absorbed_volume(self, J):
+    def absorbed_volume(self, J: np.ndarray) -> float:
         """Non-dimensional ``int (J - J0)/J0 dV`` over the reference volume."""
         return float(np.sum((J - self.J0) / self.J0 * self.weight))
 
-    def volume_integral(self, values):
+    def volume_integral(self, values: np.ndarray) -> float:
         return float(np.sum(values * self.weight))
 
     # ------------------------------------------------------ residual, Jacobian
-    def assemble(self, x, J_old, dtau, jacobian=True, F_old=None, viscosity=0.0, surface=None):
+    def assemble(self, x: np.ndarray, J_old: np.ndarray, dtau: float, jacobian: bool = True,
+                 F_old: np.ndarray | None = None, viscosity: float = 0.0,
+                 surface: tuple[WetSurface, np.ndarray] | None = None) -> tuple[np.ndarray, sp.csr_matrix | None]:
         """Residual (n,) and, if asked, the exact Jacobian (CSR n x n).
 
         ``surface``: ``(WetSurface, m_ext)`` while a flux-limited surface is
@@ -278,13 +290,13 @@ class Discretisation:
             K = K + wet.jacobian(x, m_ext)
         return R, K
 
-    def mechanical_tangent(self, x):
+    def mechanical_tangent(self, x: np.ndarray) -> sp.csr_matrix:
         """Drained mechanical tangent ``d R_u / d u`` at fixed ``mu`` (symmetric)."""
         _, K = self.assemble(x, self.volume_ratio(x), 1.0)
         return K[: self.n_u, : self.n_u]
 
 
-def _facet_mapping(mesh):
+def _facet_mapping(mesh: MeshQuad) -> MappingIsoparametric:
     """The mesh's isoparametric mapping with an inverse solved to 1e-9 in
     reference coordinates instead of scikit-fem's 1e-12: on the thin elements
     under a wet top (heights ~1e-5 of the coordinates: seed-cylinder with the
@@ -294,7 +306,8 @@ def _facet_mapping(mesh):
     from skfem.mapping import MappingIsoparametric
 
     class _Mapping(MappingIsoparametric):
-        def invF(self, x, tind=None, newton_max_iters=50, newton_tol=1e-9):
+        def invF(self, x: np.ndarray, tind: np.ndarray | None = None, newton_max_iters: int = 50,
+                 newton_tol: float = 1e-9) -> np.ndarray:
             return super().invF(x, tind=tind, newton_max_iters=newton_max_iters, newton_tol=newton_tol)
 
     return _Mapping(mesh, mesh.elem(), mesh.bndelem)
@@ -341,7 +354,7 @@ class WetSurface:
         self.m_dofs = self.mbasis.element_dofs + disc.n_u  # (4, nf), global
         self.n_u = disc.n_u
 
-    def _kinematics(self, x):
+    def _kinematics(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``da/dA`` and its derivative with respect to the components of ``F_ref``."""
         grad = np.einsum("bkeq,be->keq", self.B, x[self.u_dofs])
         Fr = IDENTITY5[:, None, None] + grad
@@ -354,23 +367,23 @@ class WetSurface:
         dratio = np.stack([d * a_r * Tr, d * a_r * Tz, d * a_z * Tr, d * a_z * Tz, stretch])  # (5, nf, nq)
         return ratio, dratio
 
-    def _drive(self, x, m_ext):
+    def _drive(self, x: np.ndarray, m_ext: np.ndarray) -> np.ndarray:
         """``m_ext - m`` at the facet quadrature points."""
         dofs = self.m_dofs - self.n_u
         return np.einsum("ieq,ie->eq", self.N, m_ext[dofs] - x[self.m_dofs])
 
-    def inflow_rate(self, x, m_ext) -> float:
+    def inflow_rate(self, x: np.ndarray, m_ext: np.ndarray) -> float:
         """Non-dimensional solvent volume inflow rate through the wet surface."""
         ratio, _ = self._kinematics(x)
         return self.biot * float(np.sum(self._drive(x, m_ext) * ratio * self.weight))
 
-    def residual(self, x, m_ext) -> np.ndarray:
+    def residual(self, x: np.ndarray, m_ext: np.ndarray) -> np.ndarray:
         ratio, _ = self._kinematics(x)
         q = -self.biot * self._drive(x, m_ext) * ratio * self.weight
         return np.bincount(self.m_dofs.ravel(), weights=np.einsum("eq,ieq->ie", q, self.N).ravel(),
                            minlength=self.disc.n)
 
-    def jacobian(self, x, m_ext):
+    def jacobian(self, x: np.ndarray, m_ext: np.ndarray) -> sp.csr_matrix:
         ratio, dratio = self._kinematics(x)
         w = self.biot * self.weight
         # d/dm_j: + Bi (da/dA) N_i N_j

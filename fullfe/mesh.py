@@ -33,9 +33,13 @@ aspect ratio of at most 4 (the top-layer elements already had ~13).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from skfem import MeshQuad
+
+if TYPE_CHECKING:
+    from hierarchy.case import Case
 
 # Defaults (justified by the refinement study in docs/parts/fe.md).
 # The smallest elements, at the wetted top and at the wet edge, are a fraction
@@ -55,7 +59,7 @@ def graded_points(length: float, h_min: float, h_max: float, growth: float, towa
     h_min = min(h_min, length)
     h_max = max(min(h_max, length), h_min)
 
-    def one_side(extent):
+    def one_side(extent: float) -> np.ndarray:
         if extent <= 0:
             return np.zeros(1)
         sizes = []
@@ -87,7 +91,8 @@ class SectionMesh:
     z_points: np.ndarray
 
 
-def build_mesh(case, ramp_s: float) -> SectionMesh:
+def build_mesh(case: Case, ramp_s: float) -> SectionMesh:
+    """The graded section mesh of ``case`` (``ramp_s``: the wetting ramp, s, which sets the smallest size)."""
     sample, train = case.sample, case.train
     res = float(case.numerics.resolution or 1.0)
     L = sample.thickness

@@ -27,9 +27,15 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse.linalg as spla
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
+    from .forms import Discretisation, WetSurface
 
 MAX_ITERATIONS = 30  # chord iterations are cheap; a fresh Jacobian is taken long before
 STEP_TOLERANCE = 1e-9  # max |update| in non-dimensional u and mu/RT
@@ -67,27 +73,29 @@ class Timers:
 class Factorization:
     """The last LU of the condensed Jacobian and what it was built for."""
 
-    def __init__(self):
-        self.lu = None
-        self.free = None
-        self.dtau = None
+    def __init__(self) -> None:
+        self.lu: spla.SuperLU | None = None
+        self.free: np.ndarray | None = None
+        self.dtau: float | None = None
 
-    def usable(self, free, dtau):
+    def usable(self, free: np.ndarray, dtau: float) -> bool:
         return (self.lu is not None and self.free is free
                 and abs(dtau / self.dtau - 1.0) <= DTAU_DRIFT)
 
-    def drop(self):
+    def drop(self) -> None:
         self.lu = None
 
 
-def _factorize(A):
+def _factorize(A: sp.csc_matrix) -> spla.SuperLU:
     try:
         return spla.splu(A, **LU_OPTIONS)
     except RuntimeError:  # a zero diagonal pivot: scipy's default partial pivoting
         return spla.splu(A)
 
 
-def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosity=0.0, factor=None, surface=None):
+def solve(disc: Discretisation, x_start: np.ndarray, J_old: np.ndarray, dtau: float, free: np.ndarray, timers: Timers,
+          F_old: np.ndarray | None = None, viscosity: float = 0.0, factor: Factorization | None = None,
+          surface: tuple[WetSurface, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray | None, NewtonStats]:
     """Solve ``R(x) = 0`` on the free dofs from ``x_start`` (Dirichlet values
     already set in ``x_start``; ``surface``: the Robin data of a flux-limited
     wet surface, passed to ``disc.assemble``). ``factor`` (a :class:`Factorization`) carries
@@ -100,14 +108,14 @@ def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosit
         stats.reason = "start outside J > 1"
         return x, None, stats
 
-    def residual(state):
+    def residual(state: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
         R, _ = disc.assemble(state, J_old, dtau, jacobian=False, F_old=F_old, viscosity=viscosity,
                              surface=surface)
         timers.assembly_s += time.perf_counter() - t0
         return R
 
-    def refactor(state):
+    def refactor(state: np.ndarray) -> bool:
         t0 = time.perf_counter()
         _, K = disc.assemble(state, J_old, dtau, F_old=F_old, viscosity=viscosity, surface=surface)
         timers.assembly_s += time.perf_counter() - t0
@@ -124,7 +132,7 @@ def solve(disc, x_start, J_old, dtau, free, timers: Timers, F_old=None, viscosit
         timers.factorizations += 1
         return True
 
-    def direction(R):
+    def direction(R: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
         d = factor.lu.solve(-R[free])
         timers.solve_s += time.perf_counter() - t0

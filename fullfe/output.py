@@ -6,16 +6,21 @@ coordinate 1 (height above the bottom).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import scipy.sparse.linalg as spla
 
 from hierarchy.results import Field2D
 
+if TYPE_CHECKING:
+    from .forms import Discretisation
+
 
 class SurfaceSampler:
     """Q2 displacement at the vertices and edge midpoints of the top and side."""
 
-    def __init__(self, disc):
+    def __init__(self, disc: Discretisation):
         sec = disc.section
         ub = disc.ubasis
         mesh = sec.mesh
@@ -33,21 +38,21 @@ class SurfaceSampler:
         self.L = sec.length_scale
         self.axis_top_dof_z = dof_z[top[0]]
 
-    def top_surface(self, x):
+    def top_surface(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         loc, dr, dz = self.top
         return (loc[0] + x[dr]) * self.L, (loc[1] + x[dz]) * self.L
 
-    def side_wall(self, x):
+    def side_wall(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         loc, dr, dz = self.side
         return (loc[0] + x[dr]) * self.L, (loc[1] + x[dz]) * self.L
 
-    def center_displacement(self, x):
+    def center_displacement(self, x: np.ndarray) -> float:
         return float(x[self.axis_top_dof_z]) * self.L
 
-    def max_displacement(self, x):
+    def max_displacement(self, x: np.ndarray) -> float:
         return float(np.max(x[self.top[2]])) * self.L
 
-    def profile(self, x):
+    def profile(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Axis to edge along the top, then down the side (current coordinates)."""
         r1, z1 = self.top_surface(x)
         r2, z2 = self.side_wall(x)
@@ -58,7 +63,7 @@ class FieldSampler:
     """Vertex values for ParaView: displacement, mu, J (lumped L2 projection of
     the quadrature-point J), solvent volume fraction ``(J - 1)/J``."""
 
-    def __init__(self, disc):
+    def __init__(self, disc: Discretisation):
         self.disc = disc
         mb = disc.mbasis
         planar = mb.dx  # planar measure: regular at the axis
@@ -66,13 +71,13 @@ class FieldSampler:
                                   minlength=disc.n_m)
         self.planar = planar
 
-    def vertex_J(self, J_q):
+    def vertex_J(self, J_q: np.ndarray) -> np.ndarray:
         d = self.disc
         num = np.bincount(d.mbasis.element_dofs.ravel(),
                           weights=np.einsum("ieq,eq->ie", d.N, J_q * self.planar).ravel(), minlength=d.n_m)
         return num / self.lumped
 
-    def field(self, t, x, J_q, RT):
+    def field(self, t: float, x: np.ndarray, J_q: np.ndarray, RT: float) -> Field2D:
         d = self.disc
         sec = d.section
         ub = d.ubasis
@@ -88,7 +93,8 @@ class FieldSampler:
         )
 
 
-def drained_stability(disc, x, fixed_u):
+def drained_stability(disc: Discretisation, x: np.ndarray,
+                      fixed_u: np.ndarray) -> tuple[int, tuple[float, float] | None]:
     """Inertia of the drained mechanical tangent (fixed mu) on the free
     displacement dofs: (number of negative eigenvalues, location (r, z) in the
     mesh's non-dimensional coordinates of the softest mode or None).

@@ -211,3 +211,57 @@ def test_free_swelling_in_a_bath_reaches_closed_form():
     assert res.center_displacement[-1] == pytest.approx((stretch - 1) * case.sample.thickness, rel=5e-3)
     assert res.max_displacement[-1] == pytest.approx(res.center_displacement[-1], rel=1e-3)
     assert res.shape == "uniform"
+
+
+def _coarse_cylinder():
+    """A mesh that builds in about a second: the checkpoint is refused before any step."""
+    return load_case("seed-cylinder", ["numerics.resolution=0.15", "run.duration=4 s", "run.output_times=['4 s']"])
+
+
+def test_checkpoint_of_another_format_version_is_refused():
+    """A checkpoint of the untyped layout (format "fullfe-2") or of another
+    version is refused with a message that says both versions and what to do,
+    not resumed from (nor silently restarted)."""
+    from fullfe.state import CHECKPOINT_VERSION
+    from hierarchy.errors import CheckpointError, InputError
+
+    case = _coarse_cylinder()
+    old = {"format": "fullfe-2", "case": case.to_dict(), "state": {"t": 1.0, "x": np.zeros(3), "rows": []}}
+    with pytest.raises(CheckpointError) as info:
+        fullfe.simulate(case, RunOptions(resume=True, load_checkpoint=lambda: old))
+    message = str(info.value)
+    assert isinstance(info.value, InputError)  # exit status 2 from the command line
+    assert f"format version 2; this dropswell reads format version {CHECKPOINT_VERSION}" in message
+    assert "delete it or run without --resume" in message
+
+    stored = {}
+    fullfe.simulate(case, RunOptions(save_checkpoint=lambda state: stored.setdefault("first", state)))
+    assert stored["first"]["version"] == CHECKPOINT_VERSION
+    future = dict(stored["first"], version=CHECKPOINT_VERSION + 1)
+    with pytest.raises(CheckpointError, match=f"format version {CHECKPOINT_VERSION + 1};"):
+        fullfe.simulate(case, RunOptions(resume=True, load_checkpoint=lambda: future))
+
+
+def test_cli_refuses_an_old_checkpoint_naming_the_file(tmp_path, capsys):
+    """`dropswell run --resume` with a checkpoint of the old layout: one line
+    naming the file and the versions, exit status 2."""
+    import pickle
+
+    from dropswell import runner
+    from dropswell.cli import main
+
+    overrides = ["numerics.resolution=0.15", "run.duration=4 s", "run.output_times=['4 s']"]
+    case = load_case("seed-cylinder", overrides)
+    path = tmp_path / runner.CHECKPOINT
+    old = {"format": "fullfe-2", "case": case.to_dict(), "state": {"t": 1.0}}
+    path.write_bytes(pickle.dumps({"key": runner.case_hash(case, "fe"), "state": old}))
+    args = ["run", "seed-cylinder", "--model", "fe", "--out", str(tmp_path), "--resume", "--quiet"]
+    for item in overrides:
+        args += ["--set", item]
+    assert main(args) == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if "warning:" not in line]  # the case's warnings
+    assert len(lines) == 1
+    err = lines[0]
+    assert str(path) in err and "format version 2" in err
+    assert "delete it or run without --resume" in err and "Traceback" not in err
+    assert path.exists()  # refused, not consumed
