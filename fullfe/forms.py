@@ -121,7 +121,6 @@ class Discretisation:
         self.u_location = ub.doflocs  # (2, n_u)
         self.m_location = mb.doflocs  # (2, n_m)
         # material constants
-        self.material = material
         self.chi = material.chi
         self.G_mod = material.shear_modulus
         self.RT = material.RT
@@ -171,9 +170,6 @@ class Discretisation:
         planar = F[0] * F[3] - F[1] * F[2]
         J = planar * F[4]
         return bool(np.all(planar > 0) and np.all(F[4] > 0) and np.all(J > 1.0 + margin))
-
-    def m_at_quadrature(self, x: np.ndarray) -> np.ndarray:
-        return np.einsum("ieq,ie->eq", self.N, x[self.m_dofs])
 
     # -------------------------------------------------------------- integrals
     def absorbed_volume(self, J: np.ndarray) -> float:

@@ -1,5 +1,15 @@
 """Time integration of the coupled u–mu problem with the droplet train.
 
+Structure: :class:`Integrator` walks the events of
+:func:`hierarchy.schedule.train_schedule` (arrivals, end of continuous
+contact, output times, train end, run end); each pass of :meth:`Integrator.run`
+is *attempt* (one Newton solve of a step, :meth:`Integrator._attempt`), *step
+control* (error estimate, reject or accept, the next step, the puddle's
+emptying instant) and *accept* (commit the state, then the events at the new
+time and the row of the time series). The state is typed
+(:class:`fullfe.state.IntegratorState`); the case's fixed discretisation is
+:class:`fullfe.problem.FEProblem`.
+
 Backward Euler (the only scheme whose discrete solvent balance telescopes
 exactly: the sum of the mass-equation residuals over all dofs is the change of
 absorbed volume, so the reaction at the wet Dirichlet dofs *is* the inflow and
@@ -13,8 +23,9 @@ displacement (``err = |y - y_pred| dt/(dt + dt_prev) / (rtol max(|y|, floor))``)
 redone. Steps land on every droplet arrival, output time, end of the wet
 period and end of each wetting ramp; after each wetting they restart at
 ``ramp/8``. A Newton failure cuts the step by 4 and retries; after
-``MAX_CUTS`` consecutive cuts the run stops with SolverError (the partial
-RunResult of the last good state attached).
+``MAX_CUTS`` consecutive cuts the run stops: :class:`IntegratorFailure`,
+which ``fullfe.simulate`` turns into a SolverError with the partial RunResult
+of the last good state attached.
 
 Puddle: the volume ``q`` jumps by ``V_d`` at each arrival; while ``q > 0``
 the footprint is held at ``mu = 0`` (drained) or carries the Robin flux
@@ -134,9 +145,7 @@ class Integrator:
                                f"at t = {s.step.t:.6g} s with dt = {dt:.3g} s")
                 continue
             err = self._error(dt, outcome)
-            if err is not None and err > REJECT_ERROR and dt > 1e-6 * self.p.ramp_s:
-                s.counters.rejected += 1
-                s.step.dt = dt * max(0.3, 0.9 / math.sqrt(err))
+            if self._rejected(dt, err):
                 continue
             emptied = self._empties_puddle(outcome)
             if emptied:
@@ -238,6 +247,15 @@ class Integrator:
         floors = np.array([0.01 * self.schedule.droplet_volume / self.p.V, 1e-3, 1e-3])
         scale = self.rtol * np.maximum(np.abs(y), floors)
         return float(np.max(np.abs(y - pred) / scale) * dt / (dt + dt_prev))
+
+    def _rejected(self, dt: float, err: float | None) -> bool:
+        """Redo the step with a smaller one when the error estimate is too
+        large (not below a millionth of the ramp: round-off)."""
+        if not (err is not None and err > REJECT_ERROR and dt > 1e-6 * self.p.ramp_s):
+            return False
+        self.state.counters.rejected += 1
+        self.state.step.dt = dt * max(0.3, 0.9 / math.sqrt(err))
+        return True
 
     @staticmethod
     def _next_step(dt: float, dt_proposed: float, err: float | None) -> float:
