@@ -136,6 +136,7 @@ class Integrator:
         loop_start, loop_before = time.perf_counter(), s.counters.loop_s
         self._last_checkpoint = loop_start
         while s.step.t < t_end * (1.0 - LOOP_RTOL):
+            # attempt
             dt = self._step_length()
             outcome = self._attempt(dt)
             if outcome is None:
@@ -144,6 +145,7 @@ class Integrator:
                     self._fail(f"Newton failed {MAX_CUTS} times in a row ({self._last_failure.reason}) "
                                f"at t = {s.step.t:.6g} s with dt = {dt:.3g} s")
                 continue
+            # step control
             err = self._error(dt, outcome)
             if self._rejected(dt, err):
                 continue
@@ -156,6 +158,7 @@ class Integrator:
                 dt, outcome = located
             self._consecutive_cuts = 0
             s.step.dt = self._next_step(dt, s.step.dt, err)
+            # accept
             self._accept(dt, outcome, emptied)
             self._after_accept(loop_before + time.perf_counter() - loop_start)
         s.counters.loop_s = loop_before + time.perf_counter() - loop_start
