@@ -93,6 +93,8 @@ class Counters:
 
 @dataclass
 class IntegratorState:
+    """Everything a run carries from one accepted step to the next."""
+
     step: StepState
     train: TrainState = field(default_factory=TrainState)
     record: Record = field(default_factory=Record)
