@@ -69,7 +69,11 @@ def _add_case_arguments(parser) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line; with ``only`` (a command name) the other commands
+    are listed by name and help but their arguments are not built (their
+    ``add_arguments`` may import what that command needs: the start-up of one
+    command does not pay for the others, docs/performance.md "Start-up")."""
     from . import __version__
 
     parser = _Parser(
@@ -88,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
         # argparse %-formats help strings (not descriptions): escape a literal "95 %"
         command = sub.add_parser(name, help=module.HELP.replace("%", "%%"),
                                  description=getattr(module, "DESCRIPTION", module.HELP))
+        if only is not None and name != only:
+            continue
         if getattr(module, "TAKES_CASE", False):
             _add_case_arguments(command)
         module.add_arguments(command)
@@ -95,6 +101,15 @@ def build_parser() -> argparse.ArgumentParser:
             command.add_argument("--json", action="store_true", help="print one JSON object on stdout, nothing else")
         command.set_defaults(_module=module)
     return parser
+
+
+def _command_named(argv) -> str | None:
+    """The command ``argv`` runs (the first word that is not an option: the
+    top-level options take no value), None when it names none of ours."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word if word in COMMANDS else None
+    return None
 
 
 def _render(result: dict, indent: str = "") -> str:
@@ -120,7 +135,8 @@ def main(argv=None) -> int:
 
     from .safe_io import OutputPathError, json_safe
 
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(only=_command_named(argv))
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()

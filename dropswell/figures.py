@@ -12,11 +12,38 @@ from .safe_io import atomic_path
 
 
 def save_figure(fig, path: Path, dpi: int = 110) -> Path:
-    """Write ``fig`` to ``path`` atomically (PNG unless the suffix says otherwise)."""
+    """Write ``fig`` to ``path`` atomically (PNG unless the suffix says otherwise).
+
+    A PNG is drawn once: ``Figure.savefig`` with a layout engine draws the
+    figure twice (a pass without rendering that places the axes, then the
+    rendering), this draws it once on an Agg canvas, the layout placed in the
+    same pass, and writes the pixels the way ``savefig`` does
+    (``matplotlib.image.imsave``): the same file, byte for byte, in about half
+    the time (docs/performance.md, "Start-up").
+    """
     path = Path(path)
+    fmt = path.suffix.lstrip(".").lower() or "png"
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or "png")
+        if fmt == "png":
+            _write_png(fig, tmp, dpi)
+        else:
+            fig.savefig(tmp, dpi=dpi, format=fmt)
     return path
+
+
+def _write_png(fig, target: Path, dpi: float) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.image import imsave
+
+    canvas, old_dpi = fig.canvas, fig.dpi
+    try:
+        fig.dpi = dpi
+        agg = FigureCanvasAgg(fig)  # becomes fig.canvas until the original is put back below
+        agg.draw()
+        imsave(target, agg.buffer_rgba(), format="png", origin="upper", dpi=dpi)
+    finally:
+        fig.dpi = old_dpi
+        fig.set_canvas(canvas)
 
 
 def plot_run(result: RunResult, out_dir: Path) -> list[Path]:

@@ -14,14 +14,19 @@ Brent's method. If several roots exist (volume phase transitions near
 ``chi > 0.5`` with soft networks) the state reached *from the reference state*
 is returned: the first root above ``J0`` when the solvent is richer than the
 reference state (swelling), the last root below ``J0`` otherwise.
+
+Equilibria are kept between processes (:mod:`hierarchy.disk_cache`): scipy's
+root finder is imported only when a root is actually solved.
 """
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
-from scipy.optimize import brentq
 
 from . import constitutive as law
+from . import disk_cache
 from .errors import InputError
 from .material import Material
 
@@ -39,6 +44,25 @@ def _potential(material: Material, constraint: str):
 def equilibrium_swelling(material: Material, constraint: str = "free", solvent_potential: float = 0.0) -> float:
     """Volume ratio ``J`` (dry-referenced) in equilibrium with a solvent whose
     chemical potential is ``solvent_potential`` (J/mol; 0 = pure liquid)."""
+    _potential(material, constraint)  # an unknown constraint is bad input, never a cache key
+    return _equilibrium_swelling(material, constraint, float(solvent_potential))
+
+
+@functools.lru_cache(maxsize=256)
+def _equilibrium_swelling(material: Material, constraint: str, solvent_potential: float) -> float:
+    key = (f"equilibrium_swelling|{disk_cache.code_digest(_SOURCES, _LIBRARIES)}|"
+           f"{disk_cache.fields_key(material)}|{constraint}|{solvent_potential!r}")
+    return float(disk_cache.memoize("level0", key, lambda: _solve_swelling(material, constraint, solvent_potential)))
+
+
+# what the equilibria depend on besides the material (the cache key)
+_SOURCES = ("hierarchy.equilibrium", "hierarchy.constitutive", "hierarchy.material", "hierarchy.disk_cache")
+_LIBRARIES = ("numpy", "scipy")
+
+
+def _solve_swelling(material: Material, constraint: str, solvent_potential: float) -> float:
+    from scipy.optimize import brentq  # noqa: PLC0415 (0.4 s to import; only when a root is solved)
+
     mu = _potential(material, constraint)
     J0 = material.reference_swelling
 
@@ -63,7 +87,7 @@ def equilibrium_swelling(material: Material, constraint: str = "free", solvent_p
     else:
         candidates = np.nonzero(lower < J0)[0]
         k = candidates[-1] if candidates.size else 0
-    return brentq(residual, lower[k], upper[k], xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=500)
+    return float(brentq(residual, lower[k], upper[k], xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=500))
 
 
 def equilibrium_stretch(material: Material, J: float, constraint: str = "free") -> float:

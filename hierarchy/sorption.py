@@ -23,9 +23,8 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
-from scipy.optimize import brentq
 
+from . import disk_cache
 from .equilibrium import equilibrium_swelling
 from .errors import InputError
 from .material import Material
@@ -90,6 +89,9 @@ def similarity_solution(material: Material, surface_potential: float = 0.0, eta_
 
 @functools.lru_cache(maxsize=128)
 def _similarity_solution(material: Material, surface_potential: float, eta_max: float | None) -> SimilaritySolution:
+    from scipy.integrate import solve_ivp  # noqa: PLC0415 (scipy: 0.5 s to import, only when solved)
+    from scipy.optimize import brentq  # noqa: PLC0415
+
     J0 = material.reference_swelling
     Js = equilibrium_swelling(material, "lateral", surface_potential)
     if not Js > J0:
@@ -133,7 +135,34 @@ def _similarity_solution(material: Material, surface_potential: float, eta_max: 
 
 def sorptivity(material: Material, surface_potential: float = 0.0) -> float:
     """``S``: absorbed volume per reference area is ``S sqrt(D t)`` (dimensionless)."""
-    return similarity_solution(material, surface_potential).sorptivity
+    return _similarity_numbers(material, surface_potential)[0]
+
+
+# what the similarity solution depends on besides the material (the cache key)
+_SOURCES = ("hierarchy.sorption", "hierarchy.equilibrium", "hierarchy.constitutive", "hierarchy.material",
+            "hierarchy.disk_cache")
+_LIBRARIES = ("numpy", "scipy")
+
+
+def _similarity_numbers(material: Material, surface_potential: float = 0.0) -> tuple[np.float64, float]:
+    """``(S, J_s)`` of :func:`similarity_solution`, without its profile: kept
+    between processes (:mod:`hierarchy.disk_cache`; a run's level 0 needs only
+    these two numbers, and the solve with scipy's import costs ~0.5-1 s)."""
+    drained = material if material.drained_surface else material.with_changes(surface_permeance=np.inf)
+    return _cached_numbers(drained, float(surface_potential))
+
+
+@functools.lru_cache(maxsize=128)
+def _cached_numbers(drained: Material, surface_potential: float) -> tuple[np.float64, float]:
+    key = (f"similarity|{disk_cache.code_digest(_SOURCES, _LIBRARIES)}|{disk_cache.fields_key(drained)}|"
+           f"{surface_potential!r}")
+
+    def solve():
+        solution = _similarity_solution(drained, surface_potential, None)
+        return [float(solution.sorptivity), float(solution.surface_swelling)]
+
+    S, Js = disk_cache.memoize("level0", key, solve)
+    return np.float64(S), float(Js)
 
 
 def sorptive_absorption_time(material: Material, volume_per_area: float, S: float | None = None) -> float:
@@ -168,8 +197,8 @@ def _sorptivity_table(material: Material) -> tuple[np.ndarray, np.ndarray]:
     independent of the surface permeance (``material`` is given drained)."""
     J0 = material.reference_swelling
     potentials = -np.geomspace(1e-3, -0.999 * material.reference_chemical_potential, 14)
-    rows = [(J0, 0.0)] + sorted((sol.surface_swelling, sol.sorptivity) for sol in
-                                (similarity_solution(material, float(mu)) for mu in potentials))
+    rows = [(J0, 0.0)] + sorted((Js, S) for S, Js in
+                                (_similarity_numbers(material, float(mu)) for mu in potentials))
     rows.append((equilibrium_swelling(material, "lateral"), sorptivity(material)))
     table = np.array(rows)
     return table[:, 0], table[:, 1]

@@ -2,6 +2,14 @@
 
 One pint registry for the whole program, created on first use (no import-time
 global state). Everything past this module works in plain SI floats.
+
+Start-up (docs/performance.md, "Start-up"): importing pint and building its
+registry costs more than a level-2 solve, so a string that pint converted once
+is kept with its SI magnitude (:mod:`hierarchy.disk_cache`, keyed by the text,
+the dimension, this module's source and pint's version: the number read back
+is the one pint computed, bit for bit), and pint's parsed definitions are kept
+in the same cache folder. A string never seen, or one that is not valid, goes
+through pint as before.
 """
 
 from __future__ import annotations
@@ -10,6 +18,7 @@ import functools
 import math
 import re
 
+from . import disk_cache
 from .errors import InputError
 
 # dimension name -> (pint dimensionality string, SI unit used for magnitudes)
@@ -36,7 +45,9 @@ def registry():
     """The program's pint UnitRegistry (built once, on first use)."""
     import pint
 
-    return pint.UnitRegistry()
+    # pint's own cache of its parsed definition files (0.5 s -> 0.15 s for a new registry)
+    folder = disk_cache.directory("pint")
+    return pint.UnitRegistry(cache_folder=str(folder) if folder is not None else None)
 
 
 def parse_quantity(value, dimension: str, field: str) -> float:
@@ -82,7 +93,6 @@ _NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s
 
 def _parse_string(text: str, dimension: str, field: str) -> float:
     """``"<number> <unit>"`` -> SI magnitude; ``"<number>"`` is already SI."""
-    dims, si_unit = DIMENSIONS[dimension]
     match = _NUMBER.match(text)
     if match is None:
         raise InputError(field, text, _expectation(dimension))
@@ -90,6 +100,21 @@ def _parse_string(text: str, dimension: str, field: str) -> float:
     unit_text = match.group(2)
     if not unit_text:
         return magnitude
+    key = f"{disk_cache.code_digest(_SOURCES, ('pint',))}|{dimension}|{text}"
+    stored = disk_cache.load("units", key)
+    if isinstance(stored, float):
+        return stored
+    value = _convert(text, magnitude, unit_text, dimension, field)
+    disk_cache.store("units", key, value)
+    return value
+
+
+_SOURCES = ("hierarchy.units", "hierarchy.disk_cache")  # what a conversion depends on besides pint
+
+
+def _convert(text: str, magnitude: float, unit_text: str, dimension: str, field: str) -> float:
+    """pint's SI magnitude of ``magnitude unit_text`` (InputError naming ``field`` and ``text``)."""
+    dims, si_unit = DIMENSIONS[dimension]
     ureg = registry()
     try:
         unit = ureg.Unit(unit_text)

@@ -1,0 +1,219 @@
+"""Whole-process time of one run: ``dropswell run seed-disc --model fv2d|fv1d``.
+
+    python benchmarks/bench_startup.py [--repeat 3] [--models fv2d,fv1d]
+    python benchmarks/bench_startup.py --baseline /tmp/oldmain   # e.g. git worktree add --detach /tmp/oldmain c9f3b08
+
+Each run is a fresh process, from process start to the files on disk (what a
+user waits for), with warm caches: one untimed run per checkout and model
+first (numba's on-disk cache, the influence-matrix cache, pint's definition
+cache). The time is the median of ``--repeat`` runs. With ``--baseline DIR``
+the two checkouts run alternately (old, new, old, new, ...) so that both see
+the same load of a shared machine, and the table gives both medians and their
+ratio.
+
+Then one more run per checkout and model with a phase timer (the same command,
+started through a small driver that wraps a few functions as their modules are
+imported) gives where the time goes, in exclusive wall seconds:
+
+* ``startup``: the interpreter before the command's first line (site, venv);
+* ``imports``: every module import, wherever it happens;
+* ``case``: parsing the case (``hierarchy.case.load_case``), ``units``: building
+  the pint registry, ``level0``: ``hierarchy.classify.classify``;
+* ``numba_load``: the dispatchers loading compiled kernels from the cache;
+* ``influence``: the level-2 influence matrix (from its disk cache when warm);
+* ``solve``: the model's ``simulate`` without the three above;
+* ``csv_json``, ``xdmf``, ``figures``: the files; ``other``: the rest.
+
+The phase timer costs a little (a Python-level ``__import__``): its total is
+printed beside the plain median.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+# the console script `dropswell` does exactly this
+_PLAIN = "import sys; from dropswell.cli import main; sys.exit(main())"
+
+# phase name -> (module, attribute path) of the functions the phase timer wraps
+PHASES = {
+    "case": [("hierarchy.case", "load_case")],
+    "units": [("hierarchy.units", "registry")],
+    "level0": [("hierarchy.classify", "classify")],
+    "numba_load": [("numba.core.dispatcher", "Dispatcher.compile")],
+    "influence": [("reduced.fv2d_elastic", "influence_matrix")],
+    "solve": [("reduced.fv2d", "simulate"), ("reduced.fv1d", "simulate")],
+    "csv_json": [("dropswell.outputs", "write_summary"), ("dropswell.outputs", "write_timeseries"),
+                 ("dropswell.outputs", "write_profiles")],
+    "xdmf": [("dropswell.outputs", "write_fields")],
+    "figures": [("dropswell.figures", "plot_run")],
+}
+
+_DRIVER = r'''
+import builtins, functools, importlib, json, os, sys, time
+START = time.perf_counter()
+PHASES = json.loads(os.environ["BENCH_STARTUP_PHASES"])
+totals = {name: 0.0 for name in ["imports", *PHASES]}
+stack = []  # [name, start, time spent in timed children]
+
+def timed(name, function):
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        stack.append([name, time.perf_counter(), 0.0])
+        try:
+            return function(*args, **kwargs)
+        finally:
+            entry = stack.pop()
+            elapsed = time.perf_counter() - entry[1]
+            totals[entry[0]] += elapsed - entry[2]
+            if stack:
+                stack[-1][2] += elapsed
+    return wrapper
+
+pending = [(name, module, path) for name, targets in PHASES.items() for module, path in targets]
+
+def patch():
+    for item in list(pending):
+        name, module_name, path = item
+        module = sys.modules.get(module_name)
+        if module is None:
+            continue
+        *owner_path, attribute = path.split(".")
+        owner = module
+        for part in owner_path:
+            owner = getattr(owner, part, None)
+        if owner is None or not hasattr(owner, attribute):
+            continue  # not defined yet (module still executing): next time
+        setattr(owner, attribute, timed(name, getattr(owner, attribute)))
+        pending.remove(item)
+
+original_import, original_import_module = builtins.__import__, importlib.import_module
+imports_timed = timed("imports", original_import)
+import_module_timed = timed("imports", original_import_module)
+
+def after(result):
+    # a target module may have been only half executed at the import that loaded it: look again every time
+    if pending and any(item[1] in sys.modules for item in pending):
+        patch()
+    return result
+
+builtins.__import__ = lambda *a, **k: after(imports_timed(*a, **k))
+importlib.import_module = lambda *a, **k: after(import_module_timed(*a, **k))
+patch()
+from dropswell.cli import main
+try:
+    status = main(sys.argv[1:])
+finally:
+    totals["total_in_process"] = time.perf_counter() - START
+    with open(os.environ["BENCH_STARTUP_OUT"], "w") as handle:
+        json.dump({"totals": totals, "unpatched": [p[1] + "." + p[2] for p in pending]}, handle)
+sys.exit(status)
+'''
+
+
+def machine() -> str:
+    model = ""
+    try:
+        for line in subprocess.run(["lscpu"], capture_output=True, text=True).stdout.splitlines():
+            if line.startswith("Model name"):
+                model = line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    return f"{os.cpu_count()} CPUs, {model}; {date}; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}"
+
+
+def _command(model: str, out: Path) -> list[str]:
+    return ["run", "seed-disc", "--model", model, "--out", str(out), "--quiet"]
+
+
+def run_once(repo: Path, model: str, out: Path, driver: str = _PLAIN, env_extra: dict | None = None) -> float:
+    """One fresh process; wall seconds from its start to its exit (the files are written before it)."""
+    env = dict(os.environ, PYTHONPATH=str(repo), **(env_extra or {}))
+    start = time.perf_counter()
+    res = subprocess.run([sys.executable, "-c", driver, *_command(model, out)], capture_output=True, text=True,
+                         env=env, cwd=str(repo))
+    elapsed = time.perf_counter() - start
+    if res.returncode != 0:
+        raise RuntimeError(f"dropswell run --model {model} failed in {repo}: {res.stderr.strip()[-400:]}")
+    return elapsed
+
+
+def phases(repo: Path, model: str, out: Path) -> dict:
+    """One run under the phase timer: exclusive seconds per phase."""
+    with tempfile.TemporaryDirectory() as tmp:
+        report = Path(tmp) / "phases.json"
+        wall = run_once(repo, model, out, _DRIVER, {"BENCH_STARTUP_PHASES": json.dumps(PHASES),
+                                                    "BENCH_STARTUP_OUT": str(report)})
+        data = json.loads(report.read_text())
+    totals = data["totals"]
+    totals["other"] = totals["total_in_process"] - sum(v for k, v in totals.items() if k != "total_in_process")
+    totals["startup"] = wall - totals["total_in_process"]
+    totals["wall"] = wall
+    totals["unpatched"] = data["unpatched"]
+    return totals
+
+
+def files_of(out: Path) -> list[str]:
+    return sorted(p.name for p in out.iterdir())
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="timed runs per checkout and model (median)")
+    parser.add_argument("--models", default="fv2d,fv1d")
+    parser.add_argument("--baseline", default=None, metavar="DIR", help="a checkout to compare with, side by side")
+    args = parser.parse_args(argv)
+    checkouts = [("new", REPO)] + ([("old", Path(args.baseline).resolve())] if args.baseline else [])
+    print(f"machine: {machine()}")
+    models = args.models.split(",")
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        for label, repo in checkouts:  # warm-up: numba cache, influence matrix, unit definitions
+            for model in models:
+                run_once(repo, model, tmp / f"{label}-{model}")
+        times = {(label, model): [] for label, _ in checkouts for model in models}
+        for _ in range(args.repeat):
+            for model in models:
+                for label, repo in reversed(checkouts):  # old first when there is one, then new
+                    times[label, model].append(run_once(repo, model, tmp / f"{label}-{model}"))
+        parts = {(label, model): phases(repo, model, tmp / f"{label}-{model}")
+                 for model in models for label, repo in reversed(checkouts)}
+        outputs = {key: files_of(tmp / f"{key[0]}-{key[1]}") for key in parts}
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}\n")
+    print("| model | checkout | process start to files, median (s) | runs (s) | old / new |")
+    print("|---|---|---|---|---|")
+    for model in models:
+        new = statistics.median(times["new", model])
+        for label, _ in reversed(checkouts):
+            median = statistics.median(times[label, model])
+            ratio = f"{median / new:.2f}" if label == "old" else ""
+            runs = ", ".join(f"{t:.2f}" for t in times[label, model])
+            print(f"| {model} | {label} | {median:.2f} | {runs} | {ratio} |")
+    keys = ["startup", "imports", "case", "units", "level0", "numba_load", "influence", "solve", "csv_json", "xdmf",
+            "figures", "other"]
+    print("\nphases (exclusive wall s, one run each under the phase timer):\n")
+    print("| model | checkout | " + " | ".join(keys) + " | timed run |")
+    print("|---|---|" + "---|" * (len(keys) + 1))
+    for (label, model), p in parts.items():
+        print(f"| {model} | {label} | " + " | ".join(f"{p[k]:.2f}" for k in keys) + f" | {p['wall']:.2f} |")
+    for (label, model), names in outputs.items():
+        print(f"files {label} {model}: {', '.join(names)}")
+        if parts[label, model]["unpatched"]:
+            print(f"  (not timed, never imported: {', '.join(parts[label, model]['unpatched'])})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

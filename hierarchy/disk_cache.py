@@ -1,0 +1,138 @@
+"""Small results kept between processes, so a single run does not pay again for
+what an earlier process already computed (docs/performance.md, "Start-up").
+
+A value is stored only after it was computed, as JSON (floats written with
+``repr``, so they are read back bit for bit), one file per key under
+:func:`directory`. The key names everything the value depends on: the inputs,
+the source of the modules that compute it and the versions of the libraries
+they call (:func:`code_digest`), so an edit of that code or an upgrade makes a
+new key and the old file is never read. A missing, unreadable or foreign file
+is a miss (the value is computed again); a cache that cannot be written is
+skipped. Failures (bad input) are never stored: they are raised again by the
+computation itself.
+
+Used for the pint unit conversions of :mod:`hierarchy.units` (the pint import
+and registry cost more than a level-2 solve) and the level-0 equilibria and
+sorptivities (:mod:`hierarchy.equilibrium`, :mod:`hierarchy.sorption`; scipy's
+root finder and integrator cost another 0.5 s to import).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+from pathlib import Path
+
+CACHE_ENV = "DROPSWELL_CACHE_DIR"  # the same override as the influence matrices (reduced.fv2d_elastic)
+FORMAT = 1  # layout of the files (bump to orphan old ones)
+LIMIT_FILES = 20000  # per kind; the oldest are pruned beyond it
+
+
+def directory(kind: str) -> Path | None:
+    """``$DROPSWELL_CACHE_DIR/<kind>`` (empty variable: no disk cache), else
+    ``$XDG_CACHE_HOME/dropswell/<kind>``, else ``~/.cache/dropswell/<kind>``."""
+    override = os.environ.get(CACHE_ENV)
+    if override is not None:
+        return Path(override).expanduser() / kind if override.strip() else None
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "dropswell" / kind
+
+
+@functools.lru_cache(maxsize=None)
+def code_digest(modules: tuple[str, ...], distributions: tuple[str, ...]) -> str:
+    """Hash of the source files of ``modules`` (dotted names in this package,
+    read as files: nothing is imported) and the versions of ``distributions``."""
+    from importlib.metadata import PackageNotFoundError, version  # noqa: PLC0415
+
+    h = hashlib.sha256(str(FORMAT).encode())
+    root = Path(__file__).resolve().parent
+    for name in modules:
+        h.update(name.encode())
+        h.update((root / (name.rpartition(".")[2] + ".py")).read_bytes())
+    for name in distributions:
+        try:
+            h.update(f"{name}=={version(name)}".encode())
+        except PackageNotFoundError:
+            h.update(f"{name}==?".encode())
+    return h.hexdigest()
+
+
+def fields_key(value, skip=("name", "description")) -> str:
+    """The fields of a dataclass (a :class:`~hierarchy.material.Material`) as
+    text, exactly (``repr`` of floats), without the ones that name it."""
+    from dataclasses import fields  # noqa: PLC0415
+
+    return repr([(f.name, getattr(value, f.name)) for f in fields(value) if f.name not in skip])
+
+
+def _path(kind: str, key: str) -> Path | None:
+    base = directory(kind)
+    if base is None:
+        return None
+    return base / (hashlib.sha256(key.encode()).hexdigest()[:32] + ".json")
+
+
+def load(kind: str, key: str):
+    """The value stored under ``key``, or None (missing, unreadable or another key's file)."""
+    path = _path(kind, key)
+    if path is None:
+        return None
+    try:
+        stored = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(stored, dict) or stored.get("key") != key:
+        return None
+    return stored.get("value")
+
+
+def store(kind: str, key: str, value) -> None:
+    """Keep ``value`` (JSON: numbers, strings, lists, dicts) under ``key``; skipped if it cannot be written."""
+    path = _path(kind, key)
+    if path is None:
+        return
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps({"key": key, "value": value}), encoding="utf-8")
+        os.replace(tmp, path)  # a reader never sees half a file
+        if path.name.startswith("0"):  # one store in 16: a glob of a large folder costs more than the store
+            _prune(path.parent)
+    except (OSError, TypeError, ValueError):
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+
+
+def _prune(folder: Path) -> None:
+    """Delete the least recently written files beyond :data:`LIMIT_FILES` (checked now and then)."""
+    files = list(folder.glob("*.json"))
+    if len(files) <= LIMIT_FILES:
+        return
+    dated = []
+    for item in files:
+        try:
+            dated.append((item.stat().st_mtime, item))
+        except OSError:
+            continue
+    for _, item in sorted(dated)[: len(dated) - LIMIT_FILES]:
+        try:
+            item.unlink()
+        except OSError:
+            pass
+
+
+def memoize(kind: str, key: str, compute):
+    """``compute()`` unless ``key`` is stored; the computed value is stored.
+
+    ``compute`` returns a JSON value (a float, or a list or dict of floats);
+    what it raises propagates and nothing is stored.
+    """
+    value = load(kind, key)
+    if value is None:
+        value = compute()
+        store(kind, key, value)
+    return value
