@@ -46,6 +46,15 @@ def _write_png(fig, target: Path, dpi: float) -> None:
         fig.set_canvas(canvas)
 
 
+def _margins(fig, left: float = 0.8, right: float = 0.15, bottom: float = 0.5, top: float = 0.3) -> None:
+    """Fixed margins in inches (room for 6-character tick labels, the axis labels
+    and a title) instead of a layout engine: constrained layout measures every
+    text twice before the figure is drawn, which cost more than the drawing
+    (docs/performance.md, "Start-up")."""
+    width, height = fig.get_size_inches()
+    fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height, top=1 - top / height)
+
+
 def plot_run(result: RunResult, out_dir: Path) -> list[Path]:
     """timeseries.png (displacements and puddle volume, droplet arrivals
     marked) and profiles.png (top surface at the output times)."""
@@ -53,8 +62,9 @@ def plot_run(result: RunResult, out_dir: Path) -> list[Path]:
     case = result.case
     written = []
 
-    fig = plot.new_figure(figsize=(7, 5.5))
-    ax_u, ax_q = fig.subplots(2, 1, sharex=True)
+    fig = plot.new_figure(figsize=(7, 5.5), layout=None)
+    _margins(fig, top=0.35)
+    ax_u, ax_q = fig.subplots(2, 1, sharex=True, gridspec_kw={"hspace": 0.08})
     plot.displacement(result, ax=ax_u)
     ax_u.set_xlabel("")
     plot.volumes(result, ax=ax_q)
@@ -63,7 +73,8 @@ def plot_run(result: RunResult, out_dir: Path) -> list[Path]:
     written.append(save_figure(fig, out_dir / "timeseries.png"))
 
     if result.profiles:
-        fig = plot.new_figure(figsize=(7, 4))
+        fig = plot.new_figure(figsize=(7, 4), layout=None)
+        _margins(fig, top=0.3)
         plot.profiles(result, ax=fig.add_subplot())
         written.append(save_figure(fig, out_dir / "profiles.png"))
     return written

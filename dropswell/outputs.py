@@ -31,6 +31,9 @@ TIMESERIES_COLUMNS = (
 )
 # every file `dropswell run` may write into its directory (a directory holding
 # another run's files is cleaned of these before a new run writes there)
+# the libraries that write the files (imported only when files are written:
+# matplotlib and meshio cost more to import than a level-1 solve)
+FILE_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.image", "meshio")
 RUN_FILES = ("summary.json", "timeseries.csv", "profiles.csv", "thickness_profiles.csv", "fields.xdmf", "fields.h5",
              "timeseries.png", "profiles.png", "checkpoint.pkl")
 

@@ -36,6 +36,9 @@ MODEL_TITLES = {
 DEFAULT_MODEL = "fv2d"  # the most accurate model that finishes a preset within seconds
 MODEL_VERSIONS = {"fv1d": 4, "fv2d": 5, "fe": 6, "fipy1d": 4}  # bumped with every change of results (CHANGELOG.md)
 CHECKPOINT = "checkpoint.pkl"
+# models whose solve spends most of its time in compiled code that releases the GIL
+# (reduced.fv2d_kernels.run_segment, nogil): the file libraries are imported meanwhile
+IMPORT_DURING_SOLVE = ("fv2d",)
 
 
 def model_module(name: str):
@@ -117,6 +120,27 @@ def summarize(case: Case, model: str) -> dict:
     return build_summary(simulate(case, model))
 
 
+def import_in_background(names) -> None:
+    """Import ``names`` in a daemon thread, now, so that a later import is free.
+
+    The level-2 solve runs for about a second in compiled code without the
+    GIL; importing matplotlib and meshio (~0.3-0.5 s of Python) on the other
+    core meanwhile takes them off the time to files (docs/performance.md,
+    "Start-up"). A module that fails here is imported again where it is used
+    and its error reported there; nothing else is shared with the thread.
+    """
+    import threading
+
+    def work():
+        for name in names:
+            try:
+                importlib.import_module(name)
+            except BaseException:  # noqa: BLE001 - reported by the import where the module is used
+                return
+
+    threading.Thread(target=work, name="dropswell-import", daemon=True).start()
+
+
 def _other_run(out_dir: Path, key: str) -> bool:
     """Does ``out_dir`` hold the files of another run (another case or model)?"""
     summary = out_dir / "summary.json"
@@ -183,6 +207,10 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
         update, close = None, lambda: None
     options = RunOptions(resume=resume, save_checkpoint=save, load_checkpoint=load, progress=update)
     level0 = classify(case)
+    if model in IMPORT_DURING_SOLVE:
+        from .outputs import FILE_MODULES
+
+        import_in_background(FILE_MODULES)
     try:
         result = module.simulate(case, options)
     except SolverError as error:
