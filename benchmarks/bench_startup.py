@@ -6,7 +6,9 @@
 Each run is a fresh process, from process start to the files on disk (what a
 user waits for), with warm caches: one untimed run per checkout and model
 first (numba's on-disk cache, the influence-matrix cache, pint's definition
-cache). The time is the median of ``--repeat`` runs. With ``--baseline DIR``
+cache). The time is the median of ``--repeat`` runs; the CPU time of the
+process (user + system, all its threads) is given beside it, less sensitive to
+other jobs on a shared machine (but blind to work done in parallel threads). With ``--baseline DIR``
 the two checkouts run alternately (old, new, old, new, ...) so that both see
 the same load of a shared machine, and the table gives both medians and their
 ratio.
@@ -25,7 +27,9 @@ imported) gives where the time goes, in exclusive wall seconds:
 * ``csv_json``, ``xdmf``, ``figures``: the files; ``other``: the rest.
 
 The phase timer costs a little (a Python-level ``__import__``): its total is
-printed beside the plain median.
+printed beside the plain median. Only the main thread is timed: imports done
+by a helper thread while the solve runs (``dropswell.runner.import_in_background``)
+overlap the other phases and do not appear.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import argparse
 import datetime
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -61,8 +66,9 @@ PHASES = {
 }
 
 _DRIVER = r'''
-import builtins, functools, importlib, json, os, sys, time
+import builtins, functools, importlib, json, os, sys, threading, time
 START = time.perf_counter()
+MAIN = threading.get_ident()
 PHASES = json.loads(os.environ["BENCH_STARTUP_PHASES"])
 totals = {name: 0.0 for name in ["imports", *PHASES]}
 stack = []  # [name, start, time spent in timed children]
@@ -70,6 +76,8 @@ stack = []  # [name, start, time spent in timed children]
 def timed(name, function):
     @functools.wraps(function)
     def wrapper(*args, **kwargs):
+        if threading.get_ident() != MAIN:  # a helper thread (imports during the solve): overlapped, not counted
+            return function(*args, **kwargs)
         stack.append([name, time.perf_counter(), 0.0])
         try:
             return function(*args, **kwargs)
@@ -138,15 +146,25 @@ def _command(model: str, out: Path) -> list[str]:
     return ["run", "seed-disc", "--model", model, "--out", str(out), "--quiet"]
 
 
-def run_once(repo: Path, model: str, out: Path, driver: str = _PLAIN, env_extra: dict | None = None) -> float:
-    """One fresh process; wall seconds from its start to its exit (the files are written before it)."""
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run_once(repo: Path, model: str, out: Path, driver: str = _PLAIN, env_extra: dict | None = None,
+             cpu: list | None = None) -> float:
+    """One fresh process; wall seconds from its start to its exit (the files are
+    written before it). Its CPU seconds (user + system, all threads) are appended to ``cpu``."""
     env = dict(os.environ, PYTHONPATH=str(repo), **(env_extra or {}))
+    cpu_before = _children_cpu()
     start = time.perf_counter()
     res = subprocess.run([sys.executable, "-c", driver, *_command(model, out)], capture_output=True, text=True,
                          env=env, cwd=str(repo))
     elapsed = time.perf_counter() - start
     if res.returncode != 0:
         raise RuntimeError(f"dropswell run --model {model} failed in {repo}: {res.stderr.strip()[-400:]}")
+    if cpu is not None:
+        cpu.append(_children_cpu() - cpu_before)
     return elapsed
 
 
@@ -184,23 +202,28 @@ def main(argv=None) -> int:
             for model in models:
                 run_once(repo, model, tmp / f"{label}-{model}")
         times = {(label, model): [] for label, _ in checkouts for model in models}
+        cpu = {key: [] for key in times}
         for _ in range(args.repeat):
             for model in models:
                 for label, repo in reversed(checkouts):  # old first when there is one, then new
-                    times[label, model].append(run_once(repo, model, tmp / f"{label}-{model}"))
+                    times[label, model].append(run_once(repo, model, tmp / f"{label}-{model}", cpu=cpu[label, model]))
         parts = {(label, model): phases(repo, model, tmp / f"{label}-{model}")
                  for model in models for label, repo in reversed(checkouts)}
         outputs = {key: files_of(tmp / f"{key[0]}-{key[1]}") for key in parts}
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}\n")
-    print("| model | checkout | process start to files, median (s) | runs (s) | old / new |")
-    print("|---|---|---|---|---|")
+    print("| model | checkout | process start to files, median (s) | runs (s) | old / new | CPU s (median) "
+          "| old / new (CPU) |")
+    print("|---|---|---|---|---|---|---|")
     for model in models:
         new = statistics.median(times["new", model])
+        new_cpu = statistics.median(cpu["new", model])
         for label, _ in reversed(checkouts):
             median = statistics.median(times[label, model])
+            median_cpu = statistics.median(cpu[label, model])
             ratio = f"{median / new:.2f}" if label == "old" else ""
+            ratio_cpu = f"{median_cpu / new_cpu:.2f}" if label == "old" else ""
             runs = ", ".join(f"{t:.2f}" for t in times[label, model])
-            print(f"| {model} | {label} | {median:.2f} | {runs} | {ratio} |")
+            print(f"| {model} | {label} | {median:.2f} | {runs} | {ratio} | {median_cpu:.2f} | {ratio_cpu} |")
     keys = ["startup", "imports", "case", "units", "level0", "numba_load", "influence", "solve", "csv_json", "xdmf",
             "figures", "other"]
     print("\nphases (exclusive wall s, one run each under the phase timer):\n")

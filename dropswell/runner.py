@@ -11,6 +11,7 @@ import hashlib
 import importlib
 import json
 import pickle
+import time
 from pathlib import Path
 
 from hierarchy.case import Case, case_warnings
@@ -36,6 +37,10 @@ MODEL_TITLES = {
 DEFAULT_MODEL = "fv2d"  # the most accurate model that finishes a preset within seconds
 MODEL_VERSIONS = {"fv1d": 4, "fv2d": 5, "fe": 6, "fipy1d": 4}  # bumped with every change of results (CHANGELOG.md)
 CHECKPOINT = "checkpoint.pkl"
+# checkpoints are written from this many seconds into a run on: a shorter run
+# loses less than that when interrupted, and a level-2 checkpoint (17 MB on
+# seed-disc, at each of 4 output times) cost ~0.2 s of a 1-2 s run
+CHECKPOINT_AFTER_S = 5.0
 # models whose solve spends most of its time in compiled code that releases the GIL
 # (reduced.fv2d_kernels.run_segment, nogil): the file libraries are imported meanwhile
 IMPORT_DURING_SOLVE = ("fv2d",)
@@ -159,6 +164,8 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
 
     On solver failure the last good state is written (``completed: false`` in
     summary.json) before the :class:`SolverError` propagates (exit status 3).
+    Checkpoints (for ``--resume``) are kept from :data:`CHECKPOINT_AFTER_S`
+    into the run on, at the model's save points.
     A directory that holds another run's files (its summary.json has another
     ``run_key``) is cleaned of the files a run writes first, so no stale file
     (e.g. another model's fields.xdmf) stays beside the new ones. ``warn``
@@ -183,8 +190,11 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
         if removed:
             warn([f"{out_dir} held another run: removed its " + ", ".join(removed)])
 
+    started = time.monotonic()
+
     def save(state):
-        write_pickle(checkpoint_path, {"key": key, "state": state})
+        if time.monotonic() - started >= CHECKPOINT_AFTER_S:
+            write_pickle(checkpoint_path, {"key": key, "state": state})
 
     def load():
         if not checkpoint_path.exists():

@@ -129,3 +129,61 @@ def test_fv2d_fields_open_as_an_xdmf_time_series(tmp_path, monkeypatch):
     assert times == pytest.approx([30.0, 60.0])
     assert {"displacement", "J", "mu", "solvent_fraction"} <= set(point_data)
     assert point_data["J"].min() >= 1.003 - 1e-9
+
+
+# ---- start-up: what one command imports (docs/performance.md, "Start-up") ----
+
+_IMPORT_PROBE = r"""
+import json, sys
+from dropswell.cli import build_parser, _command_named
+build_parser(only=_command_named(["run", "seed-disc"])).parse_args(["run", "seed-disc"])
+parsed = sorted(sys.modules)
+from hierarchy.case import load_case
+from hierarchy.classify import classify
+from reduced.fv1d import simulate  # noqa: F401 (the model module, without solving)
+level0 = classify(load_case("seed-disc", []))
+print(json.dumps({"parsed": parsed, "level0": sorted(sys.modules), "result": level0}))
+"""
+# what the command line and a level-0 classification with warm caches must not
+# import: the root finder and integrator (hierarchy.disk_cache holds their results),
+# pint (hierarchy.units keeps its conversions), the file libraries (imported where
+# files are written)
+NOT_BEFORE_FILES = ("scipy.optimize", "scipy.integrate", "pint", "matplotlib", "meshio", "h5py")
+
+
+def _probe_imports():
+    proc = subprocess.run([sys.executable, "-c", _IMPORT_PROBE], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_the_run_path_imports_no_solver_or_plotting_library_it_does_not_use():
+    """A fresh process (the session's cache directory, warmed by the first probe)
+    that parses `run`, loads the case, classifies it and imports the model
+    module has none of NOT_BEFORE_FILES in sys.modules: asserted on the module
+    table, not on time."""
+    cold = _probe_imports()  # fills the level-0 and unit caches if this session has not yet
+    warm = _probe_imports()
+    for name in NOT_BEFORE_FILES:
+        assert name not in warm["parsed"], f"parsing `run` imported {name}"
+        assert name not in warm["level0"], f"level 0 with warm caches imported {name}"
+    # the parser of one command does not build the others (their arguments import their libraries)
+    assert "dropswell.regime_map" not in warm["parsed"]
+    # the cached level 0 is the computed one, number for number (JSON of exact floats)
+    assert warm["result"] == cold["result"]
+
+
+def test_figures_are_written_after_the_result_with_fixed_margins(tmp_path):
+    """The run's PNGs come from one Agg draw without a layout engine
+    (dropswell.figures.save_figure); the file is a PNG of the figure's size at 110 dpi."""
+    from PIL import Image
+
+    from dropswell.figures import plot_run
+
+    case = load_case("seed-disc", ["train.count=2", "run.duration=40 s", 'run.output_times=["20 s", "40 s"]'])
+    written = plot_run(runner.simulate(case, "fv1d"), tmp_path)
+    assert [p.name for p in written] == ["timeseries.png", "profiles.png"]
+    with Image.open(tmp_path / "timeseries.png") as image:
+        # 7 x 5.5 in at 110 dpi (rounded as matplotlib does): the size savefig gave
+        assert image.size == (770, 605)
+        assert image.info["dpi"] == pytest.approx((110, 110), abs=0.01)
