@@ -70,6 +70,7 @@ import builtins, functools, importlib, json, os, sys, threading, time
 START = time.perf_counter()
 MAIN = threading.get_ident()
 PHASES = json.loads(os.environ["BENCH_STARTUP_PHASES"])
+CLOCK = time.thread_time if os.environ.get("BENCH_STARTUP_CLOCK") == "cpu" else time.perf_counter
 totals = {name: 0.0 for name in ["imports", *PHASES]}
 stack = []  # [name, start, time spent in timed children]
 
@@ -78,12 +79,12 @@ def timed(name, function):
     def wrapper(*args, **kwargs):
         if threading.get_ident() != MAIN:  # a helper thread (imports during the solve): overlapped, not counted
             return function(*args, **kwargs)
-        stack.append([name, time.perf_counter(), 0.0])
+        stack.append([name, CLOCK(), 0.0])
         try:
             return function(*args, **kwargs)
         finally:
             entry = stack.pop()
-            elapsed = time.perf_counter() - entry[1]
+            elapsed = CLOCK() - entry[1]
             totals[entry[0]] += elapsed - entry[2]
             if stack:
                 stack[-1][2] += elapsed
@@ -123,7 +124,7 @@ from dropswell.cli import main
 try:
     status = main(sys.argv[1:])
 finally:
-    totals["total_in_process"] = time.perf_counter() - START
+    totals["total_in_process"] = (time.perf_counter() - START) if CLOCK is time.perf_counter else time.thread_time()
     with open(os.environ["BENCH_STARTUP_OUT"], "w") as handle:
         json.dump({"totals": totals, "unpatched": [p[1] + "." + p[2] for p in pending]}, handle)
 sys.exit(status)
@@ -168,12 +169,18 @@ def run_once(repo: Path, model: str, out: Path, driver: str = _PLAIN, env_extra:
     return elapsed
 
 
-def phases(repo: Path, model: str, out: Path) -> dict:
-    """One run under the phase timer: exclusive seconds per phase."""
+def phases(repo: Path, model: str, out: Path, clock: str = "wall") -> dict:
+    """One run under the phase timer: exclusive seconds per phase (``clock``:
+    wall, or ``cpu``: the main thread's CPU time; ``startup`` is then the
+    process's CPU before the first line and the helper threads' CPU)."""
     with tempfile.TemporaryDirectory() as tmp:
         report = Path(tmp) / "phases.json"
+        cpu = []
         wall = run_once(repo, model, out, _DRIVER, {"BENCH_STARTUP_PHASES": json.dumps(PHASES),
-                                                    "BENCH_STARTUP_OUT": str(report)})
+                                                    "BENCH_STARTUP_OUT": str(report), "BENCH_STARTUP_CLOCK": clock},
+                        cpu=cpu)
+        if clock == "cpu":
+            wall = cpu[0]
         data = json.loads(report.read_text())
     totals = data["totals"]
     totals["other"] = totals["total_in_process"] - sum(v for k, v in totals.items() if k != "total_in_process")
@@ -192,6 +199,8 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=3, help="timed runs per checkout and model (median)")
     parser.add_argument("--models", default="fv2d,fv1d")
     parser.add_argument("--baseline", default=None, metavar="DIR", help="a checkout to compare with, side by side")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                        help="what the phase timer measures: wall seconds or the main thread's CPU seconds")
     args = parser.parse_args(argv)
     checkouts = [("new", REPO)] + ([("old", Path(args.baseline).resolve())] if args.baseline else [])
     print(f"machine: {machine()}")
@@ -207,7 +216,7 @@ def main(argv=None) -> int:
             for model in models:
                 for label, repo in reversed(checkouts):  # old first when there is one, then new
                     times[label, model].append(run_once(repo, model, tmp / f"{label}-{model}", cpu=cpu[label, model]))
-        parts = {(label, model): phases(repo, model, tmp / f"{label}-{model}")
+        parts = {(label, model): phases(repo, model, tmp / f"{label}-{model}", args.clock)
                  for model in models for label, repo in reversed(checkouts)}
         outputs = {key: files_of(tmp / f"{key[0]}-{key[1]}") for key in parts}
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}\n")
@@ -226,7 +235,7 @@ def main(argv=None) -> int:
             print(f"| {model} | {label} | {median:.2f} | {runs} | {ratio} | {median_cpu:.2f} | {ratio_cpu} |")
     keys = ["startup", "imports", "case", "units", "level0", "numba_load", "influence", "solve", "csv_json", "xdmf",
             "figures", "other"]
-    print("\nphases (exclusive wall s, one run each under the phase timer):\n")
+    print(f"\nphases (exclusive {args.clock} s, one run each under the phase timer):\n")
     print("| model | checkout | " + " | ".join(keys) + " | timed run |")
     print("|---|---|" + "---|" * (len(keys) + 1))
     for (label, model), p in parts.items():
