@@ -35,7 +35,6 @@ overlap the other phases and do not appear.
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
 import resource
@@ -132,15 +131,11 @@ sys.exit(status)
 
 
 def machine() -> str:
-    model = ""
-    try:
-        for line in subprocess.run(["lscpu"], capture_output=True, text=True).stdout.splitlines():
-            if line.startswith("Model name"):
-                model = line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    return f"{os.cpu_count()} CPUs, {model}; {date}; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}"
+    from bench_fv2d import machine as described  # the benchmarks' one description of the machine
+
+    info = described()
+    return (f"{info['cpus']} CPUs, {info['model']}; {info['date']}; "
+            f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 def _command(model: str, out: Path) -> list[str]:
