@@ -41,16 +41,21 @@ def directory(kind: str) -> Path | None:
 
 
 @functools.lru_cache(maxsize=None)
-def code_digest(modules: tuple[str, ...], distributions: tuple[str, ...]) -> str:
+def code_digest(modules: tuple[str, ...], distributions: tuple[str, ...]) -> str | None:
     """Hash of the source files of ``modules`` (dotted names in this package,
-    read as files: nothing is imported) and the versions of ``distributions``."""
+    read as files: nothing is imported) and the versions of ``distributions``;
+    None when a source file cannot be read (then nothing is cached: a key
+    without the code could return a value of other code)."""
     from importlib.metadata import PackageNotFoundError, version  # noqa: PLC0415
 
     h = hashlib.sha256(str(FORMAT).encode())
     root = Path(__file__).resolve().parent
     for name in modules:
         h.update(name.encode())
-        h.update((root / (name.rpartition(".")[2] + ".py")).read_bytes())
+        try:
+            h.update((root / (name.rpartition(".")[2] + ".py")).read_bytes())
+        except OSError:
+            return None
     for name in distributions:
         try:
             h.update(f"{name}=={version(name)}".encode())
@@ -67,14 +72,21 @@ def fields_key(value, skip=("name", "description")) -> str:
     return repr([(f.name, getattr(value, f.name)) for f in fields(value) if f.name not in skip])
 
 
-def _path(kind: str, key: str) -> Path | None:
+def make_key(digest: str | None, *parts) -> str | None:
+    """``digest`` and ``parts`` as one key (None, "not cached", without a digest)."""
+    if digest is None:
+        return None
+    return "|".join([digest, *(str(part) for part in parts)])
+
+
+def _path(kind: str, key: str | None) -> Path | None:
     base = directory(kind)
-    if base is None:
+    if base is None or key is None:
         return None
     return base / (hashlib.sha256(key.encode()).hexdigest()[:32] + ".json")
 
 
-def load(kind: str, key: str):
+def load(kind: str, key: str | None):
     """The value stored under ``key``, or None (missing, unreadable or another key's file)."""
     path = _path(kind, key)
     if path is None:
@@ -88,7 +100,7 @@ def load(kind: str, key: str):
     return stored.get("value")
 
 
-def store(kind: str, key: str, value) -> None:
+def store(kind: str, key: str | None, value) -> None:
     """Keep ``value`` (JSON: numbers, strings, lists, dicts) under ``key``; skipped if it cannot be written."""
     path = _path(kind, key)
     if path is None:
@@ -125,7 +137,7 @@ def _prune(folder: Path) -> None:
             pass
 
 
-def memoize(kind: str, key: str, compute):
+def memoize(kind: str, key: str | None, compute):
     """``compute()`` unless ``key`` is stored; the computed value is stored.
 
     ``compute`` returns a JSON value (a float, or a list or dict of floats);

@@ -50,8 +50,8 @@ def equilibrium_swelling(material: Material, constraint: str = "free", solvent_p
 
 @functools.lru_cache(maxsize=256)
 def _equilibrium_swelling(material: Material, constraint: str, solvent_potential: float) -> float:
-    key = (f"equilibrium_swelling|{disk_cache.code_digest(_SOURCES, _LIBRARIES)}|"
-           f"{disk_cache.fields_key(material)}|{constraint}|{solvent_potential!r}")
+    key = disk_cache.make_key(disk_cache.code_digest(_SOURCES, _LIBRARIES), "equilibrium_swelling",
+                              disk_cache.fields_key(material), constraint, repr(solvent_potential))
     return float(disk_cache.memoize("level0", key, lambda: _solve_swelling(material, constraint, solvent_potential)))
 
 

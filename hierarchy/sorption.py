@@ -154,8 +154,8 @@ def _similarity_numbers(material: Material, surface_potential: float = 0.0) -> t
 
 @functools.lru_cache(maxsize=128)
 def _cached_numbers(drained: Material, surface_potential: float) -> tuple[np.float64, float]:
-    key = (f"similarity|{disk_cache.code_digest(_SOURCES, _LIBRARIES)}|{disk_cache.fields_key(drained)}|"
-           f"{surface_potential!r}")
+    key = disk_cache.make_key(disk_cache.code_digest(_SOURCES, _LIBRARIES), "similarity",
+                              disk_cache.fields_key(drained), repr(surface_potential))
 
     def solve():
         solution = _similarity_solution(drained, surface_potential, None)

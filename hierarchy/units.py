@@ -100,7 +100,7 @@ def _parse_string(text: str, dimension: str, field: str) -> float:
     unit_text = match.group(2)
     if not unit_text:
         return magnitude
-    key = f"{disk_cache.code_digest(_SOURCES, ('pint',))}|{dimension}|{text}"
+    key = disk_cache.make_key(disk_cache.code_digest(_SOURCES, ("pint",)), dimension, text)
     stored = disk_cache.load("units", key)
     if isinstance(stored, float):
         return stored

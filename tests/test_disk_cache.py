@@ -80,3 +80,11 @@ def test_unit_conversions_are_read_back_exactly_and_errors_are_never_stored(cach
     with pytest.raises(InputError):  # again: the error was not stored as a value
         units.parse_quantity("3 kg", "length", "sample.thickness")
     assert len(list((cache_dir / "units").glob("*.json"))) == len(texts)
+
+
+def test_no_source_no_disk_cache(cache_dir):
+    """Without the computing module's source the code is unknown: nothing is stored or read."""
+    assert disk_cache.code_digest(("hierarchy.no_such_module",), ()) is None
+    assert disk_cache.make_key(None, "x") is None
+    assert disk_cache.memoize("level0", None, lambda: 2.5) == 2.5
+    assert not (cache_dir / "level0").exists()
