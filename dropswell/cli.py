@@ -73,7 +73,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The whole command line; with ``only`` (a command name) the other commands
     are listed by name and help but their arguments are not built (their
     ``add_arguments`` may import what that command needs: the start-up of one
-    command does not pay for the others, docs/performance.md "Start-up")."""
+    command does not pay for the others, docs/performance.md "Start-up of one run")."""
     from . import __version__
 
     parser = _Parser(

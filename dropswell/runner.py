@@ -129,9 +129,9 @@ def import_in_background(names) -> None:
     """Import ``names`` in a daemon thread, now, so that a later import is free.
 
     The level-2 solve runs for about a second in compiled code without the
-    GIL; importing matplotlib and meshio (~0.3-0.5 s of Python) on the other
+    GIL; importing matplotlib and meshio (~0.3-0.7 s of Python) on a free
     core meanwhile takes them off the time to files (docs/performance.md,
-    "Start-up"). A module that fails here is imported again where it is used
+    "Start-up of one run"; no gain when every core is busy). A module that fails here is imported again where it is used
     and its error reported there; nothing else is shared with the thread.
     """
     import threading
