@@ -131,8 +131,9 @@ def import_in_background(names) -> None:
     The level-2 solve runs for about a second in compiled code without the
     GIL; importing matplotlib and meshio (~0.3-0.7 s of Python) on a free
     core meanwhile takes them off the time to files (docs/performance.md,
-    "Start-up of one run"; no gain when every core is busy). A module that fails here is imported again where it is used
-    and its error reported there; nothing else is shared with the thread.
+    "Start-up of one run"; no gain when every core is busy). A module that
+    fails here is imported again where it is used and its error reported
+    there; nothing else is shared with the thread.
     """
     import threading
 
