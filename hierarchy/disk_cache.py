@@ -105,18 +105,15 @@ def store(kind: str, key: str | None, value) -> None:
     path = _path(kind, key)
     if path is None:
         return
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    from .safe_io import write_text  # noqa: PLC0415 (the one atomic writer; only on a miss)
+
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(json.dumps({"key": key, "value": value}), encoding="utf-8")
-        os.replace(tmp, path)  # a reader never sees half a file
-        if path.name.startswith("0"):  # one store in 16: a glob of a large folder costs more than the store
-            _prune(path.parent)
-    except (OSError, TypeError, ValueError):
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
+        text = json.dumps({"key": key, "value": value})
+        write_text(path, text)  # a reader never sees half a file
+    except (OSError, TypeError, ValueError):  # OutputPathError is an OSError
+        return
+    if path.name.startswith("0"):  # one store in 16: a glob of a large folder costs more than the store
+        _prune(path.parent)
 
 
 def _prune(folder: Path) -> None:
