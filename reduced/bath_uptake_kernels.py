@@ -31,8 +31,8 @@ sheet's ``lam``, the sphere's hoop stretch at the face). For the sheets
 ``mu = mu_lat`` exactly, so the flux is the exact Kirchhoff difference
 ``-(Phi_b - Phi_a)/dX``; for the sphere the non-local part ``-Omega sigma_rr``
 rides on the same mobility. The exponential mobility law multiplies ``M_face``
-by the mean of ``exp(beta phi)`` of the two sides (``consts[6] = beta``); a
-finite surface permeance (``consts[7] = k_s / RT``) makes the wetted surface a
+by the mean of ``exp(beta phi)`` of the two sides (``consts[C_BETA] = beta``); a
+finite surface permeance (``consts[C_PERMEANCE] = k_s / RT``) makes the wetted surface a
 Robin face (:func:`robin_surface_potential`). Drained, the wetted surface is a Dirichlet value
 ``mu = mu_b`` at ``X = Xs``, with the surface ``J_s`` from
 ``mu_lat(J_s; l_s) = mu_b`` (for the sphere: the surface is traction free,
@@ -49,7 +49,9 @@ import numba
 import numpy as np
 
 from .compiled_law import COMPILED as _LAW  # hierarchy.constitutive compiled by numba
-from .compiled_law import invalidate_stale_cache
+from .compiled_law import (
+    C_BETA, C_CHI, C_D, C_G, C_L0, C_OMEGA, C_PERMEANCE, C_RT, illinois_bracket, invalidate_stale_cache,
+)
 
 invalidate_stale_cache(__file__)  # kernels inline the law: drop them when it changes
 
@@ -153,16 +155,8 @@ def robin_surface_potential(mu_c, J_c, mu_b, dX, l_s, kRT, chi, G, RT, omega, D,
              - l_s * l_s * kRT * (mu_b - mu)) * sign
         if abs(hi - lo) <= 1e-13 * (abs(mu_b - mu_c) + 1e-300) or h == 0.0:
             break
-        if h > 0.0:
-            hi, h_hi = mu, h
-            if side == 1:
-                h_lo *= 0.5
-            side = 1
-        else:
-            lo, h_lo = mu, h
-            if side == -1:
-                h_hi *= 0.5
-            side = -1
+        # h > 0 towards mu_b: ``hi`` is the positive end of the bracket
+        hi, h_hi, lo, h_lo, side = illinois_bracket(mu, h, hi, h_hi, lo, h_lo, side)
     return mu, Js
 
 
@@ -173,10 +167,11 @@ def residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alph
     Storage term ``v (alpha J - Jold) / dt``: backward Euler with ``alpha = 1``
     and ``Jold = J^n``; variable-step BDF2 with ``alpha = (1+2w)/(1+w)`` and
     ``Jold = (1+w) J^n - w^2/(1+w) J^(n-1)``, ``w = dt_n / dt_(n-1)``."""
-    chi, G, RT, omega, l0, D = consts[0], consts[1], consts[2], consts[3], consts[4], consts[5]
+    chi, G, RT, omega, l0, D = (consts[C_CHI], consts[C_G], consts[C_RT], consts[C_OMEGA], consts[C_L0],
+                                consts[C_D])
     # model forms (reduced.compiled_law layout): beta, and k_s / RT of the wetted surface (inf: drained)
-    beta = consts[6] if consts.size > 6 else 0.0
-    kRT = consts[7] if consts.size > 7 else np.inf
+    beta = consts[C_BETA] if consts.size > C_BETA else 0.0
+    kRT = consts[C_PERMEANCE] if consts.size > C_PERMEANCE else np.inf
     n = xc.size  # cells; a long cylinder has one more unknown, its axial stretch J[n]
     Xs = xf[n]
     mu = np.empty(n)

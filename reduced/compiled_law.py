@@ -26,7 +26,9 @@ import numba
 import numpy as np
 
 from hierarchy import constitutive as _law
-from hierarchy.material import C_CHI, C_D, C_G, C_L0, C_OMEGA, C_RT  # noqa: F401 (re-exported for the kernels)
+from hierarchy.material import (  # noqa: F401 (re-exported for the kernels)
+    C_CHI, C_D, C_G, C_L0, C_OMEGA, C_RT, CONSTANT_NAMES,
+)
 
 # callees before callers
 _ORDER = (
@@ -78,13 +80,14 @@ mobility_factor_dJ = COMPILED["mobility_factor_dJ"]
 # the Hong law) and ``c[C_PERMEANCE] = J0 k_s / RT`` (the wetted surface's inflow
 # per reference area and unit potential drop, see :func:`robin_surface`;
 # ``inf``: drained). Level 2 appends one coefficient per wettable boundary face.
-C_BETA, C_PERMEANCE = 6, 7
-N_CONSTANTS = 8
+N_MATERIAL_CONSTANTS = len(CONSTANT_NAMES)  # C_CHI .. C_D
+C_BETA, C_PERMEANCE = N_MATERIAL_CONSTANTS, N_MATERIAL_CONSTANTS + 1
+N_CONSTANTS = N_MATERIAL_CONSTANTS + 2
 
 
 def model_constants(material_constants, beta: float, permeance_coefficient: float) -> np.ndarray:
     """``[chi, G, RT, Omega, l0, D, beta, J0 k_s / RT]``, float64 (see ``C_BETA``)."""
-    return np.concatenate([np.asarray(material_constants, dtype=np.float64)[:6],
+    return np.concatenate([np.asarray(material_constants, dtype=np.float64)[:N_MATERIAL_CONSTANTS],
                            np.array([beta, permeance_coefficient], dtype=np.float64)])
 
 
@@ -110,6 +113,27 @@ def face_mobility(Ja, Jb, beta):
     # d/dJ exp(beta phi) = (beta/J^2) exp(beta phi) (hierarchy.constitutive.mobility_factor_dJ),
     # from the factor already computed: two exponentials per face instead of four
     return 0.5 * (fa + fb), 0.5 * fa * beta / (Ja * Ja), 0.5 * fb * beta / (Jb * Jb)
+
+
+@numba.njit(cache=True)
+def illinois_bracket(x, fx, a, fa, b, fb, side):
+    """The bracket update of Illinois false position (regula falsi with the
+    stalled end's value halved), for every compiled root search: the root lies
+    between ``a`` (where ``f > 0``) and ``b`` (``f <= 0``); ``x`` with value
+    ``fx`` replaces the end of its sign, and when the same end has been replaced
+    twice in a row the other end's value is halved. ``side``: which end moved
+    last (1: ``a``, -1: ``b``, 0: none yet). Returns ``(a, fa, b, fb, side)``."""
+    if fx > 0.0:
+        a, fa = x, fx
+        if side == 1:
+            fb *= 0.5
+        side = 1
+    else:
+        b, fb = x, fx
+        if side == -1:
+            fa *= 0.5
+        side = -1
+    return a, fa, b, fb, side
 
 
 @numba.njit(cache=True)

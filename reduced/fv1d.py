@@ -37,10 +37,12 @@ from hierarchy.errors import InputError, SolverError
 from hierarchy.regime import droplet_quantum
 from hierarchy.regime import simulated_regime as regime_rule
 from hierarchy.results import RunOptions, RunResult, StopRequested
+from hierarchy.schedule import TrainSchedule, train_schedule
 from hierarchy.shape import classify_shape
 
 from . import fv1d_kernels as kernels
-from .compiled_law import model_constants, permeance_coefficient
+from .compiled_law import C_CHI, C_D, C_G, C_RT, N_MATERIAL_CONSTANTS, model_constants, permeance_coefficient
+from .trbdf2 import failure_message
 
 MODEL = "fv1d"
 # mesh at resolution 1: BASE_CELLS cells, widths growing geometrically by
@@ -97,12 +99,15 @@ def graded_mesh(thickness: float, resolution: float = 1.0, base_cells: int = BAS
     return ColumnMesh(widths=widths, centres=centres, distances=np.diff(centres))
 
 
-def droplet_top_cell(droplet_height: float, J0: float, J_wet: float) -> float:
-    """Top cell at resolution 1 for droplet contact: a twentieth of the reference
-    thickness that holds one droplet at the surface swelling,
-    ``(V_d / A) J0 / (J_s - J0) / TOP_CELLS_PER_DROPLET_LAYER`` (2.2 um for 10 uL on a
-    5 mm footprint). Scales like a length, so the invariances stay exact."""
-    return droplet_height * J0 / (J_wet - J0) / TOP_CELLS_PER_DROPLET_LAYER
+def droplet_top_cell(droplet_height: float, J0: float, J_wet: float,
+                     cells_per_layer: float = TOP_CELLS_PER_DROPLET_LAYER) -> float:
+    """Top cell at resolution 1 for droplet contact: a ``cells_per_layer``-th
+    (level 1: a twentieth) of the reference thickness that holds one droplet at
+    the surface swelling, ``(V_d / A) J0 / (J_s - J0) / cells_per_layer`` (2.2 um
+    for 10 uL on a 5 mm footprint). Scales like a length, so the invariances stay
+    exact. The sizing rule of every droplet-contact mesh (level 2 passes its own
+    ``cells_per_layer``)."""
+    return droplet_height * J0 / (J_wet - J0) / cells_per_layer
 
 
 # ---------------------------------------------------------------------------
@@ -110,7 +115,7 @@ def droplet_top_cell(droplet_height: float, J0: float, J_wet: float) -> float:
 # ---------------------------------------------------------------------------
 @dataclass
 class ColumnProblem:
-    constants: np.ndarray  # [chi, G, RT, omega, l0, D]
+    constants: np.ndarray  # the material's, hierarchy.material.CONSTANT_NAMES order (read as c[C_D], ...)
     J0: float
     J_wet: float  # surface value while wet
     thickness: float
@@ -133,13 +138,34 @@ class ColumnProblem:
     top_cell: float | None = None  # largest top cell at resolution 1 (m), see graded_mesh
     mobility_beta: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
     surface_permeance: float = math.inf  # k_s of the wetted top, m/s (inf: drained, J(0) = J_wet)
+    period: float = 0.0  # the train's period (s): the event tolerance of schedule(); 0: t_end
+
+    @property
+    def diffusivity(self) -> float:
+        """``D`` of the material (m^2/s)."""
+        return float(self.constants[C_D])
 
     def kernel_constants(self) -> np.ndarray:
         """The kernels' constants: the material's six, beta, ``J0 k_s / RT``
         (:func:`reduced.compiled_law.model_constants`)."""
         c = np.asarray(self.constants, dtype=np.float64)
         return model_constants(c, float(self.mobility_beta),
-                               permeance_coefficient(float(self.J0), float(self.surface_permeance), float(c[2])))
+                               permeance_coefficient(float(self.J0), float(self.surface_permeance), float(c[C_RT])))
+
+    def schedule(self) -> TrainSchedule:
+        """The problem's events as a :class:`hierarchy.schedule.TrainSchedule`
+        (volumes per column area): the arrivals within the run (sorted), the end
+        of continuous contact and the output times (sorted, as given: each is one
+        profile). :func:`problem_from_case` fills these from
+        :func:`hierarchy.schedule.train_schedule`; a problem built by hand (tests)
+        gets the same walk."""
+        arrivals = np.sort(np.asarray(self.arrivals, dtype=np.float64))
+        arrivals = np.ascontiguousarray(arrivals[arrivals <= self.t_end])
+        return TrainSchedule(
+            mode=self.mode, t_end=float(self.t_end), period=float(self.period or self.t_end), count=int(arrivals.size),
+            droplet_volume=float(self.droplet_height), arrivals=arrivals,
+            contact_end=float(self.contact_end) if self.mode == "continuous" else math.inf,
+            output_times=np.ascontiguousarray(np.sort(np.asarray(self.output_times, dtype=np.float64))))
 
 
 @dataclass
@@ -183,7 +209,7 @@ def compile_kernels() -> float:
     if _COMPILE_TIME is None:
         start = time.perf_counter()
         problem = ColumnProblem(
-            constants=np.array([0.4, 75e3, 2478.957, 1.3157e-4, 1.003 ** (1 / 3), 6.1e-9]),
+            constants=np.array([0.4, 75e3, 2478.957, 1.3157e-4, 1.003 ** (1 / 3), 6.1e-9]),  # CONSTANT_NAMES order
             J0=1.003, J_wet=3.8354782656614637, thickness=1e-3, mode="puddle", t_end=2.0,
             arrivals=np.array([0.0, 1.0]), droplet_height=1e-6, output_times=np.array([0.5]),
             base_cells=5, base_ratio=1.2, resolution=1.0,
@@ -201,7 +227,6 @@ def problem_mesh(problem: ColumnProblem) -> ColumnMesh:
 def _solve(problem: ColumnProblem) -> ColumnSolution:
     mesh = problem_mesh(problem)
     n = mesh.widths.size
-    D = float(problem.constants[5])
     if problem.initial is None:
         J = np.full(n, float(problem.J0))
     else:
@@ -210,10 +235,9 @@ def _solve(problem: ColumnProblem) -> ColumnSolution:
             raise InputError("initial", J.shape, f"one value per cell ({n})")
     first = problem.first_step
     if first is None:
-        first = FIRST_STEP_FRACTION * mesh.widths[0] ** 2 / D
-    outputs = np.ascontiguousarray(np.sort(np.asarray(problem.output_times, dtype=np.float64)))
-    arrivals = np.ascontiguousarray(np.sort(np.asarray(problem.arrivals, dtype=np.float64)))
-    arrivals = arrivals[arrivals <= problem.t_end]
+        first = FIRST_STEP_FRACTION * mesh.widths[0] ** 2 / problem.diffusivity
+    schedule = problem.schedule()
+    outputs, arrivals = schedule.output_times, schedule.arrivals
     fixed = float(problem.fixed_step)
     capacity = (problem.max_steps if fixed <= 0 else int(problem.t_end / fixed) + 10) + 3 * (arrivals.size + outputs.size) + 16
     capacity = min(capacity, problem.max_steps + 3 * (arrivals.size + outputs.size) + 16)
@@ -226,7 +250,7 @@ def _solve(problem: ColumnProblem) -> ColumnSolution:
     status = kernels.run_column(
         J, mesh.widths, mesh.distances, np.ascontiguousarray(problem.kernel_constants()),
         float(problem.J0), float(problem.J_wet), int(MODES[problem.mode]), arrivals,
-        float(problem.droplet_height), float(problem.contact_end), outputs, float(problem.t_end),
+        float(problem.droplet_height), float(problem.contact_end), outputs, float(schedule.t_end),
         float(problem.ramp_time), tol_abs, float(first), float(problem.max_step), fixed,
         int(problem.max_steps), float(GROWTH_MAX), history, profiles, counters, state,
     )
@@ -251,12 +275,12 @@ def check_diffusivity(problem: ColumnProblem) -> None:
         values += [float(np.min(problem.initial)), float(np.max(problem.initial))]
     lo, hi = min(values), max(values)
     J = np.linspace(lo, hi, 4001)
-    deff = law.lateral_effective_diffusivity(J, *[float(x) for x in problem.constants[:6]])
+    deff = law.lateral_effective_diffusivity(J, *[float(x) for x in problem.constants[:N_MATERIAL_CONSTANTS]])
     deff = deff * law.mobility_factor(J, float(problem.mobility_beta))
     bad = np.nonzero(~(deff > 0))[0]
     if bad.size:
         raise InputError(
-            "material", f"chi = {problem.constants[0]:g}, G = {problem.constants[1]:g} Pa",
+            "material", f"chi = {problem.constants[C_CHI]:g}, G = {problem.constants[C_G]:g} Pa",
             f"D_eff > 0 on the swelling range J = {lo:.4g} .. {hi:.4g} reached by the model "
             f"(D_eff <= 0 at J = {J[bad[0]]:.4g}: spinodal)",
         )
@@ -274,12 +298,7 @@ def solve_column(problem: ColumnProblem) -> ColumnSolution:
 
 
 def _failure_message(solution: ColumnSolution) -> str:
-    reasons = {
-        kernels.FAIL_NEWTON: "Newton did not converge even with the smallest time step",
-        kernels.FAIL_STEPS: f"more than {solution.problem.max_steps} time steps",
-        kernels.FAIL_ROWS: "history buffer full",
-    }
-    return f"fv1d: {reasons.get(solution.status, 'unknown failure')} at t = {solution.state[0]:.6g} s"
+    return failure_message(MODEL, solution.status, solution.problem.max_steps, float(solution.state[0]))
 
 
 # ---------------------------------------------------------------------------
@@ -317,26 +336,18 @@ def problem_from_case(case: Case) -> ColumnProblem:
     from hierarchy.equilibrium import equilibrium_swelling  # noqa: PLC0415 (scipy; keep module import light)
     from hierarchy.sorption import check_positive_diffusivity  # noqa: PLC0415
 
-    m, train, run, numerics = case.material, case.train, case.run, case.numerics
+    m, train, numerics = case.material, case.train, case.numerics
     J0 = m.reference_swelling
     J_wet = equilibrium_swelling(m, "lateral")
     check_positive_diffusivity(m, J0, J_wet)
-    area = column_area(case)
-    t_end = run.duration
-    arrivals = np.array(train.arrival_times, dtype=np.float64)
-    train_end = train.end_time
-    outputs = set(float(t) for t in run.output_times)
-    outputs.add(float(t_end))
-    if train_end <= t_end:
-        outputs.add(float(train_end))
-    mode = train.contact
-    contact_end = train_end if mode == "continuous" else math.inf
-    droplet_height = train.droplet_volume / area
-    top_cell = None if mode == "bath" else droplet_top_cell(droplet_height, J0, J_wet)
+    schedule = train_schedule(case)  # arrivals, wet period and report instants: hierarchy.schedule
+    droplet_height = train.droplet_volume / column_area(case)
+    top_cell = None if schedule.mode == "bath" else droplet_top_cell(droplet_height, J0, J_wet)
     return ColumnProblem(
-        constants=m.constants(), J0=J0, J_wet=J_wet, thickness=case.sample.thickness, mode=mode, t_end=t_end,
-        arrivals=arrivals, droplet_height=droplet_height, contact_end=contact_end, top_cell=top_cell,
-        output_times=np.array(sorted(outputs)), resolution=float(numerics.resolution),
+        constants=m.constants(), J0=J0, J_wet=J_wet, thickness=case.sample.thickness, mode=schedule.mode,
+        t_end=schedule.t_end, arrivals=schedule.arrivals, droplet_height=droplet_height,
+        contact_end=schedule.contact_end, top_cell=top_cell, period=schedule.period,
+        output_times=schedule.output_times, resolution=float(numerics.resolution),
         tolerance=float(numerics.time_tolerance or DEFAULT_TOLERANCE),
         ramp_time=float(numerics.wet_ramp_time or 0.0),
         max_step=float(numerics.max_time_step or math.inf),
@@ -349,23 +360,20 @@ def simulated_regime(case: Case, solution: ColumnSolution) -> tuple[str, dict]:
     on the column, whose quantum is one droplet spread over the column
     ``V_d J0 / (A H)``. For ``continuous`` and ``bath`` contact the reported
     puddle ``dispensed - absorbed`` plays the role of ``q``."""
-    train = case.train
+    schedule = train_schedule(case)
     times = solution.times
     flags = solution.flags
     area = column_area(case)
-    quantum = droplet_quantum(train.droplet_volume, case.material.reference_swelling, area * case.sample.thickness)
-    train_end = min(train.end_time, case.run.duration)
-    arrivals = [t for t in train.arrival_times if t <= case.run.duration]
-    if train.contact == "puddle":
+    quantum = droplet_quantum(schedule.droplet_volume, case.material.reference_swelling, area * case.sample.thickness)
+    if schedule.mode == "puddle":
         empty_times = times[(flags & kernels.FLAG_EMPTIED) != 0]
     else:
-        dispensed = train.droplet_volume * np.searchsorted(np.asarray(arrivals), times, side="right")
-        reported = dispensed - area * solution.displacement
+        reported = schedule.dispensed_volume(times) - area * solution.displacement
         empty_times = times[reported <= 0.0]
     candidates = np.nonzero((flags & (kernels.FLAG_BEFORE_ARRIVAL | kernels.FLAG_OUTPUT | kernels.FLAG_STEP
                                       | kernels.FLAG_EMPTIED)) != 0)[0]
-    spreads = _spreads_at(times, solution.history, candidates, np.asarray(arrivals[1:] + [train_end], dtype=float))
-    return regime_rule(arrivals, train_end, empty_times, spreads, quantum)
+    spreads = _spreads_at(times, solution.history, candidates, schedule.regime_sample_times())
+    return regime_rule(schedule.arrivals.tolist(), schedule.sampled_train_end, empty_times, spreads, quantum)
 
 
 def _spreads_at(times, history, candidates, instants) -> np.ndarray:
@@ -409,18 +417,17 @@ def _surface_profile(case: Case, u: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _result(case: Case, solution: ColumnSolution, compile_time: float, completed: bool) -> RunResult:
     problem = solution.problem
-    train = case.train
+    schedule = train_schedule(case)
     area = column_area(case)
     hist = solution.history
     times = hist[:, kernels.COL_T].copy()
     u = hist[:, kernels.COL_V].copy()
     absorbed = area * u
     wet = hist[:, kernels.COL_WET] > 0.5
-    if train.contact == "puddle":
+    if schedule.mode == "puddle":
         puddle = area * hist[:, kernels.COL_Q]
     else:
-        arrivals = np.asarray(train.arrival_times)
-        puddle = train.droplet_volume * np.searchsorted(arrivals, times, side="right") - absorbed
+        puddle = schedule.dispensed_volume(times) - absorbed
     mesh = solution.mesh
     H = case.sample.thickness
     profiles, thickness_profiles = {}, {}
@@ -433,7 +440,7 @@ def _result(case: Case, solution: ColumnSolution, compile_time: float, completed
         profiles[float(t_out)] = _surface_profile(case, float(output_rows[k, kernels.COL_V]))
         thickness_profiles[float(t_out)] = (mesh.centres.copy(), solution.profiles[k].copy())
     J = solution.J
-    train_end = min(train.end_time, case.run.duration)
+    train_end = schedule.sampled_train_end
     at_train_end = np.nonzero(np.isclose(times, train_end, rtol=0, atol=1e-12 * max(train_end, 1.0)))[0]
     train_end_u = float(u[at_train_end[-1]]) if at_train_end.size else float(np.interp(train_end, times, u))
     # the shape that forms: the class at the end of the train (as levels 2 and 3)
@@ -450,7 +457,7 @@ def _result(case: Case, solution: ColumnSolution, compile_time: float, completed
         "wet_ramp_time_s": float(problem.ramp_time),
         "column_area_m2": area,
         "surface_swelling_J": float(problem.J_wet),
-        "quantized_final_J_column": float(column_quantized_swelling(case, len([t for t in train.arrival_times if t <= case.run.duration]))),
+        "quantized_final_J_column": float(column_quantized_swelling(case, schedule.arrivals.size)),
         "newton_iterations": int(counters[kernels.CNT_NEWTON]),
         "newton_failures": int(counters[kernels.CNT_NEWTON_FAIL]),
         "rejected_steps": int(counters[kernels.CNT_REJECTED]),
@@ -495,8 +502,7 @@ def simulate(case: Case, options: RunOptions = RunOptions()) -> RunResult:
     solution = _solve(problem)
     if solution.status != kernels.OK:
         problem.tolerance /= 10.0
-        problem.first_step = FIRST_STEP_FRACTION * 1e-2 * problem_mesh(problem).widths[0] ** 2 / float(
-            problem.constants[5])
+        problem.first_step = FIRST_STEP_FRACTION * 1e-2 * problem_mesh(problem).widths[0] ** 2 / problem.diffusivity
         problem.max_steps *= 4
         retry = _solve(problem)
         if retry.status != kernels.OK:

@@ -34,6 +34,7 @@ import numpy as np
 from hierarchy.case import Case
 from hierarchy.errors import InputError, SolverError
 from hierarchy.regime import UNIFORM_FRACTION
+from hierarchy.schedule import train_schedule
 
 from . import fv1d
 from . import fv1d_kernels as kernels
@@ -83,7 +84,7 @@ def point_case(base: Case, period: float, droplet_volume: float, fixed_duration:
     return dataclasses.replace(base, train=train, run=dataclasses.replace(base.run, duration=duration))
 
 
-def column_problems(base: Case, periods, volumes, fixed_duration: float | None = None) -> list:
+def column_problems(base: Case, periods, volumes, fixed_duration: float | None = None) -> list[fv1d.ColumnProblem]:
     """``ColumnProblem`` of every (period, volume) pair (the two sequences zipped): those
     :func:`reduced.fv1d.problem_from_case` gives for :func:`point_case`, with ``J_s`` and the
     material checks computed once. Puddle contact only (the temporal map's)."""
@@ -96,16 +97,12 @@ def column_problems(base: Case, periods, volumes, fixed_duration: float | None =
     area = fv1d.column_area(base)
     problems = []
     for period, volume in zip(periods, volumes):
-        case = point_case(base, period, volume, fixed_duration)
-        train, t_end = case.train, case.run.duration
-        outputs = {float(t_end)}
-        if train.end_time <= t_end:
-            outputs.add(float(train.end_time))
-        height = train.droplet_volume / area
+        schedule = train_schedule(point_case(base, period, volume, fixed_duration))
+        height = schedule.droplet_volume / area
         problems.append(dataclasses.replace(
-            template, t_end=t_end, arrivals=np.array(train.arrival_times, dtype=np.float64), droplet_height=height,
-            top_cell=fv1d.droplet_top_cell(height, template.J0, template.J_wet),
-            output_times=np.array(sorted(outputs))))
+            template, t_end=schedule.t_end, arrivals=schedule.arrivals, droplet_height=height,
+            top_cell=fv1d.droplet_top_cell(height, template.J0, template.J_wet), period=schedule.period,
+            output_times=schedule.output_times))
     return problems
 
 
@@ -249,21 +246,22 @@ def _points_kernel():
     return _run_points if os.getpid() == _IMPORT_PID else _run_points_serial
 
 
-def _run_compiled(problems, train_ends, base: Case, scratch_rows: int):
+def _run_compiled(problems: list[fv1d.ColumnProblem], train_ends, base: Case, scratch_rows: int):
     count = len(problems)
+    schedules = [p.schedule() for p in problems]
     meshes = [fv1d.problem_mesh(p) for p in problems]
     cell_start = np.zeros(count + 1, dtype=np.int64)
     cell_start[1:] = np.cumsum([m.widths.size for m in meshes])
     widths = np.concatenate([m.widths for m in meshes])
     distances = np.concatenate([m.distances for m in meshes])
     arr_start = np.zeros(count + 1, dtype=np.int64)
-    arr_list = [np.sort(p.arrivals[p.arrivals <= p.t_end]) for p in problems]
+    arr_list = [schedule.arrivals for schedule in schedules]
     arr_start[1:] = np.cumsum([a.size for a in arr_list])
     out_start = np.zeros(count + 1, dtype=np.int64)
-    out_list = [np.sort(np.asarray(p.output_times, dtype=np.float64)) for p in problems]
+    out_list = [schedule.output_times for schedule in schedules]
     out_start[1:] = np.cumsum([o.size for o in out_list])
     first = problems[0]
-    D = float(first.constants[5])
+    D = first.diffusivity
     J0 = base.material.reference_swelling
     scalars = np.empty((count, 8))
     for k, (p, m) in enumerate(zip(problems, meshes)):

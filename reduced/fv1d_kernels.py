@@ -38,7 +38,7 @@ import numpy as np
 
 from . import trbdf2
 from .compiled_law import (
-    C_BETA, C_PERMEANCE, face_mobility, invalidate_stale_cache, lateral_effective_diffusivity,
+    C_BETA, C_CHI, C_D, C_G, C_L0, C_OMEGA, C_PERMEANCE, C_RT, face_mobility, invalidate_stale_cache, lateral_effective_diffusivity,
     lateral_kirchhoff_potential, mobility_factor, robin_surface,
 )
 from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
@@ -76,7 +76,7 @@ def model_options(c):
 def evaluate(J, c, phi, deff, fm, dfm):
     """Kirchhoff potential and its derivative D_eff per cell (Hong law), and the
     mobility factor ``exp(beta phi)`` with its derivative (1 and 0 for beta = 0)."""
-    chi, G, RT, omega, l0, D = c[0], c[1], c[2], c[3], c[4], c[5]
+    chi, G, RT, omega, l0, D = c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_L0], c[C_D]
     beta = model_options(c)[0]
     for i in range(J.size):
         phi[i] = lateral_kirchhoff_potential(J[i], chi, G, RT, omega, l0, D)
@@ -103,14 +103,14 @@ def top_inflow(J, phi, deff, fm, dfm, c, h0, wet, Jb, phi_b, surface):
     if not wet:
         return 0.0, 0.0
     beta, K = model_options(c)
-    l0sq = c[4] * c[4]
+    l0sq = c[C_L0] * c[C_L0]
     if K == np.inf:
         w, dwc, dwb = face_mobility(J[0], Jb, beta)
         top = l0sq * w * (phi_b - phi[0]) / (0.5 * h0)
         dtop = l0sq * (dwc * (phi_b - phi[0]) - w * deff[0]) / (0.5 * h0)
         return top, dtop
-    Js, top, dtop = robin_surface(J[0], Jb, l0sq / (0.5 * h0), K, c[0], c[1], c[2], c[3], c[4], c[5], beta,
-                                  surface[0])
+    Js, top, dtop = robin_surface(J[0], Jb, l0sq / (0.5 * h0), K, c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_L0],
+                                  c[C_D], beta, surface[0])
     surface[0] = Js
     return top, dtop
 
@@ -156,7 +156,7 @@ def newton_stage(J, B, k, h, dist, c, wet, Jb, phi_b, w, counters):
     n = J.size
     phi, deff, R, lo, di, up, rhs, dx, tmp, fm, dfm, surface = (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7],
                                                                w[8], w[9], w[10], w[11])
-    l0sq = c[4] * c[4]
+    l0sq = c[C_L0] * c[C_L0]
     h0 = h[0]
     for it in range(NEWTON_MAX_ITER):
         evaluate(J, c, phi, deff, fm, dfm)
@@ -213,7 +213,7 @@ def _surface_state(t, c, wet, wet_since, J_start, J_wet, ramp):
     if not wet:
         return 0.0, 0.0
     Jb = boundary_value(t, wet_since, J_start, J_wet, ramp)
-    return Jb, lateral_kirchhoff_potential(Jb, c[0], c[1], c[2], c[3], c[4], c[5])
+    return Jb, lateral_kirchhoff_potential(Jb, c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_L0], c[C_D])
 
 
 @numba.njit(cache=True, inline="always")
@@ -222,7 +222,7 @@ def _stage_rate(args, J, t, R):
     evaluate(J, c, w[0], w[1], w[9], w[10])
     Jb, phi_b = _surface_state(t, c, wet, wet_since, J_start, J_wet, ramp)
     top, _ = top_inflow(J, w[0], w[1], w[9], w[10], c, h[0], wet, Jb, phi_b, w[11])
-    return residual(w[0], w[9], dist, c[4] * c[4], top, R)
+    return residual(w[0], w[9], dist, c[C_L0] * c[C_L0], top, R)
 
 
 @numba.njit(cache=True, inline="always")

@@ -38,6 +38,8 @@ import math
 import numba
 import numpy as np
 
+from .compiled_law import illinois_bracket
+
 GAMMA = 2.0 - math.sqrt(2.0)
 # local error constant of TR-BDF2: LTE = C h^3 y'''
 ERROR_CONSTANT = (-3.0 * GAMMA ** 2 + 4.0 * GAMMA - 2.0) / (12.0 * (2.0 - GAMMA))
@@ -54,6 +56,12 @@ FLAG_STEP, FLAG_BEFORE_ARRIVAL, FLAG_ARRIVAL, FLAG_OUTPUT, FLAG_EMPTIED, FLAG_CO
 (CNT_STEPS, CNT_REJECTED, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_ROOT, CNT_ROWS, CNT_EMPTIED, CNT_LINESEARCH) = range(8)
 # status (a model may append its own)
 OK, FAIL_NEWTON, FAIL_STEPS, FAIL_ROWS = 0, 1, 2, 3
+
+FAILURE_REASONS = {
+    FAIL_NEWTON: "Newton did not converge even with the smallest time step",
+    FAIL_STEPS: "more than {max_steps} time steps",
+    FAIL_ROWS: "history buffer full",
+}
 
 NEWTON_MAX_ITER = 30
 NEWTON_TOL = 1e-10  # max |delta J| at convergence (absolute; J is O(1))
@@ -367,14 +375,15 @@ def locate_emptying(trial, args, wet, t, dt_try, q, q1, qtol, J0, Jtry, J1, coun
             for i in range(n):
                 J1[i] = Jtry[i]
             return True, s, qs, Fn, Fg, F1
-        if qs > 0.0:
-            s_lo, q_lo = s, qs
-            if side == 1:
-                q_hi *= 0.5
-            side = 1
-        else:
-            s_hi, q_hi = s, qs
-            if side == -1:
-                q_lo *= 0.5
-            side = -1
+        # q > 0 before the emptying: the early end of the bracket is the positive one
+        s_lo, q_lo, s_hi, q_hi, side = illinois_bracket(s, qs, s_lo, q_lo, s_hi, q_hi, side)
     return False, dt_try, q1, Fn, Fg, F1
+
+
+# ---------------------------------------------------------------------------
+# the wrappers' failure report
+# ---------------------------------------------------------------------------
+def failure_message(model: str, status: int, max_steps: int, t: float) -> str:
+    """The one-line reason a compiled run stopped with ``status`` at time ``t`` (s)."""
+    reason = FAILURE_REASONS.get(status, "unknown failure").format(max_steps=max_steps)
+    return f"{model}: {reason} at t = {t:.6g} s"
