@@ -69,7 +69,9 @@ Time stepping
 Backward Euler (first order, L-stable): ``(J - J_old)/dt`` is FiPy's
 ``TransientTerm``. Steps restart at ``dt_first`` after each change of the top
 boundary and grow geometrically by ``growth`` per step, land exactly on
-droplet arrivals, output times and the end of contact.
+droplet arrivals, output times and the end of contact: the events of
+:meth:`hierarchy.schedule.TrainSchedule.event_times`, the schedule fv1d's
+compiled loop walks (:meth:`reduced.fv1d.ColumnProblem.schedule`).
 """
 
 from __future__ import annotations
@@ -85,7 +87,7 @@ from hierarchy.errors import SolverError
 from hierarchy.results import RunOptions, RunResult
 
 from . import fv1d
-from .compiled_law import permeance_coefficient, robin_surface
+from .compiled_law import C_CHI, C_D, C_G, C_L0, C_OMEGA, C_RT, permeance_coefficient, robin_surface
 from . import fv1d_kernels as layout  # history column layout shared with fv1d (output plumbing only)
 
 MODEL = "fipy1d"
@@ -107,7 +109,7 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
     """
     import fipy  # noqa: PLC0415 (heavy; only this twin needs it)
 
-    chi, G, RT, omega, l0, D = (float(x) for x in problem.constants[:6])
+    chi, G, RT, omega, l0, D = (float(problem.constants[k]) for k in (C_CHI, C_G, C_RT, C_OMEGA, C_L0, C_D))
     beta = float(problem.mobility_beta)
     K = permeance_coefficient(float(problem.J0), float(problem.surface_permeance), RT)
     J0, J_s = float(problem.J0), float(problem.J_wet)
@@ -200,8 +202,8 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
         return False
 
     dt_first = problem.first_step or FIRST_STEP_FRACTION * grid.widths[0] ** 2 / D
-    arrivals = sorted(float(t) for t in problem.arrivals if t <= problem.t_end)
-    outputs = sorted(float(t) for t in problem.output_times)
+    schedule = problem.schedule()  # arrivals, end of continuous contact, output times (as fv1d's kernel)
+    outputs = schedule.output_times
     q_height = float(problem.droplet_height)
     q_tol = 1e-9 * max(q_height, 1e-300)
     mode = problem.mode
@@ -217,18 +219,12 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
         wet_faces.setValue(np.asarray(mesh.facesLeft) if (state and not robin) else False)
         wet = state
 
-    start = time.perf_counter()
-    sweeps = [0]
-    steps = 0
-    t = 0.0
-    dt = dt_first
-    record(t, layout.FLAG_START)
-    if mode in ("continuous", "bath"):
-        set_wet(True)
-    contact_end = problem.contact_end if mode == "continuous" else math.inf
-    ka = ko = 0
-    while True:
-        while ka < len(arrivals) and arrivals[ka] <= t:
+    landed = reported = 0  # droplets landed, output times reported
+
+    def events_at(t):
+        """The schedule's events at ``t``: arrivals, the end of continuous contact, output times."""
+        nonlocal landed, reported, q, dt
+        for _ in range(landed, schedule.arrivals_until(t)):
             if mode == "puddle":
                 if t > 0:
                     record(t, layout.FLAG_BEFORE_ARRIVAL)
@@ -237,19 +233,28 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
                     set_wet(True)
                     dt = dt_first
             record(t, layout.FLAG_ARRIVAL)
-            ka += 1
-        if contact_end <= t and wet and mode == "continuous":
+            landed += 1
+        if wet and schedule.contact_end <= t:
             set_wet(False)
             dt = dt_first
             record(t, layout.FLAG_CONTACT_END)
-        while ko < len(outputs) and outputs[ko] <= t:
+        while reported < outputs.size and outputs[reported] <= t:
             profiles.append(np.array(J.value))
             record(t, layout.FLAG_OUTPUT)
-            ko += 1
-        if t >= problem.t_end:
-            break
-        t_next = min([problem.t_end] + arrivals[ka:ka + 1] + outputs[ko:ko + 1]
-                     + ([contact_end] if contact_end > t else []))
+            reported += 1
+
+    start = time.perf_counter()
+    sweeps = [0]
+    steps = 0
+    t = 0.0
+    dt = dt_first
+    record(t, layout.FLAG_START)
+    if schedule.wet_from_start():
+        set_wet(True)
+    events_at(t)
+    for t_next in schedule.event_times():
+        if not (t < t_next <= schedule.t_end):  # an event at t = 0 (taken above)
+            continue
         while t < t_next:
             step = min(dt, problem.max_step, t_next - t)
             landing = t + 1.05 * step >= t_next
@@ -289,6 +294,7 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
             else:
                 record(t, layout.FLAG_STEP)
                 dt = max(dt, step * growth) if landing else step * growth
+        events_at(t)
     record(t, layout.FLAG_END)
     wall = time.perf_counter() - start
     counters = np.zeros(layout.N_COUNTERS, dtype=np.int64)
