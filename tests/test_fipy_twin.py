@@ -12,14 +12,17 @@ finer meshes at a wet surface; a slow test shows it converging.
 
 from __future__ import annotations
 
+import os
 import sys
 
 import numpy as np
 import pytest
 
 from hierarchy.case import load_case
-from hierarchy.equilibrium import equilibrium_swelling
 from reduced import fipy_twin, fv1d, fv1d_kernels as kernels
+
+sys.path.insert(0, os.path.dirname(__file__))
+from fipy_twin_checks import GROWTHS, assert_first_order_time_error, column_problem  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -27,33 +30,23 @@ def material():
     return load_case("seed-disc").material
 
 
-def _problem(material, **kw):
-    return fv1d.ColumnProblem(constants=material.constants(), J0=material.reference_swelling,
-                              J_wet=equilibrium_swelling(material, "lateral"), thickness=1e-3, **kw)
-
-
 def _empty_time(solution):
     return solution.times[np.nonzero(solution.flags & kernels.FLAG_EMPTIED)[0][0]]
 
 
 def test_bath_uptake_agrees_with_first_order_time_error(material):
-    problem = _problem(material, mode="bath", t_end=10.0, output_times=np.array([1.0, 10.0]))
-    reference = fv1d.solve_column(problem).at_outputs()
-    twins = {g: fipy_twin.solve_column(problem, growth=g).at_outputs() for g in (1.1, 1.05)}
-    e_coarse, e_fine = twins[1.1] / reference - 1.0, twins[1.05] / reference - 1.0
-    # first order: halving (growth - 1) halves the difference (ratio 2, allow 1.5 .. 2.6)
-    assert np.all(1.5 < e_coarse / e_fine) and np.all(e_coarse / e_fine < 2.6), (e_coarse, e_fine)
-    # Richardson extrapolation to growth -> 1 removes the first-order error
-    extrapolated = 2.0 * twins[1.05] - twins[1.1]
-    assert np.max(np.abs(extrapolated / reference - 1.0)) < 2e-3
+    # first order: halving (growth - 1) halves the difference, and the Richardson
+    # extrapolation to growth -> 1 removes it (tests/fipy_twin_checks.py)
+    e_fine = assert_first_order_time_error(
+        column_problem(material, mode="bath", t_end=10.0, output_times=np.array([1.0, 10.0])))
     assert np.max(np.abs(e_fine)) < 1e-2
 
 
 def test_puddle_emptying_and_balance_agree(material):
-    problem = _problem(material, mode="puddle", t_end=1.0, arrivals=np.array([0.0, 0.5]), droplet_height=1e-5,
-                       output_times=np.array([0.5, 1.0]))
+    problem = column_problem(material, mode="puddle", t_end=1.0, arrivals=np.array([0.0, 0.5]),
+                             droplet_height=1e-5, output_times=np.array([0.5, 1.0]))
     reference = fv1d.solve_column(problem)
-    twins = {g: fipy_twin.solve_column(problem, growth=g) for g in (1.1, 1.05)}
+    twins = {g: fipy_twin.solve_column(problem, growth=g) for g in GROWTHS}
     t_ref = _empty_time(reference)
     t_twin = {g: _empty_time(s) for g, s in twins.items()}
     e_coarse, e_fine = t_twin[1.1] / t_ref - 1.0, t_twin[1.05] / t_ref - 1.0
@@ -95,7 +88,8 @@ def test_interpolated_face_coefficient_converges_towards_fv1d(material):
     """Textbook D_eff(J_face): large error on the base mesh, shrinking with refinement."""
     errors = []
     for resolution in (1, 2, 4):
-        problem = _problem(material, mode="bath", t_end=10.0, output_times=np.array([10.0]), resolution=resolution)
+        problem = column_problem(material, mode="bath", t_end=10.0, output_times=np.array([10.0]),
+                                 resolution=resolution)
         reference = fv1d.solve_column(problem).at_outputs()[0]
         twin = fipy_twin.solve_column(problem, growth=1.05, face_coefficient="interpolated").at_outputs()[0]
         secant = fipy_twin.solve_column(problem, growth=1.05).at_outputs()[0]
