@@ -181,8 +181,11 @@ def compile_kernels() -> float:
     return _COMPILE_TIME["seconds"]
 
 
-def _solve(material, geometry, size, t_end, *, cells, grading=DEFAULT_GRADING, steps_per_decade=DEFAULT_STEPS_PER_DECADE,
-           first_step=DEFAULT_FIRST_STEP, surface_potential=0.0, output_times=(), grid=None, order=DEFAULT_ORDER):
+def _solve(material: Material, geometry: str, size: float, t_end: float, *, cells: int,
+           grading: float = DEFAULT_GRADING, steps_per_decade: int = DEFAULT_STEPS_PER_DECADE,
+           first_step: float = DEFAULT_FIRST_STEP, surface_potential: float = 0.0, output_times=(),
+           grid: np.ndarray | None = None, order: int = DEFAULT_ORDER) -> tuple:
+    """One compiled run: ``(status, last row, times, records, counters, J, faces, centres, wall time)``."""
     code = GEOMETRIES[geometry]
     l0 = material.reference_stretch
     J0 = material.reference_swelling
@@ -203,8 +206,8 @@ def _solve(material, geometry, size, t_end, *, cells, grading=DEFAULT_GRADING, s
     consts = model_constants(material.constants(), material.mobility_beta,
                              permeance_coefficient(1.0, material.surface_permeance, material.RT))
     start = time.perf_counter()
-    status, last = kernels.run(code, J, grid, xf, xc, consts, float(surface_potential), J0, MAX_NEWTON,
-                               NEWTON_TOLERANCE, MAX_HALVINGS, int(order), records, counters)
+    solver = kernels.SolverControl(MAX_NEWTON, NEWTON_TOLERANCE, MAX_HALVINGS, int(order))
+    status, last = kernels.run(code, J, grid, xf, xc, consts, float(surface_potential), J0, solver, records, counters)
     wall = time.perf_counter() - start
     return status, last, grid, records, counters, J, xf, xc, wall
 

@@ -45,6 +45,8 @@ that keeps every ``J > 1`` in every iterate, and step halving on failure.
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numba
 import numpy as np
 
@@ -81,11 +83,23 @@ REC_MAX_J = 6
 REC_OUTER_RADIUS = 7  # sphere: current radius / sheet: current half thickness (dry-coordinate units)
 N_REC = 8
 
+# what residual reports besides R (its ``aux`` array)
+AUX_SURFACE_J = 0  # J at the wetted surface
+AUX_STRETCH = 1  # lateral stretch there (sheet: lam; sphere, cylinder: at the surface face)
+AUX_INFLOW_RATE = 2  # surface inflow rate (dry-frame measure of REC_INFLOW)
+AUX_SIZE = 3  # current outer radius / half thickness (dry-coordinate units)
+N_AUX = 4
+
 # counters
 CNT_STEPS = 0
 CNT_NEWTON = 1
 CNT_REJECTED = 2
 N_CNT = 3
+
+# the solver settings of run, grouped (numba compiles and caches a namedtuple like a tuple)
+SolverControl = namedtuple("SolverControl", "max_iter tol max_halvings order")
+SolverControl.__doc__ = """Newton's iteration budget and tolerance (max ``|dJ|`` of the last
+update), the step halvings allowed, the time scheme's order (1: backward Euler, 2: BDF2)."""
 
 
 @numba.njit(cache=True)
@@ -162,7 +176,7 @@ def robin_surface_potential(mu_c, J_c, mu_b, dX, l_s, kRT, chi, G, RT, omega, D,
 
 @numba.njit(cache=True)
 def residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alpha=1.0):
-    """Fill ``R``; ``aux`` receives [J_s, stretch, surface inflow rate, outer size].
+    """Fill ``R``; ``aux`` receives the ``AUX_*`` values (J_s, stretch, surface inflow rate, outer size).
 
     Storage term ``v (alpha J - Jold) / dt``: backward Euler with ``alpha = 1``
     and ``Jold = J^n``; variable-step BDF2 with ``alpha = (1+2w)/(1+w)`` and
@@ -270,10 +284,10 @@ def residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alph
     for i in range(n):
         v = _cell_volume(geometry, xf[i], xf[i + 1])
         R[i] = v * (alpha * J[i] - Jold[i]) / dt + flux[i + 1] - flux[i]
-    aux[0] = Js
-    aux[1] = lam_s
-    aux[2] = -flux[n]
-    aux[3] = size
+    aux[AUX_SURFACE_J] = Js
+    aux[AUX_STRETCH] = lam_s
+    aux[AUX_INFLOW_RATE] = -flux[n]
+    aux[AUX_SIZE] = size
 
 
 @numba.njit(cache=True)
@@ -303,7 +317,7 @@ def newton_step(geometry, Jold, dt, xf, xc, consts, mu_b, Js_guess, J, aux, max_
     R = np.empty(n)
     Rp = np.empty(n)
     Jac = np.empty((n, n))
-    auxp = np.empty(4)
+    auxp = np.empty(N_AUX)
     Jp = np.empty(n)
     for it in range(max_iter):
         residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alpha)
@@ -312,7 +326,7 @@ def newton_step(geometry, Jold, dt, xf, xc, consts, mu_b, Js_guess, J, aux, max_
                 Jp[k] = J[k]
             eps = 1e-7 * (J[j] - 1.0) + 1e-12
             Jp[j] = J[j] + eps
-            residual(geometry, Jp, Jold, dt, xf, xc, consts, mu_b, aux[0], Rp, auxp, alpha)
+            residual(geometry, Jp, Jold, dt, xf, xc, consts, mu_b, aux[AUX_SURFACE_J], Rp, auxp, alpha)
             for k in range(n):
                 Jac[k, j] = (Rp[k] - R[k]) / eps
         delta = np.linalg.solve(Jac, -R)
@@ -334,20 +348,22 @@ def newton_step(geometry, Jold, dt, xf, xc, consts, mu_b, Js_guess, J, aux, max_
 
 
 @numba.njit(cache=True)
-def run(geometry, J, times, xf, xc, consts, mu_b, J0, max_iter, tol, max_halvings, order, records, counters):
+def run(geometry, J, times, xf, xc, consts, mu_b, J0, solver, records, counters):
     """March ``J`` through ``times`` (``times[0]`` = initial time); at every time
-    fill a row of ``records``. ``order`` 1: backward Euler; 2: variable-step
-    BDF2 (backward Euler for the first step). The inflow volume is integrated
-    with the same formula as the storage term, so absorbed = inflow to
-    round-off. Returns (status, index of the last time reached)."""
+    fill a row of ``records``. ``solver``: a :data:`SolverControl`; its ``order``
+    1: backward Euler; 2: variable-step BDF2 (backward Euler for the first
+    step). The inflow volume is integrated with the same formula as the storage
+    term, so absorbed = inflow to round-off. Returns (status, index of the last
+    time reached)."""
+    max_iter, tol, max_halvings, order = solver
     n = J.size
-    aux = np.zeros(4)
+    aux = np.zeros(N_AUX)
     Jhist = J.copy()
     Jprev = J.copy()
     Jtrial = J.copy()
     Js_guess = 1.5
     residual(geometry, J, Jhist, 1.0, xf, xc, consts, mu_b, Js_guess, np.empty(n), aux, 1.0)
-    Js_guess = aux[0]
+    Js_guess = aux[AUX_SURFACE_J]
     inflow = 0.0
     inflow_prev = 0.0
     h_prev = -1.0  # no previous step yet
@@ -384,8 +400,8 @@ def run(geometry, J, times, xf, xc, consts, mu_b, J0, max_iter, tol, max_halving
             for m in range(n):
                 Jprev[m] = J[m]
                 J[m] = Jtrial[m]
-            Js_guess = aux[0]
-            new_inflow = (b * inflow - c * inflow_prev + h * aux[2]) / alpha
+            Js_guess = aux[AUX_SURFACE_J]
+            new_inflow = (b * inflow - c * inflow_prev + h * aux[AUX_INFLOW_RATE]) / alpha
             inflow_prev = inflow
             inflow = new_inflow
             t += h
@@ -408,12 +424,12 @@ def _record(geometry, J, xf, xc, J0, aux, inflow, records, k):
         hi = max(hi, J[i])
     records[k, REC_ABSORBED] = absorbed
     records[k, REC_INFLOW] = inflow
-    records[k, REC_SURFACE_J] = aux[0]
-    records[k, REC_STRETCH] = J[n] if geometry == CYLINDER else aux[1]
+    records[k, REC_SURFACE_J] = aux[AUX_SURFACE_J]
+    records[k, REC_STRETCH] = J[n] if geometry == CYLINDER else aux[AUX_STRETCH]
     # zero-slope parabola through the first two centres: J(0) = J_0 - (J_1 - J_0) x0^2 / (x1^2 - x0^2)
     x0 = xc[0]
     x1 = xc[1]
     records[k, REC_CENTRE_J] = J[0] - (J[1] - J[0]) * x0 * x0 / (x1 * x1 - x0 * x0)
-    records[k, REC_MIN_J] = min(lo, aux[0])
-    records[k, REC_MAX_J] = max(hi, aux[0])
-    records[k, REC_OUTER_RADIUS] = aux[3]
+    records[k, REC_MIN_J] = min(lo, aux[AUX_SURFACE_J])
+    records[k, REC_MAX_J] = max(hi, aux[AUX_SURFACE_J])
+    records[k, REC_OUTER_RADIUS] = aux[AUX_SIZE]

@@ -304,7 +304,8 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
     return fv1d.ColumnSolution(
         problem=problem, mesh=grid, J=np.array(J.value), history=np.array(rows),
         profiles=np.array(profiles) if profiles else np.zeros((0, grid.widths.size)),
-        counters=counters, state=np.array([t, q, inflow, dt, 0.0]), status=layout.OK, wall_time_s=wall,
+        counters=counters, state=np.array([t, q, inflow, dt, 0.0]),  # layout.ST_T .. ST_ERROR
+        status=layout.OK, wall_time_s=wall,
     )
 
 

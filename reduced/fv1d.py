@@ -181,19 +181,19 @@ class ColumnSolution:
     wall_time_s: float
 
     @property
-    def times(self):
+    def times(self) -> np.ndarray:
         return self.history[:, kernels.COL_T]
 
     @property
-    def displacement(self):
+    def displacement(self) -> np.ndarray:
         """Top displacement (m) = absorbed volume per reference area."""
         return self.history[:, kernels.COL_V]
 
     @property
-    def flags(self):
+    def flags(self) -> np.ndarray:
         return self.history[:, kernels.COL_FLAG].astype(np.int64)
 
-    def at_outputs(self, column=kernels.COL_V):
+    def at_outputs(self, column: int = kernels.COL_V) -> np.ndarray:
         """Values of a history column at the output times (one per output)."""
         rows = self.history[(self.flags & kernels.FLAG_OUTPUT) != 0]
         return rows[:, column]
@@ -244,15 +244,17 @@ def _solve(problem: ColumnProblem) -> ColumnSolution:
     history = np.empty((capacity, kernels.N_COLUMNS))
     profiles = np.zeros((outputs.size, n))
     counters = np.zeros(kernels.N_COUNTERS, dtype=np.int64)
-    state = np.zeros(5)
+    state = np.zeros(kernels.N_STATE)
     tol_abs = float(problem.tolerance) * (float(problem.J_wet) - float(problem.J0))
     start = time.perf_counter()
+    events = kernels.TrainEvents(int(MODES[problem.mode]), arrivals, float(problem.droplet_height),
+                                 float(problem.contact_end), outputs, float(schedule.t_end))
+    control = kernels.StepControl(float(problem.ramp_time), tol_abs, float(first), float(problem.max_step), fixed,
+                                  int(problem.max_steps), float(GROWTH_MAX))
     status = kernels.run_column(
         J, mesh.widths, mesh.distances, np.ascontiguousarray(problem.kernel_constants()),
-        float(problem.J0), float(problem.J_wet), int(MODES[problem.mode]), arrivals,
-        float(problem.droplet_height), float(problem.contact_end), outputs, float(schedule.t_end),
-        float(problem.ramp_time), tol_abs, float(first), float(problem.max_step), fixed,
-        int(problem.max_steps), float(GROWTH_MAX), history, profiles, counters, state,
+        float(problem.J0), float(problem.J_wet), events, control,
+        kernels.RunBuffers(history, profiles, counters, state),
     )
     wall = time.perf_counter() - start
     rows = int(counters[kernels.CNT_ROWS])
@@ -293,12 +295,12 @@ def solve_column(problem: ColumnProblem) -> ColumnSolution:
     compile_kernels()
     solution = _solve(problem)
     if solution.status != kernels.OK:
-        raise SolverError(_failure_message(solution), time_reached=float(solution.state[0]), state=solution)
+        raise SolverError(_failure_message(solution), time_reached=float(solution.state[kernels.ST_T]), state=solution)
     return solution
 
 
 def _failure_message(solution: ColumnSolution) -> str:
-    return failure_message(MODEL, solution.status, solution.problem.max_steps, float(solution.state[0]))
+    return failure_message(MODEL, solution.status, solution.problem.max_steps, float(solution.state[kernels.ST_T]))
 
 
 # ---------------------------------------------------------------------------
@@ -311,7 +313,7 @@ def column_area(case: Case) -> float:
     return case.train.footprint_area
 
 
-def column_quantized_swelling(case: Case, n) -> np.ndarray:
+def column_quantized_swelling(case: Case, n: int | np.ndarray) -> np.ndarray:
     """``J_n`` of the column: ``J0 + n V_d / (A H / J0)`` (equals
     :func:`hierarchy.classify.quantized_swelling` when the column is the whole sample)."""
     J0 = case.material.reference_swelling
@@ -376,7 +378,7 @@ def simulated_regime(case: Case, solution: ColumnSolution) -> tuple[str, dict]:
     return regime_rule(schedule.arrivals.tolist(), schedule.sampled_train_end, empty_times, spreads, quantum)
 
 
-def _spreads_at(times, history, candidates, instants) -> np.ndarray:
+def _spreads_at(times: np.ndarray, history: np.ndarray, candidates: np.ndarray, instants: np.ndarray) -> np.ndarray:
     """``max J - min J`` of the first candidate row at each instant (within
     1e-12 relative; NaN where there is none). The history's times never decrease,
     so a sorted search finds the rows (a train of 1e5 droplets in milliseconds)."""
@@ -392,7 +394,7 @@ def _spreads_at(times, history, candidates, instants) -> np.ndarray:
     return spreads
 
 
-def _surface_parts(case: Case, u: float):
+def _surface_parts(case: Case, u: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Top surface (axis to edge) and side wall (top to bottom) in current
     coordinates: the column ``r <= a`` at ``z = H + u``, the unswollen top
     beyond ``a`` at ``z = H``, the side wall at ``r = R_s``."""
@@ -507,7 +509,7 @@ def simulate(case: Case, options: RunOptions = RunOptions()) -> RunResult:
         retry = _solve(problem)
         if retry.status != kernels.OK:
             partial = _result(case, retry, compile_time, completed=False)
-            raise SolverError(_failure_message(retry), time_reached=float(retry.state[0]), state=partial)
+            raise SolverError(_failure_message(retry), time_reached=float(retry.state[kernels.ST_T]), state=partial)
         solution = retry
     result = _result(case, solution, compile_time, completed=True)
     if options.save_checkpoint is not None:

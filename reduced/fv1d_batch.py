@@ -48,6 +48,9 @@ SCRATCH_ROWS = 20_000
 # result columns of the float array
 (R_TRAIN_END_U, R_FINAL_U, R_MAX_U, R_JMIN, R_JMAX, R_JMEAN, R_SPREAD) = range(7)
 N_RESULTS = 7
+# per-point scalars of the compiled call (columns of its ``scalars`` array)
+(S_DROPLET_HEIGHT, S_T_END, S_FIRST_STEP, S_MAX_STEP, S_MAX_STEPS, S_TRAIN_END, S_QUANTUM, S_RAMP) = range(8)
+N_SCALARS = 8
 
 _SPREAD_FLAGS = kernels.FLAG_BEFORE_ARRIVAL | kernels.FLAG_OUTPUT | kernels.FLAG_STEP | kernels.FLAG_EMPTIED
 
@@ -160,8 +163,7 @@ def regime_from_history(hist, rows, arrivals, train_end, quantum, uniform_fracti
 @numba.njit(cache=True, parallel=True)
 def _run_points(cell_start, widths, distances, arr_start, arrivals, out_start, outputs, scalars, c, J0, J_wet,
                 tol_abs, growth_max, uniform_fraction, scratch_rows, results, regime, steps, status):
-    """Every point's ``run_column`` and regime (``scalars`` per point: droplet height, t_end,
-    first step, max step, max steps, train end, quantum, ramp)."""
+    """Every point's ``run_column`` and regime (``scalars``: a row per point, columns ``S_*``)."""
     n_points = cell_start.size - 1
     for p in numba.prange(n_points):
         c0, c1 = cell_start[p], cell_start[p + 1]
@@ -170,16 +172,18 @@ def _run_points(cell_start, widths, distances, arr_start, arrivals, out_start, o
         dist = distances[c0 - p:c1 - p - 1]  # n - 1 distances per point
         arr = arrivals[arr_start[p]:arr_start[p + 1]]
         outs = outputs[out_start[p]:out_start[p + 1]]
-        height, t_end, dt_first, dt_max = scalars[p, 0], scalars[p, 1], scalars[p, 2], scalars[p, 3]
-        max_steps, train_end, quantum, ramp = int(scalars[p, 4]), scalars[p, 5], scalars[p, 6], scalars[p, 7]
+        height, t_end = scalars[p, S_DROPLET_HEIGHT], scalars[p, S_T_END]
+        dt_first, dt_max, max_steps = scalars[p, S_FIRST_STEP], scalars[p, S_MAX_STEP], int(scalars[p, S_MAX_STEPS])
+        train_end, quantum, ramp = scalars[p, S_TRAIN_END], scalars[p, S_QUANTUM], scalars[p, S_RAMP]
         J = np.full(n, J0)
         hist = np.empty((scratch_rows, kernels.N_COLUMNS))
         profiles = np.zeros((outs.size, n))
         counters = np.zeros(kernels.N_COUNTERS, dtype=np.int64)
-        state = np.zeros(5)
-        code = kernels.run_column(J, h, dist, c, J0, J_wet, kernels.PUDDLE, arr, height, math.inf, outs, t_end,
-                                  ramp, tol_abs, dt_first, dt_max, 0.0, max_steps, growth_max, hist, profiles,
-                                  counters, state)
+        state = np.zeros(kernels.N_STATE)
+        code = kernels.run_column(
+            J, h, dist, c, J0, J_wet, kernels.TrainEvents(kernels.PUDDLE, arr, height, math.inf, outs, t_end),
+            kernels.StepControl(ramp, tol_abs, dt_first, dt_max, 0.0, max_steps, growth_max),
+            kernels.RunBuffers(hist, profiles, counters, state))
         rows = counters[kernels.CNT_ROWS]
         status[p] = code
         steps[p] = counters[kernels.CNT_STEPS]
@@ -224,7 +228,7 @@ def compile_batch() -> None:
         _COMPILED = True
 
 
-def _serial_twin(dispatcher, name):
+def _serial_twin(dispatcher: numba.core.registry.CPUDispatcher, name: str) -> numba.core.registry.CPUDispatcher:
     """The same loop compiled without ``parallel`` (``prange`` runs as ``range``),
     under its own name so that numba's cache keeps the two apart."""
     function = dispatcher.py_func
@@ -242,11 +246,13 @@ _run_points_serial = _serial_twin(_run_points, "_run_points_serial")
 _IMPORT_PID = os.getpid()
 
 
-def _points_kernel():
+def _points_kernel() -> numba.core.registry.CPUDispatcher:
     return _run_points if os.getpid() == _IMPORT_PID else _run_points_serial
 
 
-def _run_compiled(problems: list[fv1d.ColumnProblem], train_ends, base: Case, scratch_rows: int):
+def _run_compiled(problems: list[fv1d.ColumnProblem], train_ends, base: Case,
+                  scratch_rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The compiled call on ``problems``: ``(results, regime, steps, status)``, one row per point."""
     count = len(problems)
     schedules = [p.schedule() for p in problems]
     meshes = [fv1d.problem_mesh(p) for p in problems]
@@ -263,7 +269,7 @@ def _run_compiled(problems: list[fv1d.ColumnProblem], train_ends, base: Case, sc
     first = problems[0]
     D = first.diffusivity
     J0 = base.material.reference_swelling
-    scalars = np.empty((count, 8))
+    scalars = np.empty((count, N_SCALARS))  # columns S_*
     for k, (p, m) in enumerate(zip(problems, meshes)):
         # the quantum of J of one droplet on the column (reduced.fv1d.simulated_regime)
         quantum = p.droplet_height * J0 / p.thickness

@@ -33,13 +33,15 @@ Discretisation (see docs/parts/fv1d.md):
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numba
 import numpy as np
 
 from . import trbdf2
 from .compiled_law import (
-    C_BETA, C_CHI, C_D, C_G, C_L0, C_OMEGA, C_PERMEANCE, C_RT, face_mobility, invalidate_stale_cache, lateral_effective_diffusivity,
-    lateral_kirchhoff_potential, mobility_factor, robin_surface,
+    C_BETA, C_CHI, C_D, C_G, C_L0, C_OMEGA, C_PERMEANCE, C_RT, face_mobility, invalidate_stale_cache,
+    lateral_effective_diffusivity, lateral_kirchhoff_potential, mobility_factor, robin_surface,
 )
 from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
     BATH, CNT_EMPTIED, CNT_LINESEARCH, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_REJECTED, CNT_ROOT, CNT_ROWS, CNT_STEPS,
@@ -59,6 +61,29 @@ INSULATED = 3
 (COL_T, COL_V, COL_Q, COL_WET, COL_INFLOW, COL_JMIN, COL_JMAX, COL_FLAG) = range(8)
 N_COLUMNS = 8
 N_COUNTERS = 8
+# the run's final state (``RunBuffers.state``)
+(ST_T, ST_Q, ST_INFLOW, ST_DT, ST_ERROR) = range(5)
+N_STATE = 5
+# rows of a Newton stage's (N_WORK, n) work array: potential, D_eff, rate, the
+# tridiagonal Jacobian, right-hand side, update, Thomas scratch, mobility factor
+# and its derivative; ``[W_SURFACE, 0]`` the last Robin surface state
+(W_PHI, W_DEFF, W_RATE, W_LOWER, W_DIAG, W_UPPER, W_RHS, W_DX, W_TMP, W_FM, W_DFM, W_SURFACE) = range(12)
+N_WORK = 12
+
+# the arguments of run_column, grouped (numba compiles and caches namedtuples of
+# scalars and arrays like plain tuples; the kernel unpacks them once)
+TrainEvents = namedtuple("TrainEvents", "mode arrivals droplet_height contact_end output_times t_end")
+TrainEvents.__doc__ = """The column's contact and droplet train: ``mode`` (PUDDLE / CONTINUOUS /
+BATH / INSULATED), the arrival times (sorted, <= ``t_end``), ``V_d`` per column area, the
+end of continuous contact, the output times (sorted) and the run's end; the arrays of a
+:class:`hierarchy.schedule.TrainSchedule`."""
+StepControl = namedtuple("StepControl", "ramp tol_abs dt_first dt_max fixed_dt max_steps growth_max")
+StepControl.__doc__ = """The wet ramp (s) and the step control: absolute error tolerance, first,
+largest and fixed step (s; ``fixed_dt > 0``: constant steps), the step budget, the largest
+growth of a step."""
+RunBuffers = namedtuple("RunBuffers", "history profiles counters state")
+RunBuffers.__doc__ = """What run_column writes: the history rows (``COL_*``), ``J`` at each
+output time, the counters (``CNT_*``) and the final state (``ST_*``: t, q, inflow, dt, last accepted error)."""
 
 
 @numba.njit(cache=True)
@@ -150,12 +175,12 @@ def newton_stage(J, B, k, h, dist, c, wet, Jb, phi_b, w, counters):
     """Solve ``h J - k R(J) = B`` for ``J`` in place (start: the value in ``J``),
     damped by :func:`reduced.trbdf2.newton_update`.
 
-    ``w`` is a (12, n) work array (``w[11, 0]``: the surface state of the last
-    Robin solve). Returns ``(converged, F_top)``.
+    ``w`` is the (N_WORK, n) work array (rows ``W_*``; ``w[W_SURFACE, 0]``: the
+    surface state of the last Robin solve). Returns ``(converged, F_top)``.
     """
     n = J.size
-    phi, deff, R, lo, di, up, rhs, dx, tmp, fm, dfm, surface = (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7],
-                                                               w[8], w[9], w[10], w[11])
+    phi, deff, R, fm, dfm, surface = w[W_PHI], w[W_DEFF], w[W_RATE], w[W_FM], w[W_DFM], w[W_SURFACE]
+    lo, di, up, rhs, dx, tmp = w[W_LOWER], w[W_DIAG], w[W_UPPER], w[W_RHS], w[W_DX], w[W_TMP]
     l0sq = c[C_L0] * c[C_L0]
     h0 = h[0]
     for it in range(NEWTON_MAX_ITER):
@@ -219,10 +244,10 @@ def _surface_state(t, c, wet, wet_since, J_start, J_wet, ramp):
 @numba.njit(cache=True, inline="always")
 def _stage_rate(args, J, t, R):
     h, dist, c, wet, wet_since, J_start, J_wet, ramp, w, counters = args
-    evaluate(J, c, w[0], w[1], w[9], w[10])
+    evaluate(J, c, w[W_PHI], w[W_DEFF], w[W_FM], w[W_DFM])
     Jb, phi_b = _surface_state(t, c, wet, wet_since, J_start, J_wet, ramp)
-    top, _ = top_inflow(J, w[0], w[1], w[9], w[10], c, h[0], wet, Jb, phi_b, w[11])
-    return residual(w[0], w[9], dist, c[C_L0] * c[C_L0], top, R)
+    top, _ = top_inflow(J, w[W_PHI], w[W_DEFF], w[W_FM], w[W_DFM], c, h[0], wet, Jb, phi_b, w[W_SURFACE])
+    return residual(w[W_PHI], w[W_FM], dist, c[C_L0] * c[C_L0], top, R)
 
 
 @numba.njit(cache=True, inline="always")
@@ -243,7 +268,7 @@ def trbdf2_step(Jn, t, dt, h, dist, c, wet, wet_since, J_start, J_wet, ramp, J0,
     itself. The stages are those of :func:`reduced.trbdf2.step`.
     """
     return trbdf2.step(_stage_rate, _stage_solve, (h, dist, c, wet, wet_since, J_start, J_wet, ramp, w, counters),
-                       Jn, t, dt, h, Jg, J1, est, B, fn, w[2])
+                       Jn, t, dt, h, Jg, J1, est, B, fn, w[W_RATE])
 
 
 @numba.njit(cache=True)
@@ -321,21 +346,22 @@ def _record_step(args, t, q, wet, inflow, flag):
 
 
 @numba.njit(cache=True, nogil=True)  # nogil: the progress heartbeat (dropswell.progress) speaks during a long run
-def run_column(J, h, dist, c, J0, J_wet, mode, arrivals, droplet_height, contact_end,
-               output_times, t_end, ramp, tol_abs, dt_first, dt_max, fixed_dt, max_steps,
-               growth_max, hist, profiles, counters, state):
-    """March the column from ``t = 0`` to ``t_end``; ``J`` is updated in place.
+def run_column(J, h, dist, c, J0, J_wet, events, control, buffers):
+    """March the column (cell widths ``h``, centre distances ``dist``, constants
+    ``c``, reference and wet surface values ``J0``, ``J_wet``) from ``t = 0`` to
+    ``events.t_end``; ``J`` is updated in place.
 
-    ``mode``: PUDDLE / CONTINUOUS / BATH / INSULATED. ``arrivals``: droplet
-    arrival times (sorted, <= t_end); ``droplet_height``: ``V_d`` / footprint
-    area (the puddle ``q`` is a volume per area). ``contact_end``: end of
-    continuous contact. ``fixed_dt > 0`` switches error control off (constant
-    steps, still landing on every event). ``profiles[k]`` receives ``J`` at
-    ``output_times[k]``. ``state`` (out): [t, q, inflow, dt, last accepted
-    error]. Returns the status code.
+    ``events``: a :data:`TrainEvents` (the puddle ``q`` is a volume per area, so
+    ``droplet_height = V_d / A``); ``control``: a :data:`StepControl`
+    (``fixed_dt > 0`` switches error control off: constant steps, still landing
+    on every event); ``buffers``: a :data:`RunBuffers` (``profiles[k]`` receives
+    ``J`` at ``output_times[k]``). Returns the status code.
     """
+    mode, arrivals, droplet_height, contact_end, output_times, t_end = events
+    ramp, tol_abs, dt_first, dt_max, fixed_dt, max_steps, growth_max = control
+    hist, profiles, counters, state = buffers
     n = J.size
-    w = np.zeros((12, n))
+    w = np.zeros((N_WORK, n))
     Jg, J1, Jtry, est, B, fn = trbdf2.stage_arrays(n)
     qtol = 1e-10 * droplet_height
     t = 0.0
@@ -400,11 +426,11 @@ def run_column(J, h, dist, c, J0, J_wet, mode, arrivals, droplet_height, contact
             return FAIL_ROWS
         if status != OK:
             break
-    state[0] = t
-    state[1] = q
-    state[2] = inflow
-    state[3] = dt
-    state[4] = last_err
+    state[ST_T] = t
+    state[ST_Q] = q
+    state[ST_INFLOW] = inflow
+    state[ST_DT] = dt
+    state[ST_ERROR] = last_err
     if status == OK:
         _record(hist, counters, t, _content(J, h, J0), q, wet, inflow, J, FLAG_END)
     return status
