@@ -14,13 +14,21 @@ import numpy as np
 from scipy.linalg import solve_banded
 
 from hierarchy import constitutive as law
+from hierarchy.material import C_CHI, C_D, C_G, C_L0, C_OMEGA, C_RT
+
+_MATERIAL = (C_CHI, C_G, C_RT, C_OMEGA, C_L0, C_D)  # the law's argument order
+
+
+def _material(constants):
+    """``chi, G, RT, omega, l0, D`` read by name from a constants array (the kernels' layout)."""
+    return tuple(constants[k] for k in _MATERIAL)
 
 GAMMA = 2.0 - math.sqrt(2.0)
 
 
 def residual(J, widths, constants, wet, J_b):
     """``R = F_in - F_out`` per cell and the top inflow ``F_top``."""
-    chi, G, RT, omega, l0, D = constants
+    chi, G, RT, omega, l0, D = _material(constants)
     phi = law.lateral_kirchhoff_potential(J, chi, G, RT, omega, l0, D)
     centres = np.cumsum(widths) - 0.5 * widths
     flux = np.zeros(J.size + 1)  # downward flux through faces 0..n
@@ -33,7 +41,7 @@ def residual(J, widths, constants, wet, J_b):
 
 def jacobian_banded(J, widths, constants, wet):
     """``dR/dJ`` in the (3, n) layout of :func:`scipy.linalg.solve_banded`."""
-    chi, G, RT, omega, l0, D = constants
+    chi, G, RT, omega, l0, D = _material(constants)
     deff = law.lateral_effective_diffusivity(J, chi, G, RT, omega, l0, D)
     centres = np.cumsum(widths) - 0.5 * widths
     conductance = l0 ** 2 / np.diff(centres)  # per interior face
