@@ -44,9 +44,10 @@ from hierarchy.errors import InputError, SolverError
 from hierarchy.regime import droplet_quantum
 from hierarchy.regime import simulated_regime as regime_rule
 from hierarchy.results import Field2D, RunOptions, RunResult, StopRequested
+from hierarchy.schedule import train_schedule
 from hierarchy.shape import classify_shape
 
-from .compiled_law import model_constants, permeance_coefficient
+from .compiled_law import C_D, C_G, C_CHI, C_L0, C_OMEGA, C_RT, model_constants, permeance_coefficient
 from . import fv2d_kernels as kernels
 from .fv2d_grid import Grid, build_grid
 
@@ -69,6 +70,8 @@ TOP_CELLS_PER_DROPLET_LAYER = 10.0
 CREASE_RATIO = 2.4  # critical lam_z / lam_lateral of a neo-Hookean swollen skin (Hong, Zhao & Suo 2009)
 MAX_HISTORY_ROWS = 4000  # time-series rows kept in the RunResult (events always kept)
 
+# layout of the pickled run state (checkpoints): a checkpoint of another layout is not resumed
+RUN_LAYOUT = 2
 MODES = {"puddle": kernels.PUDDLE, "continuous": kernels.CONTINUOUS, "bath": kernels.BATH}
 
 # one-paragraph validity statement (printed on the regime map by dropswell.regime_map)
@@ -87,8 +90,11 @@ VALIDITY = (
 # problem set-up (independent of Case so tests can drive it directly)
 # ---------------------------------------------------------------------------
 @dataclass
-class Problem:
-    constants: np.ndarray  # [chi, G, RT, omega, l0, D]
+class AxisymmetricProblem:
+    """A level-2 problem in SI units: the sample, its supports, the contact mode and the
+    events of the train (:func:`problem_from_case` builds it from a case, tests directly)."""
+
+    constants: np.ndarray  # Material.constants(): read by name, c[C_CHI] ... c[C_D]
     J0: float
     radius: float
     thickness: float
@@ -125,15 +131,15 @@ class Problem:
         """The kernels' constants (reduced.compiled_law.model_constants) and, with a
         finite permeance, each wettable face's ``J0 k_s area / RT`` (reference area)."""
         c = np.asarray(self.constants, dtype=np.float64)
-        coefficient = permeance_coefficient(float(self.J0), float(self.surface_permeance), float(c[2]))
+        coefficient = permeance_coefficient(float(self.J0), float(self.surface_permeance), float(c[C_RT]))
         constants = model_constants(c, float(self.mobility_beta), coefficient)
         if math.isinf(coefficient):
             return constants
-        if np.any(grid.bdir != kernels.AXIAL):
+        if np.any(grid.boundary_direction != kernels.AXIAL):
             raise InputError("material.surface_permeance", self.surface_permeance,
                              "inf (drained) for a bath with a free side at level 2 (the Robin face is written "
                              "for the top; use fv1d, or side = roller)")
-        return np.concatenate([constants, coefficient * grid.barea])
+        return np.concatenate([constants, coefficient * grid.boundary_area])
 
     def closure_code(self) -> int:
         if self.closure == "constrained":
@@ -150,7 +156,7 @@ class Problem:
 
 @dataclass
 class Solution:
-    problem: Problem
+    problem: AxisymmetricProblem
     grid: Grid
     J: np.ndarray
     snapshots: dict  # output time -> J
@@ -170,9 +176,9 @@ class Solution:
         return self.history[:, kernels.COL_FLAG].astype(np.int64)
 
 
-def make_grid(problem: Problem) -> Grid:
+def make_grid(problem: AxisymmetricProblem) -> Grid:
     return build_grid(
-        problem.radius, problem.thickness, problem.footprint, float(problem.constants[4]), problem.wet_parts(),
+        problem.radius, problem.thickness, problem.footprint, float(problem.constants[C_L0]), problem.wet_parts(),
         resolution=problem.resolution, base_axial=problem.base_axial, axial_ratio=problem.axial_ratio,
         base_inner=problem.base_inner, base_outer=problem.base_outer, radial_ratio=problem.radial_ratio,
         side=problem.side, bottom=problem.bottom, top_cell=problem.top_cell,
@@ -183,14 +189,16 @@ def make_grid(problem: Problem) -> Grid:
 class _Run:
     """Kernel arguments and persistent state of one run (picklable for checkpoints)."""
 
-    def __init__(self, problem: Problem):
+    layout = RUN_LAYOUT
+
+    def __init__(self, problem: AxisymmetricProblem):
         self.problem = problem
         self.grid = make_grid(problem)
         self.constants = np.ascontiguousarray(problem.kernel_constants(self.grid))
         n = self.grid.cells
         self.J = np.full(n, float(problem.J0))
-        self.closure = np.zeros((9, n))
-        nb = self.grid.bc.size
+        self.closure = kernels.closure_state(n, self.grid.shape[1])
+        nb = self.grid.boundary_cell.size
         J_lat = _lateral_wet_value(problem)
         self.Jwet = np.full(nb, J_lat)
         self.Jstart = np.full(nb, float(problem.J0))
@@ -204,7 +212,7 @@ class _Run:
         self.hist = np.zeros((capacity, kernels.N_COLUMNS))
         self.counters = np.zeros(kernels.N_COUNTERS, dtype=np.int64)
         self.state = np.zeros(kernels.N_STATE)
-        D = float(problem.constants[5])
+        D = float(problem.constants[C_D])
         first = problem.first_step
         if first is None:
             first = FIRST_STEP_FRACTION * min(self.grid.dz[0], np.min(np.diff(self.grid.rf))) ** 2 / D
@@ -219,17 +227,27 @@ class _Run:
         self.wall = 0.0
         self.status = kernels.OK
 
-    def advance(self, t_stop: float) -> int:
+    def kernel_arguments(self, t_stop: float) -> tuple:
+        """The arguments of :func:`reduced.fv2d_kernels.run_segment`, grouped by role."""
         p, g = self.problem, self.grid
+        faces, boundary = g.faces(), g.boundary_faces()
+        nf, nb = faces.inner_cell.size, boundary.cell.size
+        model = kernels.ClosureModel(g.kmap, g.rf, g.W, p.closure_code(), float(p.J0), float(p.constants[C_L0]))
+        face_values = kernels.FaceClosure(np.empty(nf), np.empty(nf), np.empty(nb), np.empty(nb))
+        closure = kernels.ClosureContext(model, self.closure, faces, boundary, face_values, self.Jwet)
+        train = kernels.Train(int(MODES[p.mode]), self.arrivals, float(p.droplet_volume), float(p.contact_end),
+                              float(p.t_end), float(p.ramp_time))
+        control = kernels.StepControl(self.tol_abs, self.first, float(p.max_step), float(p.fixed_step),
+                                      int(p.max_steps), float(GROWTH_MAX))
+        surface = kernels.WetSurface(self.Jwet, self.Jstart, np.empty(nb))
+        records = kernels.Records(self.hist, self.counters, self.state)
+        return (self.J, float(t_stop), self.constants, g.geometry(), faces, boundary, closure, train, control,
+                surface, records, bool(p.implicit_closure))
+
+    def advance(self, t_stop: float) -> int:
+        arguments = self.kernel_arguments(t_stop)
         start = time.perf_counter()
-        status = kernels.run_segment(
-            self.J, float(t_stop), g.V, self.constants, float(p.J0), g.kmap,
-            g.rf, g.W, p.closure_code(), g.dz, g.fp, g.fq, g.ftr, g.fdir, g.bc, g.btr, g.bdir,
-            int(g.bandwidth), int(MODES[p.mode]), self.arrivals, float(p.droplet_volume), float(p.contact_end),
-            float(p.t_end), float(p.ramp_time), self.tol_abs, self.first, float(p.max_step), float(p.fixed_step),
-            int(p.max_steps), float(GROWTH_MAX), self.closure, self.Jwet, self.Jstart, self.hist,
-            self.counters, self.state, bool(p.implicit_closure),
-        )
+        status = kernels.run_segment(*arguments)
         self.wall += time.perf_counter() - start
         self.status = int(status)
         return self.status
@@ -240,13 +258,13 @@ class _Run:
                         self.counters.copy(), self.state.copy(), self.status, self.wall, self.Jwet.copy())
 
 
-def _lateral_wet_value(problem: Problem) -> float:
+def _lateral_wet_value(problem: AxisymmetricProblem) -> float:
     """Surface value of the constrained closure (``A = l0^2``): the lateral ``J_s``."""
-    l0 = float(problem.constants[4])
+    l0 = float(problem.constants[C_L0])
     return float(kernels.wet_value(l0, np.ascontiguousarray(problem.constants, dtype=np.float64), 3.0))
 
 
-def run_problem(problem: Problem, options: RunOptions | None = None, run: _Run | None = None) -> Solution:
+def run_problem(problem: AxisymmetricProblem, options: RunOptions | None = None, run: _Run | None = None) -> Solution:
     """March a problem through all its stops; raises SolverError / InputError.
 
     Python regains control only at the stops (output times, the train end, the
@@ -298,7 +316,7 @@ def compile_kernels() -> float:
     global _COMPILE_TIME
     if _COMPILE_TIME is None:
         start = time.perf_counter()
-        tiny = Problem(
+        tiny = AxisymmetricProblem(
             constants=np.array([0.4, 75e3, 2478.957, 1.3157e-4, 1.003 ** (1 / 3), 6.1e-9]), J0=1.003,
             radius=2e-3, thickness=1e-3, footprint=1e-3, side="free", bottom="roller", mode="puddle", t_end=2.0,
             arrivals=np.array([0.0, 1.0]), droplet_volume=1e-12, output_times=np.array([0.5]),
@@ -324,20 +342,19 @@ class Kinematics:
     u_faces: np.ndarray  # (nr, nz + 1) axial displacement at the axial faces (Z order), relative to the reference
 
 
-def kinematics(problem: Problem, grid: Grid, J: np.ndarray) -> Kinematics:
-    n = grid.cells
+def kinematics(problem: AxisymmetricProblem, grid: Grid, J: np.ndarray) -> Kinematics:
     nr, nz = grid.shape
-    closure = np.zeros((9, n))
-    wall = np.zeros(nz)
     J = np.ascontiguousarray(J, dtype=np.float64)
-    l0 = float(problem.constants[4])
-    kernels.update_closure(J, grid.kmap, grid.rf, grid.W, problem.closure_code(), float(problem.J0), l0,
-                           closure[0], closure[1], closure[2], closure[3], closure[4], wall, closure[6:9])
-    a_r = closure[2][grid.kmap]
-    a_t = closure[3][grid.kmap]
-    A = closure[4][grid.kmap]
+    l0 = float(problem.constants[C_L0])
+    closure = kernels.closure_state(grid.cells, nz)
+    model = kernels.ClosureModel(grid.kmap, grid.rf, grid.W, problem.closure_code(), float(problem.J0), l0)
+    kernels.update_closure(J, model, closure)
+    wall = closure.wall_hoop
+    a_r = closure.a_r[grid.kmap]
+    a_t = closure.a_theta[grid.kmap]
+    A = closure.area[grid.kmap]
     Jc = J[grid.kmap]
-    chi, G, RT, omega, _, _ = (float(x) for x in problem.constants)
+    chi, G, RT, omega = (float(problem.constants[k]) for k in (C_CHI, C_G, C_RT, C_OMEGA))
     mu = law.lateral_chemical_potential(Jc, chi, G, RT, omega, np.sqrt(A))
     stretch_excess = Jc / (A * l0) - 1.0  # axial stretch relative to the reference, minus one
     # integrate from the bottom (Z = H) upwards; faces in Z order (top first)
@@ -346,10 +363,10 @@ def kinematics(problem: Problem, grid: Grid, J: np.ndarray) -> Kinematics:
     return Kinematics(a_r=a_r, a_theta=a_t, area=A, wall_hoop=wall, mu=mu, top_u=u_faces[:, 0], u_faces=u_faces)
 
 
-def surface_profile(problem: Problem, grid: Grid, kin: Kinematics):
+def surface_profile(problem: AxisymmetricProblem, grid: Grid, kin: Kinematics):
     """Top surface (axis to edge) and side wall (top to bottom), current coordinates,
     ``z`` from the bottom. Returns ``(top_r, top_z, side_r, side_z)``."""
-    l0 = float(problem.constants[4])
+    l0 = float(problem.constants[C_L0])
     H, R = problem.thickness, problem.radius
     top_r = np.concatenate([[0.0], grid.rc * kin.a_theta[:, 0] / l0, [R * math.exp(kin.wall_hoop[0])]])
     u = kin.top_u
@@ -364,11 +381,11 @@ def surface_profile(problem: Problem, grid: Grid, kin: Kinematics):
     return top_r, top_z, side_r, side_z
 
 
-def field_snapshot(problem: Problem, grid: Grid, J: np.ndarray, t: float, kin: Kinematics | None = None) -> Field2D:
+def field_snapshot(problem: AxisymmetricProblem, grid: Grid, J: np.ndarray, t: float, kin: Kinematics | None = None) -> Field2D:
     """Reference-mesh field for ParaView: vertices, quads, point and cell data."""
     kin = kin or kinematics(problem, grid, J)
     nr, nz = grid.shape
-    l0 = float(problem.constants[4])
+    l0 = float(problem.constants[C_L0])
     H = problem.thickness
     rv = grid.rf
     zv = H - grid.Zf  # vertex heights, top first
@@ -403,31 +420,27 @@ def field_snapshot(problem: Problem, grid: Grid, J: np.ndarray, t: float, kin: K
 
 
 # ---------------------------------------------------------------------------
-# Case -> Problem -> RunResult
+# Case -> AxisymmetricProblem -> RunResult
 # ---------------------------------------------------------------------------
-def problem_from_case(case: Case) -> Problem:
+def problem_from_case(case: Case) -> AxisymmetricProblem:
     from hierarchy.equilibrium import equilibrium_swelling  # noqa: PLC0415
     from hierarchy.sorption import check_positive_diffusivity  # noqa: PLC0415
 
-    m, s, train, run, numerics = case.material, case.sample, case.train, case.run, case.numerics
+    m, s, train, numerics = case.material, case.sample, case.train, case.numerics
+    schedule = train_schedule(case)
     J0 = m.reference_swelling
     J_lat = equilibrium_swelling(m, "lateral")
     check_positive_diffusivity(m, J0, J_lat)
-    train_end = train.end_time
-    outputs = set(float(t) for t in run.output_times)
-    if train_end <= run.duration:
-        outputs.add(float(train_end))
     top_cell = None
     if train.contact != "bath":
         droplet_height = train.droplet_volume / train.footprint_area
         top_cell = droplet_height * J0 / (J_lat - J0) / TOP_CELLS_PER_DROPLET_LAYER
-    return Problem(
+    return AxisymmetricProblem(
         constants=m.constants(), J0=J0, radius=s.radius, thickness=s.thickness,
         footprint=min(train.footprint_radius, s.radius), side=s.side, bottom=s.bottom, mode=train.contact,
-        t_end=run.duration, arrivals=np.array(train.arrival_times, dtype=np.float64),
-        droplet_volume=train.droplet_volume,
-        contact_end=train_end if train.contact == "continuous" else math.inf,
-        output_times=np.array(sorted(outputs)), resolution=float(numerics.resolution),
+        t_end=schedule.t_end, arrivals=schedule.arrivals, droplet_volume=schedule.droplet_volume,
+        contact_end=schedule.contact_end,
+        output_times=schedule.output_times, resolution=float(numerics.resolution),
         tolerance=float(numerics.time_tolerance or DEFAULT_TOLERANCE),
         ramp_time=float(numerics.wet_ramp_time or 0.0),
         max_step=float(numerics.max_time_step or math.inf), top_cell=top_cell,
@@ -448,19 +461,19 @@ def simulated_regime(case: Case, solution: Solution) -> tuple[str, dict]:
     """The rule of :mod:`hierarchy.regime` on the whole sample (quantum
     ``V_d J0 / V_ref``). For continuous and bath contact the reported puddle
     ``dispensed - absorbed`` plays ``q``."""
-    train = case.train
+    schedule = train_schedule(case)
     times = solution.times
     flags = solution.flags
     hist = solution.history
-    quantum = droplet_quantum(train.droplet_volume, case.material.reference_swelling, case.sample.reference_volume)
-    train_end = min(train.end_time, case.run.duration)
-    arrivals = [t for t in train.arrival_times if t <= case.run.duration]
-    if train.contact == "puddle":
+    quantum = droplet_quantum(schedule.droplet_volume, case.material.reference_swelling,
+                              case.sample.reference_volume)
+    train_end = schedule.sampled_train_end
+    arrivals = schedule.arrivals.tolist()
+    if schedule.mode == "puddle":
         empty_times = times[(flags & kernels.FLAG_EMPTIED) != 0]
     else:
-        dispensed = train.droplet_volume * np.searchsorted(np.asarray(arrivals), times, side="right")
-        empty_times = times[(dispensed - hist[:, kernels.COL_V]) <= 0.0]
-    instants = np.asarray(arrivals[1:] + [train_end], dtype=float)
+        empty_times = times[(schedule.dispensed_volume(times) - hist[:, kernels.COL_V]) <= 0.0]
+    instants = schedule.regime_sample_times()
     tol = 1e-12 * np.maximum(instants, 1.0)
     first = np.searchsorted(times, instants - tol, side="left")  # the history's times never decrease
     inside = first < times.size
@@ -496,11 +509,11 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
     rows = _timeseries_rows(solution)
     times = hist[rows, kernels.COL_T]
     absorbed = hist[rows, kernels.COL_V]
-    if case.train.contact == "puddle":
+    schedule = train_schedule(case)
+    if schedule.mode == "puddle":
         puddle = hist[rows, kernels.COL_Q]
     else:
-        arrivals = np.asarray([t for t in case.train.arrival_times], dtype=float)
-        puddle = case.train.droplet_volume * np.searchsorted(arrivals, times, side="right") - absorbed
+        puddle = schedule.dispensed_volume(times) - absorbed
     profiles = {}
     fields = []
     requested = set(float(t) for t in case.run.output_times) | {float(case.run.duration)}
@@ -511,7 +524,7 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
         top_r, top_z, side_r, side_z = surface_profile(problem, grid, kin)
         profiles[float(t)] = (np.concatenate([top_r, side_r]), np.concatenate([top_z, side_z]))
         fields.append(field_snapshot(problem, grid, J, t, kin))
-    train_end = min(case.train.end_time, float(hist[-1, kernels.COL_T]))
+    train_end = min(schedule.sampled_train_end, float(hist[-1, kernels.COL_T]))
     # the shape that forms: the class at the end of the train (as levels 1 and 3)
     shape_J = solution.J
     for t, J_snapshot in solution.snapshots.items():
@@ -542,7 +555,7 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
         "time_tolerance": problem.tolerance,
         "wet_ramp_time_s": problem.ramp_time,
         "first_step_s": float(FIRST_STEP_FRACTION * min(grid.dz[0], np.min(np.diff(grid.rf))) ** 2
-                              / problem.constants[5]) if problem.first_step is None else problem.first_step,
+                              / problem.constants[C_D]) if problem.first_step is None else problem.first_step,
         "regime": regime_details,
         "closure": problem.closure,
         "final_wet_surface_J": [float(solution.Jwet.min()), float(solution.Jwet.max())] if solution.Jwet.size else [],
@@ -574,8 +587,8 @@ def simulate(case: Case, options: RunOptions = RunOptions()) -> RunResult:
     if options.resume and options.load_checkpoint is not None:
         stored = options.load_checkpoint()
         # a checkpoint of another kernel layout (counters) is not resumed: the run starts afresh
-        if (isinstance(stored, _Run) and stored.problem.t_end == problem.t_end
-                and stored.counters.size == kernels.N_COUNTERS):
+        if (isinstance(stored, _Run) and getattr(stored, "layout", None) == RUN_LAYOUT
+                and stored.problem.t_end == problem.t_end and stored.counters.size == kernels.N_COUNTERS):
             run = stored
     run = run or _Run(problem)
     try:

@@ -25,6 +25,7 @@ import numpy as np
 from hierarchy.errors import InputError
 
 from .fv2d_elastic import influence_matrix
+from .fv2d_kernels import BoundaryFaces, Faces, Geometry
 
 
 def graded_widths(length: float, cells: int, ratio: float) -> np.ndarray:
@@ -82,16 +83,16 @@ class Grid:
     kmap: np.ndarray  # (nr, nz) cell number of cell (i, j)
     bandwidth: int
     V: np.ndarray  # cell volumes (2 pi included)
-    # interior faces
-    fp: np.ndarray
-    fq: np.ndarray
-    ftr: np.ndarray  # l0^2 area / distance
-    fdir: np.ndarray  # 0 radial, 1 axial
+    # interior faces: the flux is counted from the cell on the axis / top side to the far one
+    face_inner_cell: np.ndarray  # cell at smaller r (radial face) or smaller depth Z (axial face)
+    face_outer_cell: np.ndarray  # cell at larger r or larger Z
+    face_transmissibility: np.ndarray  # l0^2 area / centre distance
+    face_direction: np.ndarray  # 0 radial, 1 axial (reduced.fv2d_kernels.RADIAL, AXIAL)
     # boundary faces that can be wet in this contact mode
-    bc: np.ndarray
-    btr: np.ndarray
-    bdir: np.ndarray
-    barea: np.ndarray
+    boundary_cell: np.ndarray  # the cell behind the face
+    boundary_transmissibility: np.ndarray  # l0^2 area / half-cell width
+    boundary_direction: np.ndarray  # 0 radial (side wall), 1 axial (top)
+    boundary_area: np.ndarray  # reference area of the face (m^2)
     W: np.ndarray  # (cells, nr * nz) closure influence matrix (reduced.fv2d_elastic)
     side: str = "free"  # the supports W was computed for
     bottom: str = "roller"
@@ -106,6 +107,18 @@ class Grid:
         self.__dict__.update(state)
         if self.W is None:
             self.W = influence_matrix(self.rf, self.Zf, self.kmap, self.side, self.bottom)
+
+    def faces(self) -> Faces:
+        """The interior faces as the kernels' :data:`reduced.fv2d_kernels.Faces`."""
+        return Faces(self.face_inner_cell, self.face_outer_cell, self.face_transmissibility, self.face_direction)
+
+    def boundary_faces(self) -> BoundaryFaces:
+        """The wettable boundary faces as the kernels' :data:`reduced.fv2d_kernels.BoundaryFaces`."""
+        return BoundaryFaces(self.boundary_cell, self.boundary_transmissibility, self.boundary_direction)
+
+    def geometry(self) -> Geometry:
+        """Volumes, cell map, radial faces, cell heights, bandwidth: :data:`reduced.fv2d_kernels.Geometry`."""
+        return Geometry(self.V, self.kmap, self.rf, self.dz, int(self.bandwidth))
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -142,32 +155,35 @@ def build_grid(radius: float, thickness: float, footprint: float, l0: float, wet
     V = np.empty(nr * nz)
     V[kmap] = ring[:, None] * dz[None, :]
     l0sq = l0 * l0
-    fp, fq, ftr, fdir = [], [], [], []
+    inner, outer, transmissibility, direction = [], [], [], []
     for i in range(nr - 1):  # radial faces at rf[i + 1]
         for j in range(nz):
-            fp.append(kmap[i, j]); fq.append(kmap[i + 1, j])
-            ftr.append(l0sq * 2.0 * math.pi * rf[i + 1] * dz[j] / (rc[i + 1] - rc[i]))
-            fdir.append(0)
+            inner.append(kmap[i, j]); outer.append(kmap[i + 1, j])
+            transmissibility.append(l0sq * 2.0 * math.pi * rf[i + 1] * dz[j] / (rc[i + 1] - rc[i]))
+            direction.append(0)
     for i in range(nr):  # axial faces at Zf[j + 1]
         for j in range(nz - 1):
-            fp.append(kmap[i, j]); fq.append(kmap[i, j + 1])
-            ftr.append(l0sq * ring[i] / (Zc[j + 1] - Zc[j]))
-            fdir.append(1)
-    bc, btr, bdir, barea = [], [], [], []
+            inner.append(kmap[i, j]); outer.append(kmap[i, j + 1])
+            transmissibility.append(l0sq * ring[i] / (Zc[j + 1] - Zc[j]))
+            direction.append(1)
+    wet_cell, wet_transmissibility, wet_direction, wet_area = [], [], [], []
     for i in range(nr):
         if wet_parts != "footprint" or rf[i + 1] <= footprint * (1.0 + 1e-12):
-            bc.append(kmap[i, 0]); btr.append(l0sq * ring[i] / (0.5 * dz[0])); bdir.append(1); barea.append(ring[i])
+            wet_cell.append(kmap[i, 0]); wet_transmissibility.append(l0sq * ring[i] / (0.5 * dz[0]))
+            wet_direction.append(1); wet_area.append(ring[i])
     if wet_parts == "top+side":
         for j in range(nz):
             area = 2.0 * math.pi * radius * dz[j]
-            bc.append(kmap[nr - 1, j]); btr.append(l0sq * area / (radius - rc[-1])); bdir.append(0)
-            barea.append(area)
-    fp = np.array(fp, dtype=np.int64)
-    fq = np.array(fq, dtype=np.int64)
-    bandwidth = int(np.max(np.abs(fp - fq))) if fp.size else 0
+            wet_cell.append(kmap[nr - 1, j]); wet_transmissibility.append(l0sq * area / (radius - rc[-1]))
+            wet_direction.append(0); wet_area.append(area)
+    inner = np.array(inner, dtype=np.int64)
+    outer = np.array(outer, dtype=np.int64)
+    bandwidth = int(np.max(np.abs(inner - outer))) if inner.size else 0
     return Grid(
         rf=rf, Zf=Zf, rc=rc, Zc=Zc, dz=dz, kmap=kmap, bandwidth=max(bandwidth, 1), V=V,
-        fp=fp, fq=fq, ftr=np.array(ftr), fdir=np.array(fdir, dtype=np.int64),
-        bc=np.array(bc, dtype=np.int64), btr=np.array(btr), bdir=np.array(bdir, dtype=np.int64),
-        barea=np.array(barea), W=influence_matrix(rf, Zf, kmap, side, bottom), side=side, bottom=bottom,
+        face_inner_cell=inner, face_outer_cell=outer, face_transmissibility=np.array(transmissibility),
+        face_direction=np.array(direction, dtype=np.int64),
+        boundary_cell=np.array(wet_cell, dtype=np.int64), boundary_transmissibility=np.array(wet_transmissibility),
+        boundary_direction=np.array(wet_direction, dtype=np.int64), boundary_area=np.array(wet_area),
+        W=influence_matrix(rf, Zf, kmap, side, bottom), side=side, bottom=bottom,
     )

@@ -40,6 +40,7 @@ Discretisation (docs/parts/fv2d.md):
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numba
 import numpy as np
@@ -55,7 +56,10 @@ from .fv2d_law import (
     c_radial_mobility as radial_mobility,
 )
 from . import trbdf2
-from .compiled_law import C_BETA, C_PERMEANCE, N_CONSTANTS, face_mobility, invalidate_stale_cache, robin_surface
+from .compiled_law import (
+    C_BETA, C_CHI, C_D, C_G, C_L0, C_OMEGA, C_PERMEANCE, C_RT, N_CONSTANTS, face_mobility, invalidate_stale_cache,
+    robin_surface,
+)
 from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
     BATH, CNT_EMPTIED, CNT_LINESEARCH, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_REJECTED, CNT_ROOT, CNT_ROWS, CNT_STEPS,
     CONTINUOUS, FAIL_NEWTON, FAIL_ROWS, FAIL_STEPS, FLAG_ARRIVAL, FLAG_BEFORE_ARRIVAL, FLAG_CONTACT_END, FLAG_EMPTIED,
@@ -101,6 +105,64 @@ NEWTON_ANDERSON_DEPTH = 2
 
 
 # ---------------------------------------------------------------------------
+# kernel arguments grouped by role (numba types and caches namedtuples of arrays)
+# ---------------------------------------------------------------------------
+Geometry = namedtuple("Geometry", "volume kmap rf dz bandwidth")
+Geometry.__doc__ = """Grid geometry: cell volumes (2 pi included), ``kmap[i, j]`` the number of cell ``(i, j)``,
+radial faces ``rf``, axial cell heights ``dz`` (top first), half-bandwidth of the Jacobian."""
+Faces = namedtuple("Faces", "inner_cell outer_cell transmissibility direction")
+Faces.__doc__ = """Interior faces: the cells on the axis / top side (``inner_cell``) and on the far side
+(``outer_cell``; the flux is counted from inner to outer), ``l0^2 area / distance``, RADIAL | AXIAL."""
+BoundaryFaces = namedtuple("BoundaryFaces", "cell transmissibility direction")
+BoundaryFaces.__doc__ = """Boundary faces that can be wet: their cell, ``l0^2 area / half-cell``, RADIAL | AXIAL."""
+ClosureModel = namedtuple("ClosureModel", "kmap rf W side_code J0 l0")
+ClosureModel.__doc__ = """What the closure is computed from: the grid map and radial faces, the influence matrix
+``W`` (reduced.fv2d_elastic), SIDE_FREE | SIDE_ROLLER | CONSTRAINED, the reference swelling and stretch."""
+ClosureState = namedtuple("ClosureState", "eps u_out a_r a_theta area wall_hoop delta u_lin ratio")
+ClosureState.__doc__ = """The closure of a swelling field (arrays updated in place by :func:`update_closure`): free
+strain ``ln(J/J0)/3``, radial displacements of the outer cell faces, the stretches ``a_r``, ``a_theta``, the area
+stretch ``A``, the side wall's hoop strain per row, and the large-strain state (eigenstrain correction ``delta``
+kept as the warm start, the linear displacements, the relaxation ratios)."""
+FaceClosure = namedtuple("FaceClosure", "a_r a boundary_a_r boundary_a")
+FaceClosure.__doc__ = """The closure frozen on the faces: radial stretch and lateral stretch ``a = sqrt(A)`` of
+every interior face (:func:`face_closure`), and of every boundary face."""
+WetSurface = namedtuple("WetSurface", "Jwet Jstart Jb")
+WetSurface.__doc__ = """Boundary values of the wet faces: the closure's equilibrium ``J``, the cell values at
+wetting (start of the ramp), the values in use."""
+Train = namedtuple("Train", "mode arrivals droplet_volume contact_end t_end ramp")
+Train.__doc__ = """The droplet train (hierarchy.schedule): PUDDLE | CONTINUOUS | BATH, sorted arrival times, droplet
+volume (m^3), end of continuous contact, end of the run, wet ramp time (s)."""
+StepControl = namedtuple("StepControl", "tol_abs dt_first dt_max fixed_dt max_steps growth_max")
+StepControl.__doc__ = """Error control of reduced.trbdf2: absolute tolerance in J, first / largest / fixed step,
+step budget, largest growth factor."""
+Records = namedtuple("Records", "hist counters state")
+Records.__doc__ = """What persists between calls: history rows (COL_*), counters (CNT_*), the float state (ST_*)."""
+Workspace = namedtuple("Workspace", "AB rhs dx R Jg J1 Jtry est B fn u")
+Workspace.__doc__ = """Integrator work arrays: banded Jacobian / factors, Newton right-hand side and correction,
+net inflow, the TR-BDF2 stage arrays, the top displacement of every column."""
+StageContext = namedtuple("StageContext", "volume c faces boundary face_closure wet wet_since surface ramp AB bw rhs dx "
+                                          "R counters closure implicit")
+StageContext.__doc__ = """What a TR-BDF2 stage needs (the ``args`` of :func:`reduced.trbdf2.step`)."""
+ClosureContext = namedtuple("ClosureContext", "model state faces boundary face_closure Jwet")
+ClosureContext.__doc__ = """Everything :func:`refresh_closure` updates from an iterate."""
+Segment = namedtuple("Segment", "J geometry c closure faces boundary face_closure surface wet_since ramp work records "
+                                "implicit")
+Segment.__doc__ = """The ``args`` of the callbacks of :func:`reduced.trbdf2.advance` in :func:`run_segment`."""
+
+
+def make_workspace(n: int, bandwidth: int, columns: int) -> Workspace:
+    """Work arrays for ``n`` cells (outside numba: the tests drive single kernels)."""
+    stages = [np.empty(n) for _ in range(6)]
+    return Workspace(np.empty((n, 2 * bandwidth + 1)), np.empty(n), np.empty(n), np.empty(n), *stages,
+                     np.empty(columns))
+
+
+def closure_state(n: int, nz: int) -> ClosureState:
+    """Zeroed closure arrays for ``n`` cells and ``nz`` rows."""
+    return ClosureState(*(np.zeros(n) for _ in range(5)), np.zeros(nz), *(np.zeros(n) for _ in range(3)))
+
+
+# ---------------------------------------------------------------------------
 # closure
 # ---------------------------------------------------------------------------
 @numba.njit(cache=True)
@@ -133,14 +195,15 @@ def _blend(e):
 
 
 @numba.njit(cache=True)
-def update_closure(J, kmap, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, wall_hoop, nl, tol=CLOSURE_TOL):
-    """Lateral stretches of every cell from the swelling field (docs/parts/fv2d.md).
+def update_closure(J, model, st, tol=CLOSURE_TOL):
+    """Lateral stretches of every cell from the swelling field (docs/parts/fv2d.md);
+    ``model`` a :data:`ClosureModel`, ``st`` the :data:`ClosureState` written in place.
 
     ``eps = ln(J/J0)/3`` is the free (isotropic) swelling strain. ``W`` is the
     influence matrix of :mod:`reduced.fv2d_elastic` (row ``k``: the radial
     displacements of the outer faces of all cells, entry ``i * nz + j`` for
     cell ``(i, j)``, per unit eigenstrain in cell ``k``: the linear
-    incompressible response of the sample with its supports); ``u_out``
+    incompressible response of the sample with its supports); ``st.u_out``
     receives the displacements (in ``(i, j)`` order). A cell's hoop strain is
     ``(u_in + u_out)/(r_in + r_out)``, its radial strain
     ``(u_out - u_in)/(r_out - r_in)``, both log strains relative to ``l0``
@@ -152,17 +215,19 @@ def update_closure(J, kmap, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, w
     ``6 G (e - eps)``. The linear model reproduces it when the cell's
     eigenstrain is ``eps* = e - P(a, J)/(6 G)`` (``e = ln(a/l0)``,
     ``a = sqrt(A)``), so ``eps* = eps + delta`` is found by a fixed-point
-    iteration on ``delta`` (``nl[0]``, kept between calls as the warm start),
+    iteration on ``delta`` (``st.delta``, kept between calls as the warm start),
     preconditioned per cell by ``1/(1 + c (kappa - 1))`` (``kappa`` the tangent
     over the linear stiffness, ``c = e_lin/eps`` how far the linear response
     lets the cell relax), to ``tol`` (``CLOSURE_TOL``; inside Newton a looser
-    one while ``J`` is still far from converged). ``nl[1]`` holds the linear
-    displacements, ``nl[2]`` the ratios ``c``. The free state (``P = 0``) and
+    one while ``J`` is still far from converged). ``st.u_lin`` holds the linear
+    displacements, ``st.ratio`` the ratios ``c``. The free state (``P = 0``) and
     the constrained column are unchanged. ``CONSTRAINED`` gives
     ``a_r = a_theta = l0`` everywhere. Returns the number of iterations.
     """
+    kmap, rf, W, side_code, J0, l0 = model
+    eps, u_out, a_r, a_t, A, wall_hoop = st.eps, st.u_out, st.a_r, st.a_theta, st.area, st.wall_hoop
+    delta, u_lin, ratio = st.delta, st.u_lin, st.ratio
     nr, nz = kmap.shape
-    delta, u_lin, ratio = nl[0], nl[1], nl[2]
     n = J.size
     if side_code == CONSTRAINED:
         for k in range(n):
@@ -276,23 +341,26 @@ def update_closure(J, kmap, rf, W, side_code, J0, l0, eps, u_out, a_r, a_t, A, w
 
 
 @numba.njit(cache=True)
-def face_closure(a_r, A, fp, fq, bc, fa_r, fa, ba_r, ba):
-    """Closure frozen on faces: arithmetic mean of ``a_r``, geometric mean of ``A``."""
-    for m in range(fp.size):
-        p, q = fp[m], fq[m]
-        fa_r[m] = 0.5 * (a_r[p] + a_r[q])
-        fa[m] = math.sqrt(math.sqrt(A[p] * A[q]))
-    for b in range(bc.size):
-        c = bc[b]
-        ba_r[b] = a_r[c]
-        ba[b] = math.sqrt(A[c])
+def face_closure(a_r, A, faces, boundary, fc):
+    """Closure frozen on faces (into the :data:`FaceClosure` ``fc``): arithmetic mean of
+    ``a_r``, geometric mean of ``A`` (its square root: the face's lateral stretch)."""
+    inner, outer = faces.inner_cell, faces.outer_cell
+    for m in range(inner.size):
+        p, q = inner[m], outer[m]
+        fc.a_r[m] = 0.5 * (a_r[p] + a_r[q])
+        fc.a[m] = math.sqrt(math.sqrt(A[p] * A[q]))
+    cells = boundary.cell
+    for b in range(cells.size):
+        k = cells[b]
+        fc.boundary_a_r[b] = a_r[k]
+        fc.boundary_a[b] = math.sqrt(A[k])
 
 
 @numba.njit(cache=True)
 def wet_value(a, c, guess):
     """``J`` with ``mu(J; a) = 0`` (the closure's surface equilibrium), by
     safeguarded Newton; ``mu`` increases with ``J`` on the swelling branch."""
-    chi, G, RT, omega = c[0], c[1], c[2], c[3]
+    chi, G, RT, omega = c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA]
     lo = J_FLOOR
     hi = 1e8
     J = guess
@@ -331,7 +399,7 @@ def column_displacement(J, A, kmap, dz, l0, u):
 # ---------------------------------------------------------------------------
 @numba.njit(cache=True)
 def face_potential(J, direction, a_r, a, c):
-    chi, G, RT, omega, D = c[0], c[1], c[2], c[3], c[5]
+    chi, G, RT, omega, D = c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_D]
     if direction == RADIAL:
         return (radial_potential(J, chi, G, RT, omega, a_r, a, D),
                 radial_mobility(J, chi, G, RT, omega, a_r, a, D))
@@ -341,8 +409,8 @@ def face_potential(J, direction, a_r, a, c):
 
 @numba.njit(cache=True)
 def model_options(c):
-    """``(beta, drained)`` from the constants array (reduced.compiled_law: ``c[6]``
-    beta, ``c[7]`` finite for a surface permeance, ``c[8 + b]`` the face's
+    """``(beta, drained)`` from the constants array (reduced.compiled_law: ``c[C_BETA]``
+    beta, ``c[C_PERMEANCE]`` finite for a surface permeance, ``c[N_CONSTANTS + b]`` the face's
     ``J0 k_s area / RT``); six entries: the Hong law, drained."""
     if c.size <= C_PERMEANCE:
         return 0.0, True
@@ -350,33 +418,38 @@ def model_options(c):
 
 
 @numba.njit(cache=True)
-def boundary_flux(Jk, Jb, b, bdir, ba_r, ba, btr, c):
-    """Inflow through wet boundary face ``b`` per unit ``btr``, ``g``, with
+def boundary_flux(Jk, Jb, b, boundary, fc, c):
+    """Inflow through wet boundary face ``b`` per unit transmissibility, ``g``, with
     ``dg/dJk`` and the two mobilities. Drained: ``w (Phi(J_b) - Phi(J_k))``;
     finite permeance (axial faces): the Robin face of
     :func:`reduced.compiled_law.robin_surface`, current wetted area = reference
     area times ``(a / l0)^2`` (``a^2`` the face's area stretch; 1 for the
     constrained column)."""
     beta, drained = model_options(c)
-    phb, mb = face_potential(Jb, bdir[b], ba_r[b], ba[b], c)
-    phk, mk = face_potential(Jk, bdir[b], ba_r[b], ba[b], c)
+    direction = boundary.direction[b]
+    a_r, a = fc.boundary_a_r[b], fc.boundary_a[b]
+    phb, mb = face_potential(Jb, direction, a_r, a, c)
+    phk, mk = face_potential(Jk, direction, a_r, a, c)
     if drained:
         w, dwk, _ = face_mobility(Jk, Jb, beta)
         return w * (phb - phk), dwk * (phb - phk) - w * mk, mk, mb
-    scale = ba[b] / c[4]
+    scale = a / c[C_L0]
     K = c[N_CONSTANTS + b] * scale * scale
-    _, F, dF = robin_surface(Jk, Jb, btr[b], K, c[0], c[1], c[2], c[3], ba[b], c[5], beta, 0.0)
-    return F / btr[b], dF / btr[b], mk, mb
+    T = boundary.transmissibility[b]
+    _, F, dF = robin_surface(Jk, Jb, T, K, c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], a, c[C_D], beta, 0.0)
+    return F / T, dF / T, mk, mb
 
 
 @numba.njit(cache=True)
-def net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R):
+def net_inflow(J, c, faces, boundary, fc, wet, Jb, R):
     """``R_k`` (net inflow into each cell, J m^3/s) and the boundary inflow total."""
     for k in range(J.size):
         R[k] = 0.0
     beta = model_options(c)[0]
-    for m in range(fp.size):
-        p, q = fp[m], fq[m]
+    inner, outer, ftr, fdir = faces
+    fa_r, fa = fc.a_r, fc.a
+    for m in range(inner.size):
+        p, q = inner[m], outer[m]
         php, _ = face_potential(J[p], fdir[m], fa_r[m], fa[m], c)
         phq, _ = face_potential(J[q], fdir[m], fa_r[m], fa[m], c)
         w, _, _ = face_mobility(J[p], J[q], beta)  # exp(beta phi) on the face; 1 for the Hong law
@@ -385,9 +458,10 @@ def net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, 
         R[q] += F
     total = 0.0
     if wet:
-        for b in range(bc.size):
-            k = bc[b]
-            g, _, _, _ = boundary_flux(J[k], Jb[b], b, bdir, ba_r, ba, btr, c)
+        cells, btr = boundary.cell, boundary.transmissibility
+        for b in range(cells.size):
+            k = cells[b]
+            g, _, _, _ = boundary_flux(J[k], Jb[b], b, boundary, fc, c)
             F = btr[b] * g
             R[k] += F
             total += F
@@ -395,7 +469,7 @@ def net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, 
 
 
 @numba.njit(cache=True)
-def assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, rhs, bw):
+def assemble(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, rhs, bw):
     """Newton system of ``G(J) = V J - k R(J) - B``: ``AB`` (banded ``dG/dJ``,
     ``AB[row, bw + col - row]``) and ``rhs = -G``. Returns the smallest mobility."""
     n = J.size
@@ -406,8 +480,10 @@ def assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_
         rhs[k] = -(V[k] * J[k] - B[k])
     smallest = np.inf
     beta = model_options(c)[0]
-    for m in range(fp.size):
-        p, q = fp[m], fq[m]
+    inner, outer, ftr, fdir = faces
+    fa_r, fa = fc.a_r, fc.a
+    for m in range(inner.size):
+        p, q = inner[m], outer[m]
         php, mp = face_potential(J[p], fdir[m], fa_r[m], fa[m], c)
         phq, mq = face_potential(J[q], fdir[m], fa_r[m], fa[m], c)
         # F = T w (Phi_p - Phi_q), w the face's mobility factor (1, dw = 0 for the Hong law)
@@ -423,16 +499,15 @@ def assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_
         AB[q, bw + p - q] -= T * (w * mp + dwp * dphi)
         smallest = min(smallest, mp, mq)
     if wet:
-        for b in range(bc.size):
-            k = bc[b]
-            g, dg, mk, mb = boundary_flux(J[k], Jb[b], b, bdir, ba_r, ba, btr, c)
+        cells, btr = boundary.cell, boundary.transmissibility
+        for b in range(cells.size):
+            k = cells[b]
+            g, dg, mk, mb = boundary_flux(J[k], Jb[b], b, boundary, fc, c)
             T = kstage * btr[b]
             rhs[k] += T * g
             AB[k, bw] -= T * dg
             smallest = min(smallest, mk, mb)
     return smallest
-
-
 @numba.njit(cache=True)
 def band_factor(AB, bw):
     """LU factors of the banded matrix in place (no pivoting): ``U`` on and above
@@ -483,15 +558,14 @@ def band_solve(AB, rhs, bw, x):
 @numba.njit(cache=True)
 def refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol):
     """Closure of the iterate ``J`` frozen on the faces, and the wet surface
-    values that go with it (``cl`` is the closure context tuple of run_segment)."""
-    (kmap, rf, W, code, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, fp, fq, bc, fa_r, fa, ba_r, ba,
-     Jwet, nl) = cl
+    values that go with it (``cl`` the :data:`ClosureContext` of run_segment)."""
+    st = cl.state
     counters[CNT_CLOSURE] += 1
-    counters[CNT_CLOSURE_ITER] += update_closure(J, kmap, rf, W, code, J0, l0, eps, epsbar, a_r, a_t, A,
-                                                 wall_hoop, nl, tol)
-    face_closure(a_r, A, fp, fq, bc, fa_r, fa, ba_r, ba)
+    counters[CNT_CLOSURE_ITER] += update_closure(J, cl.model, st, tol)
+    face_closure(st.a_r, st.area, cl.faces, cl.boundary, cl.face_closure)
     if wet:
-        for b in range(bc.size):
+        Jwet, ba = cl.Jwet, cl.face_closure.boundary_a
+        for b in range(Jwet.size):
             Jwet[b] = wet_value(ba[b], c, Jwet[b])
             Jb[b] = Jstart[b] + (Jwet[b] - Jstart[b]) * s_ramp
 
@@ -524,8 +598,8 @@ def anderson_weights(f, dF, stored):
 
 
 @numba.njit(cache=True)
-def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
-                 rhs, dx, R, counters, cl, implicit, s_ramp, Jstart):
+def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, dx, R, counters, cl, implicit,
+                 s_ramp, Jstart):
     """Solve ``V J - k R(J) = B`` in place, damped by
     :func:`reduced.trbdf2.newton_update`. Returns ``(converged, inflow)``.
 
@@ -560,8 +634,7 @@ def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
             refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol)
         fresh = not factored
         if fresh:
-            smallest = assemble(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb,
-                                AB, rhs, bw)
+            smallest = assemble(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, rhs, bw)
             if not (smallest > 0.0):
                 counters[CNT_BADMOBILITY] += 1
                 return False, 0.0
@@ -570,7 +643,7 @@ def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
             factored = True
         else:
             # residual -G = B + k R(J) - V J with the factors of an earlier iterate
-            net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
+            net_inflow(J, c, faces, boundary, fc, wet, Jb, R)
             for i in range(n):
                 rhs[i] = B[i] + kstage * R[i] - V[i] * J[i]
         band_substitute(AB, rhs, bw, dx)
@@ -605,7 +678,7 @@ def newton_stage(J, B, kstage, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir,
         if outcome == NEWTON_CONVERGED and correction <= NEWTON_TOL:
             # the inflow with the closure of the last solve: the discrete
             # balance of this stage holds to the Newton tolerance
-            total = net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
+            total = net_inflow(J, c, faces, boundary, fc, wet, Jb, R)
             return True, total
     counters[CNT_NEWTON_FAIL] += 1
     return False, 0.0
@@ -622,35 +695,34 @@ def boundary_values(t, wet_since, Jstart, Jwet, ramp, out):
 
 @numba.njit(cache=True, inline="always")
 def _stage_rate(args, J, t, R):
-    (V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since, Jstart, Jwet, ramp, Jb, AB, bw, rhs,
-     dx, R_work, counters, cl, implicit) = args
-    boundary_values(t, wet_since, Jstart, Jwet, ramp, Jb)
-    return net_inflow(J, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, R)
+    surface = args.surface
+    boundary_values(t, args.wet_since, surface.Jstart, surface.Jwet, args.ramp, surface.Jb)
+    return net_inflow(J, args.c, args.faces, args.boundary, args.face_closure, args.wet, surface.Jb, R)
 
 
 @numba.njit(cache=True, inline="always")
 def _stage_solve(args, J, B, k, t_stage):
-    (V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since, Jstart, Jwet, ramp, Jb, AB, bw, rhs,
-     dx, R_work, counters, cl, implicit) = args
-    boundary_values(t_stage, wet_since, Jstart, Jwet, ramp, Jb)
-    return newton_stage(J, B, k, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, Jb, AB, bw,
-                        rhs, dx, R_work, counters, cl, implicit, ramp_fraction(t_stage, wet_since, ramp), Jstart)
+    surface = args.surface
+    boundary_values(t_stage, args.wet_since, surface.Jstart, surface.Jwet, args.ramp, surface.Jb)
+    return newton_stage(J, B, k, args.volume, args.c, args.faces, args.boundary, args.face_closure, args.wet,
+                        surface.Jb, args.AB, args.bw, args.rhs, args.dx, args.R, args.counters, args.closure,
+                        args.implicit, ramp_fraction(t_stage, args.wet_since, args.ramp), surface.Jstart)
 
 
 @numba.njit(cache=True)
-def trbdf2_step(Jn, t, dt, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since,
-                Jstart, Jwet, ramp, Jb, AB, bw, Jg, J1, est, B, fn, R, rhs, dx, counters, cl, implicit):
-    """One TR-BDF2 step (:func:`reduced.trbdf2.step`, as level 1). Returns
+def trbdf2_step(Jn, t, dt, wet, args, work, Jout):
+    """One TR-BDF2 step (:func:`reduced.trbdf2.step`, as level 1) from ``Jn`` into
+    ``Jout`` (``args`` the :data:`Segment`, ``work`` its :data:`Workspace`). Returns
     ``(converged, F_n, F_g, F_1)``, the boundary inflow at the stage points.
     On entry the closure arrays hold the closure of ``Jn``."""
-    args = (V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since, Jstart, Jwet, ramp, Jb, AB, bw,
-            rhs, dx, R, counters, cl, implicit)
-    return trbdf2.step(_stage_rate, _stage_solve, args, Jn, t, dt, V, Jg, J1, est, B, fn, R)
+    geometry, records = args.geometry, args.records
+    stage = StageContext(geometry.volume, args.c, args.faces, args.boundary, args.face_closure, wet, args.wet_since,
+                         args.surface, args.ramp, work.AB, geometry.bandwidth, work.rhs, work.dx, work.R,
+                         records.counters, args.closure, args.implicit)
+    return trbdf2.step(_stage_rate, _stage_solve, stage, Jn, t, dt, geometry.volume, work.Jg, Jout, work.est,
+                       work.B, work.fn, work.R)
 
 
-# ---------------------------------------------------------------------------
-# history and the time loop
-# ---------------------------------------------------------------------------
 @numba.njit(cache=True)
 def _record(hist, counters, t, q, wet, inflow, J, V, J0, u, flag):
     row = counters[CNT_ROWS]
@@ -684,112 +756,87 @@ def _record(hist, counters, t, q, wet, inflow, J, V, J0, u, flag):
 
 
 @numba.njit(cache=True)
-def _refresh(J, c, kmap, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
-             fa_r, fa, ba_r, ba, Jwet, u, nl):
+def _refresh(J, c, cl, geometry, u):
     """Update the closure, its face values, the wet surface values and the top displacement."""
-    update_closure(J, kmap, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, nl)
-    face_closure(a_r, A, fp, fq, bc, fa_r, fa, ba_r, ba)
-    for b in range(bc.size):
+    st = cl.state
+    update_closure(J, cl.model, st)
+    face_closure(st.a_r, st.area, cl.faces, cl.boundary, cl.face_closure)
+    Jwet, ba = cl.Jwet, cl.face_closure.boundary_a
+    for b in range(Jwet.size):
         Jwet[b] = wet_value(ba[b], c, Jwet[b])
-    column_displacement(J, A, kmap, dz, l0, u)
+    column_displacement(J, st.area, geometry.kmap, geometry.dz, cl.model.l0, u)
 
 
-# the callbacks of reduced.trbdf2.advance; ``args`` as built in run_segment, in this order.
-# Inlined (numba IR) like advance itself: as separate functions, each would take the
-# 49 arrays of ``args`` as arguments: 40 % more compile time for run_segment
-_ADVANCE_ARGS = ("J V c kmap rf W side_free J0 l0 dz fp fq ftr fdir bc btr bdir bw eps epsbar a_r a_t A wall_hoop "
-                 "fa_r fa ba_r ba wet_since Jstart Jwet ramp Jb AB Jg J1 Jtry est B fn R rhs dx u hist counters cl "
-                 "implicit").split()
-_A_J, _A_V, _A_J0, _A_J1, _A_JTRY, _A_U, _A_HIST, _A_COUNTERS, _A_IMPLICIT = (
-    _ADVANCE_ARGS.index(name) for name in ("J", "V", "J0", "J1", "Jtry", "u", "hist", "counters", "implicit"))
-
-
+# the callbacks of reduced.trbdf2.advance, with ``args`` the Segment built in run_segment. Inlined
+# (numba IR) like advance itself: as separate functions each would be compiled for the whole Segment
 @numba.njit(cache=True, inline="always")
 def _refresh_state(args):
-    (J, V, c, kmap, rf, W, side_free, J0, l0, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw, eps, epsbar, a_r, a_t, A,
-     wall_hoop, fa_r, fa, ba_r, ba, wet_since, Jstart, Jwet, ramp, Jb, AB, Jg, J1, Jtry, est, B, fn, R, rhs, dx, u,
-     hist, counters, cl, implicit) = args
-    _refresh(J, c, kmap, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
-             fa_r, fa, ba_r, ba, Jwet, u, cl[20])  # cl[20]: nl, the closure's large-strain state
-
-
-@numba.njit(cache=True, inline="always")
-def _step_into(args, wet, t, dt, Jout):
-    (J, V, c, kmap, rf, W, side_free, J0, l0, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw, eps, epsbar, a_r, a_t, A,
-     wall_hoop, fa_r, fa, ba_r, ba, wet_since, Jstart, Jwet, ramp, Jb, AB, Jg, J1, Jtry, est, B, fn, R, rhs, dx, u,
-     hist, counters, cl, implicit) = args
-    return trbdf2_step(J, t, dt, V, c, fp, fq, ftr, fdir, fa_r, fa, bc, btr, bdir, ba_r, ba, wet, wet_since, Jstart,
-                       Jwet, ramp, Jb, AB, bw, Jg, Jout, est, B, fn, R, rhs, dx, counters, cl, implicit)
+    _refresh(args.J, args.c, args.closure, args.geometry, args.work.u)
 
 
 @numba.njit(cache=True, inline="always")
 def _attempt(args, wet, t, dt):
     """A step from the closure of ``J`` (refreshed after every accepted or rejected step)."""
-    return _step_into(args, wet, t, dt, args[_A_J1])
+    return trbdf2_step(args.J, t, dt, wet, args, args.work, args.work.J1)
 
 
 @numba.njit(cache=True, inline="always")
 def _trial(args, wet, t, s):
     """A step of the puddle's emptying: from the closure of ``J`` again."""
-    if args[_A_IMPLICIT]:  # the last trial moved the closure
+    if args.implicit:  # the last trial moved the closure
         _refresh_state(args)
-    return _step_into(args, wet, t, s, args[_A_JTRY])
+    return trbdf2_step(args.J, t, s, wet, args, args.work, args.work.Jtry)
 
 
 @numba.njit(cache=True, inline="always")
 def _failed(args):
-    if args[_A_IMPLICIT]:
+    if args.implicit:
         _refresh_state(args)
-    if args[_A_COUNTERS][CNT_BADMOBILITY] > 0:
+    if args.records.counters[CNT_BADMOBILITY] > 0:
         return FAIL_MOBILITY
     return OK
 
 
 @numba.njit(cache=True, inline="always")
 def _rejected(args):
-    if args[_A_IMPLICIT]:
+    if args.implicit:
         _refresh_state(args)
 
 
 @numba.njit(cache=True, inline="always")
 def _record_step(args, t, q, wet, inflow, flag):
     _refresh_state(args)
-    J, V, J0, u = args[_A_J], args[_A_V], args[_A_J0], args[_A_U]
-    hist, counters = args[_A_HIST], args[_A_COUNTERS]
-    return _record(hist, counters, t, q, wet, inflow, J, V, J0, u, flag)
+    records = args.records
+    return _record(records.hist, records.counters, t, q, wet, inflow, args.J, args.geometry.volume,
+                   args.closure.model.J0, args.work.u, flag)
 
 
 @numba.njit(cache=True, nogil=True)  # nogil: the progress heartbeat (dropswell.progress) speaks during a segment
-def run_segment(J, t_stop, V, c, J0, kmap, rf, W, side_free, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw,
-                mode, arrivals, droplet_volume, contact_end, t_end, ramp, tol_abs, dt_first, dt_max, fixed_dt,
-                max_steps, growth_max, closure, Jwet, Jstart, hist, counters, state, implicit):
-    """March from ``state[ST_T]`` to ``t_stop``; ``J``, ``closure``, ``Jwet``,
-    ``Jstart``, ``hist``, ``counters`` and ``state`` are updated in place, so
-    consecutive calls continue the same run (the runner stops at output times).
+def run_segment(J, t_stop, c, geometry, faces, boundary, closure, train, control, surface, records, implicit):
+    """March from ``state[ST_T]`` to ``t_stop``; ``J``, the closure state, the wet
+    surface values and ``records`` are updated in place, so consecutive calls
+    continue the same run (the runner stops at output times).
 
-    ``closure`` is a (9, n) work/result array: rows eps, face displacements,
-    a_r, a_theta, A, R, and the closure's large-strain state (rows 6-8, see
-    :func:`update_closure`). Returns the status code.
+    ``c`` the material constants (reduced.compiled_law), ``geometry`` a
+    :data:`Geometry`, ``faces`` :data:`Faces`, ``boundary`` :data:`BoundaryFaces`,
+    ``closure`` a :data:`ClosureContext` (model, state, face values, ``Jwet``),
+    ``train`` :data:`Train`, ``control`` :data:`StepControl`, ``surface``
+    :data:`WetSurface`, ``records`` :data:`Records`. Returns the status code.
     """
+    hist, counters, state = records
+    mode, arrivals, droplet_volume, contact_end, t_end, ramp = train
+    tol_abs, dt_first, dt_max, fixed_dt, max_steps, growth_max = control
+    V = geometry.volume
+    J0 = closure.model.J0
+    cells = boundary.cell
+    Jstart = surface.Jstart
     n = J.size
-    l0 = c[4]
-    nf = fp.size
-    nb = bc.size
-    nr = kmap.shape[0]
-    nz = kmap.shape[1]
-    eps, epsbar, a_r, a_t, A = closure[0], closure[1], closure[2], closure[3], closure[4]
-    R = closure[5]
-    wall_hoop = np.empty(nz)
-    fa_r = np.empty(nf)
-    fa = np.empty(nf)
-    ba_r = np.empty(nb)
-    ba = np.empty(nb)
-    Jb = np.empty(nb)
-    u = np.empty(nr)
-    AB = np.empty((n, 2 * bw + 1))
+    nb = cells.size
+    nr = geometry.kmap.shape[0]
     Jg, J1, Jtry, est, B, fn = trbdf2.stage_arrays(n)
-    rhs = np.empty(n)
-    dx = np.empty(n)
+    work = Workspace(np.empty((n, 2 * geometry.bandwidth + 1)), np.empty(n), np.empty(n), np.empty(n), Jg, J1, Jtry,
+                     est, B, fn, np.empty(nr))
+    u = work.u
     qtol = 1e-10 * droplet_volume
     t = state[ST_T]
     q = state[ST_Q]
@@ -802,11 +849,7 @@ def run_segment(J, t_stop, V, c, J0, kmap, rf, W, side_free, dz, fp, fq, ftr, fd
     ka = counters[CNT_ARRIVAL]
     n_arr = arrivals.size
     status = OK
-    nl = closure[6:9]  # the large-strain state of the closure (warm start between calls)
-    cl = (kmap, rf, W, side_free, J0, l0, eps, epsbar, a_r, a_t, A, wall_hoop, fp, fq, bc, fa_r, fa, ba_r, ba,
-          Jwet, nl)
-    _refresh(J, c, kmap, rf, W, side_free, J0, l0, dz, fp, fq, bc, eps, epsbar, a_r, a_t, A, wall_hoop,
-             fa_r, fa, ba_r, ba, Jwet, u, nl)
+    _refresh(J, c, closure, geometry, u)
     if counters[CNT_ROWS] == 0:
         _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_START)
     while True:
@@ -818,7 +861,7 @@ def run_segment(J, t_stop, V, c, J0, kmap, rf, W, side_free, dz, fp, fq, ftr, fd
                     wet = True
                     wet_since = t
                     for b in range(nb):
-                        Jstart[b] = J[bc[b]]
+                        Jstart[b] = J[cells[b]]
                     dt = trbdf2.restart_step(dt, fixed_dt, dt_first)
             if not _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_ARRIVAL):
                 status = FAIL_ROWS
@@ -840,9 +883,8 @@ def run_segment(J, t_stop, V, c, J0, kmap, rf, W, side_free, dz, fp, fq, ftr, fd
             t_next = arrivals[ka]
         if contact_open and contact_end < t_next:
             t_next = contact_end
-        args = (J, V, c, kmap, rf, W, side_free, J0, l0, dz, fp, fq, ftr, fdir, bc, btr, bdir, bw, eps, epsbar, a_r,
-                a_t, A, wall_hoop, fa_r, fa, ba_r, ba, wet_since, Jstart, Jwet, ramp, Jb, AB, Jg, J1, Jtry, est, B, fn,
-                R, rhs, dx, u, hist, counters, cl, implicit)
+        args = Segment(J, geometry, c, closure, faces, boundary, closure.face_closure, surface, wet_since, ramp, work,
+                       records, implicit)
         status, t, dt, q, wet, inflow, last_err = trbdf2.advance(
             _attempt, _trial, _failed, _rejected, _record_step, args, J, J1, Jtry, est, counters, t, t_next, dt, q,
             wet, inflow, last_err, mode, qtol, J0, tol_abs, dt_first, dt_max, fixed_dt, max_steps, growth_max)

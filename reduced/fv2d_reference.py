@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from hierarchy import constitutive as law
+from hierarchy.material import C_CHI, C_D, C_G, C_OMEGA, C_RT
 
 from .fv2d_grid import Grid
 from .fv2d_kernels import SWOLLEN_STRAIN
@@ -67,7 +68,7 @@ def closure(J: np.ndarray, grid: Grid, side_free: bool, J0: float, l0: float, sw
 
 
 def _potential(J, direction, a_r, a, c):
-    chi, G, RT, omega, _, D = c
+    chi, G, RT, omega, D = c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_D]
     if direction == 0:
         return radial_kirchhoff_potential(J, chi, G, RT, omega, a_r, a, D), radial_mobility(J, chi, G, RT, omega, a_r, a, D)
     return (law.lateral_kirchhoff_potential(J, chi, G, RT, omega, a, D),
@@ -77,33 +78,33 @@ def _potential(J, direction, a_r, a, c):
 def operator(J: np.ndarray, grid: Grid, a_r: np.ndarray, A: np.ndarray, c, wet: bool, Jb: np.ndarray):
     """Net inflow ``R`` (per cell), its dense Jacobian ``dR/dJ`` and the boundary inflow."""
     n = J.size
-    fa_r = 0.5 * (a_r[grid.fp] + a_r[grid.fq])
-    fa = (A[grid.fp] * A[grid.fq]) ** 0.25
+    fa_r = 0.5 * (a_r[grid.face_inner_cell] + a_r[grid.face_outer_cell])
+    fa = (A[grid.face_inner_cell] * A[grid.face_outer_cell]) ** 0.25
     # evaluate both directions' potentials and pick per face
-    php = np.where(grid.fdir == 0, *(_potential(J[grid.fp], 0, fa_r, fa, c)[0], _potential(J[grid.fp], 1, fa_r, fa, c)[0]))
-    phq = np.where(grid.fdir == 0, *(_potential(J[grid.fq], 0, fa_r, fa, c)[0], _potential(J[grid.fq], 1, fa_r, fa, c)[0]))
-    mp = np.where(grid.fdir == 0, *(_potential(J[grid.fp], 0, fa_r, fa, c)[1], _potential(J[grid.fp], 1, fa_r, fa, c)[1]))
-    mq = np.where(grid.fdir == 0, *(_potential(J[grid.fq], 0, fa_r, fa, c)[1], _potential(J[grid.fq], 1, fa_r, fa, c)[1]))
-    F = grid.ftr * (php - phq)
+    php = np.where(grid.face_direction == 0, *(_potential(J[grid.face_inner_cell], 0, fa_r, fa, c)[0], _potential(J[grid.face_inner_cell], 1, fa_r, fa, c)[0]))
+    phq = np.where(grid.face_direction == 0, *(_potential(J[grid.face_outer_cell], 0, fa_r, fa, c)[0], _potential(J[grid.face_outer_cell], 1, fa_r, fa, c)[0]))
+    mp = np.where(grid.face_direction == 0, *(_potential(J[grid.face_inner_cell], 0, fa_r, fa, c)[1], _potential(J[grid.face_inner_cell], 1, fa_r, fa, c)[1]))
+    mq = np.where(grid.face_direction == 0, *(_potential(J[grid.face_outer_cell], 0, fa_r, fa, c)[1], _potential(J[grid.face_outer_cell], 1, fa_r, fa, c)[1]))
+    F = grid.face_transmissibility * (php - phq)
     R = np.zeros(n)
-    np.add.at(R, grid.fp, -F)
-    np.add.at(R, grid.fq, F)
+    np.add.at(R, grid.face_inner_cell, -F)
+    np.add.at(R, grid.face_outer_cell, F)
     dR = np.zeros((n, n))
-    np.add.at(dR, (grid.fp, grid.fp), -grid.ftr * mp)
-    np.add.at(dR, (grid.fp, grid.fq), grid.ftr * mq)
-    np.add.at(dR, (grid.fq, grid.fq), -grid.ftr * mq)
-    np.add.at(dR, (grid.fq, grid.fp), grid.ftr * mp)
+    np.add.at(dR, (grid.face_inner_cell, grid.face_inner_cell), -grid.face_transmissibility * mp)
+    np.add.at(dR, (grid.face_inner_cell, grid.face_outer_cell), grid.face_transmissibility * mq)
+    np.add.at(dR, (grid.face_outer_cell, grid.face_outer_cell), -grid.face_transmissibility * mq)
+    np.add.at(dR, (grid.face_outer_cell, grid.face_inner_cell), grid.face_transmissibility * mp)
     total = 0.0
-    if wet and grid.bc.size:
-        ba_r = a_r[grid.bc]
-        ba = np.sqrt(A[grid.bc])
-        ph_b = np.where(grid.bdir == 0, _potential(Jb, 0, ba_r, ba, c)[0], _potential(Jb, 1, ba_r, ba, c)[0])
-        ph_k = np.where(grid.bdir == 0, _potential(J[grid.bc], 0, ba_r, ba, c)[0],
-                        _potential(J[grid.bc], 1, ba_r, ba, c)[0])
-        m_k = np.where(grid.bdir == 0, _potential(J[grid.bc], 0, ba_r, ba, c)[1],
-                       _potential(J[grid.bc], 1, ba_r, ba, c)[1])
-        Fb = grid.btr * (ph_b - ph_k)
-        np.add.at(R, grid.bc, Fb)
-        np.add.at(dR, (grid.bc, grid.bc), -grid.btr * m_k)
+    if wet and grid.boundary_cell.size:
+        ba_r = a_r[grid.boundary_cell]
+        ba = np.sqrt(A[grid.boundary_cell])
+        ph_b = np.where(grid.boundary_direction == 0, _potential(Jb, 0, ba_r, ba, c)[0], _potential(Jb, 1, ba_r, ba, c)[0])
+        ph_k = np.where(grid.boundary_direction == 0, _potential(J[grid.boundary_cell], 0, ba_r, ba, c)[0],
+                        _potential(J[grid.boundary_cell], 1, ba_r, ba, c)[0])
+        m_k = np.where(grid.boundary_direction == 0, _potential(J[grid.boundary_cell], 0, ba_r, ba, c)[1],
+                       _potential(J[grid.boundary_cell], 1, ba_r, ba, c)[1])
+        Fb = grid.boundary_transmissibility * (ph_b - ph_k)
+        np.add.at(R, grid.boundary_cell, Fb)
+        np.add.at(dR, (grid.boundary_cell, grid.boundary_cell), -grid.boundary_transmissibility * m_k)
         total = float(Fb.sum())
     return R, dR, total

@@ -19,6 +19,7 @@ from hierarchy.classify import quantized_swelling
 from hierarchy.errors import InputError, SolverError
 from hierarchy.sorption import sorptivity
 from reduced import fv1d, fv2d, fv2d_kernels as kernels, fv2d_reference as reference
+from reduced.compiled_law import C_D
 from reduced.fv2d_grid import build_grid
 from reduced.fv2d_law import radial_kirchhoff_potential, radial_mobility
 
@@ -36,7 +37,7 @@ def small_problem(material, **kw):
         base_axial=8, base_inner=5, base_outer=5,
     )
     defaults.update(kw)
-    return fv2d.Problem(**defaults)
+    return fv2d.AxisymmetricProblem(**defaults)
 
 
 # ---------------------------------------------------------------------------
@@ -74,13 +75,10 @@ def test_closure_mobilities_follow_from_the_constitutive_potential(material):
 # closure limits and the compiled closure against the numpy reference
 # ---------------------------------------------------------------------------
 def closure_both(grid, J, side_code, J0, l0):
-    n = J.size
-    cl = np.zeros((9, n))
-    wall = np.zeros(grid.shape[1])
-    kernels.update_closure(J, grid.kmap, grid.rf, grid.W, side_code, J0, l0, cl[0], cl[1], cl[2], cl[3],
-                           cl[4], wall, cl[6:9])
+    state = kernels.closure_state(J.size, grid.shape[1])
+    kernels.update_closure(J, kernels.ClosureModel(grid.kmap, grid.rf, grid.W, side_code, J0, l0), state)
     ref = reference.closure(J, grid, side_code == kernels.SIDE_FREE, J0, l0)
-    return cl, wall, ref
+    return state, state.wall_hoop, ref
 
 
 def test_closure_limits_and_numpy_reference(material):
@@ -93,16 +91,16 @@ def test_closure_limits_and_numpy_reference(material):
     J = np.full(n, 1.8)
     cl, wall, ref = closure_both(grid, J, kernels.SIDE_FREE, J0, l0)
     free = 1.8 ** (1 / 3)
-    np.testing.assert_allclose(cl[2], free, rtol=1e-10)
-    np.testing.assert_allclose(cl[3], free, rtol=1e-10)
-    np.testing.assert_allclose(J / cl[4], free, rtol=1e-10)
+    np.testing.assert_allclose(cl.a_r, free, rtol=1e-10)
+    np.testing.assert_allclose(cl.a_theta, free, rtol=1e-10)
+    np.testing.assert_allclose(J / cl.area, free, rtol=1e-10)
     # r-independent field, roller side: laterally constrained, a = l0 (the level-1 kinematics)
     roller = build_grid(12.5e-3, 1e-3, 12.5e-3, l0, "footprint", base_axial=10, base_inner=12, side="roller")
     Jc = np.empty(roller.cells)
     Jc[roller.kmap] = np.linspace(3.8, 1.003, roller.shape[1])[None, :]
     cl, wall, ref = closure_both(roller, Jc, kernels.SIDE_ROLLER, J0, l0)
-    np.testing.assert_allclose(cl[2], l0, rtol=1e-12)
-    np.testing.assert_allclose(cl[3], l0, rtol=1e-12)
+    np.testing.assert_allclose(cl.a_r, l0, rtol=1e-12)
+    np.testing.assert_allclose(cl.a_theta, l0, rtol=1e-12)
     # a swollen disc r < a through a thin sample (delta = a/50) in a dry annulus: the plane-stress
     # inclusion, hoop strain (1+nu)/2 eps + (1-nu)/2 eps a^2/R^2 with nu = 1/2, wall u/R = eps a^2/R^2.
     # Plane stress is the thin-plate limit: the 3-D solution differs near r = a (over ~delta),
@@ -116,7 +114,7 @@ def test_closure_limits_and_numpy_reference(material):
     cl, wall, ref = closure_both(thin, Jd, kernels.SIDE_FREE, J0, l0)
     eps = math.log(1.01) / 3
     expected = 0.75 * eps + 0.25 * eps * (5e-3 / 12.5e-3) ** 2
-    hoop = np.log(cl[3][thin.kmap[thin.rc < 2.5e-3, :]] / l0)
+    hoop = np.log(cl.a_theta[thin.kmap[thin.rc < 2.5e-3, :]] / l0)
     np.testing.assert_allclose(hoop, expected, rtol=3e-3)
     assert wall[0] == pytest.approx(eps * (5e-3 / 12.5e-3) ** 2, rel=3e-3)
     # compiled against numpy on a random field: two solvers of the same large-strain fixed point
@@ -124,8 +122,8 @@ def test_closure_limits_and_numpy_reference(material):
     rng = np.random.default_rng(3)
     Jr = 1.003 + 2.5 * rng.random(n)
     cl, wall, (a_r, a_t, A, wall_ref) = closure_both(grid, Jr, kernels.SIDE_FREE, J0, l0)
-    np.testing.assert_allclose(cl[2], a_r, rtol=1e-11)
-    np.testing.assert_allclose(cl[3], a_t, rtol=1e-11)
+    np.testing.assert_allclose(cl.a_r, a_r, rtol=1e-11)
+    np.testing.assert_allclose(cl.a_theta, a_t, rtol=1e-11)
     np.testing.assert_allclose(wall, wall_ref, rtol=1e-11, atol=1e-15)
 
 
@@ -154,7 +152,7 @@ def test_thin_skin_on_a_wide_thick_sample_is_nearly_constrained_and_relaxes_at_a
     J[grid.kmap[:, 0]] = 3.8
     cl, wall, ref = closure_both(grid, J, kernels.SIDE_FREE, J0, l0)
     free = math.log(3.8 / J0) / 3
-    lateral = np.log(cl[4][grid.kmap[:, 0]] / l0 ** 2) / 2
+    lateral = np.log(cl.area[grid.kmap[:, 0]] / l0 ** 2) / 2
     assert np.all(lateral[grid.rc < 12.5e-3] < 0.05 * free)
     assert lateral[-1] > 0.3 * free
 
@@ -170,14 +168,14 @@ def test_compiled_operator_matches_numpy_reference_and_finite_differences(materi
     rng = np.random.default_rng(7)
     J = 1.003 + 2.0 * rng.random(n)
     a_r, a_t, A, _ = reference.closure(J, grid, True, J0, l0)
-    Jb = np.full(grid.bc.size, 3.9)
+    nf, nb = grid.face_inner_cell.size, grid.boundary_cell.size
+    Jb = np.full(nb, 3.9)
     R_ref, dR_ref, total_ref = reference.operator(J, grid, a_r, A, c, True, Jb)
-    fa_r = np.empty(grid.fp.size); fa = np.empty(grid.fp.size)
-    ba_r = np.empty(grid.bc.size); ba = np.empty(grid.bc.size)
-    kernels.face_closure(a_r, A, grid.fp, grid.fq, grid.bc, fa_r, fa, ba_r, ba)
+    faces, boundary = grid.faces(), grid.boundary_faces()
+    fc = kernels.FaceClosure(np.empty(nf), np.empty(nf), np.empty(nb), np.empty(nb))
+    kernels.face_closure(a_r, A, faces, boundary, fc)
     R = np.empty(n)
-    total = kernels.net_inflow(J, c, grid.fp, grid.fq, grid.ftr, grid.fdir, fa_r, fa, grid.bc, grid.btr, grid.bdir,
-                               ba_r, ba, True, Jb, R)
+    total = kernels.net_inflow(J, c, faces, boundary, fc, True, Jb, R)
     scale = np.abs(R_ref).max()
     np.testing.assert_allclose(R, R_ref, rtol=0, atol=1e-12 * scale)
     assert total == pytest.approx(total_ref, rel=1e-12)
@@ -185,8 +183,7 @@ def test_compiled_operator_matches_numpy_reference_and_finite_differences(materi
     k = 0.37
     bw = grid.bandwidth
     AB = np.empty((n, 2 * bw + 1)); rhs = np.empty(n)
-    kernels.assemble(J, grid.V * J, k, grid.V, c, grid.fp, grid.fq, grid.ftr, grid.fdir, fa_r, fa, grid.bc, grid.btr,
-                     grid.bdir, ba_r, ba, True, Jb, AB, rhs, bw)
+    kernels.assemble(J, grid.V * J, k, grid.V, c, faces, boundary, fc, True, Jb, AB, rhs, bw)
     dense = np.zeros((n, n))
     for row in range(n):
         for d in range(2 * bw + 1):
@@ -205,8 +202,7 @@ def test_compiled_operator_matches_numpy_reference_and_finite_differences(materi
     # banded LU (no pivoting) against a dense solve
     x = np.empty(n)
     b = rng.random(n)
-    kernels.assemble(J, grid.V * J, k, grid.V, c, grid.fp, grid.fq, grid.ftr, grid.fdir, fa_r, fa, grid.bc, grid.btr,
-                     grid.bdir, ba_r, ba, True, Jb, AB, rhs, bw)
+    kernels.assemble(J, grid.V * J, k, grid.V, c, faces, boundary, fc, True, Jb, AB, rhs, bw)
     kernels.band_solve(AB, b, bw, x)
     np.testing.assert_allclose(x, np.linalg.solve(dense, b), rtol=1e-11, atol=1e-14)
 
@@ -229,7 +225,7 @@ def test_compiled_time_loop_matches_scipy_on_the_numpy_reference(material):
     def rhs(t, J):
         a_r, a_t, A, _ = reference.closure(J, grid, True, J0, l0)
         Jb = np.array([brentq(lambda x: law.lateral_chemical_potential(x, chi, G, RT, omega, a), 1.0 + 1e-12, 1e3,
-                              xtol=1e-14) for a in np.sqrt(A[grid.bc])])
+                              xtol=1e-14) for a in np.sqrt(A[grid.boundary_cell])])
         return reference.operator(J, grid, a_r, A, material.constants(), True, Jb)[0] / grid.V
 
     exact = solve_ivp(rhs, (0.0, 5.0), np.full(grid.cells, J0), method="Radau", rtol=1e-10, atol=1e-13,
@@ -474,7 +470,7 @@ def test_nonpositive_effective_diffusivity_is_input_error(material):
     with pytest.raises(InputError, match="D_eff"):
         fv2d.simulate(case)
     c = material.constants().copy()
-    c[5] = -6.1e-9
+    c[C_D] = -6.1e-9
     with pytest.raises(InputError, match="D_eff"):
         fv2d.run_problem(small_problem(material, constants=c))
 
