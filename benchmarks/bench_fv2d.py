@@ -117,6 +117,8 @@ times = sorted(set(case.run.output_times) | {case.run.duration})
 at = lambda y: [float(v) for v in np.interp(times, result.times, y)]
 print(json.dumps({"wall": result.wall_time_s, "cpu": cpu, "steps": result.steps, "newton": d["newton_iterations"],
                   "factor": d.get("jacobian_factorizations", d["newton_iterations"]),
+                  "closure_its": d.get("closure_iterations", 0), "stages": d.get("stage_solves", 2 * result.steps),
+                  "regime": result.temporal_regime,
                   "absorbed": at(result.absorbed_volume), "max_u": at(result.max_displacement),
                   "center_u": at(result.center_displacement), "shape": result.shape}))
 """
@@ -164,8 +166,11 @@ def compare_with_baseline(baseline: Path, cases: list[str], materials: list[str]
                 row[f"newton_{label}"] = runs[label][0]["newton"]
                 row[f"factor_{label}"] = runs[label][0]["factor"]
                 row[f"steps_{label}"] = runs[label][0]["steps"]
+                row[f"closure_{label}"] = runs[label][0]["closure_its"]
+                row[f"stages_{label}"] = runs[label][0]["stages"]
             row.update({q: _moved(after, before, q) for q in ("absorbed", "max_u", "center_u")})
             row["shapes"] = f"{before['shape']} / {after['shape']}"
+            row["regimes"] = f"{before['regime']} / {after['regime']}"
             print(json.dumps(row), flush=True)
             rows.append(row)
     return rows
@@ -173,15 +178,19 @@ def compare_with_baseline(baseline: Path, cases: list[str], materials: list[str]
 
 def baseline_table(rows: list[dict]) -> str:
     lines = ["| case | material | solve before / after (s), median | ratio | CPU before / after (s) | ratio "
-             "| steps | Newton its (factorisations) before / after | moved: absorbed, max u, centre u | shape |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| steps | Newton its per stage (factorisations) before / after | closure its before / after "
+             "| moved: absorbed, max u, centre u | shape | regime |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(
             f"| {r['case']} | {r['material']} | {r['wall_before']:.2f} / {r['wall_after']:.2f} "
             f"| {r['wall_before'] / r['wall_after']:.1f}x | {r['cpu_before']:.2f} / {r['cpu_after']:.2f} "
             f"| {r['cpu_before'] / r['cpu_after']:.1f}x | {r['steps_before']} / {r['steps_after']} "
-            f"| {r['newton_before']} ({r['factor_before']}) / {r['newton_after']} ({r['factor_after']}) "
-            f"| {100 * r['absorbed']:.2g}%, {100 * r['max_u']:.2g}%, {100 * r['center_u']:.2g}% | {r['shapes']} |")
+            f"| {r['newton_before']} = {r['newton_before'] / r['stages_before']:.1f} ({r['factor_before']}) "
+            f"/ {r['newton_after']} = {r['newton_after'] / r['stages_after']:.1f} ({r['factor_after']}) "
+            f"| {r['closure_before']} / {r['closure_after']} "
+            f"| {100 * r['absorbed']:.2g}%, {100 * r['max_u']:.2g}%, {100 * r['center_u']:.2g}% | {r['shapes']} "
+            f"| {r['regimes']} |")
     return "\n".join(lines)
 
 

@@ -58,7 +58,9 @@ AXIAL_RATIO = 1.2
 BASE_INNER = 16  # radial cells on [0, a]
 BASE_OUTER = 16  # radial cells on [a, R_s]
 RADIAL_RATIO = 1.15
-# time integration: the level-1 defaults (same meaning)
+# time integration: the level-1 defaults (same meaning). Not loosened: at 5e-4 and 1e-3 the series move by
+# <= 0.25 % but seed-cylinder with the calibrated material, whose puddle empties by a hair (-3e-10 m^3)
+# at 2e-4, then classifies as "flooding" instead of "matched" (docs/parts/fv2d.md section 6.2)
 DEFAULT_TOLERANCE = 2e-4
 FIRST_STEP_FRACTION = 1e-3
 GROWTH_MAX = 4.0
@@ -126,6 +128,12 @@ class AxisymmetricProblem:
     axial_widths: np.ndarray | None = None  # explicit axial cell heights, top first (overrides the above)
     mobility_beta: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
     surface_permeance: float = math.inf  # k_s of the wetted surface, m/s (inf: drained)
+    # the stage solve (reduced.fv2d_kernels.newton_stage): closure tolerance inside an iterate relative to the last
+    # correction, factor reuse rate, the first stage's predictor (docs/parts/fv2d.md section 6)
+    inner_tolerance: float = kernels.INNER_TOLERANCE
+    jacobian_reuse_rate: float = kernels.JACOBIAN_REUSE_RATE
+    stage_predictor: bool = bool(kernels.STAGE_PREDICTOR)
+    estimated_stop: bool = bool(kernels.ESTIMATED_STOP)
 
     def kernel_constants(self, grid: Grid) -> np.ndarray:
         """The kernels' constants (reduced.compiled_law.model_constants) and, with a
@@ -241,8 +249,10 @@ class _Run:
                                       int(p.max_steps), float(GROWTH_MAX))
         surface = kernels.WetSurface(self.Jwet, self.Jstart, np.empty(nb))
         records = kernels.Records(self.hist, self.counters, self.state)
+        newton = kernels.NewtonControl(float(p.inner_tolerance), float(p.jacobian_reuse_rate), bool(p.stage_predictor),
+                                       bool(p.estimated_stop))
         return (self.J, float(t_stop), self.constants, g.geometry(), faces, boundary, closure, train, control,
-                surface, records, bool(p.implicit_closure))
+                surface, records, bool(p.implicit_closure), newton)
 
     def advance(self, t_stop: float) -> int:
         arguments = self.kernel_arguments(t_stop)
@@ -549,6 +559,8 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
         "closure_evaluations": int(c[kernels.CNT_CLOSURE]),
         "closure_iterations": int(c[kernels.CNT_CLOSURE_ITER]),
         "jacobian_factorizations": int(c[kernels.CNT_FACTOR]),
+        "stage_solves": int(c[kernels.CNT_STAGES]),
+        "predicted_stages": int(c[kernels.CNT_PREDICTED]),
         "puddle_emptied": int(c[kernels.CNT_EMPTIED]),
         "root_iterations": int(c[kernels.CNT_ROOT]),
         "line_search_halvings": int(c[kernels.CNT_LINESEARCH]),

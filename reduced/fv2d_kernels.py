@@ -79,8 +79,9 @@ RADIAL, AXIAL = 0, 1
 (COL_T, COL_V, COL_Q, COL_WET, COL_INFLOW, COL_UC, COL_UMAX, COL_JMIN, COL_JMAX, COL_JMEAN, COL_FLAG) = range(11)
 N_COLUMNS = 11
 # counters beyond the shared ones of reduced.trbdf2
-(CNT_ARRIVAL, CNT_OUTPUT, CNT_BADMOBILITY, CNT_CLOSURE, CNT_CLOSURE_ITER, CNT_FACTOR) = range(8, 14)
-N_COUNTERS = 14
+(CNT_ARRIVAL, CNT_OUTPUT, CNT_BADMOBILITY, CNT_CLOSURE, CNT_CLOSURE_ITER, CNT_FACTOR, CNT_STAGES, CNT_PREDICTED) = range(
+    8, 16)
+N_COUNTERS = 16
 # persistent state (float array)
 (ST_T, ST_Q, ST_INFLOW, ST_DT, ST_ERR, ST_WET, ST_WET_SINCE, ST_CONTACT_OPEN) = range(8)
 N_STATE = 8
@@ -102,6 +103,12 @@ JACOBIAN_REUSE_RATE = 0.5
 INNER_TOLERANCE = 1e-2
 # Anderson depth of the Newton iterates (0: plain iterates)
 NEWTON_ANDERSON_DEPTH = 2
+# first TR-BDF2 stage started from the secant of the last accepted step (1) or from J_n (0)
+STAGE_PREDICTOR = 1
+# stop a stage's iteration when the error left after the update, estimated from the contraction of the
+# corrections (rho/(1 - rho) |dx|, rho = |dx_k|/|dx_k-1|; Hairer & Wanner IV.8), is at most NEWTON_TOL (1),
+# or only when the correction itself is (0)
+ESTIMATED_STOP = 1
 
 
 # ---------------------------------------------------------------------------
@@ -135,18 +142,25 @@ volume (m^3), end of continuous contact, end of the run, wet ramp time (s)."""
 StepControl = namedtuple("StepControl", "tol_abs dt_first dt_max fixed_dt max_steps growth_max")
 StepControl.__doc__ = """Error control of reduced.trbdf2: absolute tolerance in J, first / largest / fixed step,
 step budget, largest growth factor."""
+NewtonControl = namedtuple("NewtonControl", "inner_tolerance reuse_rate predictor estimated_stop")
+NewtonControl.__doc__ = """The stage solve (:func:`newton_stage`): the closure's tolerance inside an iterate as a
+fraction of the last correction (INNER_TOLERANCE), the factor reuse rate (JACOBIAN_REUSE_RATE), the stage
+predictor (STAGE_PREDICTOR), the stopping rule (ESTIMATED_STOP)."""
+Predictor = namedtuple("Predictor", "J_last rate clock")
+Predictor.__doc__ = """The secant of the last accepted step: ``J`` then, ``(J - J_last)/(t - t_last)`` and
+``clock = [t_last, valid]`` (valid = 0 after an event that changes the boundary values)."""
 Records = namedtuple("Records", "hist counters state")
 Records.__doc__ = """What persists between calls: history rows (COL_*), counters (CNT_*), the float state (ST_*)."""
 Workspace = namedtuple("Workspace", "AB rhs dx R Jg J1 Jtry est B fn u")
 Workspace.__doc__ = """Integrator work arrays: banded Jacobian / factors, Newton right-hand side and correction,
 net inflow, the TR-BDF2 stage arrays, the top displacement of every column."""
 StageContext = namedtuple("StageContext", "volume c faces boundary face_closure wet wet_since surface ramp AB bw rhs dx "
-                                          "R counters closure implicit")
+                                          "R counters closure implicit newton predictor t dt")
 StageContext.__doc__ = """What a TR-BDF2 stage needs (the ``args`` of :func:`reduced.trbdf2.step`)."""
 ClosureContext = namedtuple("ClosureContext", "model state faces boundary face_closure Jwet")
 ClosureContext.__doc__ = """Everything :func:`refresh_closure` updates from an iterate."""
 Segment = namedtuple("Segment", "J geometry c closure faces boundary face_closure surface wet_since ramp work records "
-                                "implicit")
+                                "implicit newton predictor")
 Segment.__doc__ = """The ``args`` of the callbacks of :func:`reduced.trbdf2.advance` in :func:`run_segment`."""
 
 
@@ -345,15 +359,16 @@ def face_closure(a_r, A, faces, boundary, fc):
     """Closure frozen on faces (into the :data:`FaceClosure` ``fc``): arithmetic mean of
     ``a_r``, geometric mean of ``A`` (its square root: the face's lateral stretch)."""
     inner, outer = faces.inner_cell, faces.outer_cell
+    fa_r, fa, ba_r, ba = fc  # arrays out of the tuple once, not in every pass of the loops
     for m in range(inner.size):
         p, q = inner[m], outer[m]
-        fc.a_r[m] = 0.5 * (a_r[p] + a_r[q])
-        fc.a[m] = math.sqrt(math.sqrt(A[p] * A[q]))
+        fa_r[m] = 0.5 * (a_r[p] + a_r[q])
+        fa[m] = math.sqrt(math.sqrt(A[p] * A[q]))
     cells = boundary.cell
     for b in range(cells.size):
         k = cells[b]
-        fc.boundary_a_r[b] = a_r[k]
-        fc.boundary_a[b] = math.sqrt(A[k])
+        ba_r[b] = a_r[k]
+        ba[b] = math.sqrt(A[k])
 
 
 @numba.njit(cache=True)
@@ -599,7 +614,7 @@ def anderson_weights(f, dF, stored):
 
 @numba.njit(cache=True)
 def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, dx, R, counters, cl, implicit,
-                 s_ramp, Jstart):
+                 s_ramp, Jstart, control):
     """Solve ``V J - k R(J) = B`` in place, damped by
     :func:`reduced.trbdf2.newton_update`. Returns ``(converged, inflow)``.
 
@@ -614,6 +629,8 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
     converges linearly anyway, so the factorisation (~60 % of an iterate with a
     fresh one, docs/parts/fv2d.md section 6) is mostly saved; the converged
     ``J`` meets the same ``NEWTON_TOL``."""
+    inner_tolerance, reuse_rate = control.inner_tolerance, control.reuse_rate
+    counters[CNT_STAGES] += 1
     last_correction = 1.0
     factored = False
     n = J.size
@@ -630,7 +647,7 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
         if implicit:
             # inexact inner solve: the closure's fixed point to INNER_TOLERANCE of the last Newton correction
             # (never looser than 1e-6), so the closure is converged to CLOSURE_TOL by the time J is
-            tol = min(1e-6, max(CLOSURE_TOL, INNER_TOLERANCE * last_correction))
+            tol = min(1e-6, max(CLOSURE_TOL, inner_tolerance * last_correction))
             refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol)
         fresh = not factored
         if fresh:
@@ -650,10 +667,14 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
         correction = 0.0
         for i in range(n):
             correction = max(correction, abs(dx[i]))
-        if it > 0 and correction > JACOBIAN_REUSE_RATE * last_correction:
+        contraction = correction / last_correction if it > 0 else 1.0
+        if it > 0 and correction > reuse_rate * last_correction:
             factored = False  # slow (or growing): a fresh Jacobian at the next iterate
         last_correction = correction
-        if m > 0 and correction > NEWTON_TOL:
+        # the iterate after this update is within NEWTON_TOL of the solution (linear convergence)
+        close_enough = correction <= NEWTON_TOL or (
+            control.estimated_stop and contraction < 0.5 and correction * contraction / (1.0 - contraction) <= NEWTON_TOL)
+        if m > 0 and not close_enough:
             if fresh:
                 stored = 0
             else:
@@ -672,10 +693,12 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
                     for p_ in range(stored):
                         mixed -= gamma[p_] * (dX[p_, i] + dF[p_, i])
                     dx[i] = mixed
+        damped = counters[CNT_LINESEARCH]
         outcome = newton_update(J, dx, counters)
         if outcome == NEWTON_DIVERGED:
             return False, 0.0
-        if outcome == NEWTON_CONVERGED and correction <= NEWTON_TOL:
+        full_step = counters[CNT_LINESEARCH] == damped
+        if (outcome == NEWTON_CONVERGED and correction <= NEWTON_TOL) or (full_step and close_enough):
             # the inflow with the closure of the last solve: the discrete
             # balance of this stage holds to the Newton tolerance
             total = net_inflow(J, c, faces, boundary, fc, wet, Jb, R)
@@ -693,6 +716,40 @@ def boundary_values(t, wet_since, Jstart, Jwet, ramp, out):
         out[b] = Jstart[b] + (Jwet[b] - Jstart[b]) * s
 
 
+@numba.njit(cache=True)
+def _predict(J, predictor, t_stage, counters):
+    """Start the first stage from ``J_n + (t_stage - t_n) dJ/dt``, ``dJ/dt`` the secant of
+    the last accepted step (a smooth field: the stage's first correction shrinks by the
+    step's curvature instead of its slope); left at ``J_n`` without a valid secant or if
+    a value would leave ``J > 1``."""
+    t_last, valid = predictor.clock[0], predictor.clock[1]
+    if valid == 0.0:
+        return
+    h = t_stage - t_last
+    rate = predictor.rate
+    for i in range(J.size):
+        if not (J[i] + h * rate[i] > J_FLOOR):
+            return
+    for i in range(J.size):
+        J[i] += h * rate[i]
+    counters[CNT_PREDICTED] += 1
+
+
+@numba.njit(cache=True)
+def _remember_step(J, t, predictor, smooth):
+    """After an accepted step to ``t``: the secant from the last one (valid if the step did
+    not empty the puddle and there was a last one)."""
+    J_last, rate, clock = predictor
+    h = t - clock[0]
+    if h > 0.0:
+        for i in range(J.size):
+            rate[i] = (J[i] - J_last[i]) / h
+    clock[1] = 1.0 if (smooth and h > 0.0) else 0.0
+    for i in range(J.size):
+        J_last[i] = J[i]
+    clock[0] = t
+
+
 @numba.njit(cache=True, inline="always")
 def _stage_rate(args, J, t, R):
     surface = args.surface
@@ -702,11 +759,13 @@ def _stage_rate(args, J, t, R):
 
 @numba.njit(cache=True, inline="always")
 def _stage_solve(args, J, B, k, t_stage):
+    if args.newton.predictor and t_stage < args.t + 0.9 * args.dt:
+        _predict(J, args.predictor, t_stage, args.counters)  # the first stage (t + gamma dt) starts from J_n
     surface = args.surface
     boundary_values(t_stage, args.wet_since, surface.Jstart, surface.Jwet, args.ramp, surface.Jb)
     return newton_stage(J, B, k, args.volume, args.c, args.faces, args.boundary, args.face_closure, args.wet,
                         surface.Jb, args.AB, args.bw, args.rhs, args.dx, args.R, args.counters, args.closure,
-                        args.implicit, ramp_fraction(t_stage, args.wet_since, args.ramp), surface.Jstart)
+                        args.implicit, ramp_fraction(t_stage, args.wet_since, args.ramp), surface.Jstart, args.newton)
 
 
 @numba.njit(cache=True)
@@ -718,7 +777,7 @@ def trbdf2_step(Jn, t, dt, wet, args, work, Jout):
     geometry, records = args.geometry, args.records
     stage = StageContext(geometry.volume, args.c, args.faces, args.boundary, args.face_closure, wet, args.wet_since,
                          args.surface, args.ramp, work.AB, geometry.bandwidth, work.rhs, work.dx, work.R,
-                         records.counters, args.closure, args.implicit)
+                         records.counters, args.closure, args.implicit, args.newton, args.predictor, t, dt)
     return trbdf2.step(_stage_rate, _stage_solve, stage, Jn, t, dt, geometry.volume, work.Jg, Jout, work.est,
                        work.B, work.fn, work.R)
 
@@ -806,13 +865,14 @@ def _rejected(args):
 @numba.njit(cache=True, inline="always")
 def _record_step(args, t, q, wet, inflow, flag):
     _refresh_state(args)
+    _remember_step(args.J, t, args.predictor, (flag & FLAG_EMPTIED) == 0)
     records = args.records
     return _record(records.hist, records.counters, t, q, wet, inflow, args.J, args.geometry.volume,
                    args.closure.model.J0, args.work.u, flag)
 
 
 @numba.njit(cache=True, nogil=True)  # nogil: the progress heartbeat (dropswell.progress) speaks during a segment
-def run_segment(J, t_stop, c, geometry, faces, boundary, closure, train, control, surface, records, implicit):
+def run_segment(J, t_stop, c, geometry, faces, boundary, closure, train, control, surface, records, implicit, newton):
     """March from ``state[ST_T]`` to ``t_stop``; ``J``, the closure state, the wet
     surface values and ``records`` are updated in place, so consecutive calls
     continue the same run (the runner stops at output times).
@@ -821,7 +881,7 @@ def run_segment(J, t_stop, c, geometry, faces, boundary, closure, train, control
     :data:`Geometry`, ``faces`` :data:`Faces`, ``boundary`` :data:`BoundaryFaces`,
     ``closure`` a :data:`ClosureContext` (model, state, face values, ``Jwet``),
     ``train`` :data:`Train`, ``control`` :data:`StepControl`, ``surface``
-    :data:`WetSurface`, ``records`` :data:`Records`. Returns the status code.
+    :data:`WetSurface`, ``records`` :data:`Records`, ``newton`` :data:`NewtonControl`. Returns the status code.
     """
     hist, counters, state = records
     mode, arrivals, droplet_volume, contact_end, t_end, ramp = train
@@ -837,6 +897,8 @@ def run_segment(J, t_stop, c, geometry, faces, boundary, closure, train, control
     work = Workspace(np.empty((n, 2 * geometry.bandwidth + 1)), np.empty(n), np.empty(n), np.empty(n), Jg, J1, Jtry,
                      est, B, fn, np.empty(nr))
     u = work.u
+    # the secant of the last accepted step, for the stage predictor: none yet in this segment
+    predictor = Predictor(J.copy(), np.zeros(n), np.zeros(2))
     qtol = 1e-10 * droplet_volume
     t = state[ST_T]
     q = state[ST_Q]
@@ -846,6 +908,7 @@ def run_segment(J, t_stop, c, geometry, faces, boundary, closure, train, control
     wet = state[ST_WET] > 0.5
     wet_since = state[ST_WET_SINCE]
     contact_open = state[ST_CONTACT_OPEN] > 0.5
+    predictor.clock[0] = t
     ka = counters[CNT_ARRIVAL]
     n_arr = arrivals.size
     status = OK
@@ -863,6 +926,7 @@ def run_segment(J, t_stop, c, geometry, faces, boundary, closure, train, control
                     for b in range(nb):
                         Jstart[b] = J[cells[b]]
                     dt = trbdf2.restart_step(dt, fixed_dt, dt_first)
+                    predictor.clock[1] = 0.0
             if not _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_ARRIVAL):
                 status = FAIL_ROWS
                 break
@@ -873,6 +937,7 @@ def run_segment(J, t_stop, c, geometry, faces, boundary, closure, train, control
             contact_open = False
             wet = False
             dt = trbdf2.restart_step(dt, fixed_dt, dt_first)
+            predictor.clock[1] = 0.0
             if not _record(hist, counters, t, q, wet, inflow, J, V, J0, u, FLAG_CONTACT_END):
                 status = FAIL_ROWS
                 break
@@ -884,7 +949,7 @@ def run_segment(J, t_stop, c, geometry, faces, boundary, closure, train, control
         if contact_open and contact_end < t_next:
             t_next = contact_end
         args = Segment(J, geometry, c, closure, faces, boundary, closure.face_closure, surface, wet_since, ramp, work,
-                       records, implicit)
+                       records, implicit, newton, predictor)
         status, t, dt, q, wet, inflow, last_err = trbdf2.advance(
             _attempt, _trial, _failed, _rejected, _record_step, args, J, J1, Jtry, est, counters, t, t_next, dt, q,
             wet, inflow, last_err, mode, qtol, J0, tol_abs, dt_first, dt_max, fixed_dt, max_steps, growth_max)

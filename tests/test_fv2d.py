@@ -268,6 +268,24 @@ def test_constrained_column_reproduces_level1_step_for_step(contact):
     assert s2.history[-1, kernels.COL_UMAX] == pytest.approx(s1.history[-1, 1], rel=1e-10)
 
 
+def test_stage_predictor_and_estimated_stop_change_only_the_iteration(material):
+    """The first stage's secant predictor and the stop on the estimated error
+    (reduced.fv2d_kernels.newton_stage) change how a stage is iterated, not what
+    it converges to: the same steps, the field within 1e-8 of the plain iteration
+    (each run's stage solves leave ~NEWTON_TOL = 1e-10 per stage, 94 stages here;
+    measured 1.0e-9), and fewer Newton iterates (measured 354 against 511 here,
+    20-32 % fewer on the presets, docs/parts/fv2d.md section 6.2)."""
+    kw = dict(mode="puddle", arrivals=np.array([0.0, 4.0, 8.0]), droplet_volume=2e-10, t_end=20.0,
+              output_times=np.array([10.0]))
+    plain = fv2d.run_problem(small_problem(material, stage_predictor=False, estimated_stop=False, **kw))
+    fast = fv2d.run_problem(small_problem(material, **kw))
+    assert fast.counters[kernels.CNT_STEPS] == plain.counters[kernels.CNT_STEPS]
+    assert fast.counters[kernels.CNT_PREDICTED] > 0
+    assert plain.counters[kernels.CNT_PREDICTED] == 0
+    assert np.abs(fast.J - plain.J).max() < 1e-8
+    assert fast.counters[kernels.CNT_NEWTON] < 0.9 * plain.counters[kernels.CNT_NEWTON]
+
+
 def test_early_uptake_follows_similarity_solution(material):
     """Constrained column, fresh surface at mu = 0 (bath on the top of a roller
     sample): absorbed volume per area = S sqrt(D t) while the front is far from
