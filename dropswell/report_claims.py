@@ -116,13 +116,19 @@ class Claim:
             return "–".join(f"{v * self.scale:.{self.digits}g}" for v in value) + self.unit
         return f"{value * self.scale:.{self.digits}g}{self.unit}"
 
+    def _verdict(self, value) -> str:
+        if _missing(value):
+            return "no result"
+        if isinstance(value, str) and self.agreement.kind != "equal":
+            return "not applicable"  # the extractor says why in the product column
+        return "agrees" if self.agreement.holds(value) else "disagrees"
+
     def evaluate(self, runs: Runs, materials, contacts) -> dict:
         keys = ([(m, None) for m in materials] if self.per == "material"
                 else [(m, c) for m in materials for c in contacts])
         values = {key: self.extract(runs, *key) for key in keys}
         label = {key: key[0] if key[1] is None else f"{key[0]}/{key[1]}" for key in keys}
-        verdicts = {key: "no result" if _missing(v) else ("agrees" if self.agreement.holds(v) else "disagrees")
-                    for key, v in values.items()}
+        verdicts = {key: self._verdict(v) for key, v in values.items()}
         return {
             "statement": self.statement, "paper": self.paper,
             "agreement": self.agreement.text(self.unit, self.scale),
@@ -159,6 +165,10 @@ def first_absorption_level1(runs, material, contact=None):
 def implied_diffusivity(runs, material, contact=None, times=(15.0, 12.0)):
     """D = (v / (S t_a))^2 for the measured 12-15 s: the absorption time measures S^2 D."""
     case = load_case("seed-disc", [f"material.preset={MATERIALS[material]}"])
+    if not case.material.drained_surface:
+        # t_a = (v / (S sqrt D))^2 holds for a drained surface only: a flux-limited one
+        # slows the first droplet by a factor that depends on D itself
+        return "n/a (flux-limited surface)"
     sorptivity = classify(case)["timescales"]["sorptivity"]
     v = case.train.droplet_volume / case.train.footprint_area
     return tuple(v ** 2 / (sorptivity ** 2 * t) for t in times)

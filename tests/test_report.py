@@ -83,3 +83,14 @@ def test_claims_without_runs_say_no_result():
     assert by_statement["case v max stretch"]["verdict"] == "published/continuous: no result"
     assert by_statement["shapes: case vi"]["verdict"] == "published/continuous: disagrees"  # "failed" is not "cap"
     assert by_statement["free-swelling J_eq"]["verdict"] == "published: disagrees"  # chi = 0.4: J_eq far above 2.71
+
+
+def test_implied_diffusivity_is_not_applicable_with_a_flux_limited_surface():
+    """t_a = (v/(S sqrt D))^2 is the drained surface's law; the fitted material's surface is flux-limited."""
+    from dropswell.report_claims import CLAIMS, statements
+
+    claim = next(c for c in CLAIMS if c.statement.startswith("diffusion coefficient"))
+    row = statements(Runs(), ("published", "fitted"), ("continuous",), claims=(claim,))[0]
+    assert row["verdict"] == "published: agrees; fitted: not applicable"
+    lo, hi = (float(x) for x in row["product"].split(";")[0].split(": ")[1].split(" ")[0].split("–"))
+    assert 2.6e-9 <= lo < hi <= 7.0e-9  # the published set's S gives 4.0e-9 to 5.0e-9 for 12-15 s
