@@ -49,7 +49,9 @@ from hierarchy.shape import classify_shape
 
 from .compiled_law import C_D, C_G, C_CHI, C_L0, C_OMEGA, C_RT, model_constants, permeance_coefficient
 from . import fv2d_kernels as kernels
+from .fv1d import droplet_top_cell
 from .fv2d_grid import Grid, build_grid
+from .trbdf2 import failure_message
 
 MODEL = "fv2d"
 # grid at resolution 1 (nested refinement like level 1)
@@ -310,12 +312,7 @@ def _latest_values(run: _Run) -> dict:
 
 
 def _failure_message(solution: Solution) -> str:
-    reasons = {
-        kernels.FAIL_NEWTON: "Newton did not converge even with the smallest time step",
-        kernels.FAIL_STEPS: f"more than {solution.problem.max_steps} time steps",
-        kernels.FAIL_ROWS: "history buffer full",
-    }
-    return f"fv2d: {reasons.get(solution.status, 'unknown failure')} at t = {solution.state[kernels.ST_T]:.6g} s"
+    return failure_message("fv2d", solution.status, solution.problem.max_steps, float(solution.state[kernels.ST_T]))
 
 
 _COMPILE_TIME: float | None = None
@@ -444,7 +441,7 @@ def problem_from_case(case: Case) -> AxisymmetricProblem:
     top_cell = None
     if train.contact != "bath":
         droplet_height = train.droplet_volume / train.footprint_area
-        top_cell = droplet_height * J0 / (J_lat - J0) / TOP_CELLS_PER_DROPLET_LAYER
+        top_cell = droplet_top_cell(droplet_height, J0, J_lat, TOP_CELLS_PER_DROPLET_LAYER)
     return AxisymmetricProblem(
         constants=m.constants(), J0=J0, radius=s.radius, thickness=s.thickness,
         footprint=min(train.footprint_radius, s.radius), side=s.side, bottom=s.bottom, mode=train.contact,
