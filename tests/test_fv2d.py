@@ -8,6 +8,8 @@ these tests were written are in docs/parts/fv2d.md.
 from __future__ import annotations
 
 import math
+import os
+import sys
 
 import numpy as np
 import pytest
@@ -18,10 +20,13 @@ from hierarchy.case import load_case
 from hierarchy.classify import quantized_swelling
 from hierarchy.errors import InputError, SolverError
 from hierarchy.sorption import sorptivity
-from reduced import fv1d, fv2d, fv2d_kernels as kernels, fv2d_reference as reference
+from reduced import fv2d, fv2d_kernels as kernels, fv2d_reference as reference
 from reduced.compiled_law import C_D
 from reduced.fv2d_grid import build_grid
 from reduced.fv2d_law import radial_kirchhoff_potential, radial_mobility
+
+sys.path.insert(0, os.path.dirname(__file__))
+from fv2d_checks import level1_and_level2  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -245,15 +250,7 @@ def test_constrained_column_reproduces_level1_step_for_step(contact):
     case = load_case("seed-disc", overrides=[
         'sample.side="roller"', "sample.radius=5 mm", f'train.contact="{contact}"', "train.period=20 s",
         "train.count=5", "run.duration=200 s", 'run.output_times=["50 s", "150 s"]'])
-    p1 = fv1d.problem_from_case(case)
-    p1.first_step = 1e-4
-    mesh = fv1d.graded_mesh(p1.thickness, p1.resolution, p1.base_cells, p1.base_ratio, p1.top_cell)
-    p2 = fv2d.problem_from_case(case)
-    p2.base_inner = 3
-    p2.first_step = 1e-4
-    p2.axial_widths = mesh.widths
-    s1 = fv1d.solve_column(p1)
-    s2 = fv2d.run_problem(p2)
+    s1, s2 = level1_and_level2(case)
     # same integrator, same mesh, closure a = l0 exactly: the same steps ...
     assert s2.counters[kernels.CNT_STEPS] == s1.counters[0]
     # ... and the same field, to the Newton tolerance (1e-10 per iterate; measured 2e-13)

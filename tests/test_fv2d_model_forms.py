@@ -6,12 +6,17 @@ reproduce level 1 step for step with either option (docs/theory.md)."""
 from __future__ import annotations
 
 import math
+import os
+import sys
 
 import numpy as np
 import pytest
 
 from hierarchy.case import load_case
-from reduced import fv1d, fv2d, fv2d_kernels as kernels
+from reduced import fv2d, fv2d_kernels as kernels
+
+sys.path.insert(0, os.path.dirname(__file__))
+from fv2d_checks import level1_and_level2  # noqa: E402
 
 COLUMN = ['material.preset="pdms33-hexane-calibrated"', 'sample.side="roller"', "sample.radius=5 mm",
           "sample.thickness=1 mm", "train.footprint_radius=5 mm", 'train.contact="puddle"', "train.period=20 s",
@@ -20,18 +25,6 @@ OPTIONS = {
     "beta=3": ['material.mobility_law="exponential"', "material.mobility_exponent=3"],
     "k_s=2e-7": ["material.surface_permeance=2e-7 m/s"],
 }
-
-
-def level1_and_level2(case):
-    """Both levels on the same axial mesh and first step (as test_fv2d.py)."""
-    p1 = fv1d.problem_from_case(case)
-    p1.first_step = 1e-4
-    mesh = fv1d.graded_mesh(p1.thickness, p1.resolution, p1.base_cells, p1.base_ratio, p1.top_cell)
-    p2 = fv2d.problem_from_case(case)
-    p2.base_inner = 3
-    p2.first_step = 1e-4
-    p2.axial_widths = mesh.widths
-    return fv1d.solve_column(p1), fv2d.run_problem(p2)
 
 
 @pytest.mark.slow  # two 200 s puddle runs per option (level 1 and level 2)
