@@ -9,10 +9,10 @@ Method (docs/parts/calibrate.md):
   parallel (step :data:`STEP` in internal units);
 * the sigmas are taken as known: covariance ``(J^T J)^-1`` (not rescaled by
   chi^2/dof), 95 % interval ``x +- 1.96 sd`` mapped back (asymmetric in ln);
-* profile likelihood: for each parameter, ``chi^2`` minimised over the others on a
-  grid, interval where ``chi^2 - chi^2_min <= 3.84`` (the other parameters
-  re-fitted with the Jacobian of the optimum, and with fresh Jacobians where that
-  leaves a point beyond 3.84: a frozen Jacobian overestimates the profile);
+* profile likelihood: for each parameter, ``chi^2`` minimised over the others; the
+  interval's ends where ``chi^2 - chi^2_min = 3.84``, each found by a secant on
+  ``sqrt(delta chi^2)`` (a few points per side, each a warm-started Gauss-Newton
+  sub-fit with a Broyden-updated Jacobian; all sides advance in one batch);
 * status ``not identifiable`` when a profile stays below 3.84 up to both bounds
   or the Jacobian is rank deficient; ``at bound`` when a best value is on a bound;
   ``not converged`` when the optimiser gave up.
@@ -24,12 +24,15 @@ import math
 
 import numpy as np
 
-from .calibrate_forward import Forward, start_values
+from .calibrate_forward import MODEL_ERROR_FACTOR, REFINE_RESOLUTION, REFINE_TOLERANCE, Forward, start_values
 
 STEP = 0.02  # forward-difference step in internal units (2 % in ln; the runs are deterministic)
 Z95 = 1.959963984540054
 DCHI2_95 = 3.841458820694124  # chi-square(1) quantile 0.95
-REFINE = 3  # bisections of a profile step that jumps far past 3.84
+PROFILE_TOL = 0.1  # |sqrt(delta chi^2) - 1.96| accepted at a crossing point (delta chi^2 3.46 .. 4.24)
+PROFILE_POINTS = 4  # profile rounds (points per side besides the optimum)
+SUBFIT_STEPS = 3  # Gauss-Newton steps of the other parameters at a profile point, at most
+SUBFIT_TOL = 0.02  # predicted chi^2 decrease below which a sub-fit counts as converged
 RANK_TOL = 1e-6  # singular value ratio below which a direction counts as undetermined
 
 
@@ -109,69 +112,156 @@ def _interval(p, x, sd):
     return [p.to_value(max(lo, x - Z95 * sd)), p.to_value(min(hi, x + Z95 * sd))]
 
 
-def profile(problem: Problem, x_best, chi2_best, index, sd, jacobian, points_per_side=4):
-    """chi^2 profile of parameter ``index``: (grid in internal units, delta chi^2), and the
-    95 % profile interval (None for a side that never reaches 3.84 before the bound)."""
-    p = problem.forward.parameters[index]
-    lo, hi = p.bounds
-    half = Z95 * sd if math.isfinite(sd) and sd > 0 else (hi - lo)
-    step = min(half / 2.0, (hi - lo) / 4.0)  # an undetermined parameter: quarters of its range
-    free = np.ones(x_best.size, bool)
-    free[index] = False
-    fixed_j = jacobian[:, free] if free.any() else None
-    grid, delta = [x_best[index]], [0.0]
-    ends = []
+class _Side:
+    """One side of one parameter's profile: its points (t, delta chi^2, x, r), a Jacobian
+    updated by Broyden's rule from every evaluated pair, and the 3.84 crossing once found."""
 
-    def refit(x, value):
-        """The others re-fitted at parameter ``index`` = ``value``: cheaply with the optimum's Jacobian,
-        and, where that leaves the point beyond 3.84, again with fresh Jacobians (a frozen Jacobian
-        overestimates the profile where the problem is curved, which would shorten the interval)."""
-        x = x.copy()
-        x[index] = value
-        x, r, _ = _least_squares(problem, x, free, fixed_j, max_nfev=6)
+    def __init__(self, index, sign, x_best, r_best, jac, slope):
+        self.index, self.sign = index, sign
+        self.points = [(float(x_best[index]), 0.0, x_best.copy(), r_best)]
+        self.jac = jac.copy()
+        self.slope = slope  # d x / d t along the profile path (first guess: the covariance's)
+        self.done = False
+        self.end = None  # the crossing (internal units); None while open
+        self.extrapolated = False
+
+    def update(self, x0, r0, x1, r1):
+        s = x1 - x0
+        ss = float(s @ s)
+        if ss > 0:
+            self.jac += np.outer(r1 - r0 - self.jac @ s, s) / ss
+
+    def _ordered(self, x_best):
+        return sorted(self.points, key=lambda p: self.sign * (p[0] - x_best[self.index]))
+
+    def crossing(self, x_best):
+        """The crossing by linear interpolation in sqrt(delta chi^2) (linear for a quadratic
+        profile) between the points that bracket 1.96, else extrapolated from the outer two."""
+        pts = [(t, math.sqrt(max(d, 0.0))) for t, d, _, _ in self._ordered(x_best)]
+        for (ta, za), (tb, zb) in zip(pts, pts[1:]):
+            if za < Z95 <= zb:
+                return ta + (Z95 - za) / (zb - za) * (tb - ta), False
+        (ta, za), (tb, zb) = pts[-2], pts[-1]
+        if zb > za:
+            return tb + (Z95 - zb) / (zb - za) * (tb - ta), True
+        return None, True
+
+    def propose(self, x_best, sd, lo, hi):
+        """The next value of the parameter (secant on sqrt(delta chi^2) towards 1.96), or None
+        when this side is finished (open to its bound)."""
+        i, x0 = self.index, x_best[self.index]
+        bound = lo[i] if self.sign < 0 else hi[i]
+        pts = self._ordered(x_best)
+        t_last, d_last = pts[-1][0], pts[-1][1]
+        if len(pts) == 1:
+            t = x0 + self.sign * (Z95 * sd if math.isfinite(sd) and sd > 0 else 0.5 * abs(bound - x0))
+        else:
+            t, extrapolated = self.crossing(x_best)
+            reach = abs(t_last - x0)
+            if t is None:  # no rise yet: halfway to the bound
+                t = t_last + 0.5 * (bound - t_last) if abs(bound - t_last) > 1e-12 else bound
+            elif extrapolated:  # outwards, by at least 20 % and at most 3x of the reach so far
+                t = x0 + self.sign * min(max(abs(t - x0), 1.2 * reach), 3.0 * reach)
+        t = min(max(t, lo[i]), hi[i])
+        if len(pts) > 1 and abs(t - t_last) <= 1e-9 * max(1.0, abs(t)) and d_last < DCHI2_95:
+            return None  # at the bound below 3.84: open
+        return t
+
+    def start(self, t, x_best, lo, hi):
+        """The others warm-started from the nearest point along the path's slope."""
+        near = min(self.points, key=lambda p: abs(p[0] - t))
+        x = np.clip(near[2] + (t - near[0]) * self.slope, lo, hi)
+        x[self.index] = t
+        return x, near
+
+    def add(self, t, x, r, chi2_best, x_best):
         d = float(r @ r) - chi2_best
-        if d >= DCHI2_95 and free.any():
-            x2, r2, _ = _least_squares(problem, x, free, None, max_nfev=8)
-            if float(r2 @ r2) - chi2_best < d:
-                x, d = x2, float(r2 @ r2) - chi2_best
-        return x, d
+        previous = self._ordered(x_best)[-1]
+        self.points.append((t, d, x, r))
+        if abs(t - previous[0]) > 0:
+            self.slope = (x - previous[2]) / (t - previous[0])
+            self.slope[self.index] = 1.0
+        z = math.sqrt(max(d, 0.0))
+        if abs(z - Z95) <= PROFILE_TOL:
+            self.end, _ = self.crossing(x_best)
+            self.done = True
 
-    for sign in (-1.0, 1.0):
-        x = x_best.copy()
-        end = None
-        previous = (x_best[index], 0.0)
-        for k in range(1, points_per_side + 2):
-            # the last point is the bound itself: a side that never reaches 3.84 is open to the bound
-            target = x_best[index] + sign * (k * step if k <= points_per_side else math.inf)
-            at_bound = target <= lo or target >= hi
-            target = min(max(target, lo), hi)
-            x, d = refit(x, target)
-            grid.append(target)
-            delta.append(d)
-            if d >= DCHI2_95:
-                # a large jump past 3.84 (a coarse step, or a failed run): bisect before interpolating
-                inside, outside = previous, (target, d)
-                for _ in range(REFINE):
-                    if outside[1] <= 3 * DCHI2_95:
-                        break
-                    mid = 0.5 * (inside[0] + outside[0])
-                    x, dm = refit(x, mid)
-                    grid.append(mid)
-                    delta.append(dm)
-                    if dm >= DCHI2_95:
-                        outside = (mid, dm)
-                    else:
-                        inside = (mid, dm)
-                w = (DCHI2_95 - inside[1]) / (outside[1] - inside[1]) if outside[1] > inside[1] else 1.0
-                end = inside[0] + w * (outside[0] - inside[0])
+
+def _gauss_newton(side: _Side, x, r, lo, hi):
+    """One Gauss-Newton step of the parameters other than ``side.index`` (None when its predicted
+    decrease of chi^2 is below SUBFIT_TOL)."""
+    free = np.ones(x.size, bool)
+    free[side.index] = False
+    if not free.any():
+        return None
+    j = side.jac[:, free]
+    step = np.linalg.lstsq(j, -r, rcond=1e-10)[0]
+    decrease = float(r @ r - (r + j @ step) @ (r + j @ step))
+    if not decrease > SUBFIT_TOL:
+        return None
+    y = x.copy()
+    y[free] = np.clip(x[free] + step, lo[free], hi[free])
+    return y
+
+
+def profile_likelihood(problem: Problem, x_best, r_best, jac, cov, sd):
+    """chi^2 profiles of every parameter. Each side looks for the 95 % crossing
+    (delta chi^2 = 3.84) by a secant on sqrt(delta chi^2), starting at the Jacobian's 1.96 sd
+    (exact for a linear model); at each point the other parameters start from the neighbouring
+    point moved along the profile path and take Gauss-Newton steps with a Broyden-updated
+    Jacobian until the predicted decrease is below SUBFIT_TOL. All sides advance together, so
+    each round is one batch of forward runs. Returns {index: (grid, delta chi^2, [lo, hi],
+    extrapolated)} with None for a side open to its bound."""
+    lo = np.array([p.bounds[0] for p in problem.forward.parameters])
+    hi = np.array([p.bounds[1] for p in problem.forward.parameters])
+    chi2_best = float(r_best @ r_best)
+    sides = []
+    for i in range(x_best.size):
+        slope = cov[:, i] / cov[i, i] if cov[i, i] > 0 and math.isfinite(sd[i]) else np.eye(x_best.size)[i]
+        for sign in (-1.0, 1.0):
+            sides.append(_Side(i, sign, x_best, r_best, jac, slope.copy()))
+    for _ in range(PROFILE_POINTS):
+        active, starts = [], []
+        for side in sides:
+            if side.done:
+                continue
+            t = side.propose(x_best, sd[side.index], lo, hi)
+            if t is None:
+                side.done = True
+                continue
+            x, near = side.start(t, x_best, lo, hi)
+            active.append((side, t, near))
+            starts.append(x)
+        if not active:
+            break
+        states = []
+        for (side, t, near), x, r in zip(active, starts, problem.batch(starts)):
+            side.update(near[2], near[3], x, r)
+            states.append([x, r])
+        for _ in range(SUBFIT_STEPS):
+            moves = [(k, _gauss_newton(side, *states[k], lo, hi)) for k, (side, _, _) in enumerate(active)]
+            moves = [(k, y) for k, y in moves if y is not None]
+            if not moves:
                 break
-            previous = (target, d)
-            if at_bound:
-                break
-        ends.append(end)
-    order = np.argsort(grid)
-    interval = [p.to_value(e) if e is not None else None for e in ends]
-    return np.asarray(grid)[order], np.asarray(delta)[order], interval
+            for (k, y), ry in zip(moves, problem.batch([y for _, y in moves])):
+                side, (x, r) = active[k][0], states[k]
+                side.update(x, r, y, ry)
+                if ry @ ry < r @ r:
+                    states[k] = [y, ry]
+        for (side, t, _), (x, r) in zip(active, states):
+            side.add(t, x, r, chi2_best, x_best)
+    out = {}
+    for i in range(x_best.size):
+        pair = [s for s in sides if s.index == i]
+        ends, extrapolated = [], False
+        for side in pair:
+            if not side.done:  # out of points: the best estimate of the crossing, flagged
+                side.end, side.extrapolated = side.crossing(x_best)
+            ends.append(side.end)
+            extrapolated |= side.extrapolated
+        points = sorted({(t, d) for s in pair for t, d, _, _ in s.points})
+        out[i] = (np.array([t for t, _ in points]), np.array([d for _, d in points]), ends, extrapolated)
+    return out
 
 
 def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
@@ -200,6 +290,7 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
         status = "not converged"
     parameters, profiles = {}, {}
     flat = []
+    curves = profile_likelihood(problem, x, fun, jac, cov, sd) if do_profile else {}
     for i, p in enumerate(params):
         entry = {"value": p.to_value(x[i]), "ci95": _interval(p, x[i], sd[i]), "sd_internal": float(sd[i]),
                  "scale": "log" if p.log else "linear", "bounds": [p.lower, p.upper]}
@@ -210,10 +301,15 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
                 status = "at bound"
             warnings.append(f"{p.name} is at its bound ({p.to_value(x[i]):.4g})")
         if do_profile:
-            grid, delta, interval = profile(problem, x, chi2, i, sd[i], jac)
+            grid, delta, interval, extrapolated = curves[i]
+            interval = [None if e is None else p.to_value(min(max(e, lo), hi)) for e in interval]
             entry["ci95_profile"] = [interval[0] if interval[0] is not None else p.lower,
                                      interval[1] if interval[1] is not None else p.upper]
             entry["ci95_profile_open"] = [interval[0] is None, interval[1] is None]
+            entry["ci95_profile_extrapolated"] = extrapolated
+            if extrapolated:
+                warnings.append(f"{p.name}: a profile crossing of 3.84 was extrapolated (not bracketed within "
+                                f"{PROFILE_POINTS} profile points)")
             profiles[p.name] = {"values": [p.to_value(g) for g in grid], "delta_chi_square": delta.tolist()}
             if interval[0] is None and interval[1] is None:
                 flat.append(p.name)
@@ -226,7 +322,8 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
     dof = n - k
     observations, offset = [], 0
     values = forward.values([x])[0]
-    for obs, model in zip(forward.observations, values):
+    model_sigma = forward.model_sigma or [None] * len(forward.observations)
+    for obs, model, extra in zip(forward.observations, values, model_sigma):
         m = obs.size
         r = fun[offset:offset + m]
         offset += m
@@ -238,6 +335,10 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
             row |= {"value": obs.value.tolist(), "sigma": obs.sigma.tolist(), "fitted": model.tolist(),
                     "residual": float(np.sqrt(np.mean(r ** 2))), "residual_note": "RMS over the curve's points",
                     "times_s": obs.times.tolist()}
+        if extra is not None:
+            total = np.sqrt(obs.sigma ** 2 + extra ** 2)
+            row |= ({"model_error": float(extra[0]), "sigma_total": float(total[0])} if m == 1
+                    else {"model_error": extra.tolist(), "sigma_total": total.tolist()})
         observations.append(row)
     if forward.failed_runs:
         warnings.append(f"{len(forward.failed_runs)} forward run(s) failed (charged a residual of 30): "
@@ -256,12 +357,29 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
     }
 
 
-def fit(forward: Forward, x0=None, do_profile=True) -> dict:
+def fit(forward: Forward, x0=None, do_profile=True, model_error=False) -> dict:
+    """Fit, intervals and status. ``model_error``: estimate each observation's forward-model error
+    at the first optimum (:func:`dropswell.calibrate_forward.model_error`), add it to the sigmas
+    in quadrature and fit again from there (docs/parts/calibrate.md, "Model error")."""
     problem = Problem(forward)
     if x0 is None:
         x0 = start_values(forward.parameters, forward.observations[0].case)
-    x, fun, opt_status = _least_squares(problem, x0, np.ones(len(forward.parameters), bool))
+    free = np.ones(len(forward.parameters), bool)
+    x, fun, opt_status = _least_squares(problem, x0, free)
+    estimate = None
+    if model_error:
+        from .calibrate_forward import model_error as estimate_model_error
+
+        estimate = [np.where(np.isfinite(e), e, 0.0) for e in estimate_model_error(forward, x)]
+        forward.model_sigma = estimate
+        problem = Problem(forward)  # the residuals change with the sigmas; the runs are kept
+        x, fun, opt_status = _least_squares(problem, x, free)
     result = analyse(problem, x, fun, opt_status, do_profile)
+    if estimate is not None:
+        result["model_error"] = {
+            "method": "MODEL_ERROR_FACTOR x |f(refined) - f| at the first optimum, added to sigma in quadrature",
+            "factor": MODEL_ERROR_FACTOR, "refined_resolution_factor": REFINE_RESOLUTION,
+            "refined_time_tolerance_factor": REFINE_TOLERANCE}
     result["forward_runs"] = {"computed": forward.computed, "reused": forward.reused,
                               "residual_evaluations": problem.evaluations}
     result["_problem"] = problem

@@ -32,6 +32,13 @@ UNITS = {"material.diffusivity": "m^2/s", "material.shear_modulus": "Pa", "mater
          "material.chi": "", "material.mobility_exponent": ""}
 _WARM: set[str] = set()  # models already run in this process
 FAILED_RESIDUAL = 30.0  # normalised residual charged for a failed run (bounded, so the optimiser steps back)
+# the model-error estimate (docs/parts/calibrate.md, "Model error"): the forward runs again at twice the
+# resolution and a 10x tighter time tolerance; the coarse run's error taken as MODEL_ERROR_FACTOR times the
+# difference (exact for a first-order scheme, an overestimate for a higher order)
+REFINE_RESOLUTION = 2.0
+REFINE_TOLERANCE = 0.1
+DEFAULT_TIME_TOLERANCE = 2e-4  # the fv models' default (reduced.fv1d / reduced.fv2d DEFAULT_TOLERANCE)
+MODEL_ERROR_FACTOR = 2.0
 
 
 @dataclass
@@ -120,6 +127,21 @@ class Forward:
         self.computed = 0
         self.reused = 0
         self.failed_runs: set[str] = set()
+        self.refine = False  # True: every run at the refined numerics (model-error estimate)
+        self.model_sigma: list[np.ndarray] | None = None  # model error per observation, added in quadrature
+
+    def refined(self) -> Forward:
+        """The same observations with the refined numerics (REFINE_RESOLUTION x the resolution,
+        REFINE_TOLERANCE x the time tolerance), sharing the store."""
+        other = Forward(self.observations, self.parameters, self.fixed, self.store, self.workers)
+        other.refine = True
+        return other
+
+    def sigmas(self) -> list[np.ndarray]:
+        """Each observation's sigma with the model error (if estimated) added in quadrature."""
+        if self.model_sigma is None:
+            return [o.sigma for o in self.observations]
+        return [np.sqrt(o.sigma ** 2 + m ** 2) for o, m in zip(self.observations, self.model_sigma)]
 
     def cases(self, x) -> list:
         """Each observation's case at parameters ``x``: its file case (parsed once) with the
@@ -129,6 +151,11 @@ class Forward:
 
         if self._base is None:
             self._base = [load_case(o.case_source, list(o.overrides) + self.fixed) for o in self.observations]
+            if self.refine:
+                self._base = [dataclasses.replace(c, numerics=dataclasses.replace(
+                    c.numerics, resolution=min(8.0, REFINE_RESOLUTION * c.numerics.resolution),
+                    time_tolerance=REFINE_TOLERANCE * (c.numerics.time_tolerance or DEFAULT_TIME_TOLERANCE)))
+                    for c in self._base]
         changes = {p.name.split(".", 1)[1]: float(p.to_value(v)) for p, v in zip(self.parameters, x)}
         if "mobility_exponent" in changes:
             changes["mobility_law"] = "exponential"
@@ -202,10 +229,22 @@ class Forward:
     def residuals(self, xs) -> list[np.ndarray]:
         """Normalised residuals (model - value) / sigma, failed runs charged FAILED_RESIDUAL."""
         result = []
+        sigmas = self.sigmas()
         for row in self.values(xs):
-            r = np.concatenate([(m - o.value) / o.sigma for m, o in zip(row, self.observations)])
+            r = np.concatenate([(m - o.value) / s for m, o, s in zip(row, self.observations, sigmas)])
             result.append(np.where(np.isfinite(r), r, FAILED_RESIDUAL))
         return result
+
+
+def model_error(forward: Forward, x) -> list[np.ndarray]:
+    """Each observation's estimated forward-model error at ``x``: MODEL_ERROR_FACTOR times the
+    change when every run is repeated with the refined numerics (zero for closed forms and priors)."""
+    from .calibrate_obs import RUN_MODELS
+
+    coarse = forward.values([x])[0]
+    fine = forward.refined().values([x])[0]
+    return [MODEL_ERROR_FACTOR * np.abs(f - c) if o.model in RUN_MODELS and o.quantity != "J_eq_free"
+            else np.zeros(o.size) for o, c, f in zip(forward.observations, coarse, fine)]
 
 
 def run_key(case, model: str) -> str:

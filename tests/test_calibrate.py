@@ -251,3 +251,59 @@ def test_report_section_and_fitted_preset_agree_with_the_generated_study():
     for name, entry in both["parameters"].items():
         # the preset quotes the study's best values to 3 significant digits
         assert material[name.split(".", 1)[1]] == pytest.approx(entry["value"], rel=2e-3), name
+
+
+class _Analytic:
+    """A stand-in for Forward with a closed-form, curved residual (no runs): r0 = (exp(a) - 2)/0.1,
+    r1 = (a + b^2 - 1.5)/0.2, r2 = (b - 1)/0.3, so a's and b's profiles are not quadratic."""
+
+    def __init__(self):
+        self.parameters = parse_vary("material.chi=-3:3,material.mobility_exponent=-3:3")
+        self.calls = 0
+
+    def residuals(self, xs):
+        self.calls += len(xs)
+        return [np.array([(math.exp(a) - 2) / 0.1, (a + b * b - 1.5) / 0.2, (b - 1) / 0.3]) for a, b in xs]
+
+
+def _brute_force_interval(forward, index, x_best, chi2_best):
+    """The exact profile's 3.84 crossings: the other parameter minimised by scipy on a fine grid."""
+    from scipy.optimize import brentq, minimize_scalar
+
+    other = 1 - index
+
+    def delta(t):
+        def chi2(u):
+            x = np.empty(2)
+            x[index], x[other] = t, u
+            r = forward.residuals([x])[0]
+            return float(r @ r)
+        return minimize_scalar(chi2, bounds=(-3, 3), method="bounded", options={"xatol": 1e-10}).fun - chi2_best
+
+    centre = x_best[index]
+    return [brentq(lambda t: delta(t) - calibrate.DCHI2_95, centre - 2.0, centre),
+            brentq(lambda t: delta(t) - calibrate.DCHI2_95, centre, centre + 2.0)]
+
+
+def test_profile_root_finder_matches_a_brute_force_profile_of_a_curved_model():
+    forward = _Analytic()
+    problem = calibrate.Problem(forward)
+    x, fun, _ = calibrate._least_squares(problem, np.array([0.0, 0.0]), np.ones(2, bool))
+    jac = problem.jacobian(x)
+    cov = np.linalg.inv(jac.T @ jac)
+    sd = np.sqrt(np.diag(cov))
+    curves = calibrate.profile_likelihood(problem, x, fun, jac, cov, sd)
+    calls = forward.calls
+    for index in range(2):
+        exact = _brute_force_interval(_Analytic(), index, x, float(fun @ fun))
+        found = curves[index][2]
+        assert not curves[index][3]  # bracketed, not extrapolated
+        # the secant stops within |sqrt(delta chi^2) - 1.96| <= 0.1 and interpolates between the
+        # bracketing points; on this curved profile that places each end within 1 % of the
+        # half-width of the exact crossing (the Jacobian's interval is off by more: asserted below)
+        half = exact[1] - exact[0]
+        assert found == pytest.approx(exact, abs=0.01 * half), (index, found, exact)
+    linear = [x[1] - calibrate.Z95 * sd[1], x[1] + calibrate.Z95 * sd[1]]
+    assert max(abs(j - e) for j, e in zip(linear, exact)) > 0.03 * half  # the curvature matters here
+    # the fit and both profiles in fewer than 150 residual vectors (one vector = one batch of runs)
+    assert calls < 150

@@ -22,6 +22,9 @@ def add_arguments(parser) -> None:
                         help="fit without this observation and predict it (repeatable)")
     parser.add_argument("--check-model", dest="check_model", choices=("fe", "fv2d", "fv1d"), default=None,
                         help="re-evaluate the optimum with this model and report the change of each fitted quantity")
+    parser.add_argument("--model-error", dest="model_error", action="store_true",
+                        help="estimate each run observation's forward-model error (runs again at 2x resolution, "
+                             "0.1x time tolerance at the optimum), add it to its sigma and fit again")
     parser.add_argument("--no-profile", dest="profile", action="store_false",
                         help="skip the profile-likelihood intervals (Jacobian intervals only)")
     parser.add_argument("--workers", type=int, default=None, help="parallel forward runs (default: the cores)")
@@ -58,7 +61,7 @@ def execute(args) -> dict:
     store = Store(out)
     forward = Forward(used, parameters, fixed, store, workers)
     forward.values([calibrate.start_values(parameters, used[0].case)])  # bad cases fail before the fit
-    result = calibrate.fit(forward, do_profile=args.profile)
+    result = calibrate.fit(forward, do_profile=args.profile, model_error=args.model_error)
     if held:
         result["hold_out"] = calibrate.predict_held_out(result, Forward(held, parameters, fixed, store, workers))
     if args.check_model:
@@ -100,6 +103,10 @@ def render(result: dict) -> str:
         else:
             lines.append(f"  {row['name'][:44]:44s}  {row['value']:<11.4g}  {row['sigma']:<11.4g}  "
                          f"{row['fitted']:<11.4g}  {row['residual']:+.3f}")
+    if "model_error" in result:
+        lines.append("  model error added to sigma (2 x |refined - forward|): " + "; ".join(
+            f"{row['name']} {row['model_error']:.3g}" for row in result["observations"]
+            if isinstance(row.get("model_error"), float)))
     for row in result.get("hold_out", []):
         lines.append(f"  held out {row['name']}: predicted {row['predicted']:.4g} "
                      f"[{row['ci95_linear'][0]:.4g}, {row['ci95_linear'][1]:.4g}] (re-run at the ends "
