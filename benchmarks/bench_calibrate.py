@@ -4,7 +4,8 @@ first with an empty run store, then again with the warm store (every run reused)
 
     python benchmarks/bench_calibrate.py [OUT_DIR]
 
-Prints the two wall times (process start to result) and the run counts; the figures of
+Prints the two wall times (process start to result), the CPU time of the process tree, the run
+counts and the load average (1 min, from os.getloadavg) before and after each run; the figures of
 docs/performance.md come from this script.
 """
 
@@ -25,6 +26,9 @@ def run(out: Path) -> tuple[float, dict]:
     """Wall time and result of one command; the CPU time of the process tree goes in result["cpu_s"]."""
     import resource
 
+    import os
+
+    load_before = os.getloadavg()[0]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "dropswell.cli", "calibrate", str(ROOT / "docs/data/phadnis2018.toml"),
@@ -36,6 +40,7 @@ def run(out: Path) -> tuple[float, dict]:
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     result = json.loads(proc.stdout)
     result["cpu_s"] = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    result["load"] = (load_before, os.getloadavg()[0])
     return elapsed, result
 
 
@@ -45,10 +50,12 @@ def main() -> None:
     cold, result = run(out)
     warm, again = run(out)
     print(f"cold store: {cold:.1f} s wall, {result['cpu_s']:.1f} s CPU ({result['forward_runs']['computed']} runs computed), status {result['status']}, "
-          f"chi-square {result['chi_square']:.3g}")
-    print(f"warm store: {warm:.1f} s wall, {again['cpu_s']:.1f} s CPU ({again['forward_runs']['computed']} computed, {again['forward_runs']['reused']} reused)")
+          f"chi-square {result['chi_square']:.3g}, load average {result['load'][0]:.1f} -> {result['load'][1]:.1f}")
+    print(f"warm store: {warm:.1f} s wall, {again['cpu_s']:.1f} s CPU ({again['forward_runs']['computed']} computed, {again['forward_runs']['reused']} reused), load average {again['load'][0]:.1f} -> {again['load'][1]:.1f}")
     for name, p in result["parameters"].items():
-        print(f"  {name} = {p['value']:.4g} ci95 {p['ci95']} profile {p.get('ci95_profile')}")
+        print(f"  {name} = {p['value']:.4g} ci95 {p['ci95']} profile {p.get('ci95_profile')} "
+              f"open {p.get('ci95_profile_open')}")
+    print("  warnings:", result["warnings"])
 
 
 if __name__ == "__main__":

@@ -50,7 +50,7 @@ PLAUSIBLE = {
 
 
 def calibrate_form(form: str, store_dir: Path, profile: bool = True, workers: int | None = None,
-                   numerics=()) -> dict:
+                   numerics=(), check: str | None = None) -> dict:
     from . import calibrate
     from .calibrate_forward import Forward, parse_fix, parse_vary
     from .calibrate_obs import load_observations
@@ -63,7 +63,16 @@ def calibrate_form(form: str, store_dir: Path, profile: bool = True, workers: in
     store = Store(store_dir)
     workers = workers or default_workers()
     started = time.perf_counter()
-    full = calibrate.fit(Forward(observations, params, fix, store, workers), do_profile=profile)
+    forward = Forward(observations, params, fix, store, workers)
+    full = calibrate.fit(forward, do_profile=profile)
+    fitted_s = time.perf_counter() - started
+    checked = None
+    if check:
+        # the check model at its own default resolution (not the forward runs' numerics)
+        started_check = time.perf_counter()
+        checker = Forward(observations, params, parse_fix(FORMS[form][1]), store, workers)
+        checked = calibrate.check_model(full, checker, check)
+        checked["wall_time_s"] = time.perf_counter() - started_check
     used = [o for o in observations if o.name != HELD_OUT]
     held = [o for o in observations if o.name == HELD_OUT]
     partial = calibrate.fit(Forward(used, params, fix, store, workers), do_profile=False)
@@ -71,7 +80,10 @@ def calibrate_form(form: str, store_dir: Path, profile: bool = True, workers: in
     result = calibrate.public(full)
     result |= {"form": form, "what": what, "vary": vary, "hold_out": prediction,
                "hold_out_fit": {k: v["value"] for k, v in partial["parameters"].items()},
-               "wall_time_s": time.perf_counter() - started}
+               "wall_time_s": time.perf_counter() - started - (checked or {}).get("wall_time_s", 0.0),
+               "fit_wall_time_s": fitted_s}
+    if checked:
+        result["check_model"] = checked
     result["verdict"] = verdict(result)
     return result
 
@@ -123,6 +135,15 @@ def render(results: list[dict], missing: list[str]) -> str:
                       f"predicted {h['predicted']:.4g}, 95 % {h['ci95_linear'][0]:.4g} .. {h['ci95_linear'][1]:.4g} "
                       f"(re-run at the ends: {h['ci95_rerun'][0]:.4g} .. {h['ci95_rerun'][1]:.4g}); measured "
                       f"{h['value']:.4g} +- {h['sigma']:.3g}: normalised error {h['normalised_error']:+.2f}."]
+        if r.get("check_model"):
+            c = r["check_model"]
+            lines += ["", f"Re-evaluated at this optimum with `{c['model']}` (at its default resolution, "
+                      f"{c['wall_time_s'] / 60:.1f} min; `--check-model {c['model']}`):", "",
+                      f"| observation | fitted ({', '.join(r.get('numerics') or ['default numerics'])}) | {c['model']} | "
+                      "change | change / sigma |", "| --- | --- | --- | --- | --- |"]
+            for row in c["observations"]:
+                lines.append(f"| {row['name']} | {_fmt(row['fitted'], 4)} | {_fmt(row['checked'], 4)} | "
+                             f"{_fmt(row['change'], 3)} | {row['change_in_sigmas']:+.3f} |")
         v = r["verdict"]
         lines += ["", f"Verdict: {'every observation within 2 sigma' if v['all_within_2_sigma'] else 'not every observation within 2 sigma'}"
                   f"; worst: {v['worst']} ({v['worst_residual']:+.2f} sigma)"
@@ -170,16 +191,26 @@ def main(argv=None) -> None:
     parser.add_argument("--no-profile", dest="profile", action="store_false")
     parser.add_argument("--resolution", type=float, default=None,
                         help="numerics.resolution of every forward run (default: the models' 1)")
+    parser.add_argument("--check-model", dest="check_model", default=None, choices=("fe", "fv2d"),
+                        help="re-evaluate each form's optimum with this model (at its default resolution)")
+    parser.add_argument("--keep", action="store_true",
+                        help="keep the forms not computed now from the existing JSON (in FORMS order)")
     args = parser.parse_args(argv)
+    import json
+
     forms = [f for f in args.forms.split(",") if f]
-    results = []
     json_path = ROOT / "docs" / "data" / "what-explains.json"
+    kept = {}
+    if args.keep and json_path.is_file():
+        kept = {r["form"]: r for r in json.loads(json_path.read_text(encoding="utf-8"))}
+    done = {}
     for form in forms:
         numerics = [f"numerics.resolution={args.resolution!r}"] if args.resolution else []
-        results.append(calibrate_form(form, Path(args.store), args.profile, numerics=numerics))
-        results[-1]["numerics"] = numerics
-        print(f"{form}: status {results[-1]['status']}, chi-square {results[-1]['chi_square']:.3g}, "
-              f"{results[-1]['wall_time_s']:.0f} s", flush=True)
+        done[form] = calibrate_form(form, Path(args.store), args.profile, numerics=numerics, check=args.check_model)
+        done[form]["numerics"] = numerics
+        results = [done.get(f) or kept[f] for f in FORMS if f in done or f in kept]
+        print(f"{form}: status {done[form]['status']}, chi-square {done[form]['chi_square']:.3g}, "
+              f"{done[form]['wall_time_s']:.0f} s", flush=True)
         missing = [f for f in FORMS if f not in [r["form"] for r in results]]
         write_json(json_path, results)
         write_text(args.out, render(results, missing))

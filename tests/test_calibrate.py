@@ -307,3 +307,24 @@ def test_profile_root_finder_matches_a_brute_force_profile_of_a_curved_model():
     assert max(abs(j - e) for j, e in zip(linear, exact)) > 0.03 * half  # the curvature matters here
     # the fit and both profiles in fewer than 150 residual vectors (one vector = one batch of runs)
     assert calls < 150
+
+
+def test_model_error_is_twice_the_refinement_change_added_to_sigma():
+    obs = _synthetic(3.0e-9, 0.62)
+    params = parse_vary("material.diffusivity=1e-10:1e-7,material.chi=0:1.2")
+    result = calibrate.fit(Forward(obs, params), x0=np.array([math.log(5e-9), 0.6]), do_profile=False,
+                           model_error=True)
+    assert result["model_error"]["factor"] == 2.0
+    rows = result["observations"]
+    assert rows[0]["model_error"] == 0.0  # J_eq: closed form, no discretisation
+    # an independent evaluation at the final optimum: level 1 at its default and at the refined numerics
+    x = result["_x"]
+    coarse = Forward(obs, params).values([x])[0]
+    fine = Forward(obs, params).refined().values([x])[0]
+    for row, c, f, o in zip(rows[1:], coarse[1:], fine[1:], obs[1:]):
+        expected = 2.0 * abs(float(f[0]) - float(c[0]))
+        # estimated at the first optimum, which the refit moves by a small fraction of the interval:
+        # the estimate there agrees with the one at the final optimum to 20 %
+        assert row["model_error"] == pytest.approx(expected, rel=0.2), row
+        assert 0 < row["model_error"] < 0.5 * float(o.sigma[0])  # the level-1 mesh error is below the sigmas
+        assert row["sigma_total"] == pytest.approx(math.hypot(float(o.sigma[0]), row["model_error"]), rel=1e-12)
