@@ -113,13 +113,13 @@ def plot_profiles(records: dict, path: Path) -> Path:
                 ax.plot(r, z, color=COLOURS[material], lw=1.3, label=material)
                 top = max(top, float(z.max()))
             if abs(t - t_measured) < 1.0:
-                x = 0.0 if kind == "centre" else 0.5 * R
+                x = 0.03 * R if kind == "centre" else 0.5 * R  # the disc's: where is not said
                 ax.errorbar([x], [value * H], yerr=[sigma * H], fmt="ks", ms=4, capsize=3,
                             label=f"measured {kind} stretch {value:g} ± {sigma:g}")
                 top = max(top, (value + sigma) * H)
                 ax.legend(fontsize=6, loc="lower left")
             ax.set_ylim(H - 0.05 * (top - H) - 1e-3, H + 1.1 * (top - H) + 1e-3)
-            ax.set_xlim(0, R * 1.1)
+            ax.set_xlim(-0.02 * R, R * 1.1)
             ax.set_title(f"{experiment}, t = {t / 60:g} min", fontsize=8)
             ax.set_xlabel("r (mm)", fontsize=7)
             if col == 0:
@@ -150,8 +150,12 @@ def plot_shapes(records: dict, path: Path) -> Path:
             t_end, r, z = _profile(record, case.run.duration)
             _silhouette(ax, r * 1e3, z * 1e3)
             ax.plot([-R, -R, R, R], [0, H, H, 0], color="r", lw=0.6, ls="--")
-            ax.set_aspect("equal")
-            ax.set_ylim(0, max(float(z.max()) * 1e3, H) * 1.15)
+            if H > 0.3 * R:
+                ax.set_aspect("equal")
+                ax.set_ylim(0, max(float(z.max()) * 1e3, H) * 1.15)
+            else:  # a thin disc: the vertical axis stretched, or the swelling would not show
+                ax.set_ylim(0, max(float(z.max()) * 1e3, H) * 1.3)
+                ax.set_ylabel("z (mm, stretched)", fontsize=6)
             shape = record["summary"].get("shape", "?")
             ax.set_title(f"{experiment}, {material}: {shape}\nt = {t_end / 60:.3g} min, "
                          f"u_max = {record['summary'].get('max_displacement_m', float('nan')) * 1e3:.2f} mm",
@@ -174,7 +178,7 @@ def plot_regime_marks(marks: dict, path: Path) -> Path:
     ax = fig.subplots()
     periods = [m["period_s"] for m in marks.values()]
     absorptions = [m["absorption_s"] for m in marks.values()]
-    x = np.geomspace(min(periods) / 10, max(periods) * 10, 50)
+    x = np.geomspace(min(periods) / 2.5, max(periods) * 4, 50)
     ax.plot(x, thresholds.flooding_ratio * x, color="k", lw=1.4, label=f"t_a = {thresholds.flooding_ratio:g} t_dt "
             "(level 0: flooding above)")
     ax.plot(x, thresholds.quantized_ratio * x, color="k", lw=1.4, ls="--",
@@ -184,19 +188,20 @@ def plot_regime_marks(marks: dict, path: Path) -> Path:
         face = REGIME_COLOURS.get(mark["simulated"], FAILED_COLOUR)
         ax.plot(mark["period_s"], mark["absorption_s"], marker=styles[experiment], ms=15, color=face,
                 mec=COLOURS[material], mew=2.2, ls="none", zorder=5)
-        ax.annotate(material, (mark["period_s"], mark["absorption_s"]), textcoords="offset points", xytext=(10, -3),
-                    fontsize=7, color=COLOURS[material])
+        if experiment == "seed-cylinder":
+            ax.annotate(f"{material}: t_a = {mark['absorption_s']:.3g} s", (mark["period_s"], mark["absorption_s"]),
+                        textcoords="offset points", xytext=(12, -3), fontsize=8, color=COLOURS[material])
     handles, _ = ax.get_legend_handles_labels()
     handles += [Line2D([], [], marker=styles[e], ms=11, color="white", mec="k", ls="none", label=e) for e in styles]
     handles += [Line2D([], [], marker="o", ms=9, color=REGIME_COLOURS[n], ls="none", label=f"fill: simulated {n}")
                 for n in REGIME_COLOURS]
     handles += [Line2D([], [], marker="o", ms=9, color="white", mec=COLOURS[m], mew=2.2, ls="none",
                        label=f"edge: {m} ({p})") for m, p in MATERIALS.items()]
-    ax.legend(handles=handles, fontsize=7, loc="upper left")
+    ax.legend(handles=handles, fontsize=7, loc="lower right")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlim(x[0], x[-1])
-    ax.set_ylim(min(absorptions) / 10, max(absorptions) * 30)
+    ax.set_ylim(min(absorptions) / 8, max(absorptions) * 4)
     ax.set_xlabel("train period t_dt (s)")
     ax.set_ylabel("absorption time of one droplet t_a (s, level 0)")
     ax.set_title("The paper's experiments on the temporal map's axes, per material\n(position: level 0; fill: "

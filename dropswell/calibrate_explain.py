@@ -149,10 +149,48 @@ def render(results: list[dict], missing: list[str]) -> str:
                   f"; worst: {v['worst']} ({v['worst_residual']:+.2f} sigma)"
                   + (f"; outside the plausible range: {', '.join(v['implausible'])}" if v["implausible"] else "")
                   + (f"; warnings: {'; '.join(r['warnings'])}" if r["warnings"] else "") + ".", ""]
+    lines += figures_section()
     if missing:
         lines += ["## Not computed", "", "Forms not in this page: " + ", ".join(missing)
                   + " (see the closing note of the calibration work in calibrate.md).", ""]
     return "\n".join(lines) + "\n"
+
+
+FIGURE_NUMBERS = ROOT / "docs" / "figures" / "fitted_figures.json"
+
+
+def figures_section() -> list[str]:
+    """The paper's figures with the three materials (benchmarks/calibrate_material_figures.py), if made."""
+    import json
+
+    try:
+        numbers = json.loads(FIGURE_NUMBERS.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    resolution = numbers.get("resolution")
+    lines = ["## The paper's figures with the fitted material", "",
+             "Made by `python benchmarks/calibrate_material_figures.py` (level 2, fv2d at "
+             + (f"numerics.resolution={resolution}" if resolution else "its default resolution")
+             + ", constant contact as the paper's FE model; each material at its own D): `pdms33-hexane` "
+             "(published), `pdms33-hexane-calibrated` (chi to J_eq = 2.71), `pdms33-hexane-fitted` (the form "
+             "`both` above).", "",
+             "![top profiles](../figures/fitted_profiles.png)", "",
+             "Top surfaces at the paper's times (seed-cylinder: Fig. 3b, seed-disc: Fig. 4b), with the measured "
+             "stretches (black: the cylinder's centre at 10 min, the disc's maximum at 7 min, plotted at half the "
+             "radius: the paper does not say where).", "",
+             "![side views](../figures/fitted_shapes.png)", "",
+             "Side views at the end of each run and the shape rule's class.", "",
+             "![temporal regime marks](../figures/fitted_regime_marks.png)", "",
+             "Where the two experiments sit on the temporal regime map's axes for each material (level 0's "
+             "t_a against the train period), filled with the regime level 1 simulates for the experiment's own "
+             "train with puddle contact.", "",
+             "| run | shape | max displacement at the end (mm) | centre displacement (mm) | simulated temporal "
+             "regime (puddle, level 1) |", "| --- | --- | --- | --- | --- |"]
+    for key, run in numbers["runs"].items():
+        mark = numbers["regime_marks"].get(key, {})
+        lines.append(f"| {key} | {run.get('shape')} | {_fmt((run.get('max_displacement_m') or math.nan) * 1e3)} | "
+                     f"{_fmt((run.get('center_displacement_m') or math.nan) * 1e3)} | {mark.get('simulated', '-')} |")
+    return lines + [""]
 
 
 def report_section(json_path: Path | str | None = None) -> list[str]:

@@ -10,13 +10,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
 
 @pytest.mark.slow
-# "three" (D, chi, G) covered D in 26/30 draws when measured (docs/parts/calibrate.md): below the
-# issue's 90 % floor, so it is not asserted here; "surface" is D with the surface permeance k_s
+# "three" (D, chi, G) covers D in 94 % of 150 draws but in 26 of its first 30 (docs/parts/calibrate.md,
+# "Recovery and coverage"), so 30 draws of it are not asserted; "surface" is D with the surface permeance
 @pytest.mark.parametrize("setup", ["two", "surface"])
 def test_intervals_cover_the_truth_in_90_percent_of_30_draws(setup):
     import calibrate_coverage
 
-    summary = calibrate_coverage.coverage(setup, draws=30, workers=2)
+    summary = calibrate_coverage.coverage(setup, draws=30, workers=2, model_error=True)
     for name, row in summary["truth"].items():
         # a 95 % interval covers in 95 % of draws; 90 % of 30 (27) is the floor, and
         # the binomial(30, 0.95) probability of fewer than 27 is 6 %
