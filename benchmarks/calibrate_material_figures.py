@@ -26,7 +26,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 FIGURES = ROOT / "docs" / "figures"
 MATERIALS = {"published": "pdms33-hexane", "calibrated": "pdms33-hexane-calibrated", "fitted": "pdms33-hexane-fitted"}
-COLOURS = {"published": "#4477aa", "calibrated": "#ee9944", "fitted": "#228833"}
+# not the regime map's fill colours (blue, orange, green), so a marker's edge and fill do not mix
+COLOURS = {"published": "#222222", "calibrated": "#aa3377", "fitted": "#cc3311"}
 EXPERIMENTS = ("seed-cylinder", "seed-disc")
 # the paper's measured stretches (docs/data/phadnis2018.toml): experiment -> (time s, kind, value, sigma)
 MEASURED = {"seed-cylinder": (600.0, "centre", 1.1, 0.05), "seed-disc": (420.0, "max", 1.5, 0.1)}
@@ -170,7 +171,7 @@ def plot_regime_marks(marks: dict, path: Path) -> Path:
     from matplotlib.lines import Line2D
 
     from dropswell.plot import new_figure
-    from dropswell.regime_map_plot import FAILED_COLOUR, REGIME_COLOURS
+    from dropswell.regime_map_plot import FAILED_COLOUR, REGIME_COLOURS, _plain_log_ticks
     from hierarchy.classify import Thresholds
 
     thresholds = Thresholds()
@@ -202,6 +203,7 @@ def plot_regime_marks(marks: dict, path: Path) -> Path:
     ax.set_yscale("log")
     ax.set_xlim(x[0], x[-1])
     ax.set_ylim(min(absorptions) / 8, max(absorptions) * 4)
+    _plain_log_ticks(ax)
     ax.set_xlabel("train period t_dt (s)")
     ax.set_ylabel("absorption time of one droplet t_a (s, level 0)")
     ax.set_title("The paper's experiments on the temporal map's axes, per material\n(position: level 0; fill: "
