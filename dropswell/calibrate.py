@@ -30,7 +30,7 @@ STEP = 0.02  # forward-difference step in internal units (2 % in ln; the runs ar
 Z95 = 1.959963984540054
 DCHI2_95 = 3.841458820694124  # chi-square(1) quantile 0.95
 PROFILE_TOL = 0.1  # |sqrt(delta chi^2) - 1.96| accepted at a crossing point (delta chi^2 3.46 .. 4.24)
-PROFILE_POINTS = 4  # profile rounds (points per side besides the optimum)
+PROFILE_POINTS = 6  # profile rounds (points per side besides the optimum)
 SUBFIT_STEPS = 3  # Gauss-Newton steps of the other parameters at a profile point, at most
 SUBFIT_TOL = 0.02  # predicted chi^2 decrease below which a sub-fit counts as converged
 RANK_TOL = 1e-6  # singular value ratio below which a direction counts as undetermined
@@ -134,33 +134,55 @@ class _Side:
     def _ordered(self, x_best):
         return sorted(self.points, key=lambda p: self.sign * (p[0] - x_best[self.index]))
 
+    def _z_points(self, x_best):
+        return [(t, math.sqrt(max(d, 0.0))) for t, d, _, _ in self._ordered(x_best)]
+
+    def bracket(self, x_best):
+        """The neighbouring points (inside, outside) whose z straddle 1.96, or None."""
+        pts = self._z_points(x_best)
+        for a, b in zip(pts, pts[1:]):
+            if a[1] < Z95 <= b[1]:
+                return a, b
+        return None
+
     def crossing(self, x_best):
         """The crossing by linear interpolation in sqrt(delta chi^2) (linear for a quadratic
         profile) between the points that bracket 1.96, else extrapolated from the outer two."""
-        pts = [(t, math.sqrt(max(d, 0.0))) for t, d, _, _ in self._ordered(x_best)]
-        for (ta, za), (tb, zb) in zip(pts, pts[1:]):
-            if za < Z95 <= zb:
-                return ta + (Z95 - za) / (zb - za) * (tb - ta), False
-        (ta, za), (tb, zb) = pts[-2], pts[-1]
+        pair = self.bracket(x_best)
+        if pair:
+            (ta, za), (tb, zb) = pair
+            return ta + (Z95 - za) / (zb - za) * (tb - ta), False
+        (ta, za), (tb, zb) = self._z_points(x_best)[-2:]
         if zb > za:
             return tb + (Z95 - zb) / (zb - za) * (tb - ta), True
         return None, True
 
     def propose(self, x_best, sd, lo, hi):
-        """The next value of the parameter (secant on sqrt(delta chi^2) towards 1.96), or None
-        when this side is finished (open to its bound)."""
+        """The next value of the parameter (a safeguarded secant on sqrt(delta chi^2) towards
+        1.96), or None when this side is finished (open to its bound)."""
         i, x0 = self.index, x_best[self.index]
         bound = lo[i] if self.sign < 0 else hi[i]
         pts = self._ordered(x_best)
         t_last, d_last = pts[-1][0], pts[-1][1]
+        pair = self.bracket(x_best)
         if len(pts) == 1:
             t = x0 + self.sign * (Z95 * sd if math.isfinite(sd) and sd > 0 else 0.5 * abs(bound - x0))
+        elif pair:
+            # the secant through the two points nearest to 1.96 in z (regula falsi alone stalls when
+            # one end of a wide bracket stays put); bisection when it leaves the bracket
+            (ta, za), (tb, zb) = sorted(self._z_points(x_best), key=lambda p: abs(p[1] - Z95))[:2]
+            (t_in, _), (t_out, _) = pair
+            t = 0.5 * (t_in + t_out)
+            if zb != za:
+                secant = ta + (Z95 - za) / (zb - za) * (tb - ta)
+                if min(t_in, t_out) < secant < max(t_in, t_out):
+                    t = secant
         else:
-            t, extrapolated = self.crossing(x_best)
+            t, _ = self.crossing(x_best)
             reach = abs(t_last - x0)
             if t is None:  # no rise yet: halfway to the bound
                 t = t_last + 0.5 * (bound - t_last) if abs(bound - t_last) > 1e-12 else bound
-            elif extrapolated:  # outwards, by at least 20 % and at most 3x of the reach so far
+            else:  # outwards, by at least 20 % and at most 3x of the reach so far
                 t = x0 + self.sign * min(max(abs(t - x0), 1.2 * reach), 3.0 * reach)
         t = min(max(t, lo[i]), hi[i])
         if len(pts) > 1 and abs(t - t_last) <= 1e-9 * max(1.0, abs(t)) and d_last < DCHI2_95:
@@ -255,8 +277,9 @@ def profile_likelihood(problem: Problem, x_best, r_best, jac, cov, sd):
         pair = [s for s in sides if s.index == i]
         ends, extrapolated = [], False
         for side in pair:
-            if not side.done:  # out of points: the best estimate of the crossing, flagged
-                side.end, side.extrapolated = side.crossing(x_best)
+            if not side.done:  # out of points: the best estimate of the crossing, flagged as approximate
+                side.end, _ = side.crossing(x_best)
+                side.extrapolated = side.end is not None
             ends.append(side.end)
             extrapolated |= side.extrapolated
         points = sorted({(t, d) for s in pair for t, d, _, _ in s.points})
@@ -306,10 +329,11 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
             entry["ci95_profile"] = [interval[0] if interval[0] is not None else p.lower,
                                      interval[1] if interval[1] is not None else p.upper]
             entry["ci95_profile_open"] = [interval[0] is None, interval[1] is None]
-            entry["ci95_profile_extrapolated"] = extrapolated
+            entry["ci95_profile_approximate"] = extrapolated
             if extrapolated:
-                warnings.append(f"{p.name}: a profile crossing of 3.84 was extrapolated (not bracketed within "
-                                f"{PROFILE_POINTS} profile points)")
+                warnings.append(f"{p.name}: a profile crossing of 3.84 was not located to the tolerance within "
+                                f"{PROFILE_POINTS} profile points (interpolated across a wide bracket or "
+                                f"extrapolated): approximate")
             profiles[p.name] = {"values": [p.to_value(g) for g in grid], "delta_chi_square": delta.tolist()}
             if interval[0] is None and interval[1] is None:
                 flat.append(p.name)
