@@ -328,3 +328,18 @@ def test_model_error_is_twice_the_refinement_change_added_to_sigma():
         assert row["model_error"] == pytest.approx(expected, rel=0.2), row
         assert 0 < row["model_error"] < 0.5 * float(o.sigma[0])  # the level-1 mesh error is below the sigmas
         assert row["sigma_total"] == pytest.approx(math.hypot(float(o.sigma[0]), row["model_error"]), rel=1e-12)
+
+
+def test_fitted_material_figures_agree_with_the_study():
+    """docs/figures/fitted_*.png come from runs of the fitted preset; their stretches are the study's."""
+    numbers = json.loads((ROOT / "docs" / "figures" / "fitted_figures.json").read_text())
+    study = {r["form"]: r for r in json.loads((ROOT / "docs" / "data" / "what-explains.json").read_text())}
+    fitted = {row["name"]: row["fitted"] for row in study["both"]["observations"]}
+    for name in ("fitted_profiles.png", "fitted_shapes.png", "fitted_regime_marks.png"):
+        assert (ROOT / "docs" / "figures" / name).is_file()
+    disc = 1.0 + numbers["runs"]["seed-disc/fitted"]["max_displacement_m"] / 1.0e-3  # 1 mm disc, 7 min
+    cylinder = 1.0 + numbers["runs"]["seed-cylinder/fitted"]["center_displacement_m"] / 12.5e-3  # 10 min
+    # the figures run the preset (values to 3 digits) at the default fv2d resolution, the study fitted
+    # at resolution 0.5: 0.5 -> 1 moved these stretches by ~0.001 (docs/parts/calibrate.md)
+    assert disc == pytest.approx(fitted["seed-disc max stretch at 7 min"], abs=0.005)
+    assert cylinder == pytest.approx(fitted["seed-cylinder centre stretch at 10 min"], abs=0.005)
