@@ -251,3 +251,95 @@ def test_report_section_and_fitted_preset_agree_with_the_generated_study():
     for name, entry in both["parameters"].items():
         # the preset quotes the study's best values to 3 significant digits
         assert material[name.split(".", 1)[1]] == pytest.approx(entry["value"], rel=2e-3), name
+
+
+class _Analytic:
+    """A stand-in for Forward with a closed-form, curved residual (no runs): r0 = (exp(a) - 2)/0.1,
+    r1 = (a + b^2 - 1.5)/0.2, r2 = (b - 1)/0.3, so a's and b's profiles are not quadratic."""
+
+    def __init__(self):
+        self.parameters = parse_vary("material.chi=-3:3,material.mobility_exponent=-3:3")
+        self.calls = 0
+
+    def residuals(self, xs):
+        self.calls += len(xs)
+        return [np.array([(math.exp(a) - 2) / 0.1, (a + b * b - 1.5) / 0.2, (b - 1) / 0.3]) for a, b in xs]
+
+
+def _brute_force_interval(forward, index, x_best, chi2_best):
+    """The exact profile's 3.84 crossings: the other parameter minimised by scipy on a fine grid."""
+    from scipy.optimize import brentq, minimize_scalar
+
+    other = 1 - index
+
+    def delta(t):
+        def chi2(u):
+            x = np.empty(2)
+            x[index], x[other] = t, u
+            r = forward.residuals([x])[0]
+            return float(r @ r)
+        return minimize_scalar(chi2, bounds=(-3, 3), method="bounded", options={"xatol": 1e-10}).fun - chi2_best
+
+    centre = x_best[index]
+    return [brentq(lambda t: delta(t) - calibrate.DCHI2_95, centre - 2.0, centre),
+            brentq(lambda t: delta(t) - calibrate.DCHI2_95, centre, centre + 2.0)]
+
+
+def test_profile_root_finder_matches_a_brute_force_profile_of_a_curved_model():
+    forward = _Analytic()
+    problem = calibrate.Problem(forward)
+    x, fun, _ = calibrate._least_squares(problem, np.array([0.0, 0.0]), np.ones(2, bool))
+    jac = problem.jacobian(x)
+    cov = np.linalg.inv(jac.T @ jac)
+    sd = np.sqrt(np.diag(cov))
+    curves = calibrate.profile_likelihood(problem, x, fun, jac, cov, sd)
+    calls = forward.calls
+    for index in range(2):
+        exact = _brute_force_interval(_Analytic(), index, x, float(fun @ fun))
+        found = curves[index][2]
+        assert not curves[index][3]  # bracketed, not extrapolated
+        # the secant stops within |sqrt(delta chi^2) - 1.96| <= 0.1 and interpolates between the
+        # bracketing points; on this curved profile that places each end within 1 % of the
+        # half-width of the exact crossing (the Jacobian's interval is off by more: asserted below)
+        half = exact[1] - exact[0]
+        assert found == pytest.approx(exact, abs=0.01 * half), (index, found, exact)
+    linear = [x[1] - calibrate.Z95 * sd[1], x[1] + calibrate.Z95 * sd[1]]
+    assert max(abs(j - e) for j, e in zip(linear, exact)) > 0.03 * half  # the curvature matters here
+    # the fit and both profiles in fewer than 150 residual vectors (one vector = one batch of runs)
+    assert calls < 150
+
+
+def test_model_error_is_twice_the_refinement_change_added_to_sigma():
+    obs = _synthetic(3.0e-9, 0.62)
+    params = parse_vary("material.diffusivity=1e-10:1e-7,material.chi=0:1.2")
+    result = calibrate.fit(Forward(obs, params), x0=np.array([math.log(5e-9), 0.6]), do_profile=False,
+                           model_error=True)
+    assert result["model_error"]["factor"] == 2.0
+    rows = result["observations"]
+    assert rows[0]["model_error"] == 0.0  # J_eq: closed form, no discretisation
+    # an independent evaluation at the final optimum: level 1 at its default and at the refined numerics
+    x = result["_x"]
+    coarse = Forward(obs, params).values([x])[0]
+    fine = Forward(obs, params).refined().values([x])[0]
+    for row, c, f, o in zip(rows[1:], coarse[1:], fine[1:], obs[1:]):
+        expected = 2.0 * abs(float(f[0]) - float(c[0]))
+        # estimated at the first optimum, which the refit moves by a small fraction of the interval:
+        # the estimate there agrees with the one at the final optimum to 20 %
+        assert row["model_error"] == pytest.approx(expected, rel=0.2), row
+        assert 0 < row["model_error"] < 0.5 * float(o.sigma[0])  # the level-1 mesh error is below the sigmas
+        assert row["sigma_total"] == pytest.approx(math.hypot(float(o.sigma[0]), row["model_error"]), rel=1e-12)
+
+
+def test_fitted_material_figures_agree_with_the_study():
+    """docs/figures/fitted_*.png come from runs of the fitted preset; their stretches are the study's."""
+    numbers = json.loads((ROOT / "docs" / "figures" / "fitted_figures.json").read_text())
+    study = {r["form"]: r for r in json.loads((ROOT / "docs" / "data" / "what-explains.json").read_text())}
+    fitted = {row["name"]: row["fitted"] for row in study["both"]["observations"]}
+    for name in ("fitted_profiles.png", "fitted_shapes.png", "fitted_regime_marks.png"):
+        assert (ROOT / "docs" / "figures" / name).is_file()
+    disc = 1.0 + numbers["runs"]["seed-disc/fitted"]["max_displacement_m"] / 1.0e-3  # 1 mm disc, 7 min
+    cylinder = 1.0 + numbers["runs"]["seed-cylinder/fitted"]["center_displacement_m"] / 12.5e-3  # 10 min
+    # the figures run the preset (values to 3 digits) at the default fv2d resolution, the study fitted
+    # at resolution 0.5: 0.5 -> 1 moved these stretches by ~0.001 (docs/parts/calibrate.md)
+    assert disc == pytest.approx(fitted["seed-disc max stretch at 7 min"], abs=0.005)
+    assert cylinder == pytest.approx(fitted["seed-cylinder centre stretch at 10 min"], abs=0.005)
