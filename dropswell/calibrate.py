@@ -410,10 +410,17 @@ def fit(forward: Forward, x0=None, do_profile=True, model_error=False) -> dict:
     return result
 
 
+# the re-runs at the linear interval's ends must land within this fraction of its half-width
+# of those ends for the linear interval to be reported (else the re-run hull is)
+LINEAR_PREDICTION_TOLERANCE = 0.5
+
+
 def predict_held_out(fitted: dict, held: Forward) -> list[dict]:
     """Predictions of the held-out observations at the fitted optimum, with a linearised
     95 % interval, checked by re-running at the two ends of the interval (the parameter
-    vectors x* +- 1.96 C g / sqrt(g C g), where the linear prediction is at its ends)."""
+    vectors x* +- 1.96 C g / sqrt(g C g), where the linear prediction is at its ends). ``ci95`` is
+    the linear interval where the re-runs confirm it, else the hull of the prediction and the
+    re-runs; the normalised error uses the interval reported."""
     x, cov = fitted["_x"], fitted["_cov"]
     h, _, _ = _steps(held, x)
     shifted = []
@@ -437,10 +444,27 @@ def predict_held_out(fitted: dict, held: Forward) -> list[dict]:
                 np.clip(x + Z95 * direction, bounds[:, 0], bounds[:, 1])]
         rerun = [float(v[j][0]) for v in held.values(ends)]
         value, sigma, pred = float(obs.value[0]), float(obs.sigma[0]), float(base[j][0])
-        out.append({"name": obs.name, "value": value, "sigma": sigma, "predicted": pred,
-                    "ci95_linear": lo_hi, "ci95_rerun": sorted(rerun),
-                    "normalised_error": (pred - value) / math.sqrt(sigma ** 2 + var)})
+        row = {"name": obs.name, "value": value, "sigma": sigma, "predicted": pred,
+               "ci95_linear": lo_hi, "ci95_rerun": sorted(rerun)}
+        out.append(row | prediction_interval(row))
     return out
+
+
+def prediction_interval(row: dict) -> dict:
+    """``ci95``, ``linearisation`` and ``normalised_error`` of a held-out prediction from its
+    ``predicted``, ``ci95_linear``, ``ci95_rerun``, ``value`` and ``sigma``.
+
+    The linearisation holds when the re-runs land near the linear interval's ends; where a
+    weakly determined direction makes it fail (the linear interval then spans non-physical
+    values), the interval is the hull of the prediction and the re-runs."""
+    pred, (lo, hi), rerun = row["predicted"], row["ci95_linear"], sorted(row["ci95_rerun"])
+    sd = (hi - lo) / (2 * Z95)
+    holds = sd > 0 and all(abs(r - e) <= LINEAR_PREDICTION_TOLERANCE * Z95 * sd for r, e in zip(rerun, (lo, hi)))
+    interval = [lo, hi] if holds else [min(pred, *rerun), max(pred, *rerun)]
+    sd_used = sd if holds else (interval[1] - interval[0]) / (2 * Z95)
+    return {"ci95": interval,
+            "linearisation": "holds" if holds else "fails (interval: hull of the prediction and the re-runs)",
+            "normalised_error": (pred - row["value"]) / math.sqrt(row["sigma"] ** 2 + sd_used ** 2)}
 
 
 def check_model(fitted: dict, forward: Forward, model: str) -> dict:

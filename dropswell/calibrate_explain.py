@@ -132,8 +132,9 @@ def render(results: list[dict], missing: list[str]) -> str:
         for h in r["hold_out"]:
             lines += ["", f"Held out **{h['name']}**: fitted to the other observations "
                       f"({', '.join(f'{k.split(chr(46))[-1]} = {_fmt(v)}' for k, v in r['hold_out_fit'].items())}), "
-                      f"predicted {h['predicted']:.4g}, 95 % {h['ci95_linear'][0]:.4g} .. {h['ci95_linear'][1]:.4g} "
-                      f"(re-run at the ends: {h['ci95_rerun'][0]:.4g} .. {h['ci95_rerun'][1]:.4g}); measured "
+                      f"predicted {h['predicted']:.4g}, 95 % {h['ci95'][0]:.4g} .. {h['ci95'][1]:.4g} "
+                      f"(linearised {h['ci95_linear'][0]:.4g} .. {h['ci95_linear'][1]:.4g}, re-run at its ends "
+                      f"{h['ci95_rerun'][0]:.4g} .. {h['ci95_rerun'][1]:.4g}: the linearisation {h['linearisation']}); measured "
                       f"{h['value']:.4g} +- {h['sigma']:.3g}: normalised error {h['normalised_error']:+.2f}."]
         if r.get("check_model"):
             c = r["check_model"]
@@ -233,8 +234,21 @@ def main(argv=None) -> None:
                         help="re-evaluate each form's optimum with this model (at its default resolution)")
     parser.add_argument("--keep", action="store_true",
                         help="keep the forms not computed now from the existing JSON (in FORMS order)")
+    parser.add_argument("--render-only", action="store_true",
+                        help="re-render the page from the existing JSON, computing nothing (the held-out "
+                             "intervals are re-derived from the stored predictions and re-runs)")
     args = parser.parse_args(argv)
     import json
+
+    if args.render_only:
+        from . import calibrate
+
+        results = json.loads((ROOT / "docs" / "data" / "what-explains.json").read_text(encoding="utf-8"))
+        for result in results:
+            result["hold_out"] = [h | calibrate.prediction_interval(h) for h in result["hold_out"]]
+        write_json(ROOT / "docs" / "data" / "what-explains.json", results)
+        write_text(args.out, render(results, [f for f in FORMS if f not in [r["form"] for r in results]]))
+        return
 
     forms = [f for f in args.forms.split(",") if f]
     json_path = ROOT / "docs" / "data" / "what-explains.json"

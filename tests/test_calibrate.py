@@ -176,6 +176,8 @@ def test_held_out_stretch_is_predicted_within_its_interval_and_check_model_plumb
     assert lo < row["value"] < hi
     # the re-runs at the interval ends bracket the prediction (the prediction is monotone along them)
     assert row["ci95_rerun"][0] < row["predicted"] < row["ci95_rerun"][1]
+    # D and chi are well determined here: the re-runs confirm the linear interval, which is reported
+    assert row["linearisation"] == "holds" and row["ci95"] == row["ci95_linear"]
     assert abs(row["normalised_error"]) < 2.0
     # check-model with the forward model itself changes nothing (same runs, same quantity)
     check = calibrate.check_model(fitted, Forward(obs[:2], params), "fv1d")

@@ -109,8 +109,9 @@ def render(result: dict) -> str:
             if isinstance(row.get("model_error"), float)))
     for row in result.get("hold_out", []):
         lines.append(f"  held out {row['name']}: predicted {row['predicted']:.4g} "
-                     f"[{row['ci95_linear'][0]:.4g}, {row['ci95_linear'][1]:.4g}] (re-run at the ends "
-                     f"[{row['ci95_rerun'][0]:.4g}, {row['ci95_rerun'][1]:.4g}]), measured {row['value']:.4g} "
+                     f"[{row['ci95'][0]:.4g}, {row['ci95'][1]:.4g}] (linearised [{row['ci95_linear'][0]:.4g}, "
+                     f"{row['ci95_linear'][1]:.4g}], re-run at its ends [{row['ci95_rerun'][0]:.4g}, "
+                     f"{row['ci95_rerun'][1]:.4g}]: the linearisation {row['linearisation']}), measured {row['value']:.4g} "
                      f"+- {row['sigma']:.4g}: normalised error {row['normalised_error']:+.2f}")
     for row in result.get("check_model", {}).get("observations", []):
         lines.append(f"  {result['check_model']['model']} at the optimum: {row['name']}: {row['fitted']:.4g} -> "
