@@ -242,7 +242,7 @@ class _Run:
         p, g = self.problem, self.grid
         faces, boundary = g.faces(), g.boundary_faces()
         nf, nb = faces.inner_cell.size, boundary.cell.size
-        model = kernels.ClosureModel(g.kmap, g.rf, g.W, p.closure_code(), float(p.J0), float(p.constants[C_L0]))
+        model = g.closure_model(p.closure_code(), float(p.J0), float(p.constants[C_L0]))
         face_values = kernels.FaceClosure(np.empty(nf), np.empty(nf), np.empty(nb), np.empty(nb))
         closure = kernels.ClosureContext(model, self.closure, faces, boundary, face_values, self.Jwet)
         train = kernels.Train(int(MODES[p.mode]), self.arrivals, float(p.droplet_volume), float(p.contact_end),
@@ -354,7 +354,7 @@ def kinematics(problem: AxisymmetricProblem, grid: Grid, J: np.ndarray) -> Kinem
     J = np.ascontiguousarray(J, dtype=np.float64)
     l0 = float(problem.constants[C_L0])
     closure = kernels.closure_state(grid.cells, nz)
-    model = kernels.ClosureModel(grid.kmap, grid.rf, grid.W, problem.closure_code(), float(problem.J0), l0)
+    model = grid.closure_model(problem.closure_code(), float(problem.J0), l0)
     kernels.update_closure(J, model, closure)
     wall = closure.wall_hoop
     a_r = closure.a_r[grid.kmap]

@@ -25,7 +25,7 @@ import numpy as np
 from hierarchy.errors import InputError
 
 from .fv2d_elastic import influence_matrix
-from .fv2d_kernels import BoundaryFaces, Faces, Geometry
+from .fv2d_kernels import BoundaryFaces, ClosureModel, Faces, Geometry, closure_model
 
 
 def graded_widths(length: float, cells: int, ratio: float) -> np.ndarray:
@@ -101,12 +101,21 @@ class Grid:
         # checkpoints leave out W (10 MB on case-vi): it is rebuilt from the grid on load
         state = dict(self.__dict__)
         state["W"] = None
+        state.pop("_closure_models", None)
         return state
 
     def __setstate__(self, state):
         self.__dict__.update(state)
         if self.W is None:
             self.W = influence_matrix(self.rf, self.Zf, self.kmap, self.side, self.bottom)
+
+    def closure_model(self, side_code: int, J0: float, l0: float, single: bool = True) -> ClosureModel:
+        """The kernels' :data:`reduced.fv2d_kernels.ClosureModel` (float32 ``W`` and its float64 layer
+        sums unless ``single`` is false), built once per grid and precision."""
+        models = self.__dict__.setdefault("_closure_models", {})
+        if single not in models:
+            models[single] = closure_model(self.kmap, self.rf, self.W, 0, 0.0, 1.0, single)
+        return models[single]._replace(side_code=int(side_code), J0=float(J0), l0=float(l0))
 
     def faces(self) -> Faces:
         """The interior faces as the kernels' :data:`reduced.fv2d_kernels.Faces`."""

@@ -122,9 +122,11 @@ Faces.__doc__ = """Interior faces: the cells on the axis / top side (``inner_cel
 (``outer_cell``; the flux is counted from inner to outer), ``l0^2 area / distance``, RADIAL | AXIAL."""
 BoundaryFaces = namedtuple("BoundaryFaces", "cell transmissibility direction")
 BoundaryFaces.__doc__ = """Boundary faces that can be wet: their cell, ``l0^2 area / half-cell``, RADIAL | AXIAL."""
-ClosureModel = namedtuple("ClosureModel", "kmap rf W side_code J0 l0")
+ClosureModel = namedtuple("ClosureModel", "kmap rf W layer_sums side_code J0 l0")
 ClosureModel.__doc__ = """What the closure is computed from: the grid map and radial faces, the influence matrix
-``W`` (reduced.fv2d_elastic), SIDE_FREE | SIDE_ROLLER | CONSTRAINED, the reference swelling and stretch."""
+``W`` (reduced.fv2d_elastic; float32 in a run, see :func:`closure_model`), the sums of its rows over each layer
+``layer_sums[j] = sum_i W[kmap[i, j]]`` in float64, SIDE_FREE | SIDE_ROLLER | CONSTRAINED, the reference swelling
+and stretch."""
 ClosureState = namedtuple("ClosureState", "eps u_out a_r a_theta area wall_hoop delta u_lin ratio")
 ClosureState.__doc__ = """The closure of a swelling field (arrays updated in place by :func:`update_closure`): free
 strain ``ln(J/J0)/3``, radial displacements of the outer cell faces, the stretches ``a_r``, ``a_theta``, the area
@@ -162,6 +164,19 @@ ClosureContext.__doc__ = """Everything :func:`refresh_closure` updates from an i
 Segment = namedtuple("Segment", "J geometry c closure faces boundary face_closure surface wet_since ramp work records "
                                 "implicit newton predictor")
 Segment.__doc__ = """The ``args`` of the callbacks of :func:`reduced.trbdf2.advance` in :func:`run_segment`."""
+
+
+def closure_model(kmap, rf, W, side_code, J0, l0, single=True) -> ClosureModel:
+    """The :data:`ClosureModel` of a grid (outside numba). ``single``: the kernels read ``W`` in float32
+    (sums accumulated in float64): the closure's passes over ``W`` are bound by memory traffic, so half
+    the bytes make them ~1.4x faster. The part of a field that is uniform over a layer is summed through
+    the float64 ``layer_sums`` (:func:`_influence_sum`), so the exact limits (uniform free swelling, an
+    r-independent field on a roller side: ``u = 0``) keep float64 accuracy; the rest carries the float32
+    rounding of ``W`` (relative 6e-8, docs/parts/fv2d.md section 6.3)."""
+    W = np.ascontiguousarray(W, dtype=np.float64)
+    layer_sums = np.ascontiguousarray(W[kmap.T].sum(axis=1))  # (nz, n): row j = sum over i of W[kmap[i, j]]
+    stored = np.ascontiguousarray(W, dtype=np.float32) if single else W
+    return ClosureModel(kmap, rf, stored, layer_sums, int(side_code), float(J0), float(l0))
 
 
 def make_workspace(n: int, bandwidth: int, columns: int) -> Workspace:
@@ -209,6 +224,121 @@ def _blend(e):
 
 
 @numba.njit(cache=True)
+def _add_rows(W, rows, used, coef, out):
+    """``out += sum_k coef[k] W[k]`` over the first ``used`` entries of ``rows``, eight rows of ``W``
+    at a time: one load and store of ``out`` per eight rows read (a row at a time, the loads and
+    stores of ``out``, not the reads of ``W``, bound the pass: 1.3x faster on case-vi's 1120 x 1120)."""
+    n = out.size
+    b = 0
+    while b + 8 <= used:
+        k0, k1, k2, k3 = rows[b], rows[b + 1], rows[b + 2], rows[b + 3]
+        k4, k5, k6, k7 = rows[b + 4], rows[b + 5], rows[b + 6], rows[b + 7]
+        c0, c1, c2, c3, c4, c5, c6, c7 = (coef[k0], coef[k1], coef[k2], coef[k3],
+                                          coef[k4], coef[k5], coef[k6], coef[k7])
+        w0, w1, w2, w3, w4, w5, w6, w7 = W[k0], W[k1], W[k2], W[k3], W[k4], W[k5], W[k6], W[k7]
+        for row in range(n):
+            out[row] += (((w0[row] * c0 + w1[row] * c1) + (w2[row] * c2 + w3[row] * c3))
+                         + ((w4[row] * c4 + w5[row] * c5) + (w6[row] * c6 + w7[row] * c7)))
+        b += 8
+    while b < used:
+        k = rows[b]
+        c, w = coef[k], W[k]
+        for row in range(n):
+            out[row] += w[row] * c
+        b += 1
+
+
+@numba.njit(cache=True)
+def _add_rows_pair(W, rows, used, coef1, coef2, out1, out2):
+    """:func:`_add_rows` for two sums over the same rows of ``W`` in one pass, four rows at a time."""
+    n = out1.size
+    b = 0
+    while b + 4 <= used:
+        k0, k1, k2, k3 = rows[b], rows[b + 1], rows[b + 2], rows[b + 3]
+        a0, a1, a2, a3 = coef1[k0], coef1[k1], coef1[k2], coef1[k3]
+        d0, d1, d2, d3 = coef2[k0], coef2[k1], coef2[k2], coef2[k3]
+        w0, w1, w2, w3 = W[k0], W[k1], W[k2], W[k3]
+        for row in range(n):
+            x0, x1, x2, x3 = w0[row], w1[row], w2[row], w3[row]
+            out1[row] += (x0 * a0 + x1 * a1) + (x2 * a2 + x3 * a3)
+            out2[row] += (x0 * d0 + x1 * d1) + (x2 * d2 + x3 * d3)
+        b += 4
+    while b < used:
+        k = rows[b]
+        a, d, w = coef1[k], coef2[k], W[k]
+        for row in range(n):
+            out1[row] += w[row] * a
+            out2[row] += w[row] * d
+        b += 1
+
+
+SumWorkspace = namedtuple("SumWorkspace", "rows layers dev1 dev2 mean1 mean2")
+
+
+@numba.njit(cache=True)
+def _sum_workspace(n, nz):
+    return SumWorkspace(np.empty(n, np.int64), np.empty(nz, np.int64), np.empty(n), np.empty(n), np.empty(nz),
+                        np.empty(nz))
+
+
+@numba.njit(cache=True)
+def _layer_split(kmap, coef, dev, mean):
+    """``coef = mean[j] + dev`` per layer ``j``: the layer's mean where no cell of it is zero (so the
+    rows of dry cells stay skipped), else 0."""
+    nr, nz = kmap.shape
+    for j in range(nz):
+        total = 0.0
+        full = True
+        for i in range(nr):
+            x = coef[kmap[i, j]]
+            total += x
+            if x == 0.0:
+                full = False
+        m = total / nr if full else 0.0
+        mean[j] = m
+        for i in range(nr):
+            k = kmap[i, j]
+            dev[k] = coef[k] - m
+
+
+@numba.njit(cache=True)
+def _rows_and_layers(kmap, dev1, dev2, mean1, mean2, work):
+    """The rows of ``W`` with a deviation and the layers with a mean, of either of two sums."""
+    used = 0
+    for k in range(dev1.size):
+        if dev1[k] != 0.0 or dev2[k] != 0.0:
+            work.rows[used] = k
+            used += 1
+    uniform = 0
+    for j in range(mean1.size):
+        if mean1[j] != 0.0 or mean2[j] != 0.0:
+            work.layers[uniform] = j
+            uniform += 1
+    return used, uniform
+
+
+@numba.njit(cache=True)
+def _influence_sum(W, layer_sums, kmap, coef, out, work):
+    """``out += W^T coef``: the part of ``coef`` uniform over a layer (:func:`_layer_split`) through the
+    float64 ``layer_sums``, the rest through the rows of ``W`` (float32 in a run) whose deviation is not
+    zero. A field uniform over every layer reads no row of ``W`` and is summed in float64."""
+    _layer_split(kmap, coef, work.dev1, work.mean1)
+    used, uniform = _rows_and_layers(kmap, work.dev1, work.dev1, work.mean1, work.mean1, work)
+    _add_rows(W, work.rows, used, work.dev1, out)
+    _add_rows(layer_sums, work.layers, uniform, work.mean1, out)
+
+
+@numba.njit(cache=True)
+def _influence_sum_pair(W, layer_sums, kmap, coef1, coef2, out1, out2, work):
+    """:func:`_influence_sum` of two fields in one pass over ``W``."""
+    _layer_split(kmap, coef1, work.dev1, work.mean1)
+    _layer_split(kmap, coef2, work.dev2, work.mean2)
+    used, uniform = _rows_and_layers(kmap, work.dev1, work.dev2, work.mean1, work.mean2, work)
+    _add_rows_pair(W, work.rows, used, work.dev1, work.dev2, out1, out2)
+    _add_rows_pair(layer_sums, work.layers, uniform, work.mean1, work.mean2, out1, out2)
+
+
+@numba.njit(cache=True)
 def update_closure(J, model, st, tol=CLOSURE_TOL):
     """Lateral stretches of every cell from the swelling field (docs/parts/fv2d.md);
     ``model`` a :data:`ClosureModel`, ``st`` the :data:`ClosureState` written in place.
@@ -238,7 +368,7 @@ def update_closure(J, model, st, tol=CLOSURE_TOL):
     the constrained column are unchanged. ``CONSTRAINED`` gives
     ``a_r = a_theta = l0`` everywhere. Returns the number of iterations.
     """
-    kmap, rf, W, side_code, J0, l0 = model
+    kmap, rf, W, layer_sums, side_code, J0, l0 = model
     eps, u_out, a_r, a_t, A, wall_hoop = st.eps, st.u_out, st.a_r, st.a_theta, st.area, st.wall_hoop
     delta, u_lin, ratio = st.delta, st.u_lin, st.ratio
     nr, nz = kmap.shape
@@ -265,21 +395,12 @@ def update_closure(J, model, st, tol=CLOSURE_TOL):
     # one pass over the rows of W for both sums (the closure is bound by reading W: 10 MB on case-vi).
     # Dry cells (e = 0 exactly, or below round-off of the strains) contribute nothing;
     # skipping them makes the closure cost proportional to the swollen volume
+    e_used = np.zeros(n)
     for k in range(n):
-        e = eps[k]
-        d = delta[k]
-        if abs(e) > NEGLIGIBLE_STRAIN:
-            if d != 0.0:
-                for row in range(n):
-                    w_kr = W[k, row]
-                    u_lin[row] += w_kr * e
-                    u_warm[row] += w_kr * d
-            else:
-                for row in range(n):
-                    u_lin[row] += W[k, row] * e
-        elif d != 0.0:
-            for row in range(n):
-                u_warm[row] += W[k, row] * d
+        if abs(eps[k]) > NEGLIGIBLE_STRAIN:
+            e_used[k] = eps[k]
+    work = _sum_workspace(n, nz)
+    _influence_sum_pair(W, layer_sums, kmap, e_used, delta, u_lin, u_warm, work)
     _face_strains(u_lin, kmap, rf, l0, a_r, a_t, A, wall_hoop)
     for k in range(n):
         if _blend(eps[k]) > 0.0:
@@ -303,11 +424,7 @@ def update_closure(J, model, st, tol=CLOSURE_TOL):
         else:
             for row in range(n):
                 u_out[row] = u_lin[row]
-            for k in range(n):
-                d = delta[k]
-                if d != 0.0:
-                    for row in range(n):
-                        u_out[row] += W[k, row] * d
+            _influence_sum(W, layer_sums, kmap, delta, u_out, work)
         _face_strains(u_out, kmap, rf, l0, a_r, a_t, A, wall_hoop)
         iterations = it + 1
         biggest = 0.0

@@ -79,9 +79,10 @@ def test_closure_mobilities_follow_from_the_constitutive_potential(material):
 # ---------------------------------------------------------------------------
 # closure limits and the compiled closure against the numpy reference
 # ---------------------------------------------------------------------------
-def closure_both(grid, J, side_code, J0, l0):
+def closure_both(grid, J, side_code, J0, l0, single=True):
+    """The compiled closure (the run's float32 ``W`` unless ``single`` is false) and the numpy reference."""
     state = kernels.closure_state(J.size, grid.shape[1])
-    kernels.update_closure(J, kernels.ClosureModel(grid.kmap, grid.rf, grid.W, side_code, J0, l0), state)
+    kernels.update_closure(J, grid.closure_model(side_code, J0, l0, single), state)
     ref = reference.closure(J, grid, side_code == kernels.SIDE_FREE, J0, l0)
     return state, state.wall_hoop, ref
 
@@ -124,12 +125,20 @@ def test_closure_limits_and_numpy_reference(material):
     assert wall[0] == pytest.approx(eps * (5e-3 / 12.5e-3) ** 2, rel=3e-3)
     # compiled against numpy on a random field: two solvers of the same large-strain fixed point
     # (kernel: preconditioned iteration stopped at 1e-12 changes; numpy: scipy root), so 1e-11
+    # (the kernel with the float64 W here; the uniform and roller limits above ran with the run's float32 W)
     rng = np.random.default_rng(3)
     Jr = 1.003 + 2.5 * rng.random(n)
-    cl, wall, (a_r, a_t, A, wall_ref) = closure_both(grid, Jr, kernels.SIDE_FREE, J0, l0)
+    cl, wall, (a_r, a_t, A, wall_ref) = closure_both(grid, Jr, kernels.SIDE_FREE, J0, l0, single=False)
     np.testing.assert_allclose(cl.a_r, a_r, rtol=1e-11)
     np.testing.assert_allclose(cl.a_theta, a_t, rtol=1e-11)
     np.testing.assert_allclose(wall, wall_ref, rtol=1e-11, atol=1e-15)
+    # the run's float32 W on the same field: W's entries rounded by <= 2^-24 = 6e-8 relative, so the
+    # log strains (<= 0.4 here) move by ~1e-8 absolute and the stretches by as much relative
+    # (measured 2.1e-8 max); 1e-7 leaves a 5x margin and fails for any error well above float32 rounding
+    single, wall32, _ = closure_both(grid, Jr, kernels.SIDE_FREE, J0, l0)
+    for got, want in ((single.a_r, cl.a_r), (single.a_theta, cl.a_theta)):
+        assert np.abs(got / want - 1.0).max() < 1e-7
+    assert np.abs(wall32 - wall).max() < 1e-7 * np.abs(wall).max()
 
 
 def test_influence_matrix_scales_with_the_sample():
