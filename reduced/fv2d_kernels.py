@@ -227,7 +227,8 @@ def _blend(e):
 def _add_rows(W, rows, used, coef, out):
     """``out += sum_k coef[k] W[k]`` over the first ``used`` entries of ``rows``, eight rows of ``W``
     at a time: one load and store of ``out`` per eight rows read (a row at a time, the loads and
-    stores of ``out``, not the reads of ``W``, bound the pass: 1.3x faster on case-vi's 1120 x 1120)."""
+    stores of ``out`` bound the pass as much as the reads of ``W``: 1.15x faster on case-vi's
+    1120 x 1120 in float64, 1.55x with the float32 ``W``; docs/parts/fv2d.md section 6.3)."""
     n = out.size
     b = 0
     while b + 8 <= used:
