@@ -27,9 +27,7 @@ imported) gives where the time goes, in exclusive wall seconds:
 * ``csv_json``, ``xdmf``, ``figures``: the files; ``other``: the rest.
 
 The phase timer costs a little (a Python-level ``__import__``): its total is
-printed beside the plain median. Only the main thread is timed: imports done
-by a helper thread while the solve runs (``dropswell.runner.import_in_background``)
-overlap the other phases and do not appear.
+printed beside the plain median. Only the main thread is timed.
 """
 
 from __future__ import annotations

@@ -41,9 +41,6 @@ CHECKPOINT = "checkpoint.pkl"
 # loses less than that when interrupted, and a level-2 checkpoint (17 MB on
 # seed-disc, at each of 4 output times) cost ~0.2 s of a 1-2 s run
 CHECKPOINT_AFTER_S = 5.0
-# models whose solve spends most of its time in compiled code that releases the GIL
-# (reduced.fv2d_kernels.run_segment, nogil): the file libraries are imported meanwhile
-IMPORT_DURING_SOLVE = ("fv2d",)
 
 
 def model_module(name: str):
@@ -125,28 +122,6 @@ def summarize(case: Case, model: str) -> dict:
     return build_summary(simulate(case, model))
 
 
-def import_in_background(names) -> None:
-    """Import ``names`` in a daemon thread, now, so that a later import is free.
-
-    The level-2 solve runs for about a second in compiled code without the
-    GIL; importing matplotlib and meshio (~0.3-0.7 s of Python) on a free
-    core meanwhile takes them off the time to files (docs/performance.md,
-    "Start-up of one run"; no gain when every core is busy). A module that
-    fails here is imported again where it is used and its error reported
-    there; nothing else is shared with the thread.
-    """
-    import threading
-
-    def work():
-        for name in names:
-            try:
-                importlib.import_module(name)
-            except BaseException:  # noqa: BLE001 - reported by the import where the module is used
-                return
-
-    threading.Thread(target=work, name="dropswell-import", daemon=True).start()
-
-
 def _other_run(out_dir: Path, key: str) -> bool:
     """Does ``out_dir`` hold the files of another run (another case or model)?"""
     summary = out_dir / "summary.json"
@@ -218,10 +193,6 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
         update, close = None, lambda: None
     options = RunOptions(resume=resume, save_checkpoint=save, load_checkpoint=load, progress=update)
     level0 = classify(case)
-    if model in IMPORT_DURING_SOLVE:
-        from .outputs import FILE_MODULES
-
-        import_in_background(FILE_MODULES)
     try:
         result = module.simulate(case, options)
     except CheckpointError as error:  # the model knows the versions, the runner the file

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -74,20 +75,25 @@ class TrainSchedule:
         """``min(train_end, t_end)``: where the regime and the shape of the train are sampled."""
         return min(self.train_end, self.t_end)
 
-    def event_times(self) -> np.ndarray:
-        """Every instant a stepper must land on, sorted and unique: the arrivals,
-        the output times, the end of continuous contact (within the run) and
-        ``t_end``."""
+    @cached_property
+    def _events(self) -> np.ndarray:
+        # built once: the FE asks for the next event at every step
         events = set(self.arrivals.tolist()) | set(self.output_times.tolist()) | {self.t_end}
         if self.contact_end < self.t_end:
             events.add(self.contact_end)
         return _sorted_unique(events)
 
+    def event_times(self) -> np.ndarray:
+        """Every instant a stepper must land on, sorted and unique: the arrivals,
+        the output times, the end of continuous contact (within the run) and
+        ``t_end`` (a copy: the schedule keeps its own)."""
+        return self._events.copy()
+
     def next_event(self, t: float) -> float:
         """The first event strictly after ``t`` (within :data:`EVENT_RTOL`); ``t_end`` at the end."""
-        events = self.event_times()
-        later = events[events > t * (1.0 + EVENT_RTOL) + EVENT_RTOL * self.period]
-        return float(later[0]) if later.size else float(self.t_end)
+        events = self._events
+        k = int(np.searchsorted(events, t * (1.0 + EVENT_RTOL) + EVENT_RTOL * self.period, side="right"))
+        return float(events[k]) if k < events.size else float(self.t_end)
 
     def arrivals_until(self, t: float) -> int:
         """How many droplets have landed at time ``t`` (an arrival at ``t`` counts)."""
