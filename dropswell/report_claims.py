@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 
 from hierarchy.case import load_case
 from hierarchy.classify import classify
@@ -141,8 +142,14 @@ class Claim:
 # ---------------------------------------------------------------------------
 # extractors: a number read off the report's runs (or the material itself)
 # ---------------------------------------------------------------------------
+@lru_cache(maxsize=None)
+def _material_case(material):
+    """seed-disc with a report material: the case the material-level claims read."""
+    return load_case("seed-disc", [f"material.preset={MATERIALS[material]}"])
+
+
 def _material(material):
-    return load_case("seed-disc", [f"material.preset={MATERIALS[material]}"]).material
+    return _material_case(material).material
 
 
 def free_swelling(runs, material, contact=None):
@@ -155,7 +162,7 @@ def free_stretch(runs, material, contact=None):
 
 
 def first_absorption_level0(runs, material, contact=None):
-    return classify(load_case("seed-disc", [f"material.preset={MATERIALS[material]}"]))["timescales"]["absorption_s"]
+    return classify(_material_case(material))["timescales"]["absorption_s"]
 
 
 def first_absorption_level1(runs, material, contact=None):
@@ -164,7 +171,7 @@ def first_absorption_level1(runs, material, contact=None):
 
 def implied_diffusivity(runs, material, contact=None, times=(15.0, 12.0)):
     """D = (v / (S t_a))^2 for the measured 12-15 s: the absorption time measures S^2 D."""
-    case = load_case("seed-disc", [f"material.preset={MATERIALS[material]}"])
+    case = _material_case(material)
     if not case.material.drained_surface:
         # t_a = (v / (S sqrt D))^2 holds for a drained surface only: a flux-limited one
         # slows the first droplet by a factor that depends on D itself
@@ -174,11 +181,16 @@ def implied_diffusivity(runs, material, contact=None, times=(15.0, 12.0)):
     return tuple(v ** 2 / (sorptivity ** 2 * t) for t in times)
 
 
+@lru_cache(maxsize=None)
+def _preset(case_name):
+    """A case preset, parsed when a claim is first evaluated (not when this module is imported)."""
+    return load_case(case_name)
+
+
 def stretch(case_name, displacement_key):
     """(thickness + u)/thickness of a case's run, ``u`` a summary key."""
-    thickness = load_case(case_name).sample.thickness
-
     def extract(runs, material, contact):
+        thickness = _preset(case_name).sample.thickness
         return 1.0 + summary_value(runs.get(case_name, material, contact), displacement_key) / thickness
     return extract
 
@@ -190,9 +202,8 @@ def summary_of(case_name, key):
 
 
 def imbibed_fraction(case_name):
-    dispensed = load_case(case_name).train.dispensed_volume
-
     def extract(runs, material, contact):
+        dispensed = _preset(case_name).train.dispensed_volume
         return summary_value(runs.get(case_name, material, contact), "absorbed_volume_m3") / dispensed
     return extract
 
@@ -205,10 +216,9 @@ def shape_of(case_name):
 
 def _train_series(case_name, quantity):
     """An extractor of ``quantity(record, series, train_end)`` for a case's run (NaN without a run)."""
-    end = load_case(case_name).train.end_time
-
     def extract(runs, material, contact):
         record = runs.get(case_name, material, contact)
+        end = _preset(case_name).train.end_time
         return quantity(record, series(record), end) if is_ok(record) else float("nan")
     return extract
 
