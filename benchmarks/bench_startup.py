@@ -2,16 +2,19 @@
 
     python benchmarks/bench_startup.py [--repeat 3] [--models fv2d,fv1d]
     python benchmarks/bench_startup.py --baseline /tmp/oldmain   # e.g. git worktree add --detach /tmp/oldmain c9f3b08
+    python benchmarks/bench_startup.py --serial   # also with the figures drawn in the main process
 
 Each run is a fresh process, from process start to the files on disk (what a
 user waits for), with warm caches: one untimed run per checkout and model
 first (numba's on-disk cache, the influence-matrix cache, pint's definition
 cache). The time is the median of ``--repeat`` runs; the CPU time of the
-process (user + system, all its threads) is given beside it, less sensitive to
-other jobs on a shared machine (but blind to work done in parallel threads). With ``--baseline DIR``
-the two checkouts run alternately (old, new, old, new, ...) so that both see
-the same load of a shared machine, and the table gives both medians and their
-ratio.
+process (user + system, all its threads and the child process that writes the
+figures and fields, ``dropswell.drawing``) is given beside it, less sensitive to
+other jobs on a shared machine. With ``--baseline DIR`` the two checkouts run
+alternately (old, new, old, new, ...) so that both see the same load of a
+shared machine, and the table gives both medians and their ratio; ``--serial``
+adds this checkout with ``DROPSWELL_DRAW_IN_PROCESS=1`` (no child: the files
+one after the other in the main process) to the alternation.
 
 Then one more run per checkout and model with a phase timer (the same command,
 started through a small driver that wraps a few functions as their modules are
@@ -24,7 +27,11 @@ imported) gives where the time goes, in exclusive wall seconds:
 * ``numba_load``: the dispatchers loading compiled kernels from the cache;
 * ``influence``: the level-2 influence matrix (from its disk cache when warm);
 * ``solve``: the model's ``simulate`` without the three above;
-* ``csv_json``, ``xdmf``, ``figures``: the files; ``other``: the rest.
+* ``csv_json``, ``xdmf``, ``figures``: the files (``xdmf`` and ``figures`` in
+  the main process only: with the drawing child they are not timed there);
+* ``drawing``: waiting for the child to write the figures and fields (its
+  work overlaps the rest; what is left is the wait after the solve);
+  ``other``: the rest.
 
 The phase timer costs a little (a Python-level ``__import__``): its total is
 printed beside the plain median. Only the main thread is timed.
@@ -45,6 +52,9 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 
+# dropswell.drawing.DISABLE_VARIABLE (not imported: an old checkout may not have it)
+SERIAL_VARIABLE = "DROPSWELL_DRAW_IN_PROCESS"
+
 # the console script `dropswell` does exactly this
 _PLAIN = "import sys; from dropswell.cli import main; sys.exit(main())"
 
@@ -60,6 +70,8 @@ PHASES = {
                  ("dropswell.outputs", "write_profiles")],
     "xdmf": [("dropswell.outputs", "write_fields")],
     "figures": [("dropswell.figures", "plot_run")],
+    # waiting for the child process that writes the figures and fields (dropswell.drawing)
+    "drawing": [("dropswell.drawing", "DrawingProcess._wait")],
 }
 
 _DRIVER = r'''
@@ -148,7 +160,8 @@ def _children_cpu() -> float:
 def run_once(repo: Path, model: str, out: Path, driver: str = _PLAIN, env_extra: dict | None = None,
              cpu: list | None = None) -> float:
     """One fresh process; wall seconds from its start to its exit (the files are
-    written before it). Its CPU seconds (user + system, all threads) are appended to ``cpu``."""
+    written before it). Its CPU seconds (user + system, all threads and the
+    child that draws) are appended to ``cpu``."""
     env = dict(os.environ, PYTHONPATH=str(repo), **(env_extra or {}))
     cpu_before = _children_cpu()
     start = time.perf_counter()
@@ -162,7 +175,7 @@ def run_once(repo: Path, model: str, out: Path, driver: str = _PLAIN, env_extra:
     return elapsed
 
 
-def phases(repo: Path, model: str, out: Path, clock: str = "wall") -> dict:
+def phases(repo: Path, model: str, out: Path, clock: str = "wall", env_extra: dict | None = None) -> dict:
     """One run under the phase timer: exclusive seconds per phase (``clock``:
     wall, or ``cpu``: the main thread's CPU time; ``startup`` is then the
     process's CPU before the first line and the helper threads' CPU)."""
@@ -170,7 +183,8 @@ def phases(repo: Path, model: str, out: Path, clock: str = "wall") -> dict:
         report = Path(tmp) / "phases.json"
         cpu = []
         wall = run_once(repo, model, out, _DRIVER, {"BENCH_STARTUP_PHASES": json.dumps(PHASES),
-                                                    "BENCH_STARTUP_OUT": str(report), "BENCH_STARTUP_CLOCK": clock},
+                                                    "BENCH_STARTUP_OUT": str(report), "BENCH_STARTUP_CLOCK": clock,
+                                                    **(env_extra or {})},
                         cpu=cpu)
         if clock == "cpu":
             wall = cpu[0]
@@ -194,40 +208,49 @@ def main(argv=None) -> int:
     parser.add_argument("--baseline", default=None, metavar="DIR", help="a checkout to compare with, side by side")
     parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                         help="what the phase timer measures: wall seconds or the main thread's CPU seconds")
+    parser.add_argument("--serial", action="store_true",
+                        help="also run this checkout with the figures and fields written in the main process "
+                             f"({SERIAL_VARIABLE}=1), side by side")
     args = parser.parse_args(argv)
-    checkouts = [("new", REPO)] + ([("old", Path(args.baseline).resolve())] if args.baseline else [])
+    # (label, checkout, environment): the "old" and "serial" rows are compared with "new"
+    checkouts = [("new", REPO, {})]
+    if args.serial:
+        checkouts.append(("serial", REPO, {SERIAL_VARIABLE: "1"}))
+    if args.baseline:
+        checkouts.append(("old", Path(args.baseline).resolve(), {}))
     print(f"machine: {machine()}")
     models = args.models.split(",")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        for label, repo in checkouts:  # warm-up: numba cache, influence matrix, unit definitions
+        for label, repo, env in checkouts:  # warm-up: numba cache, influence matrix, unit definitions
             for model in models:
-                run_once(repo, model, tmp / f"{label}-{model}")
-        times = {(label, model): [] for label, _ in checkouts for model in models}
+                run_once(repo, model, tmp / f"{label}-{model}", env_extra=env)
+        times = {(label, model): [] for label, _, _ in checkouts for model in models}
         cpu = {key: [] for key in times}
         for _ in range(args.repeat):
             for model in models:
-                for label, repo in reversed(checkouts):  # old first when there is one, then new
-                    times[label, model].append(run_once(repo, model, tmp / f"{label}-{model}", cpu=cpu[label, model]))
-        parts = {(label, model): phases(repo, model, tmp / f"{label}-{model}", args.clock)
-                 for model in models for label, repo in reversed(checkouts)}
+                for label, repo, env in reversed(checkouts):  # old first when there is one, then new
+                    times[label, model].append(run_once(repo, model, tmp / f"{label}-{model}", env_extra=env,
+                                                        cpu=cpu[label, model]))
+        parts = {(label, model): phases(repo, model, tmp / f"{label}-{model}", args.clock, env)
+                 for model in models for label, repo, env in reversed(checkouts)}
         outputs = {key: files_of(tmp / f"{key[0]}-{key[1]}") for key in parts}
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}\n")
-    print("| model | checkout | process start to files, median (s) | runs (s) | old / new | CPU s (median) "
-          "| old / new (CPU) |")
+    print("| model | checkout | process start to files, median (s) | runs (s) | this / new | CPU s (median) "
+          "| this / new (CPU) |")
     print("|---|---|---|---|---|---|---|")
     for model in models:
         new = statistics.median(times["new", model])
         new_cpu = statistics.median(cpu["new", model])
-        for label, _ in reversed(checkouts):
+        for label, _, _ in reversed(checkouts):
             median = statistics.median(times[label, model])
             median_cpu = statistics.median(cpu[label, model])
-            ratio = f"{median / new:.2f}" if label == "old" else ""
-            ratio_cpu = f"{median_cpu / new_cpu:.2f}" if label == "old" else ""
+            ratio = f"{median / new:.2f}" if label != "new" else ""
+            ratio_cpu = f"{median_cpu / new_cpu:.2f}" if label != "new" else ""
             runs = ", ".join(f"{t:.2f}" for t in times[label, model])
             print(f"| {model} | {label} | {median:.2f} | {runs} | {ratio} | {median_cpu:.2f} | {ratio_cpu} |")
     keys = ["startup", "imports", "case", "units", "level0", "numba_load", "influence", "solve", "csv_json", "xdmf",
-            "figures", "other"]
+            "figures", "drawing", "other"]
     print(f"\nphases (exclusive {args.clock} s, one run each under the phase timer):\n")
     print("| model | checkout | " + " | ".join(keys) + " | timed run |")
     print("|---|---|" + "---|" * (len(keys) + 1))

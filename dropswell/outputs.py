@@ -29,11 +29,12 @@ TIMESERIES_COLUMNS = (
     "time_s", "center_displacement_m", "max_displacement_m", "absorbed_volume_m3", "puddle_volume_m3", "wet",
     "post_instability",
 )
+# what draws the figures (imported only when they are drawn, by
+# dropswell.drawing's child process in `dropswell run`: matplotlib costs more
+# to import than a level-1 solve)
+FIGURE_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.image", "dropswell.figures")
 # every file `dropswell run` may write into its directory (a directory holding
 # another run's files is cleaned of these before a new run writes there)
-# the libraries that write the files (imported only when files are written:
-# matplotlib and meshio cost more to import than a level-1 solve)
-FILE_MODULES = ("matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.image", "meshio")
 RUN_FILES = ("summary.json", "timeseries.csv", "profiles.csv", "thickness_profiles.csv", "fields.xdmf", "fields.h5",
              "timeseries.png", "profiles.png", "checkpoint.pkl")
 
@@ -131,15 +132,30 @@ def clean_run_directory(out_dir: Path, keep=()) -> list[str]:
     return removed
 
 
-def write_outputs(result: RunResult, summary: dict, out_dir: Path) -> None:
+def write_figures(result: RunResult, out_dir: Path) -> None:
+    """timeseries.png and profiles.png (:func:`dropswell.figures.plot_run`), each file complete or absent."""
+    from .figures import plot_run
+
+    with atomic_files(out_dir) as tmp:
+        plot_run(result, tmp)
+
+
+def _figures_here(result: RunResult, out_dir: Path):
+    return lambda: write_figures(result, out_dir)
+
+
+def write_outputs(result: RunResult, summary: dict, out_dir: Path, figures=None) -> None:
+    """Every file of a run. ``figures(result, out_dir)`` begins the figures and
+    returns the call that completes them, made after the other files
+    (default: drawn here then; ``dropswell run`` passes
+    :meth:`dropswell.drawing.DrawingProcess.begin`: a second process draws
+    them while this one writes the rest)."""
     out_dir = Path(out_dir)
+    finish_figures = (figures or _figures_here)(result, out_dir)
     write_summary(summary, out_dir)
     write_timeseries(result, out_dir)
     write_profiles(result.profiles, out_dir)
     if result.thickness_profiles:
         write_profiles(result.thickness_profiles, out_dir, "thickness_profiles.csv", ("time_s", "Z_m", "J"))
     write_fields(result, out_dir)
-    from .figures import plot_run
-
-    with atomic_files(out_dir) as tmp:
-        plot_run(result, tmp)
+    finish_figures()

@@ -135,7 +135,7 @@ def _other_run(out_dir: Path, key: str) -> bool:
 
 
 def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progress: bool = True,
-             warn=None) -> dict:
+             warn=None, figures=None) -> dict:
     """``dropswell run``: simulate, keep checkpoints, write every output file.
 
     On solver failure the last good state is written (``completed: false`` in
@@ -146,7 +146,8 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
     ``run_key``) is cleaned of the files a run writes first, so no stale file
     (e.g. another model's fields.xdmf) stays beside the new ones. ``warn``
     receives a list of messages for stderr (the instability warning, the
-    cleaned files).
+    cleaned files). ``figures`` is how the figures are drawn
+    (:func:`dropswell.outputs.write_outputs`; default: in this process).
     """
     from .outputs import clean_run_directory, write_outputs
     from .safe_io import write_pickle
@@ -200,7 +201,7 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
     except SolverError as error:
         close()
         if isinstance(error.state, RunResult):
-            write_outputs(error.state, build_summary(error.state, level0) | {"failure": str(error)}, out_dir)
+            write_outputs(error.state, build_summary(error.state, level0) | {"failure": str(error)}, out_dir, figures)
         raise
     finally:
         close()
@@ -208,7 +209,7 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
     message = instability_warning(result)
     if message:
         warn([message])
-    write_outputs(result, summary, out_dir)
+    write_outputs(result, summary, out_dir, figures)
     if checkpoint_path.exists():
         checkpoint_path.unlink()
     return summary

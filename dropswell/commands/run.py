@@ -23,14 +23,18 @@ def execute(args):
     import sys
     from pathlib import Path
 
-    from dropswell.runner import MODEL_TITLES, run_case
+    from dropswell.drawing import DrawingProcess
 
-    out = Path(args.out) if args.out else Path(f"run-{args.case.name}-{args.model}")
-    if not args.quiet:  # the model that runs, before a run that may take minutes
-        print(f"dropswell run: {args.case.name} with {args.model} ({MODEL_TITLES[args.model]}) -> {out}",
-              file=sys.stderr, flush=True)
-    summary = run_case(args.case, args.model, out, resume=args.resume, progress=not args.quiet,
-                       warn=getattr(args, "warn", None))
+    # first: the child imports matplotlib while this process imports the model and solves
+    with DrawingProcess.start() as drawing:
+        from dropswell.runner import MODEL_TITLES, run_case
+
+        out = Path(args.out) if args.out else Path(f"run-{args.case.name}-{args.model}")
+        if not args.quiet:  # the model that runs, before a run that may take minutes
+            print(f"dropswell run: {args.case.name} with {args.model} ({MODEL_TITLES[args.model]}) -> {out}",
+                  file=sys.stderr, flush=True)
+        summary = run_case(args.case, args.model, out, resume=args.resume, progress=not args.quiet,
+                           warn=getattr(args, "warn", None), figures=drawing.begin)
     keys = ("model", "temporal_regime", "geometric_case", "shape", "center_displacement_m", "max_displacement_m",
             "dispensed_volume_m3", "absorbed_volume_m3", "puddle_volume_m3", "mass_balance_error",
             "final_mean_J", "final_min_J", "final_max_J", "wall_time_s", "compile_time_s", "steps",

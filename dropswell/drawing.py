@@ -1,0 +1,179 @@
+"""The figures of ``dropswell run``, drawn by a second process.
+
+Importing matplotlib and drawing two figures costs as much as importing numba,
+loading the compiled kernels and solving a level-1 train (0.6-0.7 s each;
+docs/performance.md, "Start-up of one run"). The two halves do not depend on
+each other until the result exists, so ``dropswell run`` starts this module as
+a child process first (:meth:`DrawingProcess.start`): the child imports
+:data:`dropswell.outputs.FIGURE_MODULES` while the parent imports the model and
+solves; the parent then hands over the result (a pickle on the child's stdin)
+and writes the other files (summary, CSV, the ParaView fields) while the child
+draws the figures with the function the parent would use
+(:func:`dropswell.outputs.write_figures`). On two cores the run waits for the
+longer half, not for their sum.
+
+The figures never depend on the child: if it did not start, failed, or did not
+finish in :data:`CHILD_TIMEOUT_S`, the parent draws them itself (so an output
+error is reported by the parent, as without the child). A child that is never
+handed a result (bad input found by the runner, a solver failure before any
+state) is killed when the run ends; it has written nothing.
+``DROPSWELL_DRAW_IN_PROCESS=1`` turns the child off, and so does a process
+limited to one core (the figures are then drawn in the parent, last).
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from hierarchy.results import RunResult
+
+# a child slower than this (a machine swapping, a hung font cache) is killed
+# and the parent draws; two figures take well under a second
+CHILD_TIMEOUT_S = 120.0
+DISABLE_VARIABLE = "DROPSWELL_DRAW_IN_PROCESS"
+
+
+def _source_roots() -> list[str]:
+    """The directories the parent imported ``dropswell`` and ``hierarchy`` from,
+    first on the child's path: the child runs the same code (a source checkout
+    on PYTHONPATH, an editable or a regular install alike)."""
+    import hierarchy
+
+    import dropswell
+
+    roots = [str(Path(module.__file__).resolve().parents[1]) for module in (dropswell, hierarchy)]
+    return list(dict.fromkeys(roots))
+
+
+def _one_core() -> bool:
+    try:
+        return len(os.sched_getaffinity(0)) < 2
+    except AttributeError:  # not Linux
+        return (os.cpu_count() or 1) < 2
+
+
+class DrawingProcess:
+    """A child process that draws a run's figures.
+
+    Use as a context manager around the run: :meth:`begin` is the
+    ``figures`` argument of :func:`dropswell.runner.run_case`; leaving the
+    block ends a child that was not used.
+    """
+
+    def __init__(self, process: subprocess.Popen | None, stderr=None):
+        self._process = process
+        self._stderr = stderr  # the file the child's stderr goes to (None: not kept)
+        self.used_child = False  # did the child draw the last figures (for tests and benchmarks)
+        self.child_error = ""  # the end of a failed child's stderr (the parent drew the figures then)
+
+    @classmethod
+    def start(cls) -> DrawingProcess:
+        """The child, started now; none (the parent draws) when it is turned off,
+        when this process may use one core only (two halves on one core are
+        slower than one after the other), or when no interpreter can be started."""
+        if os.environ.get(DISABLE_VARIABLE, "") not in ("", "0") or not sys.executable or _one_core():
+            return cls(None)
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join([*_source_roots(), *filter(None, [env.get("PYTHONPATH")])])
+        # stderr to a file, not a pipe: a chatty child can never block on a full pipe
+        stderr = tempfile.TemporaryFile()
+        try:
+            process = subprocess.Popen([sys.executable, "-m", "dropswell.drawing"], stdin=subprocess.PIPE,
+                                       stdout=subprocess.DEVNULL, stderr=stderr, env=env)
+        except OSError:
+            stderr.close()
+            return cls(None)
+        return cls(process, stderr)
+
+    def begin(self, result: RunResult, out_dir: Path) -> Callable[[], None]:
+        """Hand ``result`` to the child, which draws its figures into ``out_dir``
+        meanwhile; returns the call that waits for them (and draws them here
+        if the child could not)."""
+        from .outputs import write_figures
+
+        process = self._process
+        self.used_child = False
+        if process is not None:
+            try:
+                process.stdin.write(pickle.dumps((result, str(out_dir)), protocol=pickle.HIGHEST_PROTOCOL))
+                process.stdin.close()
+            except OSError as error:  # a child that died early closed its stdin
+                self._end(f"{type(error).__name__}: {error}")
+                process = None
+
+        def finish() -> None:
+            if process is not None and self._wait(process):
+                self.used_child = True
+            else:
+                write_figures(result, out_dir)
+
+        return finish
+
+    def _wait(self, process: subprocess.Popen) -> bool:
+        try:
+            process.wait(timeout=CHILD_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self._end(f"no figures after {CHILD_TIMEOUT_S:g} s")
+            return False
+        if process.returncode != 0:
+            self._end(self._child_stderr())
+            return False
+        self._end("")
+        return True
+
+    def _child_stderr(self) -> str:
+        if self._stderr is None:
+            return ""
+        self._stderr.seek(0)
+        return self._stderr.read()[-2000:].decode(errors="replace")
+
+    def _end(self, error: str) -> None:
+        process, self._process = self._process, None
+        if process is None:
+            return
+        self.child_error = error
+        if process.poll() is None:
+            process.kill()  # not the end of its stdin: it would finish its imports first
+            process.wait()
+        if process.stdin and not process.stdin.closed:
+            process.stdin.close()
+        if self._stderr is not None:
+            self._stderr.close()
+            self._stderr = None
+
+    def close(self) -> None:
+        """End a child that was never handed a result (it has nothing to write)."""
+        self._end(self.child_error)
+
+    def __enter__(self) -> DrawingProcess:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+
+def child_main() -> int:
+    """The child: import matplotlib, wait for the result, draw the figures.
+    Exit status 0 when they are written or there was nothing to draw."""
+    import importlib
+
+    from .outputs import FIGURE_MODULES, write_figures
+
+    for name in FIGURE_MODULES:  # while the parent solves
+        importlib.import_module(name)
+    payload = sys.stdin.buffer.read()
+    if not payload:
+        return 0
+    result, out_dir = pickle.loads(payload)
+    write_figures(result, Path(out_dir))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover (run as the child, see DrawingProcess.start)
+    raise SystemExit(child_main())
