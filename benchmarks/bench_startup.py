@@ -13,8 +13,10 @@ figures and fields, ``dropswell.drawing``) is given beside it, less sensitive to
 other jobs on a shared machine. With ``--baseline DIR`` the two checkouts run
 alternately (old, new, old, new, ...) so that both see the same load of a
 shared machine, and the table gives both medians and their ratio; ``--serial``
-adds this checkout with ``DROPSWELL_DRAW_IN_PROCESS=1`` (no child: the files
-one after the other in the main process) to the alternation.
+adds this checkout with ``DROPSWELL_DRAW_IN_PROCESS=1`` ("serial": no child,
+the figures after the solve in the main process) and ``=0`` ("child": the
+child whatever the load; "new" starts it only when a core is idle) to the
+alternation.
 
 Then one more run per checkout and model with a phase timer (the same command,
 started through a small driver that wraps a few functions as their modules are
@@ -209,13 +211,14 @@ def main(argv=None) -> int:
     parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                         help="what the phase timer measures: wall seconds or the main thread's CPU seconds")
     parser.add_argument("--serial", action="store_true",
-                        help="also run this checkout with the figures and fields written in the main process "
-                             f"({SERIAL_VARIABLE}=1), side by side")
+                        help=f"also run this checkout with the figures drawn in the main process ({SERIAL_VARIABLE}=1) "
+                             "and always in the second process (=0), side by side")
     args = parser.parse_args(argv)
     # (label, checkout, environment): the "old" and "serial" rows are compared with "new"
     checkouts = [("new", REPO, {})]
-    if args.serial:
+    if args.serial:  # "new" draws in a second process when a core is idle; these two always / never
         checkouts.append(("serial", REPO, {SERIAL_VARIABLE: "1"}))
+        checkouts.append(("child", REPO, {SERIAL_VARIABLE: "0"}))
     if args.baseline:
         checkouts.append(("old", Path(args.baseline).resolve(), {}))
     print(f"machine: {machine()}")

@@ -17,8 +17,10 @@ finish in :data:`CHILD_TIMEOUT_S`, the parent draws them itself (so an output
 error is reported by the parent, as without the child). A child that is never
 handed a result (bad input found by the runner, a solver failure before any
 state) is killed when the run ends; it has written nothing.
-``DROPSWELL_DRAW_IN_PROCESS=1`` turns the child off, and so does a process
-limited to one core (the figures are then drawn in the parent, last).
+Without an idle core (one usable core, or a load average close to the number
+of cores) there is no child: the figures are then drawn in the parent, last.
+``DROPSWELL_DRAW_IN_PROCESS=1`` turns the child off, ``=0`` starts it whatever
+the load (for benchmarks).
 """
 
 from __future__ import annotations
@@ -51,11 +53,21 @@ def _source_roots() -> list[str]:
     return list(dict.fromkeys(roots))
 
 
-def _one_core() -> bool:
+def _no_idle_core() -> bool:
+    """Would the child find no core of its own? One usable core, or a one-minute
+    load average within half a process of the usable cores (then the child
+    only adds its interpreter's start-up to a busy machine: measured slower,
+    docs/performance.md "Start-up of one run")."""
     try:
-        return len(os.sched_getaffinity(0)) < 2
+        cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
-        return (os.cpu_count() or 1) < 2
+        cores = os.cpu_count() or 1
+    if cores < 2:
+        return True
+    try:
+        return os.getloadavg()[0] > cores - 1.5
+    except (AttributeError, OSError):  # no load average (Windows)
+        return False
 
 
 class DrawingProcess:
@@ -75,12 +87,15 @@ class DrawingProcess:
     @classmethod
     def start(cls) -> DrawingProcess:
         """The child, started now; none (the parent draws) when it is turned off,
-        when this process may use one core only (two halves on one core are
-        slower than one after the other), or when no interpreter can be started."""
-        if os.environ.get(DISABLE_VARIABLE, "") not in ("", "0") or not sys.executable or _one_core():
+        when no core is idle (two halves on one core are slower than one after
+        the other), or when no interpreter can be started."""
+        choice = os.environ.get(DISABLE_VARIABLE, "")
+        if choice not in ("", "0") or not sys.executable or (choice == "" and _no_idle_core()):
             return cls(None)
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join([*_source_roots(), *filter(None, [env.get("PYTHONPATH")])])
+        # drawing needs no BLAS threads: their start-up is CPU time the solve could use
+        env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = "1"
         # stderr to a file, not a pipe: a chatty child can never block on a full pipe
         stderr = tempfile.TemporaryFile()
         try:

@@ -14,6 +14,13 @@ from dropswell.safe_io import OutputPathError
 from hierarchy.case import load_case
 
 SHORT = ["train.count=2", "run.duration=40 s", 'run.output_times=["20 s", "40 s"]']
+NO_IDLE_CORE = drawing._no_idle_core  # the rule itself, before the fixture below replaces it
+
+
+@pytest.fixture(autouse=True)
+def idle_core(monkeypatch):
+    """The child is started whatever the load of the machine running the tests."""
+    monkeypatch.setattr(drawing, "_no_idle_core", lambda: False)
 
 
 @pytest.fixture(scope="module")
@@ -98,8 +105,15 @@ def test_dropswell_run_writes_every_file_with_the_child(tmp_path, monkeypatch):
     assert {"summary.json", "timeseries.csv", "profiles.csv", "timeseries.png", "profiles.png"} <= set(_files(tmp_path))
 
 
-def test_no_child_on_one_core(monkeypatch):
-    # two halves on one core only add the child's start-up to the run
+def test_no_child_without_an_idle_core(monkeypatch):
+    # two halves on one busy core only add the child's start-up to the run
     monkeypatch.setattr(drawing.os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    assert NO_IDLE_CORE()
+    monkeypatch.setattr(drawing.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
+    monkeypatch.setattr(drawing.os, "getloadavg", lambda: (3.0, 3.0, 3.0))
+    assert NO_IDLE_CORE()  # four cores, three busy: within half a process of full
+    monkeypatch.setattr(drawing.os, "getloadavg", lambda: (2.4, 3.0, 3.0))
+    assert not NO_IDLE_CORE()
+    monkeypatch.setattr(drawing, "_no_idle_core", lambda: True)
     with drawing.DrawingProcess.start() as child:
         assert child._process is None
