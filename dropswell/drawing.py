@@ -17,8 +17,8 @@ finish in :data:`CHILD_TIMEOUT_S`, the parent draws them itself (so an output
 error is reported by the parent, as without the child). A child that is never
 handed a result (bad input found by the runner, a solver failure before any
 state) is killed when the run ends; it has written nothing.
-Without an idle core (one usable core, or a load average close to the number
-of cores) there is no child: the figures are then drawn in the parent, last.
+Without an idle core (one usable core, or as many other running processes as
+cores less one) there is no child: the figures are then drawn in the parent, last.
 ``DROPSWELL_DRAW_IN_PROCESS=1`` turns the child off, ``=0`` starts it whatever
 the load (for benchmarks).
 """
@@ -53,21 +53,28 @@ def _source_roots() -> list[str]:
     return list(dict.fromkeys(roots))
 
 
+def _busy_cores() -> float:
+    """How many cores other processes keep busy now: the runnable tasks of
+    /proc/loadavg less this one (an instant count: a one-minute load average
+    would still count the run that just ended), else the load average."""
+    try:
+        return int(Path("/proc/loadavg").read_text().split()[3].split("/")[0]) - 1
+    except (OSError, ValueError, IndexError):  # not Linux
+        try:
+            return os.getloadavg()[0]
+        except (AttributeError, OSError):  # no load average (Windows)
+            return 0.0
+
+
 def _no_idle_core() -> bool:
-    """Would the child find no core of its own? One usable core, or a one-minute
-    load average within half a process of the usable cores (then the child
-    only adds its interpreter's start-up to a busy machine: measured slower,
-    docs/performance.md "Start-up of one run")."""
+    """Would the child find no core of its own? One usable core, or all but
+    one busy (then the child only adds its interpreter's start-up to a busy
+    machine: measured slower, docs/performance.md "Start-up of one run")."""
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         cores = os.cpu_count() or 1
-    if cores < 2:
-        return True
-    try:
-        return os.getloadavg()[0] > cores - 1.5
-    except (AttributeError, OSError):  # no load average (Windows)
-        return False
+    return cores < 2 or _busy_cores() > cores - 1.5
 
 
 class DrawingProcess:

@@ -110,10 +110,18 @@ def test_no_child_without_an_idle_core(monkeypatch):
     monkeypatch.setattr(drawing.os, "sched_getaffinity", lambda pid: {0}, raising=False)
     assert NO_IDLE_CORE()
     monkeypatch.setattr(drawing.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3}, raising=False)
-    monkeypatch.setattr(drawing.os, "getloadavg", lambda: (3.0, 3.0, 3.0))
-    assert NO_IDLE_CORE()  # four cores, three busy: within half a process of full
-    monkeypatch.setattr(drawing.os, "getloadavg", lambda: (2.4, 3.0, 3.0))
+    monkeypatch.setattr(drawing, "_busy_cores", lambda: 3)
+    assert NO_IDLE_CORE()  # four cores, three kept busy by others: the run needs the fourth
+    monkeypatch.setattr(drawing, "_busy_cores", lambda: 2)
     assert not NO_IDLE_CORE()
+
+
+def test_the_busy_core_count_reads_the_running_tasks(monkeypatch, tmp_path):
+    loadavg = tmp_path / "loadavg"
+    loadavg.write_text("1.50 1.20 1.00 3/412 12345\n")  # three runnable, this process one of them
+    real_path = drawing.Path
+    monkeypatch.setattr(drawing, "Path", lambda name: loadavg if name == "/proc/loadavg" else real_path(name))
+    assert drawing._busy_cores() == 2
     monkeypatch.setattr(drawing, "_no_idle_core", lambda: True)
     with drawing.DrawingProcess.start() as child:
         assert child._process is None
