@@ -75,7 +75,7 @@ CREASE_RATIO = 2.4  # critical lam_z / lam_lateral of a neo-Hookean swollen skin
 MAX_HISTORY_ROWS = 4000  # time-series rows kept in the RunResult (events always kept)
 
 # layout of the pickled run state (checkpoints): a checkpoint of another layout is not resumed
-RUN_LAYOUT = 2
+RUN_LAYOUT = 3
 MODES = {"puddle": kernels.PUDDLE, "continuous": kernels.CONTINUOUS, "bath": kernels.BATH}
 
 # one-paragraph validity statement (printed on the regime map by dropswell.regime_map)
@@ -134,7 +134,7 @@ class AxisymmetricProblem:
     # correction, factor reuse rate, the first stage's predictor (docs/parts/fv2d.md section 6)
     inner_tolerance: float = kernels.INNER_TOLERANCE
     jacobian_reuse_rate: float = kernels.JACOBIAN_REUSE_RATE
-    stage_predictor: bool = bool(kernels.STAGE_PREDICTOR)
+    stage_predictor: int = kernels.STAGE_PREDICTOR
     estimated_stop: bool = bool(kernels.ESTIMATED_STOP)
 
     def kernel_constants(self, grid: Grid) -> np.ndarray:
@@ -251,7 +251,7 @@ class _Run:
                                       int(p.max_steps), float(GROWTH_MAX))
         surface = kernels.WetSurface(self.Jwet, self.Jstart, np.empty(nb))
         records = kernels.Records(self.hist, self.counters, self.state)
-        newton = kernels.NewtonControl(float(p.inner_tolerance), float(p.jacobian_reuse_rate), bool(p.stage_predictor),
+        newton = kernels.NewtonControl(float(p.inner_tolerance), float(p.jacobian_reuse_rate), int(p.stage_predictor),
                                        bool(p.estimated_stop))
         return (self.J, float(t_stop), self.constants, g.geometry(), faces, boundary, closure, train, control,
                 surface, records, bool(p.implicit_closure), newton)

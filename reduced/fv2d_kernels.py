@@ -101,10 +101,14 @@ JACOBIAN_REUSE_RATE = 0.5
 # the closure inside a Newton iterate is converged to this fraction of the last J correction (never tighter
 # than CLOSURE_TOL, never looser than 1e-6): an inexact inner solve, converged to CLOSURE_TOL with J
 INNER_TOLERANCE = 1e-2
+# the closure at a stage's first iterate (before any correction is known): INNER_TOLERANCE of a typical first
+# correction, ~1e-3 (mean over a seed-disc run: 10^-2.9 to 10^-3.9 with the order-2 predictor)
+FIRST_CLOSURE_TOLERANCE = 1e-5
 # Anderson depth of the Newton iterates (0: plain iterates)
 NEWTON_ANDERSON_DEPTH = 2
-# first TR-BDF2 stage started from the secant of the last accepted step (1) or from J_n (0)
-STAGE_PREDICTOR = 1
+# the stages' start: extrapolated through the last three accepted states and the first stage (2), the first
+# stage from the secant of the last accepted step (1), from J_n (0) (docs/parts/fv2d.md section 6.4)
+STAGE_PREDICTOR = 2
 # stop a stage's iteration when the error left after the update, estimated from the contraction of the
 # corrections (rho/(1 - rho) |dx|, rho = |dx_k|/|dx_k-1|; Hairer & Wanner IV.8), is at most NEWTON_TOL (1),
 # or only when the correction itself is (0)
@@ -127,11 +131,11 @@ ClosureModel.__doc__ = """What the closure is computed from: the grid map and ra
 ``W`` (reduced.fv2d_elastic; float32 in a run, see :func:`closure_model`), the sums of its rows over each layer
 ``layer_sums[j] = sum_i W[kmap[i, j]]`` in float64, SIDE_FREE | SIDE_ROLLER | CONSTRAINED, the reference swelling
 and stretch."""
-ClosureState = namedtuple("ClosureState", "eps u_out a_r a_theta area wall_hoop delta u_lin ratio")
+ClosureState = namedtuple("ClosureState", "eps u_out a_r a_theta area wall_hoop delta ratio")
 ClosureState.__doc__ = """The closure of a swelling field (arrays updated in place by :func:`update_closure`): free
 strain ``ln(J/J0)/3``, radial displacements of the outer cell faces, the stretches ``a_r``, ``a_theta``, the area
 stretch ``A``, the side wall's hoop strain per row, and the large-strain state (eigenstrain correction ``delta``
-kept as the warm start, the linear displacements, the relaxation ratios)."""
+kept as the warm start, the relaxation ratios)."""
 FaceClosure = namedtuple("FaceClosure", "a_r a boundary_a_r boundary_a")
 FaceClosure.__doc__ = """The closure frozen on the faces: radial stretch and lateral stretch ``a = sqrt(A)`` of
 every interior face (:func:`face_closure`), and of every boundary face."""
@@ -148,16 +152,17 @@ NewtonControl = namedtuple("NewtonControl", "inner_tolerance reuse_rate predicto
 NewtonControl.__doc__ = """The stage solve (:func:`newton_stage`): the closure's tolerance inside an iterate as a
 fraction of the last correction (INNER_TOLERANCE), the factor reuse rate (JACOBIAN_REUSE_RATE), the stage
 predictor (STAGE_PREDICTOR), the stopping rule (ESTIMATED_STOP)."""
-Predictor = namedtuple("Predictor", "J_last rate clock")
+Predictor = namedtuple("Predictor", "J_last rate rate_prev clock")
 Predictor.__doc__ = """The secant of the last accepted step: ``J`` then, ``(J - J_last)/(t - t_last)`` and
 ``clock = [t_last, valid]`` (valid = 0 after an event that changes the boundary values)."""
 Records = namedtuple("Records", "hist counters state")
 Records.__doc__ = """What persists between calls: history rows (COL_*), counters (CNT_*), the float state (ST_*)."""
-Workspace = namedtuple("Workspace", "AB rhs dx R Jg J1 Jtry est B fn u")
+Workspace = namedtuple("Workspace", "AB rhs dx R Jg J1 Jtry est B fn u factor_key")
 Workspace.__doc__ = """Integrator work arrays: banded Jacobian / factors, Newton right-hand side and correction,
-net inflow, the TR-BDF2 stage arrays, the top displacement of every column."""
+net inflow, the TR-BDF2 stage arrays, the top displacement of every column, ``factor_key = [k, t]``: the stage
+coefficient and the step of the factors in ``AB`` (k = 0: none)."""
 StageContext = namedtuple("StageContext", "volume c faces boundary face_closure wet wet_since surface ramp AB bw rhs dx "
-                                          "R counters closure implicit newton predictor t dt")
+                                          "R counters closure implicit newton predictor Jg factor_key t dt")
 StageContext.__doc__ = """What a TR-BDF2 stage needs (the ``args`` of :func:`reduced.trbdf2.step`)."""
 ClosureContext = namedtuple("ClosureContext", "model state faces boundary face_closure Jwet")
 ClosureContext.__doc__ = """Everything :func:`refresh_closure` updates from an iterate."""
@@ -183,12 +188,12 @@ def make_workspace(n: int, bandwidth: int, columns: int) -> Workspace:
     """Work arrays for ``n`` cells (outside numba: the tests drive single kernels)."""
     stages = [np.empty(n) for _ in range(6)]
     return Workspace(np.empty((n, 2 * bandwidth + 1)), np.empty(n), np.empty(n), np.empty(n), *stages,
-                     np.empty(columns))
+                     np.empty(columns), np.zeros(2))
 
 
 def closure_state(n: int, nz: int) -> ClosureState:
     """Zeroed closure arrays for ``n`` cells and ``nz`` rows."""
-    return ClosureState(*(np.zeros(n) for _ in range(5)), np.zeros(nz), *(np.zeros(n) for _ in range(3)))
+    return ClosureState(*(np.zeros(n) for _ in range(5)), np.zeros(nz), *(np.zeros(n) for _ in range(2)))
 
 
 # ---------------------------------------------------------------------------
@@ -210,6 +215,19 @@ def _face_strains(u_out, kmap, rf, l0, a_r, a_t, A, wall_hoop):
             A[k] = a_r[k] * a_t[k]
             u_in = u
         wall_hoop[j] = u_in / rf[nr]
+
+
+@numba.njit(cache=True)
+def _log_stretches(u_out, kmap, rf, out):
+    """``ln(a/l0) = (hoop + radial)/2`` of every cell (``a = sqrt(A)``, :func:`_face_strains`): what the
+    closure's fixed point reads, without the exponentials of the stretches themselves."""
+    nr, nz = kmap.shape
+    for j in range(nz):
+        u_in = 0.0
+        for i in range(nr):
+            u = u_out[i * nz + j]
+            out[kmap[i, j]] = 0.5 * ((u_in + u) / (rf[i] + rf[i + 1]) + (u - u_in) / (rf[i + 1] - rf[i]))
+            u_in = u
 
 
 @numba.njit(cache=True)
@@ -249,37 +267,12 @@ def _add_rows(W, rows, used, coef, out):
         b += 1
 
 
-@numba.njit(cache=True)
-def _add_rows_pair(W, rows, used, coef1, coef2, out1, out2):
-    """:func:`_add_rows` for two sums over the same rows of ``W`` in one pass, four rows at a time."""
-    n = out1.size
-    b = 0
-    while b + 4 <= used:
-        k0, k1, k2, k3 = rows[b], rows[b + 1], rows[b + 2], rows[b + 3]
-        a0, a1, a2, a3 = coef1[k0], coef1[k1], coef1[k2], coef1[k3]
-        d0, d1, d2, d3 = coef2[k0], coef2[k1], coef2[k2], coef2[k3]
-        w0, w1, w2, w3 = W[k0], W[k1], W[k2], W[k3]
-        for row in range(n):
-            x0, x1, x2, x3 = w0[row], w1[row], w2[row], w3[row]
-            out1[row] += (x0 * a0 + x1 * a1) + (x2 * a2 + x3 * a3)
-            out2[row] += (x0 * d0 + x1 * d1) + (x2 * d2 + x3 * d3)
-        b += 4
-    while b < used:
-        k = rows[b]
-        a, d, w = coef1[k], coef2[k], W[k]
-        for row in range(n):
-            out1[row] += w[row] * a
-            out2[row] += w[row] * d
-        b += 1
-
-
-SumWorkspace = namedtuple("SumWorkspace", "rows layers dev1 dev2 mean1 mean2")
+SumWorkspace = namedtuple("SumWorkspace", "rows layers dev mean")
 
 
 @numba.njit(cache=True)
 def _sum_workspace(n, nz):
-    return SumWorkspace(np.empty(n, np.int64), np.empty(nz, np.int64), np.empty(n), np.empty(n), np.empty(nz),
-                        np.empty(nz))
+    return SumWorkspace(np.empty(n, np.int64), np.empty(nz, np.int64), np.empty(n), np.empty(nz))
 
 
 @numba.njit(cache=True)
@@ -303,16 +296,16 @@ def _layer_split(kmap, coef, dev, mean):
 
 
 @numba.njit(cache=True)
-def _rows_and_layers(kmap, dev1, dev2, mean1, mean2, work):
-    """The rows of ``W`` with a deviation and the layers with a mean, of either of two sums."""
+def _rows_and_layers(dev, mean, work):
+    """The rows of ``W`` with a deviation and the layers with a mean."""
     used = 0
-    for k in range(dev1.size):
-        if dev1[k] != 0.0 or dev2[k] != 0.0:
+    for k in range(dev.size):
+        if dev[k] != 0.0:
             work.rows[used] = k
             used += 1
     uniform = 0
-    for j in range(mean1.size):
-        if mean1[j] != 0.0 or mean2[j] != 0.0:
+    for j in range(mean.size):
+        if mean[j] != 0.0:
             work.layers[uniform] = j
             uniform += 1
     return used, uniform
@@ -323,20 +316,10 @@ def _influence_sum(W, layer_sums, kmap, coef, out, work):
     """``out += W^T coef``: the part of ``coef`` uniform over a layer (:func:`_layer_split`) through the
     float64 ``layer_sums``, the rest through the rows of ``W`` (float32 in a run) whose deviation is not
     zero. A field uniform over every layer reads no row of ``W`` and is summed in float64."""
-    _layer_split(kmap, coef, work.dev1, work.mean1)
-    used, uniform = _rows_and_layers(kmap, work.dev1, work.dev1, work.mean1, work.mean1, work)
-    _add_rows(W, work.rows, used, work.dev1, out)
-    _add_rows(layer_sums, work.layers, uniform, work.mean1, out)
-
-
-@numba.njit(cache=True)
-def _influence_sum_pair(W, layer_sums, kmap, coef1, coef2, out1, out2, work):
-    """:func:`_influence_sum` of two fields in one pass over ``W``."""
-    _layer_split(kmap, coef1, work.dev1, work.mean1)
-    _layer_split(kmap, coef2, work.dev2, work.mean2)
-    used, uniform = _rows_and_layers(kmap, work.dev1, work.dev2, work.mean1, work.mean2, work)
-    _add_rows_pair(W, work.rows, used, work.dev1, work.dev2, out1, out2)
-    _add_rows_pair(layer_sums, work.layers, uniform, work.mean1, work.mean2, out1, out2)
+    _layer_split(kmap, coef, work.dev, work.mean)
+    used, uniform = _rows_and_layers(work.dev, work.mean, work)
+    _add_rows(W, work.rows, used, work.dev, out)
+    _add_rows(layer_sums, work.layers, uniform, work.mean, out)
 
 
 @numba.njit(cache=True)
@@ -362,16 +345,17 @@ def update_closure(J, model, st, tol=CLOSURE_TOL):
     ``a = sqrt(A)``), so ``eps* = eps + delta`` is found by a fixed-point
     iteration on ``delta`` (``st.delta``, kept between calls as the warm start),
     preconditioned per cell by ``1/(1 + c (kappa - 1))`` (``kappa`` the tangent
-    over the linear stiffness, ``c = e_lin/eps`` how far the linear response
-    lets the cell relax), to ``tol`` (``CLOSURE_TOL``; inside Newton a looser
-    one while ``J`` is still far from converged). ``st.u_lin`` holds the linear
-    displacements, ``st.ratio`` the ratios ``c``. The free state (``P = 0``) and
+    over the linear stiffness, ``c = e/eps*`` at the first iterate how far the
+    linear response lets the cell relax), to ``tol`` (``CLOSURE_TOL``; inside
+    Newton a looser one while ``J`` is still far from converged). Every iterate
+    is one influence sum of the whole ``eps*``; ``st.ratio`` holds the ratios
+    ``c``. The free state (``P = 0``) and
     the constrained column are unchanged. ``CONSTRAINED`` gives
     ``a_r = a_theta = l0`` everywhere. Returns the number of iterations.
     """
     kmap, rf, W, layer_sums, side_code, J0, l0 = model
     eps, u_out, a_r, a_t, A, wall_hoop = st.eps, st.u_out, st.a_r, st.a_theta, st.area, st.wall_hoop
-    delta, u_lin, ratio = st.delta, st.u_lin, st.ratio
+    delta, ratio = st.delta, st.ratio
     nr, nz = kmap.shape
     n = J.size
     if side_code == CONSTRAINED:
@@ -385,27 +369,17 @@ def update_closure(J, model, st, tol=CLOSURE_TOL):
         for j in range(nz):
             wall_hoop[j] = 0.0
         return 0
-    u_warm = np.zeros(n)  # W^T delta of the warm start: the first iterate's displacements are u_lin + u_warm
-    for row in range(n):
-        u_lin[row] = 0.0
     for k in range(n):
         e = math.log(J[k] / J0) / 3.0
         eps[k] = e
         if _blend(e) == 0.0:
             delta[k] = 0.0
-    # one pass over the rows of W for both sums (the closure is bound by reading W: 10 MB on case-vi).
-    # Dry cells (e = 0 exactly, or below round-off of the strains) contribute nothing;
-    # skipping them makes the closure cost proportional to the swollen volume
-    e_used = np.zeros(n)
-    for k in range(n):
-        if abs(eps[k]) > NEGLIGIBLE_STRAIN:
-            e_used[k] = eps[k]
+    # every iterate is one pass over the rows of W for the whole eigenstrain eps* = eps + delta (the
+    # closure is bound by reading W: 10 MB on case-vi). Dry cells (e = 0 exactly, or below round-off of
+    # the strains) contribute nothing; skipping them makes the closure cost proportional to the swollen volume
+    star = np.zeros(n)
+    log_stretch = np.empty(n)
     work = _sum_workspace(n, nz)
-    _influence_sum_pair(W, layer_sums, kmap, e_used, delta, u_lin, u_warm, work)
-    _face_strains(u_lin, kmap, rf, l0, a_r, a_t, A, wall_hoop)
-    for k in range(n):
-        if _blend(eps[k]) > 0.0:
-            ratio[k] = min(max(0.5 * math.log(A[k] / (l0 * l0)) / eps[k], 0.0), 1.0)
     # fixed point delta = g(delta), accelerated by Anderson mixing (depth ANDERSON_DEPTH, restarted
     # when a residual grows): 7-8 plain iterations per evaluation become ~4 (docs/parts/fv2d.md)
     m = ANDERSON_DEPTH
@@ -419,14 +393,16 @@ def update_closure(J, model, st, tol=CLOSURE_TOL):
     last_norm = np.inf
     iterations = 0
     for it in range(MAX_CLOSURE_ITER):
+        for k in range(n):
+            star[k] = (eps[k] if abs(eps[k]) > NEGLIGIBLE_STRAIN else 0.0) + delta[k]
+            u_out[k] = 0.0
+        _influence_sum(W, layer_sums, kmap, star, u_out, work)
+        _log_stretches(u_out, kmap, rf, log_stretch)
         if it == 0:
-            for row in range(n):
-                u_out[row] = u_lin[row] + u_warm[row]
-        else:
-            for row in range(n):
-                u_out[row] = u_lin[row]
-            _influence_sum(W, layer_sums, kmap, delta, u_out, work)
-        _face_strains(u_out, kmap, rf, l0, a_r, a_t, A, wall_hoop)
+            # the preconditioner: how far the cell relaxes, e / eps* (docs/parts/fv2d.md section 6.4)
+            for k in range(n):
+                if _blend(eps[k]) > 0.0:
+                    ratio[k] = min(max(log_stretch[k] / star[k], 0.0), 1.0) if star[k] > 0.0 else 0.0
         iterations = it + 1
         biggest = 0.0
         norm = 0.0
@@ -435,8 +411,8 @@ def update_closure(J, model, st, tol=CLOSURE_TOL):
             if w == 0.0:
                 f[k] = 0.0
                 continue
-            a = math.sqrt(A[k])
-            e = math.log(a / l0)
+            e = log_stretch[k]
+            a = l0 * math.exp(e)
             target = w * (e - lat_stress(J[k], 1.0, a) / 6.0 - eps[k])
             kappa = lat_stress_dlna(J[k], 1.0, a) / 6.0
             f[k] = (target - delta[k]) / (1.0 + ratio[k] * max(kappa - 1.0, 0.0))
@@ -469,6 +445,7 @@ def update_closure(J, model, st, tol=CLOSURE_TOL):
             for p_ in range(stored):
                 mixed -= gamma[p_] * (dX[p_, k] + dF[p_, k])
             delta[k] = mixed
+    _face_strains(u_out, kmap, rf, l0, a_r, a_t, A, wall_hoop)  # of the displacements of the last iterate
     return iterations
 
 
@@ -541,6 +518,16 @@ def face_potential(J, direction, a_r, a, c):
 
 
 @numba.njit(cache=True)
+def face_kirchhoff(J, direction, a_r, a, c):
+    """The potential of :func:`face_potential` alone: the residual needs no mobility (the compiler
+    does not drop the unused one: the residual took 1.5x as long with it, section 6.4)."""
+    chi, G, RT, omega, D = c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_D]
+    if direction == RADIAL:
+        return radial_potential(J, chi, G, RT, omega, a_r, a, D)
+    return axial_potential(J, chi, G, RT, omega, a, D)
+
+
+@numba.njit(cache=True)
 def model_options(c):
     """``(beta, drained)`` from the constants array (reduced.compiled_law: ``c[C_BETA]``
     beta, ``c[C_PERMEANCE]`` finite for a surface permeance, ``c[N_CONSTANTS + b]`` the face's
@@ -583,8 +570,8 @@ def net_inflow(J, c, faces, boundary, fc, wet, Jb, R):
     fa_r, fa = fc.a_r, fc.a
     for m in range(inner.size):
         p, q = inner[m], outer[m]
-        php, _ = face_potential(J[p], fdir[m], fa_r[m], fa[m], c)
-        phq, _ = face_potential(J[q], fdir[m], fa_r[m], fa[m], c)
+        php = face_kirchhoff(J[p], fdir[m], fa_r[m], fa[m], c)
+        phq = face_kirchhoff(J[q], fdir[m], fa_r[m], fa[m], c)
         w, _, _ = face_mobility(J[p], J[q], beta)  # exp(beta phi) on the face; 1 for the Hong law
         F = ftr[m] * w * (php - phq)
         R[p] -= F
@@ -646,39 +633,44 @@ def band_factor(AB, bw):
     """LU factors of the banded matrix in place (no pivoting): ``U`` on and above
     the diagonal column ``bw``, the multipliers of ``L`` below it."""
     n = AB.shape[0]
-    for k in range(n):
+    pivot_row = np.empty(bw)  # the pivot row's part right of the diagonal, copied: the compiler then
+    for k in range(n):        # vectorises the row updates (2x faster than reading it in place, section 6.4)
         piv = AB[k, bw]
         last = min(n - 1, k + bw)
-        pivot_row = AB[k]
+        width = last - k
+        for s in range(width):
+            pivot_row[s] = AB[k, bw + 1 + s]
         for r in range(k + 1, last + 1):
-            row = AB[r]
-            lik = row[bw + k - r]
+            lik = AB[r, bw + k - r]
             if lik != 0.0:
                 lik /= piv
-                row[bw + k - r] = lik
-                # row[bw + col - r] -= lik pivot_row[bw + col - k] for col in (k, last]: one contiguous run
+                AB[r, bw + k - r] = lik
+                # row[bw + col - r] -= lik pivot_row[col - k - 1] for col in (k, last]: one contiguous run
                 first = bw + 1 + k - r
-                for s in range(last - k):
-                    row[first + s] -= lik * pivot_row[bw + 1 + s]
+                row = AB[r, first:first + width]
+                for s in range(width):
+                    row[s] -= lik * pivot_row[s]
 
 
 @numba.njit(cache=True)
 def band_substitute(LU, rhs, bw, x):
-    """Solve with the factors of :func:`band_factor` (``LU`` is not changed)."""
+    """Solve with the factors of :func:`band_factor` (``LU`` is not changed). Both sweeps run along
+    the rows of ``LU`` (the forward one summed per row in the order of the column sweep, so the same
+    result; 1.3x faster than the column sweep, section 6.4)."""
     n = rhs.size
-    for k in range(n):
-        x[k] = rhs[k]
-    for k in range(n):
-        xk = x[k]
-        last = min(n - 1, k + bw)
-        for r in range(k + 1, last + 1):
-            x[r] -= LU[r, bw + k - r] * xk
+    for r in range(n):
+        s = rhs[r]
+        row = LU[r]
+        for k in range(max(0, r - bw), r):
+            s -= row[bw + k - r] * x[k]
+        x[r] = s
     for k in range(n - 1, -1, -1):
         s = x[k]
         last = min(n - 1, k + bw)
+        row = LU[k]
         for col in range(k + 1, last + 1):
-            s -= LU[k, bw + col - k] * x[col]
-        x[k] = s / LU[k, bw]
+            s -= row[bw + col - k] * x[col]
+        x[k] = s / row[bw]
 
 
 @numba.njit(cache=True)
@@ -732,7 +724,7 @@ def anderson_weights(f, dF, stored):
 
 @numba.njit(cache=True)
 def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, dx, R, counters, cl, implicit,
-                 s_ramp, Jstart, control):
+                 s_ramp, Jstart, control, factor_key, t_step):
     """Solve ``V J - k R(J) = B`` in place, damped by
     :func:`reduced.trbdf2.newton_update`. Returns ``(converged, inflow)``.
 
@@ -750,7 +742,9 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
     inner_tolerance, reuse_rate = control.inner_tolerance, control.reuse_rate
     counters[CNT_STAGES] += 1
     last_correction = 1.0
-    factored = False
+    # TR-BDF2 with gamma = 2 - sqrt 2 has the same coefficient k in both stages (gamma/2 = (1 - gamma)/(2 - gamma)):
+    # the second stage starts with the factors of the first (docs/parts/fv2d.md section 6.4)
+    factored = factor_key[1] == t_step and abs(factor_key[0] - kstage) <= 1e-12 * kstage
     n = J.size
     # Anderson mixing of the iterates (the map J -> J + dx with frozen factors and a Picard closure is a
     # linearly converging fixed point); the history restarts with every fresh factorisation
@@ -765,7 +759,10 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
         if implicit:
             # inexact inner solve: the closure's fixed point to INNER_TOLERANCE of the last Newton correction
             # (never looser than 1e-6), so the closure is converged to CLOSURE_TOL by the time J is
-            tol = min(1e-6, max(CLOSURE_TOL, inner_tolerance * last_correction))
+            if it == 0:
+                tol = FIRST_CLOSURE_TOLERANCE
+            else:
+                tol = min(1e-6, max(CLOSURE_TOL, inner_tolerance * last_correction))
             refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol)
         fresh = not factored
         if fresh:
@@ -775,6 +772,8 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
                 return False, 0.0
             band_factor(AB, bw)
             counters[CNT_FACTOR] += 1
+            factor_key[0] = kstage
+            factor_key[1] = t_step
             factored = True
         else:
             # residual -G = B + k R(J) - V J with the factors of an earlier iterate
@@ -793,7 +792,7 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
         close_enough = correction <= NEWTON_TOL or (
             control.estimated_stop and contraction < 0.5 and correction * contraction / (1.0 - contraction) <= NEWTON_TOL)
         if m > 0 and not close_enough:
-            if fresh:
+            if fresh or it == 0:
                 stored = 0
             else:
                 for i in range(n):
@@ -835,33 +834,61 @@ def boundary_values(t, wet_since, Jstart, Jwet, ramp, out):
 
 
 @numba.njit(cache=True)
-def _predict(J, predictor, t_stage, counters):
-    """Start the first stage from ``J_n + (t_stage - t_n) dJ/dt``, ``dJ/dt`` the secant of
-    the last accepted step (a smooth field: the stage's first correction shrinks by the
-    step's curvature instead of its slope); left at ``J_n`` without a valid secant or if
-    a value would leave ``J > 1``."""
-    t_last, valid = predictor.clock[0], predictor.clock[1]
-    if valid == 0.0:
+def _predict(J, predictor, t_stage, order, counters):
+    """Start the first stage from the extrapolation of the last accepted steps to ``t_stage``:
+    ``order`` 1, ``J_n + h d1`` (``d1`` the secant of the last step, ``h = t_stage - t_n``);
+    ``order`` 2, through the last three accepted states, ``J_n + h d1 + h (h + h1) d2``
+    (``d2 = (d1 - d0)/(h1 + h0)``, ``d0`` the secant before, ``h1``, ``h0`` the two step sizes),
+    where both secants are valid (else order 1). A smooth field: the stage's first
+    correction shrinks by the step's third derivative instead of its curvature. Left at
+    ``J_n`` without a valid secant or if a value would leave ``J > 1``."""
+    clock = predictor.clock
+    if clock[1] == 0.0:
         return
-    h = t_stage - t_last
-    rate = predictor.rate
+    h = t_stage - clock[0]
+    rate, before = predictor.rate, predictor.rate_prev
+    curve = h * (h + clock[2]) / (clock[2] + clock[4]) if (order >= 2 and clock[3] != 0.0) else 0.0
     for i in range(J.size):
-        if not (J[i] + h * rate[i] > J_FLOOR):
+        if not (J[i] + h * rate[i] + curve * (rate[i] - before[i]) > J_FLOOR):
             return
     for i in range(J.size):
-        J[i] += h * rate[i]
+        J[i] += h * rate[i] + curve * (rate[i] - before[i])
     counters[CNT_PREDICTED] += 1
+
+
+@numba.njit(cache=True)
+def _predict_end(J, Jg, predictor, t, dt, t_stage):
+    """The second stage's start ``J`` (on entry the line through ``J_n`` and the stage ``Jg``, as
+    level 1) bent by the curvature through ``J_(n-1)``, ``J_n``, ``Jg``: ``+ dt^2 (1 - gamma)
+    (g1 - d1)/(gamma dt + h1)``, ``g1 = (Jg - J_n)/(gamma dt)``, ``d1`` the secant of the last step
+    (where it is valid and no value would leave ``J > 1``)."""
+    clock = predictor.clock
+    if clock[1] == 0.0 or clock[0] != t:
+        return
+    J_n, rate = predictor.J_last, predictor.rate
+    hg = trbdf2.GAMMA * dt
+    scale = dt * (t_stage - t - hg) / (hg + clock[2])
+    for i in range(J.size):
+        if not (J[i] + scale * ((Jg[i] - J_n[i]) / hg - rate[i]) > J_FLOOR):
+            return
+    for i in range(J.size):
+        J[i] += scale * ((Jg[i] - J_n[i]) / hg - rate[i])
 
 
 @numba.njit(cache=True)
 def _remember_step(J, t, predictor, smooth):
     """After an accepted step to ``t``: the secant from the last one (valid if the step did
-    not empty the puddle and there was a last one)."""
-    J_last, rate, clock = predictor
+    not empty the puddle and there was a last one), the one before kept for the order-2
+    predictor (clock: ``t_last, valid, h_last, valid before, h before``)."""
+    J_last, rate, before, clock = predictor
     h = t - clock[0]
     if h > 0.0:
         for i in range(J.size):
+            before[i] = rate[i]
             rate[i] = (J[i] - J_last[i]) / h
+        clock[3] = clock[1]
+        clock[4] = clock[2]
+        clock[2] = h
     clock[1] = 1.0 if (smooth and h > 0.0) else 0.0
     for i in range(J.size):
         J_last[i] = J[i]
@@ -877,13 +904,17 @@ def _stage_rate(args, J, t, R):
 
 @numba.njit(cache=True, inline="always")
 def _stage_solve(args, J, B, k, t_stage):
-    if args.newton.predictor and t_stage < args.t + 0.9 * args.dt:
-        _predict(J, args.predictor, t_stage, args.counters)  # the first stage (t + gamma dt) starts from J_n
+    order = args.newton.predictor
+    if order and t_stage < args.t + 0.9 * args.dt:
+        _predict(J, args.predictor, t_stage, order, args.counters)  # the first stage (t + gamma dt)
+    elif order >= 2:
+        _predict_end(J, args.Jg, args.predictor, args.t, args.dt, t_stage)  # the second (t + dt)
     surface = args.surface
     boundary_values(t_stage, args.wet_since, surface.Jstart, surface.Jwet, args.ramp, surface.Jb)
     return newton_stage(J, B, k, args.volume, args.c, args.faces, args.boundary, args.face_closure, args.wet,
                         surface.Jb, args.AB, args.bw, args.rhs, args.dx, args.R, args.counters, args.closure,
-                        args.implicit, ramp_fraction(t_stage, args.wet_since, args.ramp), surface.Jstart, args.newton)
+                        args.implicit, ramp_fraction(t_stage, args.wet_since, args.ramp), surface.Jstart, args.newton,
+                        args.factor_key, args.t)
 
 
 @numba.njit(cache=True)
@@ -895,7 +926,8 @@ def trbdf2_step(Jn, t, dt, wet, args, work, Jout):
     geometry, records = args.geometry, args.records
     stage = StageContext(geometry.volume, args.c, args.faces, args.boundary, args.face_closure, wet, args.wet_since,
                          args.surface, args.ramp, work.AB, geometry.bandwidth, work.rhs, work.dx, work.R,
-                         records.counters, args.closure, args.implicit, args.newton, args.predictor, t, dt)
+                         records.counters, args.closure, args.implicit, args.newton, args.predictor, work.Jg, work.factor_key,
+                         t, dt)
     return trbdf2.step(_stage_rate, _stage_solve, stage, Jn, t, dt, geometry.volume, work.Jg, Jout, work.est,
                        work.B, work.fn, work.R)
 
@@ -1013,10 +1045,10 @@ def run_segment(J, t_stop, c, geometry, faces, boundary, closure, train, control
     nr = geometry.kmap.shape[0]
     Jg, J1, Jtry, est, B, fn = trbdf2.stage_arrays(n)
     work = Workspace(np.empty((n, 2 * geometry.bandwidth + 1)), np.empty(n), np.empty(n), np.empty(n), Jg, J1, Jtry,
-                     est, B, fn, np.empty(nr))
+                     est, B, fn, np.empty(nr), np.zeros(2))
     u = work.u
     # the secant of the last accepted step, for the stage predictor: none yet in this segment
-    predictor = Predictor(J.copy(), np.zeros(n), np.zeros(2))
+    predictor = Predictor(J.copy(), np.zeros(n), np.zeros(n), np.zeros(5))
     qtol = 1e-10 * droplet_volume
     t = state[ST_T]
     q = state[ST_Q]

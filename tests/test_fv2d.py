@@ -262,16 +262,20 @@ def test_constrained_column_reproduces_level1_step_for_step(contact):
     s1, s2 = level1_and_level2(case)
     # same integrator, same mesh, closure a = l0 exactly: the same steps ...
     assert s2.counters[kernels.CNT_STEPS] == s1.counters[0]
-    # ... and the same field, to the Newton tolerance (1e-10 per iterate; measured 2e-13)
+    # ... and the same field, to the Newton tolerance: every stage stops within NEWTON_TOL = 1e-10 of
+    # its solution, level 1 after fresh Newton iterates, level 2 after iterates with the factors of
+    # the step's first stage (docs/parts/fv2d.md section 6.4), so the two stop at different points
+    # inside it; ~200-300 stages here, measured 1.4e-9 (puddle) and 5.8e-11 (continuous)
     J2 = s2.J[s2.grid.kmap]
-    assert np.abs(J2 - s1.J[None, :]).max() < 1e-9
+    assert np.abs(J2 - s1.J[None, :]).max() < 1e-8
     area = math.pi * case.sample.radius ** 2
     absorbed1 = s1.history[-1, 1] * area
     absorbed2 = s2.history[-1, kernels.COL_V]
-    assert absorbed2 == pytest.approx(absorbed1, rel=1e-10)
+    # relative moves of the same size (measured 1.5e-9 / 2e-11)
+    assert absorbed2 == pytest.approx(absorbed1, rel=1e-8)
     # the top displacement of every column equals level 1's
-    assert s2.history[-1, kernels.COL_UC] == pytest.approx(s1.history[-1, 1], rel=1e-10)
-    assert s2.history[-1, kernels.COL_UMAX] == pytest.approx(s1.history[-1, 1], rel=1e-10)
+    assert s2.history[-1, kernels.COL_UC] == pytest.approx(s1.history[-1, 1], rel=1e-8)
+    assert s2.history[-1, kernels.COL_UMAX] == pytest.approx(s1.history[-1, 1], rel=1e-8)
 
 
 def test_stage_predictor_and_estimated_stop_change_only_the_iteration(material):
