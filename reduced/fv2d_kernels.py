@@ -152,7 +152,7 @@ NewtonControl = namedtuple("NewtonControl", "inner_tolerance reuse_rate predicto
 NewtonControl.__doc__ = """The stage solve (:func:`newton_stage`): the closure's tolerance inside an iterate as a
 fraction of the last correction (INNER_TOLERANCE), the factor reuse rate (JACOBIAN_REUSE_RATE), the stage
 predictor (STAGE_PREDICTOR), the stopping rule (ESTIMATED_STOP)."""
-Predictor = namedtuple("Predictor", "J_last rate rate_prev clock")
+Predictor = namedtuple("Predictor", "J_last rate rate_prev delta_last delta_rate clock")
 Predictor.__doc__ = """The secant of the last accepted step: ``J`` then, ``(J - J_last)/(t - t_last)`` and
 ``clock = [t_last, valid]`` (valid = 0 after an event that changes the boundary values)."""
 Records = namedtuple("Records", "hist counters state")
@@ -695,7 +695,9 @@ def refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol):
             Jb[b] = Jstart[b] + (Jwet[b] - Jstart[b]) * s_ramp
 
 
-@numba.njit(cache=True)
+# reassociation lets the compiler vectorise the dot products (3x faster at n = 672; the weights only steer
+# the iteration, the converged state and its tolerances are the same)
+@numba.njit(cache=True, fastmath={"reassoc", "nsz", "contract"})
 def anderson_weights(f, dF, stored):
     """Anderson mixing weights: ``gamma`` minimising ``|f - dF^T gamma|`` over the ``stored``
     newest rows of ``dF`` (regularised normal equations); the mixed iterate is
@@ -876,23 +878,46 @@ def _predict_end(J, Jg, predictor, t, dt, t_stage):
 
 
 @numba.njit(cache=True)
-def _remember_step(J, t, predictor, smooth):
+def _remember_step(J, delta, t, predictor, smooth):
     """After an accepted step to ``t``: the secant from the last one (valid if the step did
     not empty the puddle and there was a last one), the one before kept for the order-2
-    predictor (clock: ``t_last, valid, h_last, valid before, h before``)."""
-    J_last, rate, before, clock = predictor
+    predictor (clock: ``t_last, valid, h_last, valid before, h before``), and the secant of
+    the closure's eigenstrain correction ``delta``."""
+    J_last, rate, before, delta_last, delta_rate, clock = predictor
     h = t - clock[0]
     if h > 0.0:
         for i in range(J.size):
             before[i] = rate[i]
             rate[i] = (J[i] - J_last[i]) / h
+            delta_rate[i] = (delta[i] - delta_last[i]) / h
         clock[3] = clock[1]
         clock[4] = clock[2]
         clock[2] = h
     clock[1] = 1.0 if (smooth and h > 0.0) else 0.0
     for i in range(J.size):
         J_last[i] = J[i]
+        delta_last[i] = delta[i]
     clock[0] = t
+
+
+@numba.njit(cache=True)
+def _predict_closure(delta, predictor, t, dt, t_stage, first):
+    """The closure's warm start at a stage's start, extrapolated in time like ``J``: ``delta_n + h
+    d_delta`` (the secant of the last step) for the first stage, the line through ``delta_n`` and
+    the first stage's ``delta`` (on entry) for the second."""
+    clock = predictor.clock
+    if clock[1] == 0.0 or clock[0] != t:
+        return
+    if first:
+        h = t_stage - t
+        rate = predictor.delta_rate
+        for i in range(delta.size):
+            delta[i] += h * rate[i]
+    else:
+        last = predictor.delta_last
+        scale = (t_stage - t) / (trbdf2.GAMMA * dt)
+        for i in range(delta.size):
+            delta[i] = last[i] + scale * (delta[i] - last[i])
 
 
 @numba.njit(cache=True, inline="always")
@@ -905,10 +930,13 @@ def _stage_rate(args, J, t, R):
 @numba.njit(cache=True, inline="always")
 def _stage_solve(args, J, B, k, t_stage):
     order = args.newton.predictor
-    if order and t_stage < args.t + 0.9 * args.dt:
+    first = t_stage < args.t + 0.9 * args.dt
+    if order and first:
         _predict(J, args.predictor, t_stage, order, args.counters)  # the first stage (t + gamma dt)
     elif order >= 2:
         _predict_end(J, args.Jg, args.predictor, args.t, args.dt, t_stage)  # the second (t + dt)
+    if order >= 2 and args.implicit:
+        _predict_closure(args.closure.state.delta, args.predictor, args.t, args.dt, t_stage, first)
     surface = args.surface
     boundary_values(t_stage, args.wet_since, surface.Jstart, surface.Jwet, args.ramp, surface.Jb)
     return newton_stage(J, B, k, args.volume, args.c, args.faces, args.boundary, args.face_closure, args.wet,
@@ -1015,7 +1043,7 @@ def _rejected(args):
 @numba.njit(cache=True, inline="always")
 def _record_step(args, t, q, wet, inflow, flag):
     _refresh_state(args)
-    _remember_step(args.J, t, args.predictor, (flag & FLAG_EMPTIED) == 0)
+    _remember_step(args.J, args.closure.state.delta, t, args.predictor, (flag & FLAG_EMPTIED) == 0)
     records = args.records
     return _record(records.hist, records.counters, t, q, wet, inflow, args.J, args.geometry.volume,
                    args.closure.model.J0, args.work.u, flag)
@@ -1048,7 +1076,7 @@ def run_segment(J, t_stop, c, geometry, faces, boundary, closure, train, control
                      est, B, fn, np.empty(nr), np.zeros(2))
     u = work.u
     # the secant of the last accepted step, for the stage predictor: none yet in this segment
-    predictor = Predictor(J.copy(), np.zeros(n), np.zeros(n), np.zeros(5))
+    predictor = Predictor(J.copy(), np.zeros(n), np.zeros(n), closure.state.delta.copy(), np.zeros(n), np.zeros(5))
     qtol = 1e-10 * droplet_volume
     t = state[ST_T]
     q = state[ST_Q]
