@@ -32,9 +32,11 @@ Discretisation (docs/parts/fv2d.md):
   half-bandwidth = the shorter grid direction) and solved in place by banded
   Gaussian elimination without pivoting (the Jacobian ``V - k dR/dJ`` is a
   column-diagonally-dominant M-matrix since every ``dPhi/dJ > 0``); the factors
-  are reused by the later iterates of a stage and the iterates Anderson-mixed
-  (:func:`newton_stage`), since the Picard iteration in the closure converges
-  linearly anyway.
+  are reused by the later iterates of a stage and by the step's second stage
+  (the same ``k``), the iterates Anderson-mixed (:func:`newton_stage`), since
+  the Picard iteration in the closure converges linearly anyway; both stages
+  start from extrapolations of the accepted states (order 2), ``J`` and the
+  closure's warm start alike.
 """
 
 from __future__ import annotations
@@ -740,7 +742,9 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
     than ``1/JACOBIAN_REUSE_RATE`` per iterate: the Picard iteration in the closure
     converges linearly anyway, so the factorisation (~60 % of an iterate with a
     fresh one, docs/parts/fv2d.md section 6) is mostly saved; the converged
-    ``J`` meets the same ``NEWTON_TOL``."""
+    ``J`` meets the same ``NEWTON_TOL``. The second stage of a step starts with
+    the first's factors (``factor_key``: TR-BDF2's two stages have the same
+    ``k``, section 6.4)."""
     inner_tolerance, reuse_rate = control.inner_tolerance, control.reuse_rate
     counters[CNT_STAGES] += 1
     last_correction = 1.0
