@@ -57,8 +57,9 @@ REPO = Path(__file__).resolve().parents[1]
 # dropswell.drawing.DISABLE_VARIABLE (not imported: an old checkout may not have it)
 SERIAL_VARIABLE = "DROPSWELL_DRAW_IN_PROCESS"
 
-# the console script `dropswell` does exactly this
-_PLAIN = "import sys; from dropswell.cli import main; sys.exit(main())"
+# the console script `dropswell` does exactly this (dropswell.cli.entry; an older checkout: main)
+_PLAIN = ("import sys\ntry:\n    from dropswell.cli import entry\nexcept ImportError:\n"
+          "    from dropswell.cli import main\n    sys.exit(main())\nelse:\n    entry()")
 
 # phase name -> (module, attribute path) of the functions the phase timer wraps
 PHASES = {

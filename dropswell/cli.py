@@ -182,5 +182,28 @@ def main(argv=None) -> int:
     return 0
 
 
+def entry() -> None:
+    """The console script ``dropswell`` (and ``python -m dropswell.cli``):
+    :func:`main`, then exit. After a command that declares ``FAST_EXIT = True``
+    (its files are written and closed when it returns: ``run``) the process
+    ends at once, without the interpreter's teardown of the loaded libraries
+    (numba's LLVM, matplotlib: 0.26-0.42 s of a 2-3 s ``dropswell run``;
+    docs/performance.md "Start-up of one run"). Every other command, and an
+    exception, exits the ordinary way."""
+    import os
+
+    status = main()
+    name = _command_named(sys.argv[1:])
+    module = _command_module(name) if name else None
+    if getattr(module, "FAST_EXIT", False):
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed pipe (e.g. `| head`): nothing left to lose
+                pass
+        os._exit(status)
+    raise SystemExit(status)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
+    entry()

@@ -197,5 +197,13 @@ def child_main() -> int:
     return 0
 
 
+def _child() -> None:
+    status = child_main()  # an exception exits the ordinary way, with its traceback, status 1
+    sys.stderr.flush()
+    # the figures are renamed into place and closed: the parent waits for this exit,
+    # not for the teardown of matplotlib
+    os._exit(status)
+
+
 if __name__ == "__main__":  # pragma: no cover (run as the child, see DrawingProcess.start)
-    raise SystemExit(child_main())
+    _child()

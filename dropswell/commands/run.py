@@ -2,6 +2,9 @@
 
 HELP = "simulate a case with one model (fv1d | fv2d | fe | fipy1d) and write summary, time series, profiles, fields, figures"
 TAKES_CASE = True
+# every file is written and closed when execute returns: the console script may end the process
+# without the interpreter's teardown (dropswell.cli.entry)
+FAST_EXIT = True
 
 
 def add_arguments(parser):
