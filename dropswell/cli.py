@@ -188,7 +188,8 @@ def entry() -> None:
     (its files are written and closed when it returns: ``run``) the process
     ends at once, without the interpreter's teardown of the loaded libraries
     (numba's LLVM, matplotlib: 0.26-0.42 s of a 2-3 s ``dropswell run``;
-    docs/performance.md "Start-up of one run"). Every other command, and an
+    docs/performance.md "Start-up: a second process for the figures, no
+    teardown"). Every other command, and an
     exception, exits the ordinary way."""
     import os
 

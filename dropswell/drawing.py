@@ -2,7 +2,8 @@
 
 Importing matplotlib and drawing two figures costs as much as importing numba,
 loading the compiled kernels and solving a level-1 train (0.6-0.7 s each;
-docs/performance.md, "Start-up of one run"). The two halves do not depend on
+docs/performance.md, "Start-up: a second process for the figures, no
+teardown"). The two halves do not depend on
 each other until the result exists, so ``dropswell run`` starts this module as
 a child process first (:meth:`DrawingProcess.start`): the child imports
 :data:`dropswell.outputs.FIGURE_MODULES` while the parent imports the model and
@@ -69,7 +70,8 @@ def _busy_cores() -> float:
 def _no_idle_core() -> bool:
     """Would the child find no core of its own? One usable core, or all but
     one busy (then the child only adds its interpreter's start-up to a busy
-    machine: measured slower, docs/performance.md "Start-up of one run")."""
+    machine: measured slower, docs/performance.md "Start-up: a second process
+    for the figures, no teardown")."""
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
@@ -90,6 +92,7 @@ class DrawingProcess:
         self._stderr = stderr  # the file the child's stderr goes to (None: not kept)
         self.used_child = False  # did the child draw the last figures (for tests and benchmarks)
         self.child_error = ""  # the end of a failed child's stderr (the parent drew the figures then)
+        self._handed_over = False  # the child has a result: let it finish, never kill it mid-file
 
     @classmethod
     def start(cls) -> DrawingProcess:
@@ -125,6 +128,7 @@ class DrawingProcess:
             try:
                 process.stdin.write(pickle.dumps((result, str(out_dir)), protocol=pickle.HIGHEST_PROTOCOL))
                 process.stdin.close()
+                self._handed_over = True
             except OSError as error:  # a child that died early closed its stdin
                 self._end(f"{type(error).__name__}: {error}")
                 process = None
@@ -170,7 +174,10 @@ class DrawingProcess:
             self._stderr = None
 
     def close(self) -> None:
-        """End a child that was never handed a result (it has nothing to write)."""
+        """End the child: one that has a result (the run failed after handing it
+        over) finishes its figures first; one that has none is killed."""
+        if self._process is not None and self._handed_over:
+            self._wait(self._process)
         self._end(self.child_error)
 
     def __enter__(self) -> DrawingProcess:

@@ -125,3 +125,13 @@ def test_the_busy_core_count_reads_the_running_tasks(monkeypatch, tmp_path):
     monkeypatch.setattr(drawing, "_no_idle_core", lambda: True)
     with drawing.DrawingProcess.start() as child:
         assert child._process is None
+
+
+def test_a_child_with_a_result_finishes_when_the_run_fails_after_the_hand_over(fv2d_result, tmp_path):
+    # e.g. the CSV could not be written after the result went to the child: the
+    # context's end waits for the figures instead of killing the child mid-file
+    with pytest.raises(RuntimeError), drawing.DrawingProcess.start() as child:
+        child.begin(fv2d_result, tmp_path)
+        raise RuntimeError("the CSV could not be written")
+    assert child.child_error == ""
+    assert sorted(_files(tmp_path)) == ["profiles.png", "timeseries.png"]  # complete, no .tmp- left
