@@ -82,10 +82,10 @@ MODES = {"puddle": kernels.PUDDLE, "continuous": kernels.CONTINUOUS, "bath": ker
 VALIDITY = (
     "Level 2 (fv2d, kinematic closure from the linear incompressible response of the sample to the swelling "
     "eigenstrain, with a neo-Hookean equivalent-eigenstrain correction for swollen cells): exact for the "
-    "laterally constrained column (equals level 1 step for step, 1e-13) and for the final uniform state (J_n, "
-    "free isotropic shape). Against level 3 over whole runs (docs/parts/cross-model-table.md: 7 case presets x "
-    "2 materials x continuous and puddle contact, fe at resolution 0.5): the same shape class in all 28, "
-    "absorbed volume within 2.1%, max displacement within 5.2%. Not modelled: stress-assisted diffusion, "
+    "laterally constrained column (equals level 1 step for step, the field to 1e-8) and for the final uniform "
+    "state (J_n, free isotropic shape). Against level 3 over whole runs (docs/parts/cross-model-table.md: 7 case "
+    "presets x 2 materials x continuous and puddle contact, fe at resolution 0.5): the same shape class in all 28, "
+    "absorbed volume within 2.2%, max displacement within 5.6%. Not modelled: stress-assisted diffusion, "
     "shear of the top profile (a mushroom's rim does not curl down), creasing of the compressed skin."
 )
 

@@ -537,3 +537,20 @@ def test_solver_failure_keeps_partial_state(material):
         fv2d.run_problem(p)
     assert info.value.time_reached is not None and info.value.time_reached < p.t_end
     assert isinstance(info.value.state, fv2d.Solution)
+
+
+def test_the_validity_statement_quotes_the_cross_model_table():
+    """The numbers of fv2d.VALIDITY (printed on every geometric map) are the
+    largest differences of the generated table it cites: regenerating the
+    table without updating the statement fails here."""
+    import re
+    from pathlib import Path
+
+    table = (Path(__file__).resolve().parents[1] / "docs" / "parts" / "cross-model-table.md").read_text()
+    rows = [line.split("|")[1:-1] for line in table.splitlines() if re.match(r"\| (seed|case)-", line)]
+    absorbed = max(float(row[3].strip().rstrip("%")) for row in rows)
+    max_u = max(float(row[4].strip().rstrip("%")) for row in rows)
+    same_shape = sum(a.strip() == b.strip() for a, b in (row[6].split("/") for row in rows))
+    assert f"same shape class in all {len(rows)}" in fv2d.VALIDITY and same_shape == len(rows)
+    assert f"absorbed volume within {absorbed:.1f}%" in fv2d.VALIDITY
+    assert f"max displacement within {max_u:.1f}%" in fv2d.VALIDITY
