@@ -54,7 +54,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 
-# dropswell.drawing.DISABLE_VARIABLE (not imported: an old checkout may not have it)
+# dropswell.drawing.IN_PROCESS_VARIABLE (not imported: an old checkout may not have it)
 SERIAL_VARIABLE = "DROPSWELL_DRAW_IN_PROCESS"
 
 # the console script `dropswell` does exactly this (dropswell.cli.entry; an older checkout: main)

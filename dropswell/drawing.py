@@ -39,7 +39,8 @@ from hierarchy.results import RunResult
 # a child slower than this (a machine swapping, a hung font cache) is killed
 # and the parent draws; two figures take well under a second
 CHILD_TIMEOUT_S = 120.0
-DISABLE_VARIABLE = "DROPSWELL_DRAW_IN_PROCESS"
+# "1": the figures always in the parent, "0": always in the child, unset: the child when a core is idle
+IN_PROCESS_VARIABLE = "DROPSWELL_DRAW_IN_PROCESS"
 
 
 def _source_roots() -> list[str]:
@@ -99,7 +100,7 @@ class DrawingProcess:
         """The child, started now; none (the parent draws) when it is turned off,
         when no core is idle (two halves on one core are slower than one after
         the other), or when no interpreter can be started."""
-        choice = os.environ.get(DISABLE_VARIABLE, "")
+        choice = os.environ.get(IN_PROCESS_VARIABLE, "")
         if choice not in ("", "0") or not sys.executable or (choice == "" and _no_idle_core()):
             return cls(None)
         env = dict(os.environ)

@@ -155,8 +155,10 @@ NewtonControl.__doc__ = """The stage solve (:func:`newton_stage`): the closure's
 fraction of the last correction (INNER_TOLERANCE), the factor reuse rate (JACOBIAN_REUSE_RATE), the stage
 predictor (STAGE_PREDICTOR), the stopping rule (ESTIMATED_STOP)."""
 Predictor = namedtuple("Predictor", "J_last rate rate_prev delta_last delta_rate clock")
-Predictor.__doc__ = """The secant of the last accepted step: ``J`` then, ``(J - J_last)/(t - t_last)`` and
-``clock = [t_last, valid]`` (valid = 0 after an event that changes the boundary values)."""
+Predictor.__doc__ = """The last accepted steps, for the stage predictors (:func:`_predict`, :func:`_predict_end`,
+:func:`_predict_closure`): ``J`` then, the secant ``(J - J_last)/(t - t_last)`` and the one before, the closure's
+``delta`` then and its secant, and ``clock = [t_last, valid, h_last, valid before, h before]`` (valid = 0 after an
+event that changes the boundary values)."""
 Records = namedtuple("Records", "hist counters state")
 Records.__doc__ = """What persists between calls: history rows (COL_*), counters (CNT_*), the float state (ST_*)."""
 Workspace = namedtuple("Workspace", "AB rhs dx R Jg J1 Jtry est B fn u factor_key")
@@ -510,23 +512,25 @@ def column_displacement(J, A, kmap, dz, l0, u):
 # fluxes, Jacobian, banded solve
 # ---------------------------------------------------------------------------
 @numba.njit(cache=True)
-def face_potential(J, direction, a_r, a, c):
-    chi, G, RT, omega, D = c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_D]
-    if direction == RADIAL:
-        return (radial_potential(J, chi, G, RT, omega, a_r, a, D),
-                radial_mobility(J, chi, G, RT, omega, a_r, a, D))
-    return (axial_potential(J, chi, G, RT, omega, a, D),
-            axial_mobility(J, chi, G, RT, omega, a, D))
-
-
-@numba.njit(cache=True)
 def face_kirchhoff(J, direction, a_r, a, c):
-    """The potential of :func:`face_potential` alone: the residual needs no mobility (the compiler
-    does not drop the unused one: the residual took 1.5x as long with it, section 6.4)."""
+    """The Kirchhoff potential ``Phi`` of a cell value on a face of ``direction``. The residual
+    needs it alone (the compiler does not drop an unused mobility: the residual took 1.5x as long
+    with one, docs/parts/fv2d.md section 6.4)."""
     chi, G, RT, omega, D = c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_D]
     if direction == RADIAL:
         return radial_potential(J, chi, G, RT, omega, a_r, a, D)
     return axial_potential(J, chi, G, RT, omega, a, D)
+
+
+@numba.njit(cache=True)
+def face_potential(J, direction, a_r, a, c):
+    """``(Phi, dPhi/dJ)``: :func:`face_kirchhoff` and the mobility, for the Jacobian."""
+    chi, G, RT, omega, D = c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_D]
+    if direction == RADIAL:
+        mobility = radial_mobility(J, chi, G, RT, omega, a_r, a, D)
+    else:
+        mobility = axial_mobility(J, chi, G, RT, omega, a, D)
+    return face_kirchhoff(J, direction, a_r, a, c), mobility
 
 
 @numba.njit(cache=True)

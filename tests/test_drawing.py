@@ -76,7 +76,7 @@ def test_an_unused_child_ends_with_the_run_and_writes_nothing(tmp_path):
 
 
 def test_the_variable_turns_the_child_off(fv2d_result, tmp_path, monkeypatch):
-    monkeypatch.setenv(drawing.DISABLE_VARIABLE, "1")
+    monkeypatch.setenv(drawing.IN_PROCESS_VARIABLE, "1")
     with drawing.DrawingProcess.start() as child:
         assert child._process is None
         child.begin(fv2d_result, tmp_path)()
