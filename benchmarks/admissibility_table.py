@@ -2,7 +2,7 @@
 
     python benchmarks/admissibility_table.py [--doc docs/parts/calibrate.md] [--check]
 
-The block between the markers is :func:`dropswell.admissibility.doc_tables` (the material
+The block between the markers is :func:`dropswell.calibration.admissibility.doc_tables` (the material
 presets and example gases evaluated against docs/data/pdms-hexane-literature.toml);
 ``--check`` exits 1 when the page differs from what would be written (the default test
 ``tests/test_admissibility.py`` asserts the same).
@@ -13,8 +13,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dropswell.admissibility import doc_tables
-from dropswell.safe_io import write_text
+from dropswell.calibration.admissibility import doc_tables
+from dropswell.run.safe_io import write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -198,8 +198,8 @@ _STARTUP_PROBE = """
 import importlib, json, sys, time, tempfile
 t0 = time.perf_counter()
 from pathlib import Path
-from dropswell.runner import build_summary
-from dropswell.outputs import write_fields, write_profiles, write_summary, write_timeseries
+from dropswell.run.runner import build_summary
+from dropswell.run.outputs import write_fields, write_profiles, write_summary, write_timeseries
 from hierarchy.case import load_case
 from hierarchy.classify import classify
 model = sys.argv[1]
@@ -222,7 +222,7 @@ write_summary(summary, out); write_timeseries(result, out); write_profiles(resul
 t_csv = time.perf_counter()
 write_fields(result, out)
 t_xdmf = time.perf_counter()
-from dropswell.figures import plot_run
+from dropswell.run.figures import plot_run
 plot_run(result, out)
 t_fig = time.perf_counter()
 print(json.dumps({"imports": t_import - t0, "numba_cache_load": t_compile - t_import, "influence_matrix": grid_s,

@@ -67,7 +67,7 @@ def batch_overhead(points: int = 256, repeats: int = 3) -> dict:
     import numpy as np
 
     sys.path.insert(0, str(REPO))
-    from dropswell.regime_map import RegimeMapOptions, temporal_base_case
+    from dropswell.maps.regime_map import RegimeMapOptions, temporal_base_case
     from reduced import fv1d, fv1d_batch
 
     numba.set_num_threads(1)

@@ -59,10 +59,10 @@ PHASES = {
     "numba_load": [("numba.core.dispatcher", "Dispatcher.compile")],
     "influence": [("reduced.fv2d_elastic", "influence_matrix")],
     "solve": [("reduced.fv2d", "simulate"), ("reduced.fv1d", "simulate")],
-    "csv_json": [("dropswell.outputs", "write_summary"), ("dropswell.outputs", "write_timeseries"),
-                 ("dropswell.outputs", "write_profiles")],
-    "xdmf": [("dropswell.outputs", "write_fields")],
-    "figures": [("dropswell.figures", "plot_run")],
+    "csv_json": [("dropswell.run.outputs", "write_summary"), ("dropswell.run.outputs", "write_timeseries"),
+                 ("dropswell.run.outputs", "write_profiles")],
+    "xdmf": [("dropswell.run.outputs", "write_fields")],
+    "figures": [("dropswell.run.figures", "plot_run")],
 }
 
 _DRIVER = r'''

@@ -68,7 +68,7 @@ def regime_map_run(workers: int, extra=()) -> dict:
 
 
 def sweep_throughput(model: str, axes: dict, executor: str, workers: int, base="seed-disc", overrides=()) -> dict:
-    from dropswell.sweep import make_sweep, run_sweep
+    from dropswell.sweeps import make_sweep, run_sweep
 
     sweep = make_sweep(base, model, axes, base_overrides=overrides)
     with tempfile.TemporaryDirectory() as tmp:

@@ -67,8 +67,8 @@ SETUPS = {
 
 def observations(setup: str):
     """The setup's observations with their noise-free values from the fine solver."""
-    from dropswell.calibrate_forward import evaluate, parse_vary
-    from dropswell.calibrate_obs import parse_observations, predict
+    from dropswell.calibration.forward import evaluate, parse_vary
+    from dropswell.calibration.observations import parse_observations, predict
     from hierarchy.case import load_case
 
     vary, spec = SETUPS[setup]
@@ -91,8 +91,8 @@ def one_draw(args):
     setup, seed, model_error = args
     import copy
 
-    from dropswell import calibrate
-    from dropswell.calibrate_forward import Forward, parse_vary
+    from dropswell.calibration import engine as calibrate
+    from dropswell.calibration.forward import Forward, parse_vary
 
     vary, clean = observations(setup)
     rng = np.random.default_rng(seed)
@@ -175,7 +175,7 @@ def table(summaries: list[dict]) -> str:
 
 
 def write_doc(path: Path, summaries: list[dict]) -> None:
-    from dropswell.safe_io import write_text
+    from dropswell.run.safe_io import write_text
 
     text = path.read_text(encoding="utf-8")
     head, rest = text.split(START, 1)
@@ -200,7 +200,7 @@ def main():
             summaries.append(summary)
             print(json.dumps({k: v for k, v in summary.items() if k != "draw_results"}, indent=1), flush=True)
             if args.json:
-                from dropswell.safe_io import write_json
+                from dropswell.run.safe_io import write_json
 
                 write_json(args.json, summaries)
     if args.doc:

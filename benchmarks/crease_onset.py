@@ -31,9 +31,9 @@ from hierarchy.case import load_case
 from hierarchy.crease import CRITERION
 from hierarchy.errors import SolverError
 
-from dropswell.report import CREASE_CASES as CASES
-from dropswell.report import CREASE_MODELS as MODELS
-from dropswell.report_records import MATERIALS
+from dropswell.report.build import CREASE_CASES as CASES
+from dropswell.report.build import CREASE_MODELS as MODELS
+from dropswell.report.records import MATERIALS
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "docs" / "data" / "crease_onset.json"
 
 
@@ -51,7 +51,7 @@ def run_one(case_name: str, material: str, model: str, resolution: float, ramp: 
             duration: float | None = None) -> dict:
     """One run; ``ramp = "fe"``: levels 1 and 2 with level 3's default wetting ramp (instead of a step);
     ``duration``: the run ends there (seconds; None: the case's own)."""
-    from dropswell.runner import simulate
+    from dropswell.run.runner import simulate
     from fullfe.boundary import ramp_time
 
     overrides = [f"material.preset={MATERIALS[material]}", f"numerics.resolution={resolution!r}"]
@@ -106,7 +106,7 @@ def main(argv=None) -> None:
     stored = json.loads(args.out.read_text()) if args.out.exists() else {"records": []}
     records = {key(r): r for r in stored["records"]}
     if args.table:
-        from dropswell.report import crease_onset_table
+        from dropswell.report.build import crease_onset_table
 
         print("\n".join(crease_onset_table(list(records.values()))))
         return

@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from dropswell import uptake_fit as cal
+from dropswell.calibration import uptake_fit as cal
 from hierarchy.case import load_case
 
 GEOMETRIES = {  # times (s), noise as a fraction of V_eq
@@ -89,7 +89,7 @@ def main(argv=None):
     print(f"coverage {hits}/{total} = {rate:.3f} (binomial sd at 0.95: {sd:.3f})")
     cal.forward_family = original
     if args.out:
-        from dropswell.safe_io import write_json
+        from dropswell.run.safe_io import write_json
 
         write_json(args.out, {"draws": total, "covered": hits, "coverage": rate, "rows": rows})
     return rate

@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(REPO / "docs" / "figures" / "model_forms.png"))
     args = parser.parse_args(argv)
-    from dropswell.safe_io import write_json
+    from dropswell.run.safe_io import write_json
 
     rows = []
     for beta in BETAS:

@@ -38,7 +38,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from dropswell.safe_io import write_json, write_text  # noqa: E402 (after the path set-up)
+from dropswell.run.safe_io import write_json, write_text  # noqa: E402 (after the path set-up)
 from hierarchy.case import load_case  # noqa: E402
 
 DATA = ROOT / "tests" / "data" / "shapes"

@@ -27,8 +27,8 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 
 # public name -> (module, attribute); attribute None = the module itself
 _EXPORTS = {
-    "load_case": ("dropswell.api", "load_case"),
-    "simulate": ("dropswell.api", "simulate"),
+    "load_case": ("dropswell.run.api", "load_case"),
+    "simulate": ("dropswell.run.api", "simulate"),
     "Case": ("hierarchy.case", "Case"),
     "Material": ("hierarchy.material", "Material"),
     "Sample": ("hierarchy.case", "Sample"),

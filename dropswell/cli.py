@@ -187,7 +187,7 @@ def main(argv=None) -> int:
     """Run one command; its exit status (the table in this module's docstring)."""
     import warnings
 
-    from . import interrupts
+    from .run import interrupts
 
     shown = warnings.showwarning
     interrupts.install()
@@ -199,7 +199,7 @@ def main(argv=None) -> int:
 
 
 def _main(argv) -> int:
-    from . import interrupts
+    from .run import interrupts
 
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
@@ -213,8 +213,8 @@ def _main(argv) -> int:
 def _command(argv) -> int:
     from hierarchy.errors import InputError, SolverError
 
-    from . import interrupts
-    from .safe_io import OutputPathError, json_safe
+    from .run import interrupts
+    from .run.safe_io import OutputPathError, json_safe
 
     parser = build_parser(only=_command_named(argv))
     args = parser.parse_args(argv)
@@ -281,7 +281,7 @@ def entry() -> None:
     import os
     import signal
 
-    from . import interrupts
+    from .run import interrupts
 
     interrupts.install()  # first: SIGTERM as SIGINT from here on, both reported in one line
     status = main()

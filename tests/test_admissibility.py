@@ -1,4 +1,4 @@
-"""Sourced admissibility (dropswell/admissibility.py, docs/data/pdms-hexane-literature.toml):
+"""Sourced admissibility (dropswell/calibration/admissibility.py, docs/data/pdms-hexane-literature.toml):
 the file parses and every entry is sourced and evaluable; the presets against it, checked
 against closed forms computed here independently of the module; malformed files refused
 naming the entry and the field; the priors usable as calibration observations; the
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from dropswell import admissibility as ad
+from dropswell.calibration import admissibility as ad
 from hierarchy import presets
 from hierarchy.case import Environment, build_material, load_case
 from hierarchy.constitutive import GAS_CONSTANT, free_chemical_potential
@@ -148,7 +148,7 @@ def test_the_numbers_follow_from_the_quoted_sources(literature):
 
 
 def test_priors_become_calibration_observations(literature):
-    from dropswell.calibrate_forward import Forward, parse_vary
+    from dropswell.calibration.forward import Forward, parse_vary
 
     observations = ad.prior_observations(literature, "seed-disc")
     assert [(o.model, o.quantity) for o in observations] == [("prior", "material.shear_modulus")]
@@ -241,7 +241,7 @@ def test_the_generated_table_of_the_docs_is_current():
 
 
 def test_bounds_become_one_sided_calibration_observations(literature):
-    from dropswell.calibrate_forward import bound_residual
+    from dropswell.calibration.forward import bound_residual
 
     observations = {o.name: o for o in ad.bound_observations(literature)}
     ceiling = observations["bound hexane-self-diffusion-ceiling"]

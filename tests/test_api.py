@@ -117,7 +117,7 @@ def test_models_are_functions_of_one_registry_with_options_none():
     defaults to None (no RunOptions object shared between calls)."""
     import inspect
 
-    from dropswell.runner import MODELS
+    from dropswell.run.runner import MODELS
     from fullfe import simulate as fe
     from reduced.fipy_twin import simulate as fipy1d
     from reduced.fv1d import simulate as fv1d

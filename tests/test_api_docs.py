@@ -18,7 +18,7 @@ def test_api_reference_builds_without_warnings(tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     page = (tmp_path / "index.html").read_text(encoding="utf-8")
     for name in ("load_case", "simulate", "to_xarray", "RunState", "profiles", "displacement", "simulated_regime"):
-        assert f'id="dropswell.api.{name}"' in page or name in page, name
+        assert f'id="dropswell.run.api.{name}"' in page or name in page, name
     import dropswell.plot as plot
 
     public = [n for n in dir(plot) if not n.startswith("_") and callable(getattr(plot, n))

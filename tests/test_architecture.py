@@ -111,6 +111,44 @@ def test_physics_below_solvers():
             assert not upward, f"{name} imports {upward}"
 
 
+# dropswell's folders, bottom to top: a module imports its own part and the
+# layers below it, never a layer above nor a sibling part of its own layer
+# (the root package holds only __version__ and the lazy public names; plot is
+# the public ``ds.plot``; the command line is cli.py with its commands/)
+DROPSWELL_LAYERS = (
+    {"root": ("dropswell", "dropswell.plot")},
+    {"run": ("dropswell.run",)},
+    {"sweeps": ("dropswell.sweeps",)},
+    {"calibration": ("dropswell.calibration",), "maps": ("dropswell.maps",), "imaging": ("dropswell.imaging",)},
+    {"report": ("dropswell.report",)},
+    {"command line": ("dropswell.commands", "dropswell.cli", "dropswell.cli_docs", "dropswell.__main__")},
+)
+_PREFIXES = {prefix: (part, layer) for layer, parts in enumerate(DROPSWELL_LAYERS)
+             for part, prefixes in parts.items() for prefix in prefixes}
+
+
+def _part(name):
+    """(part, layer) of a dropswell module (the longest matching prefix), None if it has none."""
+    candidates = [p for p in _PREFIXES if name == p or (p != "dropswell" and name.startswith(p + "."))]
+    return _PREFIXES[max(candidates, key=len)] if candidates else None
+
+
+def test_every_dropswell_module_is_in_a_layer_folder():
+    """A new flat module has to choose its folder (the layout is the architecture)."""
+    homeless = sorted(name for name in MODULES if name.startswith("dropswell") and _part(name) is None)
+    assert not homeless, f"not in DROPSWELL_LAYERS: {homeless}"
+    assert {"dropswell.run.runner", "dropswell.calibration.engine", "dropswell.maps.regime_map",
+            "dropswell.sweeps.store", "dropswell.report.build", "dropswell.imaging.profiles"} <= set(MODULES)
+
+
+@pytest.mark.parametrize("name", sorted(n for n in MODULES if n.startswith("dropswell")))
+def test_dropswell_folders_import_downward(name):
+    own, layer = _part(name)
+    bad = sorted(target for target in GRAPH[name]
+                 if _part(target) is not None and _part(target)[0] != own and _part(target)[1] >= layer)
+    assert not bad, f"{name} ({own}, layer {layer}) imports {bad} from its own layer or above"
+
+
 @pytest.mark.parametrize("name", sorted(MODULES))
 def test_no_global_choices_in_library_code(name):
     text = MODULES[name].read_text(encoding="utf-8")
@@ -144,7 +182,7 @@ def test_no_module_imports_another_modules_private_names(name):
 
 
 def test_one_process_pool_helper():
-    """Local worker processes are started in one place (dropswell.pools: fork on Linux, the parent watch,
+    """Local worker processes are started in one place (dropswell.run.pools: fork on Linux, the parent watch,
     SIGINT ignored), not once per feature (sweeps, regime maps and calibrations had three copies)."""
     starting = sorted(name for name, path in MODULES.items() if "ProcessPoolExecutor(" in path.read_text(encoding="utf-8"))
-    assert starting == ["dropswell.pools"]
+    assert starting == ["dropswell.run.pools"]

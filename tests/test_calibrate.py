@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dropswell import calibrate
-from dropswell.calibrate_forward import Forward, Parameter, parse_vary
-from dropswell.calibrate_obs import load_observations, parse_observations
+from dropswell.calibration import engine as calibrate
+from dropswell.calibration.forward import Forward, Parameter, parse_vary
+from dropswell.calibration.observations import load_observations, parse_observations
 from dropswell.cli import main
 from hierarchy.case import load_case
 from hierarchy.errors import InputError
@@ -72,7 +72,7 @@ def test_missing_sigma_and_continuous_absorption_are_refused(tmp_path):
 
 
 def test_paper_file_parses_with_sources_and_si_values():
-    from dropswell.calibrate_obs import reading
+    from dropswell.calibration.observations import reading
 
     obs = load_observations(ROOT / "docs" / "data" / "phadnis2018.toml")
     by_name = {o.name: o for o in obs}
@@ -93,8 +93,8 @@ def test_paper_file_parses_with_sources_and_si_values():
 
 def _synthetic(D, chi):
     """Observations of a known material made by the fine level-1 solver (not the forward model)."""
-    from dropswell.calibrate_forward import evaluate as evaluate_point
-    from dropswell.calibrate_obs import predict
+    from dropswell.calibration.forward import evaluate as evaluate_point
+    from dropswell.calibration.observations import predict
     from hierarchy.equilibrium import equilibrium_swelling
 
     truth = [f"material.diffusivity={D!r}", f"material.chi={chi!r}"]
@@ -246,9 +246,9 @@ def test_the_generated_study_applies_its_rules_and_ships_no_inadmissible_preset(
     preferred hypothesis (the issue: 'removed if none is admissible')."""
     import copy
 
-    from dropswell import admissibility as ad
-    from dropswell.calibrate_explain import P_REJECT, report_section, verdict
-    from dropswell.calibrate_hypotheses import load_hypotheses
+    from dropswell.calibration import admissibility as ad
+    from dropswell.calibration.explain import P_REJECT, report_section, verdict
+    from dropswell.calibration.hypotheses import load_hypotheses
     from hierarchy.presets import MATERIAL_PRESETS
 
     data = json.loads((ROOT / "docs" / "data" / "what-explains.json").read_text())

@@ -12,10 +12,10 @@ import sys
 import numpy as np
 import pytest
 
-from dropswell import calibrate
-from dropswell.calibrate_forward import Forward, bound_residual, parse_vary
-from dropswell.calibrate_hypotheses import compare, load_hypotheses, observations_for, parse_hypotheses
-from dropswell.calibrate_obs import parse_observations, reading
+from dropswell.calibration import engine as calibrate
+from dropswell.calibration.forward import Forward, bound_residual, parse_vary
+from dropswell.calibration.hypotheses import compare, load_hypotheses, observations_for, parse_hypotheses
+from dropswell.calibration.observations import parse_observations, reading
 from hierarchy.case import load_case
 from hierarchy.equilibrium import equilibrium_swelling
 from hierarchy.errors import InputError
@@ -160,7 +160,7 @@ def test_the_paper_hypotheses_file_parses_and_applies(tmp_path):
     root = Path(__file__).resolve().parent.parent
     hyps = load_hypotheses(root / "docs" / "data" / "phadnis2018-hypotheses.toml")
     assert [h.name for h in hyps] == ["H0", "H1", "H2", "H3", "H4", "H5"]
-    from dropswell.calibrate_obs import load_observations
+    from dropswell.calibration.observations import load_observations
 
     obs = load_observations(root / "docs" / "data" / "phadnis2018.toml")
     h0 = {o.name: o for o in observations_for(obs, hyps[0])}

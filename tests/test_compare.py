@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from dropswell import compare
+from dropswell.imaging import compare
 from dropswell.commands import compare as compare_command
 from hierarchy.errors import InputError
 
@@ -156,7 +156,7 @@ def test_end_to_end_run_images_profile_compare(tmp_path):
     profiles at 60 s and 180 s (40 um pixels, blur, noise) go through
     'dropswell profile' and back into 'dropswell compare': the experiment is
     the model itself, so the distances are the imaging error, < 2 pixels."""
-    from dropswell import imaging
+    from dropswell.imaging import profiles as imaging
     from skimage import io
 
     run_dir = tmp_path / "run"

@@ -185,7 +185,7 @@ def test_outputs_carry_the_crease_and_mark_what_follows_onset(tmp_path):
     to_xarray, and the post-instability marking from the onset on."""
     import csv
 
-    from dropswell.runner import run_case
+    from dropswell.run.runner import run_case
 
     summary = run_case(load_case("seed-disc", [PUBLISHED, "numerics.wet_ramp_time=0.1 s"]), "fv1d",
                        tmp_path / "published", progress=False)
@@ -215,7 +215,7 @@ def test_outputs_carry_the_crease_and_mark_what_follows_onset(tmp_path):
 def test_the_temporal_map_batch_evaluates_the_criterion_as_single_runs():
     """reduced.fv1d_batch's compiled crease onset and margin equal reduced.fv1d's (the same
     history), with a ramp so that the onset is a time inside a step."""
-    from dropswell.regime_map import RegimeMapOptions, temporal_base_case
+    from dropswell.maps.regime_map import RegimeMapOptions, temporal_base_case
     from reduced import fv1d, fv1d_batch
 
     base = temporal_base_case(RegimeMapOptions(overrides=("numerics.wet_ramp_time=0.05 s",)))
@@ -228,7 +228,7 @@ def test_the_temporal_map_batch_evaluates_the_criterion_as_single_runs():
 
 
 def test_the_report_answers_each_case_from_the_records():
-    from dropswell.report import crease_answers, crease_onset_table
+    from dropswell.report.build import crease_answers, crease_onset_table
 
     common = {"case": "phadnis-film", "status": "ok", "wall_s": 1.0, "first_wetting_s": 0.0, "ramp_s": 0.02,
               "end_time_s": 420.0}
@@ -253,7 +253,7 @@ def test_the_mesh_table_compares_refinements_and_level_2_with_level_3():
     on each level-3 mesh against the next coarser one (0.0146/0.0145 - 1 = +0.69 %,
     10.0/9.8 - 1 = +2.04 %), a shorter run on one mesh against the longer, and level 2 with
     level 3's ramp against level 3's finest mesh; a case that never creases has no row."""
-    from dropswell.report import crease_mesh_table
+    from dropswell.report.build import crease_mesh_table
 
     common = {"case": "phadnis-film", "material": "published", "status": "ok", "wall_s": 1.0, "first_wetting_s": 0.0,
               "ramp_s": 0.029, "intervals": 2, "inner_radius_m": 1e-4, "outer_radius_m": 5e-3, "max_margin": 0.59,

@@ -202,7 +202,7 @@ SHORT_RUN = ["--quiet", "--set", "train.count=2", "--set", "run.duration=60 s", 
 
 def _no_model(monkeypatch):
     """Fail the test if a model is asked to solve (the checks must come first)."""
-    from dropswell import runner
+    from dropswell.run import runner
 
     def refuse(name):
         raise AssertionError(f"the model {name} was looked up before the output directory was checked")
@@ -254,7 +254,7 @@ def check_run_directory(out: Path) -> dict | None:
     import meshio
     from matplotlib.image import imread
 
-    from dropswell.outputs import RUN_FILES
+    from dropswell.run.outputs import RUN_FILES
 
     present = {p.name for p in out.iterdir()} if out.is_dir() else set()
     leftovers = [name for name in present if name.startswith(".") and name not in (".lock", ".lock.owner")]
@@ -274,7 +274,7 @@ def check_run_directory(out: Path) -> dict | None:
             for k in range(reader.num_steps):
                 reader.read_data(k)
     if "checkpoint.pkl" in present:
-        from dropswell.safe_io import read_pickle
+        from dropswell.run.safe_io import read_pickle
 
         assert read_pickle(out / "checkpoint.pkl")["key"]
     if "summary.json" not in present:
@@ -286,7 +286,7 @@ def check_run_directory(out: Path) -> dict | None:
 
 def test_a_run_directory_is_locked_while_a_run_writes_there(tmp_path, monkeypatch, capsys):
     """17db64f: two runs into one --out both exited 0 and mixed their files; now the second is refused."""
-    from dropswell.locking import directory_lock
+    from dropswell.run.locking import directory_lock
 
     out = tmp_path / "out"
     out.mkdir()
@@ -450,7 +450,7 @@ def check_signals_on_sweeps(tmp_path, count, seed):
     args = ["sweep", str(sweep), "--workers", "2", "--quiet", "--allow-model", "standin_signals:simulate", "--json"]
     import xarray as xr
 
-    from dropswell.sweep import TIMING_VARIABLES, open_dataset
+    from dropswell.sweeps import TIMING_VARIABLES, open_dataset
 
     _, span = _timed([*args, "--out", str(tmp_path / "reference")], env=env)
     reference = open_dataset(tmp_path / "reference" / "signals.nc").drop_vars(list(TIMING_VARIABLES), errors="ignore")
@@ -495,7 +495,7 @@ def test_an_fe_run_stopped_with_ctrl_c_keeps_a_checkpoint_and_resumes(tmp_path):
             "--set", "numerics.time_tolerance=1e-6", "--set", "train.count=3", "--set", "run.duration=60 s",
             "--set", 'run.output_times=["60 s"]']
     # the tight tolerance makes the run last ~10 s, so that the first progress line off a terminal (after
-    # dropswell.progress.DEFAULT_INTERVAL_S = 5 s) comes before its end (at t = 0.25 s of 60 s on an idle core;
+    # dropswell.run.progress.DEFAULT_INTERVAL_S = 5 s) comes before its end (at t = 0.25 s of 60 s on an idle core;
     # at the default tolerance the whole run takes less than those 5 s)
     process = _cli(*args)
     for line in process.stderr:  # the first progress line: the FE is stepping

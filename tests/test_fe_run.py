@@ -248,7 +248,7 @@ def test_cli_refuses_an_old_checkpoint_naming_the_file(tmp_path, capsys):
     naming the file and the versions, exit status 2."""
     import pickle
 
-    from dropswell import runner
+    from dropswell.run import runner
     from dropswell.cli import main
 
     overrides = ["numerics.resolution=0.15", "run.duration=4 s", "run.output_times=['4 s']"]

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dropswell import uptake_fit as cal
+from dropswell.calibration import uptake_fit as cal
 from dropswell.commands import fit_diffusivity as command
 from hierarchy.case import load_case
 from hierarchy.errors import InputError

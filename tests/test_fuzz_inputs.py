@@ -412,7 +412,7 @@ def observation_files(draw):
 
 
 def _check_observation_file(content, csv_bytes, tmp_path):
-    from dropswell.calibrate_obs import load_observations
+    from dropswell.calibration.observations import load_observations
     from hierarchy.errors import InputError
 
     path = tmp_path / "obs.toml"
@@ -476,7 +476,7 @@ regime_options = st.fixed_dictionaries({}, optional={
 def _check_regime_map_arguments(options, tmp_path, capsys, monkeypatch):
     import tracemalloc
 
-    from dropswell import regime_map
+    from dropswell.maps import regime_map
 
     def stop(store_dir, base, periods, volumes, *rest):
         nodes = math.prod(len(tree_axis) for tree_axis in (periods, volumes))

@@ -19,7 +19,7 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from dropswell.runner import MODELS, build_summary
+from dropswell.run.runner import MODELS, build_summary
 from hierarchy.case import load_case
 from hierarchy.errors import InputError, SolverError
 

@@ -37,7 +37,7 @@ def one_error_line(err: str, command: str) -> str:
 def test_regime_map_sizes_are_limited_before_allocation(args, field, tmp_path, capsys, monkeypatch):
     """17db64f: 100000000 periods grew to 5 GB in 30 s, --refine-levels 30 an ArrayMemoryError traceback,
     12 hung. Now exit 2 at once, one line, before any run."""
-    from dropswell import regime_map
+    from dropswell.maps import regime_map
 
     monkeypatch.setattr(regime_map, "TemporalStore", lambda *a, **k: pytest.fail("allocated the temporal map"))
     started = time.perf_counter()
@@ -51,7 +51,7 @@ def test_regime_map_sizes_are_limited_before_allocation(args, field, tmp_path, c
 def test_a_sweep_grid_over_the_limit_is_refused_before_its_values_are_resolved(tmp_path, capsys, monkeypatch):
     """17db64f: 2 x 1e4 x 1e4 points (each axis under its 100 000 limit) resolved 2e4 cases before the
     product was checked and spun at --dry-run; now the product of the axes' lengths is checked first."""
-    from dropswell.sweep import spec
+    from dropswell.sweeps import spec
 
     calls = []
     real = spec._resolve
@@ -70,8 +70,8 @@ def test_a_sweep_grid_over_the_limit_is_refused_before_its_values_are_resolved(t
 def test_the_collected_dataset_stays_within_its_memory_limit():
     """The series of a large sweep are resampled on fewer times, so that they take at most half of
     MAX_DATASET_BYTES (17db64f: 4000 times per point whatever the number of points: 16 GB at 100 000)."""
-    from dropswell.sweep import MAX_DATASET_BYTES, MAX_SWEEP_POINTS, MAX_UNION_TIMES, SERIES
-    from dropswell.sweep.dataset import time_grid_limit
+    from dropswell.sweeps import MAX_DATASET_BYTES, MAX_SWEEP_POINTS, MAX_UNION_TIMES, SERIES
+    from dropswell.sweeps.dataset import time_grid_limit
 
     assert time_grid_limit(10) == MAX_UNION_TIMES
     for points in (1000, 30_000, MAX_SWEEP_POINTS):
@@ -153,7 +153,7 @@ def test_the_other_csv_readers_refuse_a_nul_byte_in_one_line(tmp_path, capsys):
     data.write_bytes(NUL_CSV)
     code, _, err = run_main(["fit-diffusivity", str(data), "--geometry", "bonded-film"], capsys)
     assert code == 2 and "DATA.csv" in one_error_line(err, "fit-diffusivity")
-    from dropswell.imaging import times_from_csv
+    from dropswell.imaging.profiles import times_from_csv
     from hierarchy.errors import InputError
 
     (tmp_path / "times.csv").write_bytes(b"image,time_s\nframe\x00.png,3\n")
@@ -163,7 +163,7 @@ def test_the_other_csv_readers_refuse_a_nul_byte_in_one_line(tmp_path, capsys):
 
 def test_a_sweep_store_point_that_is_not_json_text_counts_as_unfinished(tmp_path):
     """A point file of binary garbage (a disk error, another program): recomputed, not a traceback."""
-    from dropswell.sweep import Store
+    from dropswell.sweeps import Store
 
     store = Store(tmp_path)
     store.path("k").write_bytes(bytes(range(256)))
@@ -249,8 +249,8 @@ def test_vary_bounds_are_checked_against_the_material(vary, expected, tmp_path, 
 
 
 def test_a_material_the_fit_reaches_that_it_refuses_is_named_without_a_dict():
-    from dropswell.calibrate_forward import Forward, Parameter
-    from dropswell.calibrate_obs import parse_observations
+    from dropswell.calibration.forward import Forward, Parameter
+    from dropswell.calibration.observations import parse_observations
     from hierarchy.errors import InputError
 
     obs = parse_observations({"observation": [{"name": "J", "model": "level0", "quantity": "J_eq_free",

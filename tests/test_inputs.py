@@ -15,7 +15,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from dropswell import runner
+from dropswell.run import runner
 from hierarchy.case import LIMITS, MAX_DROPLETS, Case, Sample, Train, case_warnings, load_case
 from hierarchy.errors import InputError
 
@@ -69,7 +69,7 @@ def test_changed_train_keeps_every_droplet_and_the_post_train_time():
 
 
 def test_a_sweep_over_the_period_gives_every_point_the_full_train(tmp_path):
-    from dropswell.sweep import load_sweep
+    from dropswell.sweeps import load_sweep
 
     sweep = load_sweep(write(tmp_path / "periods.toml", '''
         base = "seed-disc"
@@ -157,7 +157,7 @@ def test_case_replace_validates_parts_and_dotted_fields():
 def _good_image(tmp_path):
     from skimage import io
 
-    from dropswell import imaging
+    from dropswell.imaging import profiles as imaging
 
     r = np.concatenate([np.linspace(0, 6e-3, 200), np.full(50, 6e-3)])
     z = np.concatenate([np.full(200, 1.2e-3), np.linspace(1.2e-3, 0, 50)])
@@ -231,7 +231,7 @@ def standin_model(tmp_path, monkeypatch):
 
 
 def test_two_sweep_files_keep_two_datasets_in_one_store(tmp_path, standin_model, capsys):
-    from dropswell.sweep import open_dataset
+    from dropswell.sweeps import open_dataset
 
     store = tmp_path / "store"
     for stem, periods in (("fast", '["5 s", "10 s"]'), ("slow", '["60 s", "90 s", "120 s"]')):
@@ -250,7 +250,7 @@ def test_two_sweep_files_keep_two_datasets_in_one_store(tmp_path, standin_model,
 
 
 def test_a_busy_store_is_refused(tmp_path, standin_model, capsys):
-    from dropswell.sweep import Store
+    from dropswell.sweeps import Store
 
     sweep_file = write(tmp_path / "s.toml", f'''
         base = "seed-disc"

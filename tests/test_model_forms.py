@@ -166,7 +166,7 @@ def test_sweep_over_beta_and_permeance(tmp_path):
     values, and the uptake after two droplets grows with beta (faster
     transport) and falls with a finite k_s (a surface resistance) - the
     ordering the physics fixes, so a wrongly routed key fails."""
-    from dropswell.sweep import make_sweep, run_sweep
+    from dropswell.sweeps import make_sweep, run_sweep
 
     sweep = make_sweep("seed-disc", "fv1d", {"material.mobility_exponent": [1, 3],
                                              "material.surface_permeance": ["inf", "2e-7 m/s"]},

@@ -43,7 +43,7 @@ with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # filelock says it falls back to a soft lock
     for name in names:
         importlib.import_module(name)
-    from dropswell.locking import directory_lock
+    from dropswell.run.locking import directory_lock
     with tempfile.TemporaryDirectory() as tmp, directory_lock(tmp):
         pass
 assert "fcntl" not in sys.modules or sys.modules["fcntl"] is None

@@ -1,4 +1,4 @@
-"""``dropswell profile``: silhouettes from backlit images (dropswell.imaging).
+"""``dropswell profile``: silhouettes from backlit images (dropswell.imaging.profiles).
 
 Synthetic backlit images are rendered from known profiles (area-sampled,
 Gaussian blur 1.5 px, Gaussian noise 4 % of the full scale) and the extracted
@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from skimage import io
 
-from dropswell import imaging
+from dropswell.imaging import profiles as imaging
 from dropswell.commands import profile as profile_command
 from hierarchy.errors import InputError
 
@@ -186,7 +186,7 @@ def test_uniform_or_bandless_images_have_no_silhouette():
 
 def test_silhouette_touching_the_border_is_refused():
     # (a sample wider than the frame is indistinguishable from a thick
-    # substrate band; documented as a limit in dropswell.imaging)
+    # substrate band; documented as a limit in dropswell.imaging.profiles)
     r, z = mesa_profile(R=6e-3)  # cut by the right border
     image = imaging.render_backlit(r, z, PIXEL, (200, 800), axis_px=600, blur_px=1.0, noise=0.02)
     with pytest.raises(InputError, match="inside the frame"):

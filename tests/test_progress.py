@@ -5,7 +5,7 @@ import io
 
 import numpy as np
 
-from dropswell.progress import ProgressLines, progress_display
+from dropswell.run.progress import ProgressLines, progress_display
 
 
 class Clock:

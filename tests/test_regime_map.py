@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from dropswell.regime_map import QuadTree, RegimeMapOptions, experiment_marks, regime_map, temporal_base
+from dropswell.maps.regime_map import QuadTree, RegimeMapOptions, experiment_marks, regime_map, temporal_base
 from hierarchy.classify import GEOMETRIC_CASES, REGIMES, Thresholds, classify, geometric_case
 from hierarchy.errors import InputError
 
@@ -74,7 +74,7 @@ def test_batch_falls_back_to_single_runs_when_its_scratch_is_too_small():
     from reduced import fv1d_batch
 
     base = RegimeMapOptions()
-    from dropswell.regime_map import temporal_base_case
+    from dropswell.maps.regime_map import temporal_base_case
 
     case = temporal_base_case(base)
     full = fv1d_batch.run_batch(case, [3.0, 300.0], [1e-8, 1e-8])
@@ -113,7 +113,7 @@ def test_small_map_has_three_regimes_ordered_in_period_and_volume(small_map):
 
 def test_absorption_time_is_level0s_at_every_volume(small_map):
     """The y axis: level 0's t_a of each volume's own case (grows as V_d^2)."""
-    from dropswell.regime_map import temporal_base_case
+    from dropswell.maps.regime_map import temporal_base_case
 
     _, _, ds = small_map
     base = temporal_base_case(small_options())
@@ -326,7 +326,7 @@ def test_default_map_is_dense_and_refined(tmp_path):
 # ---------------------------------------------------------------------------
 def _drawn(monkeypatch, draw, *args):
     """Draw a map figure; returns the Figure (laid out and rendered by its savefig)."""
-    from dropswell import regime_map_plot
+    from dropswell.maps import figures as regime_map_plot
 
     made = []
     real = regime_map_plot.new_figure
@@ -340,7 +340,7 @@ def test_the_temporal_map_legend_fits_and_its_boundaries_follow_the_cells(small_
     contours through the cell centres, which on a coarse grid (8 x 6 here) cross cells of one regime."""
     from matplotlib.collections import LineCollection
 
-    from dropswell.regime_map_plot import _edges, plot_temporal
+    from dropswell.maps.figures import _edges, plot_temporal
 
     _, _, ds = small_map
     thresholds = Thresholds()
@@ -369,7 +369,7 @@ def test_the_temporal_map_legend_fits_and_its_boundaries_follow_the_cells(small_
 
 def test_the_geometric_map_keeps_its_runs_visible(geometric_map, tmp_path, monkeypatch):
     """17db64f: the "caps need" box in case vi and the boxed mm labels hid run markers."""
-    from dropswell.regime_map_plot import plot_geometric
+    from dropswell.maps.figures import plot_geometric
 
     _, options, _, ds = geometric_map
     thresholds = Thresholds()

@@ -6,7 +6,7 @@ import json
 import pytest
 
 from dropswell.cli import main
-from dropswell.report import EXPERIMENTS, ReportOptions, Runs, statements
+from dropswell.report.build import EXPERIMENTS, ReportOptions, Runs, statements
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,7 @@ def test_every_figure_and_table_is_produced(quick_report):
                            "case v imbibed", "shapes:", "saturates", "dissipate", "diffusion coefficient"]
     for phrase in statements_required:
         assert any(phrase in row["statement"] for row in result["statements"]), phrase
-    from dropswell.report_records import MATERIALS
+    from dropswell.report.records import MATERIALS
 
     # every experiment (the paper's model and as done) x every report material
     assert len(result["level0"]) == len(EXPERIMENTS) * len(MATERIALS)
@@ -47,7 +47,7 @@ def test_every_figure_and_table_is_produced(quick_report):
 def test_table_numbers_come_from_the_runs(quick_report):
     """Rebuild the table from the stored runs, then from doctored runs: the
     numbers follow the records (nothing typed)."""
-    from dropswell.report import compute_runs
+    from dropswell.report.build import compute_runs
 
     options = ReportOptions(quick=True, model="fv2d", regime_map=False, progress=False)
     runs, counts = compute_runs(quick_report / "report-runs" / "points-store", options)
@@ -66,8 +66,8 @@ def test_table_numbers_come_from_the_runs(quick_report):
 
 
 def test_each_agreement_rule_can_fail():
-    """The table of claims' rules (dropswell.report_claims.Agreement), at and beyond their edges."""
-    from dropswell.report_claims import Agreement
+    """The table of claims' rules (dropswell.report.claims.Agreement), at and beyond their edges."""
+    from dropswell.report.claims import Agreement
 
     assert Agreement("absolute", 1.5, 0.1).holds(1.6) and not Agreement("absolute", 1.5, 0.1).holds(1.61)
     assert Agreement("relative", 1e-3, 0.2).holds(0.8e-3) and not Agreement("relative", 1e-3, 0.2).holds(0.79e-3)
@@ -82,7 +82,7 @@ def test_each_agreement_rule_can_fail():
 
 def test_claims_without_runs_say_no_result():
     """A missing run is 'no result', never a verdict (claims that read only the material still judge)."""
-    from dropswell.report_claims import CLAIMS, statements
+    from dropswell.report.claims import CLAIMS, statements
 
     rows = statements(Runs(), ("published",), ("continuous",))
     by_statement = {row["statement"]: row for row in rows}
@@ -95,8 +95,8 @@ def test_claims_without_runs_say_no_result():
 def test_implied_diffusivity_is_not_applicable_with_a_flux_limited_surface(monkeypatch):
     """t_a = (v/(S sqrt D))^2 is the drained surface's law: not applicable to a flux-limited surface
     (a report material made here from the published set with a finite permeance)."""
-    from dropswell import report_records
-    from dropswell.report_claims import CLAIMS, statements
+    from dropswell.report import records as report_records
+    from dropswell.report.claims import CLAIMS, statements
     from hierarchy import presets
 
     monkeypatch.setitem(presets.MATERIAL_PRESETS, "test-flux-limited",
@@ -115,8 +115,8 @@ def test_the_profile_grid_shares_its_axes_and_zooms_on_the_swollen_top(tmp_path,
     compared by eye. Synthetic profiles whose rise grows with the time and the material."""
     import numpy as np
 
-    from dropswell import report
-    from dropswell.report_records import MATERIALS, nominal_diffusivity
+    from dropswell.report import build as report
+    from dropswell.report.records import MATERIALS, nominal_diffusivity
     from hierarchy.case import load_case
 
     case = load_case("seed-disc")

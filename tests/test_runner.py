@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dropswell import runner
+from dropswell.run import runner
 from dropswell.cli import main
 from hierarchy.case import load_case
 from hierarchy.errors import SolverError
@@ -164,17 +164,17 @@ def test_the_run_path_imports_no_solver_or_plotting_library_it_does_not_use():
         assert name not in warm["parsed"], f"parsing `run` imported {name}"
         assert name not in warm["level0"], f"level 0 with warm caches imported {name}"
     # the parser of one command does not build the others (their arguments import their libraries)
-    assert "dropswell.regime_map" not in warm["parsed"]
+    assert "dropswell.maps.regime_map" not in warm["parsed"]
     # the cached level 0 is the computed one, number for number (JSON of exact floats)
     assert warm["result"] == cold["result"]
 
 
 def test_figures_are_written_after_the_result_with_fixed_margins(tmp_path):
     """The run's PNGs come from one Agg draw without a layout engine
-    (dropswell.figures.save_figure); the file is a PNG of the figure's size at 110 dpi."""
+    (dropswell.run.figures.save_figure); the file is a PNG of the figure's size at 110 dpi."""
     from PIL import Image
 
-    from dropswell.figures import plot_run
+    from dropswell.run.figures import plot_run
 
     case = load_case("seed-disc", ["train.count=2", "run.duration=40 s", 'run.output_times=["20 s", "40 s"]'])
     written = plot_run(runner.MODELS["fv1d"](case), tmp_path)

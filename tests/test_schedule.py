@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from dropswell.api import load_case
+from dropswell.run.api import load_case
 from hierarchy.schedule import train_schedule
 
 

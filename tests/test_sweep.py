@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from dropswell.sweep import (
+from dropswell.sweeps import (
     TIMING_VARIABLES,
     Store,
     load_sweep,
@@ -270,7 +270,7 @@ def test_local_and_dask_executors_give_identical_datasets(tmp_path, standin):
 def test_an_existing_dask_scheduler_is_used_by_address(tmp_path, standin, monkeypatch):
     from distributed import LocalCluster
 
-    import dropswell.sweep
+    import dropswell.sweeps
 
     model, _ = standin
     sweep = small_sweep(model, periods=("5 s", "20 s"))
@@ -279,7 +279,7 @@ def test_an_existing_dask_scheduler_is_used_by_address(tmp_path, standin, monkey
     assert stats.executor == "dask" and stats.computed == 6
     local, _ = run_sweep(sweep, tmp_path / "local", workers=1, progress=False)
     xr.testing.assert_identical(comparable(remote), comparable(local))
-    monkeypatch.setattr(dropswell.sweep.executors, "SCHEDULER_TIMEOUT_S", 2.0)
+    monkeypatch.setattr(dropswell.sweeps.executors, "SCHEDULER_TIMEOUT_S", 2.0)
     with pytest.raises(InputError, match="--scheduler"):
         run_sweep(sweep, tmp_path / "nowhere", scheduler="tcp://127.0.0.1:9", progress=False)
 
@@ -315,7 +315,7 @@ def test_resume_after_a_kill_recomputes_only_the_unfinished_points(tmp_path, sta
     # turn), so the kill lands mid-way whatever the machine's load (a timed delay raced with the poll below)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(module_dir), str(REPO)]), STANDIN_HOLD_PERIOD="40.0",
                STANDIN_PIDS=str(pid_file))
-    code = ("import sys; from dropswell.sweep import load_sweep, run_sweep; "
+    code = ("import sys; from dropswell.sweeps import load_sweep, run_sweep; "
             "run_sweep(load_sweep(sys.argv[1], allow_models=[sys.argv[3]]), sys.argv[2], workers=2, progress=False)")
     proc = subprocess.Popen([sys.executable, "-c", code, str(sweep_file), str(out), model], env=env, cwd=tmp_path)
     points_dir = out / "points"
@@ -419,7 +419,7 @@ def test_a_registered_model_runs_by_name(tmp_path, standin, monkeypatch):
     """Installed packages register custom models in the "dropswell.models" entry-point group."""
     from importlib.metadata import EntryPoint
 
-    from dropswell.sweep import evaluate
+    from dropswell.sweeps import evaluate
 
     model, _ = standin
     monkeypatch.setattr(evaluate, "registered_models",

@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 import dropswell as ds
-from dropswell import compare, imaging, uptake_fit
+from dropswell.imaging import compare, profiles as imaging
+from dropswell.calibration import uptake_fit
 
 work = Path("tutorial6_files")
 work.mkdir(exist_ok=True)

@@ -31,8 +31,8 @@ from contextlib import redirect_stdout
 from io import StringIO
 from pathlib import Path
 
-from dropswell.calibrate_forward import evaluate
-from dropswell.calibrate_obs import load_observations, predict
+from dropswell.calibration.forward import evaluate
+from dropswell.calibration.observations import load_observations, predict
 import dropswell as ds
 from dropswell.cli import main
 

@@ -1,5 +1,5 @@
 """``dropswell calibrate OBS.toml --vary NAME[=lo:hi],...``: fit material parameters
-to observations of several kinds (method in :mod:`dropswell.calibrate`, file
+to observations of several kinds (method in :mod:`dropswell.calibration.engine`, file
 format and examples in docs/parts/calibrate.md)."""
 
 from __future__ import annotations
@@ -44,14 +44,14 @@ def execute(args) -> dict:
     import sys
     from pathlib import Path
 
-    from dropswell import calibrate, calibrate_figures
-    from dropswell.calibrate_forward import Forward, parse_fix, parse_vary
-    from dropswell.calibrate_obs import load_observations
-    from dropswell.safe_io import OutputPathError, write_json
-    from dropswell.sweep import Store, default_workers
+    from dropswell.calibration import engine as calibrate, figures as calibrate_figures
+    from dropswell.calibration.forward import Forward, parse_fix, parse_vary
+    from dropswell.calibration.observations import load_observations
+    from dropswell.run.safe_io import OutputPathError, write_json
+    from dropswell.sweeps import Store, default_workers
     from hierarchy.errors import InputError
 
-    from dropswell.calibrate_obs import reading
+    from dropswell.calibration.observations import reading
 
     observations = load_observations(args.observations)
     if args.hypotheses:
@@ -104,9 +104,9 @@ def _compare(args, observations) -> dict:
     import sys
     from pathlib import Path
 
-    from dropswell.calibrate_hypotheses import compare, load_hypotheses
-    from dropswell.safe_io import OutputPathError, write_json
-    from dropswell.sweep import Store, default_workers
+    from dropswell.calibration.hypotheses import compare, load_hypotheses
+    from dropswell.run.safe_io import OutputPathError, write_json
+    from dropswell.sweeps import Store, default_workers
     from hierarchy.errors import InputError
 
     if args.vary or args.hold_out or args.fix or args.reading:
@@ -160,8 +160,8 @@ def _unit(text: str) -> str:
 def render(result: dict) -> str:
     if "hypotheses" in result:
         return _render_comparison(result)
-    from dropswell.calibrate_forward import UNITS
-    from dropswell.calibrate_obs import si_unit
+    from dropswell.calibration.forward import UNITS
+    from dropswell.calibration.observations import si_unit
 
     lines = [f"status: {result['status']}; chi-square {result['chi_square']:.4g} with {result['dof']} dof, "
              f"p = {_fmt(result['p_value'])}"]

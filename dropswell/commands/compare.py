@@ -1,5 +1,5 @@
 """``dropswell compare PROFILES.csv RUN_DIR``: experimental profiles against a run
-(method in :mod:`dropswell.compare`)."""
+(method in :mod:`dropswell.imaging.compare`)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ def add_arguments(parser) -> None:
 def execute(args) -> dict:
     from hierarchy.units import parse_quantity
 
-    from dropswell.compare import compare_profiles
+    from dropswell.imaging.compare import compare_profiles
 
     thickness = None
     if getattr(args, "reference_thickness", None) is not None:
@@ -34,6 +34,6 @@ def execute(args) -> dict:
 
 
 def render(result: dict) -> str:
-    from dropswell.compare import render as render_text
+    from dropswell.imaging.compare import render as render_text
 
     return render_text(result)

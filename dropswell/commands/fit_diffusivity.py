@@ -1,6 +1,6 @@
 """``dropswell fit-diffusivity DATA.csv --geometry ...``: least-squares D (and
 optionally chi) from bath-uptake or ATR-onset data (method in
-:mod:`dropswell.uptake_fit`)."""
+:mod:`dropswell.calibration.uptake_fit`)."""
 
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def fit(args) -> dict:
     """The fit, no files written (``result["_family"]`` holds the uptake forward family)."""
     from pathlib import Path
 
-    from dropswell import uptake_fit
+    from dropswell.calibration import uptake_fit
     from hierarchy.errors import InputError
 
     case = args.case
@@ -92,8 +92,8 @@ def write_figure(result: dict) -> None:
     input (``--figure``), reported after the fit was printed."""
     from pathlib import Path
 
-    from dropswell import uptake_fit
-    from dropswell.safe_io import atomic_path
+    from dropswell.calibration import uptake_fit
+    from dropswell.run.safe_io import atomic_path
     from hierarchy.errors import InputError
 
     path = Path(result["figure"])
@@ -122,7 +122,7 @@ def execute(args) -> None:
     import json
     import sys
 
-    from dropswell.safe_io import json_safe
+    from dropswell.run.safe_io import json_safe
     from hierarchy.errors import SolverError
 
     result = fit(args)

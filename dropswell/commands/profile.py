@@ -1,5 +1,5 @@
 """``dropswell profile IMAGE... --pixel-size LENGTH --out CSV``: sample profiles
-from backlit side-view images (see :mod:`dropswell.imaging` for the method)."""
+from backlit side-view images (see :mod:`dropswell.imaging.profiles` for the method)."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def add_arguments(parser) -> None:
 def execute(args) -> dict:
     from hierarchy.errors import InputError
 
-    from dropswell.imaging import profiles_from_images
+    from dropswell.imaging.profiles import profiles_from_images
 
     if args.pixel_size is None and getattr(args, "reference_width", None) is None:
         raise InputError("--pixel-size", "(missing)", "a length with a unit such as '12 um' (or --reference-width)")

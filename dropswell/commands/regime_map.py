@@ -17,7 +17,7 @@ DESCRIPTION = (
 
 
 def add_arguments(parser):
-    from dropswell.regime_map import RegimeMapOptions
+    from dropswell.maps.regime_map import RegimeMapOptions
 
     d = RegimeMapOptions()
     parser.add_argument("--out", default="regime-map", metavar="DIR", help="output directory (default: %(default)s)")
@@ -70,8 +70,8 @@ def add_arguments(parser):
 
 
 def execute(args):
-    from dropswell.regime_map import RegimeMapOptions, regime_map
-    from dropswell.runner import MODELS
+    from dropswell.maps.regime_map import RegimeMapOptions, regime_map
+    from dropswell.run.runner import MODELS
     from hierarchy.errors import InputError
 
     if args.geometric_model not in tuple(MODELS) + ("none",):

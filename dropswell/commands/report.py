@@ -10,7 +10,7 @@ DESCRIPTION = (
 
 
 def add_arguments(parser):
-    from dropswell.runner import MODELS
+    from dropswell.run.runner import MODELS
 
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--quick", action="store_true",
@@ -46,7 +46,7 @@ def _choices(option, text, allowed):
 
 
 def execute(args):
-    from dropswell.report import CONTACTS, MATERIALS, ReportOptions, build_report
+    from dropswell.report.build import CONTACTS, MATERIALS, ReportOptions, build_report
 
     options = ReportOptions(quick=args.quick, model=args.model, resolution=args.resolution, workers=args.workers,
                             executor=args.executor, scheduler=args.scheduler, regime_map=not args.no_regime_map,

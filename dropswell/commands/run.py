@@ -8,7 +8,7 @@ FAST_EXIT = True
 
 
 def add_arguments(parser):
-    from dropswell.runner import DEFAULT_MODEL, MODELS
+    from dropswell.run.runner import DEFAULT_MODEL, MODELS
 
     parser.add_argument("--model", default=DEFAULT_MODEL, choices=tuple(MODELS),
                         help="fv1d: level-1 constrained column (fastest, 1-D); fv2d: level-2 axisymmetric reduced model "
@@ -28,7 +28,7 @@ def execute(args):
     import sys
     from pathlib import Path
 
-    from dropswell import interrupts
+    from dropswell.run import interrupts
 
     # a first SIGINT / SIGTERM stops the model at its next report with its last good state written
     # (docs/interface.md "Signals"), or the run before its model starts; a second one stops at once
@@ -36,7 +36,7 @@ def execute(args):
         f"dropswell run: {name}: stopping at the model's next report, its last good state kept (again: at once)",
         file=sys.stderr, flush=True))
     with interrupts.deferred():
-        from dropswell.runner import MODEL_TITLES, run_case
+        from dropswell.run.runner import MODEL_TITLES, run_case
 
         out = Path(args.out) if args.out else Path(f"run-{args.case.name}-{args.model}")
         if not args.quiet:  # the model that runs, before a run that may take minutes
@@ -60,7 +60,7 @@ def execute(args):
 def render(result: dict) -> str:
     """Text output; the first line names the model that ran."""
     from dropswell.cli import render_text
-    from dropswell.runner import MODEL_TITLES
+    from dropswell.run.runner import MODEL_TITLES
 
     rest = {k: v for k, v in result.items() if k not in ("model", "warnings")}
     lines = [f"model: {result['model']} ({MODEL_TITLES.get(result['model'], 'custom')})", render_text(rest)]

@@ -41,7 +41,7 @@ def execute(args):
     import sys
     from pathlib import Path
 
-    from dropswell.sweep import load_sweep, plot_bands, run_sweep
+    from dropswell.sweeps import load_sweep, plot_bands, run_sweep
 
     from hierarchy.errors import InputError
 
@@ -52,7 +52,7 @@ def execute(args):
                 "points": len(points), "dimensions": {axis.key: len(axis.values) for axis in sweep.axes}}
     if args.out is None:
         raise InputError("--out", "(missing)", "a results directory (or --dry-run)")
-    from dropswell import interrupts
+    from dropswell.run import interrupts
 
     # a first SIGINT / SIGTERM stops the sweep between points (every file of the store complete), a second at once
     interrupts.install(notice=lambda name: print(

@@ -256,7 +256,7 @@ def experiment_marks(options: RegimeMapOptions, thresholds) -> tuple:
 
 def _level2_status(model: str) -> tuple[bool, str]:
     """Can the geometric model run? (False, reason) when it is none or unknown."""
-    from .runner import model_function
+    from ..run.runner import model_function
 
     if model == "none":
         return False, "no level-2 runs requested (--geometric-model none)"
@@ -303,7 +303,7 @@ def _level2_run(case, model):
     """One node of the geometric map: shape, displacements, status (never raises for the model)."""
     from hierarchy.errors import SolverError
 
-    from .runner import model_function
+    from ..run.runner import model_function
 
     started = time.perf_counter()
     record = {"status": "ok", "error": "", "shape": "", "train_end_max_displacement_m": math.nan,
@@ -351,7 +351,7 @@ class _Pool:
 
             from distributed import Client, LocalCluster
 
-            from .sweep import SCHEDULER_TIMEOUT_S
+            from ..sweeps import SCHEDULER_TIMEOUT_S
 
             if scheduler:
                 try:
@@ -363,7 +363,7 @@ class _Pool:
                                             dashboard_address=None, silence_logs=logging.CRITICAL)
                 self.client = Client(self.cluster)
         elif workers > 1:
-            from .pools import local_pool
+            from ..run.pools import local_pool
 
             self.pool = local_pool(workers)
         else:
@@ -397,7 +397,7 @@ class _Pool:
         recomputed by the next run (the stores keep what finished)."""
         if self.pool is not None:
             if interrupted:
-                from .pools import end_workers
+                from ..run.pools import end_workers
 
                 end_workers(self.pool)
             else:
@@ -420,7 +420,7 @@ class TemporalStore:
     """One dataset per temporal map: the grid's points (C order, period slowest) in blocks."""
 
     def __init__(self, store_dir: Path, base, periods, volumes, fixed_duration, block_size: int):
-        from .runner import MODEL_VERSIONS
+        from ..run.runner import MODEL_VERSIONS
 
         self.base, self.periods, self.volumes, self.fixed_duration = base, periods, volumes, fixed_duration
         self.block_size = int(block_size)
@@ -473,7 +473,7 @@ class TemporalStore:
     def save(self):
         import xarray as xr
 
-        from .safe_io import atomic_path
+        from ..run.safe_io import atomic_path
 
         data = {name: ("point", values.astype(np.int8) if values.dtype == bool else values)
                 for name, values in self.arrays.items()}
@@ -588,7 +588,7 @@ class GeometricStore:
     def save(self, attrs: dict):
         import xarray as xr
 
-        from .safe_io import atomic_path
+        from ..run.safe_io import atomic_path
 
         nodes = sorted(self.runs)
         data = {"i": ("run", np.array([n[0] for n in nodes], dtype=np.int64)),
@@ -614,7 +614,7 @@ FLOAT_RUN_FIELDS = ("train_end_max_displacement_m", "crease_onset_s", "crease_ma
 def _check_options(options: RegimeMapOptions):
     from hierarchy.classify import Thresholds
 
-    from .sweep import check_executor
+    from ..sweeps import check_executor
 
     try:
         thresholds = Thresholds(**options.thresholds)
@@ -640,9 +640,9 @@ def regime_map(out_dir: Path | str, options: RegimeMapOptions = RegimeMapOptions
     """
     from hierarchy.classify import SHAPES, geometric_case
 
-    from .runner import MODEL_VERSIONS
+    from ..run.runner import MODEL_VERSIONS
 
-    from .safe_io import check_output_directory
+    from ..run.safe_io import check_output_directory
 
     started = time.perf_counter()
     out_dir = Path(out_dir)
@@ -788,10 +788,10 @@ def regime_map(out_dir: Path | str, options: RegimeMapOptions = RegimeMapOptions
     for mark in marks:  # where the markers are drawn: level 0 of the map's material
         dataset.attrs[f"experiment_{mark['name']}_absorption_s"] = float(mark["absorption_s"])
         dataset.attrs[f"experiment_{mark['name']}_period_s"] = float(mark["period_s"])
-    from . import regime_map_plot as plots
+    from . import figures as plots
 
     nc_path = out_dir / "regime_map.nc"
-    from .safe_io import atomic_path
+    from ..run.safe_io import atomic_path
 
     with atomic_path(nc_path) as tmp:
         dataset.to_netcdf(tmp)
@@ -824,12 +824,12 @@ def regime_map(out_dir: Path | str, options: RegimeMapOptions = RegimeMapOptions
 
 def _bar(show, first: str = ""):
     """A tqdm bar on a terminal (or when ``show`` is True); off a terminal (``show`` None) lines on
-    stderr, the first at once (:class:`dropswell.progress.TaskLines`: a map takes minutes, a batch job
+    stderr, the first at once (:class:`dropswell.run.progress.TaskLines`: a map takes minutes, a batch job
     must not sit silent); nothing with ``show`` False (``--quiet``)."""
     if show is False:
         return None
     if show is None and not sys.stderr.isatty():
-        from .progress import TaskLines
+        from ..run.progress import TaskLines
 
         return TaskLines("dropswell regime-map", sys.stderr, first=first)
     from tqdm import tqdm
@@ -856,7 +856,7 @@ def combine(options, thresholds, temporal: TemporalStore, tree: QuadTree, geomet
     from hierarchy.crease import CREASE_RATIO, CRITERION
     from hierarchy.equilibrium import equilibrium_swelling
 
-    from . import __version__
+    from .. import __version__
 
     base = temporal.base
     periods, volumes = temporal.periods, temporal.volumes
@@ -963,7 +963,7 @@ def combine(options, thresholds, temporal: TemporalStore, tree: QuadTree, geomet
 
 def write_csv(dataset, path: Path) -> Path:
     """One row per temporal point and per level-2 run (the other map's columns empty)."""
-    from .safe_io import atomic_path
+    from ..run.safe_io import atomic_path
 
     columns = ["map", "period_s", "droplet_volume_m3", "absorption_s", "temporal_regime", "temporal_regime_level0",
                "thickness_over_droplet_radius", "width_over_droplet_radius", "geometric_case", "expected_shape",

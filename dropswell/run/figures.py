@@ -7,7 +7,7 @@ from pathlib import Path
 
 from hierarchy.results import RunResult
 
-from . import plot
+from .. import plot
 from .safe_io import atomic_path
 
 

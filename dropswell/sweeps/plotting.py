@@ -1,6 +1,6 @@
 """Uncertainty bands of a sweep over one axis (figures as PNG).
 
-Part of :mod:`dropswell.sweep` (see its docstring for the sweep file and the store)."""
+Part of :mod:`dropswell.sweeps` (see its docstring for the sweep file and the store)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 
 from hierarchy.errors import InputError
 
-from ..safe_io import atomic_path
+from ..run.safe_io import atomic_path
 
 
 def _band_axis(dataset, axis: str | None) -> str:

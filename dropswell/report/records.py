@@ -1,7 +1,7 @@
-"""Reading the report's stored runs: the records of :mod:`dropswell.sweep`
+"""Reading the report's stored runs: the records of :mod:`dropswell.sweeps`
 looked up by (case, material, contact, D), and the few numbers read off them
 (summary values, series, profiles). Shared by the report's figures
-(:mod:`dropswell.report`) and its table of claims (:mod:`dropswell.report_claims`)."""
+(:mod:`dropswell.report.build`) and its table of claims (:mod:`dropswell.report.claims`)."""
 
 from __future__ import annotations
 

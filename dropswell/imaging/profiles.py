@@ -59,7 +59,7 @@ import numpy as np
 from hierarchy.errors import InputError
 from hierarchy.units import parse_quantity
 
-from .safe_io import atomic_path, write_text
+from ..run.safe_io import atomic_path, write_text
 
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".jpg", ".jpeg")
 TIME_UNITS = {"ms": 1e-3, "s": 1.0, "sec": 1.0, "min": 60.0, "h": 3600.0}
@@ -429,7 +429,7 @@ def _scanline_fill(x_poly, y_poly, n_rows, n_cols, k) -> np.ndarray:
 # --------------------------------------------------------------------------
 def overlay_figure(gray: np.ndarray, extraction: ProfileExtraction, path, title: str = "") -> None:
     """PNG of the image with the extracted outline, baseline and axis."""
-    from .plot import subplots
+    from ..plot import subplots
 
     h, w = gray.shape
     fig, ax = subplots(figsize=(8, 8 * h / max(w, 1) + 0.6))

@@ -14,7 +14,7 @@ min" evaporation time) is calibration data: docs/data/phadnis2018.toml.
   :mod:`hierarchy.constitutive` and :mod:`hierarchy.equilibrium`;
 * :func:`admissible` -> ``(ok, [names of failing bounds])``;
 * :func:`prior_observations` turns the priors into ``model = "prior"`` observations
-  of ``dropswell calibrate`` (:class:`dropswell.calibrate_obs.Observation`), and
+  of ``dropswell calibrate`` (:class:`dropswell.calibration.observations.Observation`), and
   :func:`bound_observations` the bounds into one-sided ones (a fit within the bounds);
 * :func:`preset_table` is the generated table of docs/parts/calibrate.md.
 """
@@ -340,7 +340,7 @@ def bound_observations(literature: Literature | None = None, case: str = "phadni
     are not imposed here (their admissibility is checked after the fit)."""
     from hierarchy.case import load_case
 
-    from .calibrate_obs import PRIOR_KEYS, Observation
+    from .observations import PRIOR_KEYS, Observation
 
     literature = literature if literature is not None else load_literature()
     case_obj = load_case(case)
@@ -368,7 +368,7 @@ def bound_observations(literature: Literature | None = None, case: str = "phadni
 
 def prior_observations(literature: Literature | None = None, case=None) -> list:
     """The priors of ``literature`` on calibratable material keys as ``model = "prior"``
-    observations of ``dropswell calibrate`` (:class:`dropswell.calibrate_obs.Observation`).
+    observations of ``dropswell calibrate`` (:class:`dropswell.calibration.observations.Observation`).
 
     ``case``: the case the prior reads an unvaried parameter from (a preset name, a path or a
     :class:`~hierarchy.case.Case`; default the default case preset): give the case of the
@@ -377,7 +377,7 @@ def prior_observations(literature: Literature | None = None, case=None) -> list:
     from hierarchy import presets
     from hierarchy.case import Case, load_case
 
-    from .calibrate_obs import PRIOR_KEYS, Observation
+    from .observations import PRIOR_KEYS, Observation
 
     literature = literature if literature is not None else load_literature()
     case_source = presets.DEFAULT_CASE if case is None else case

@@ -4,7 +4,7 @@ collected into one xarray Dataset.
 Sweep file (docs/interface.md, "Sweep stores"; docs/cli.md)::
 
     base = "seed-disc"          # case preset or path to a case TOML (relative to the sweep file)
-    model = "fv1d"              # a name of dropswell.runner.MODELS or of the "dropswell.models" entry points
+    model = "fv1d"              # a name of dropswell.run.runner.MODELS or of the "dropswell.models" entry points
     set = ["train.contact=puddle"]   # optional: --set overrides applied to the base first
     description = "..."         # optional
     [sweep]                     # the grid is the product of all axes, in file order
@@ -30,7 +30,7 @@ default: ``numpy.linspace``) or geometrically (``"log"``: ``numpy.geomspace``,
 positive ends only), and passed on as bare SI numbers. Integer fields
 (``train.count``) are rounded; the values of an axis must be distinct.
 
-Each point is keyed by :func:`dropswell.runner.case_hash` (a SHA-256 of the
+Each point is keyed by :func:`dropswell.run.runner.case_hash` (a SHA-256 of the
 full resolved ``case.to_dict()`` and the model's version number). The results
 store is ``DIR/points/<key>.json``: one file per finished point, written
 atomically (temporary file + ``os.replace``) by the coordinating process the
@@ -43,7 +43,7 @@ result is one dataset per sweep file, named by the file's stem:
 several sweep files can share one store (and its points) without one
 dataset replacing another; two sweep files of the same stem in one store do
 replace each other's dataset. A sweep holds the store's lock file
-``DIR/.lock`` (:mod:`dropswell.locking`, the lock of a run directory too) while it runs: a second sweep into the same
+``DIR/.lock`` (:mod:`dropswell.run.locking`, the lock of a run directory too) while it runs: a second sweep into the same
 store at the same time is refused (exit 2) instead of racing.
 
 The coordinating process writes all files; workers only compute and return

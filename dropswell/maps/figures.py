@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .plot import new_figure
+from ..plot import new_figure
 
 REGIME_COLOURS = {"flooding": "#4477aa", "matched": "#ee9944", "quantized": "#44aa66"}
 FAILED_COLOUR = "#bbbbbb"

@@ -1,6 +1,6 @@
 """Running the points: local processes or Dask, resumable, with progress.
 
-Part of :mod:`dropswell.sweep` (see its docstring for the sweep file and the store)."""
+Part of :mod:`dropswell.sweeps` (see its docstring for the sweep file and the store)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import numpy as np
 
 from hierarchy.errors import InputError
 
-from ..pools import default_workers, end_workers, local_pool
+from ..run.pools import default_workers, end_workers, local_pool
 from .dataset import collect, write_netcdf
 from .evaluate import evaluate_point
 from .spec import EXECUTORS, SCHEDULER_TIMEOUT_S, Sweep
@@ -32,9 +32,9 @@ def _progress(total: int, show: bool | None, desc: str):
 
 
 def _stop_if_asked() -> None:
-    """A SIGINT / SIGTERM asked to stop (:mod:`dropswell.interrupts`, deferred during a sweep): stop here,
+    """A SIGINT / SIGTERM asked to stop (:mod:`dropswell.run.interrupts`, deferred during a sweep): stop here,
     between points, where every file of the store is complete."""
-    from .. import interrupts
+    from ..run import interrupts
 
     reason = interrupts.requested()
     if reason:

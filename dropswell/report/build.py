@@ -1,7 +1,7 @@
 """``dropswell report``: reproduce the paper through the public machinery.
 
 Every number and figure of the validation report is computed here from runs
-(through :mod:`dropswell.sweep`, so the runs are parallel, cached in
+(through :mod:`dropswell.sweeps`, so the runs are parallel, cached in
 ``DIR/points`` and resumable) and written as ``DIR/validation.md`` with its
 figures in ``DIR/figures``. ``docs/validation.md`` is the output of the full
 report (``dropswell report --out docs``).
@@ -31,10 +31,10 @@ from hierarchy.case import load_case
 from hierarchy.classify import classify
 from hierarchy.equilibrium import equilibrium_swelling
 
-from . import report_claims
-from .plot import subplots
-from .report_claims import CASES, PAPER_SHAPES
-from .report_records import MATERIALS, Runs, is_ok, nominal_diffusivity, profile_near, series, summary_value
+from . import claims as report_claims
+from ..plot import subplots
+from .claims import CASES, PAPER_SHAPES
+from .records import MATERIALS, Runs, is_ok, nominal_diffusivity, profile_near, series, summary_value
 
 CONTACTS = ("continuous", "puddle")
 # the band over D of the experiments' profiles (the ATR-FTIR interval); each material's own D is the line
@@ -95,7 +95,7 @@ def _combos(options):
 
 def _sweeps(options: ReportOptions):
     """(label, sweep) for every run of the report."""
-    from .sweep import make_sweep
+    from ..sweeps import make_sweep
 
     sweeps = []
     for material, contact in _combos(options):
@@ -121,7 +121,7 @@ def _sweeps(options: ReportOptions):
 
 
 def compute_runs(out_dir: Path, options: ReportOptions) -> tuple[Runs, dict]:
-    from .sweep import Store, compute
+    from ..sweeps import Store, compute
 
     store = Store(out_dir)
     labelled = [(label, sweep, sweep.points()) for label, sweep in _sweeps(options)]
@@ -333,7 +333,7 @@ def level0_table(options: ReportOptions, runs: Runs) -> list[dict]:
 
 def statements(runs: Runs, options: ReportOptions) -> list[dict]:
     """The paper's quantitative statements next to the product's numbers: the
-    table of claims of :mod:`dropswell.report_claims`, for this report's
+    table of claims of :mod:`dropswell.report.claims`, for this report's
     materials and contact models."""
     return report_claims.statements(runs, options.materials, options.contacts)
 
@@ -481,10 +481,10 @@ def _markdown_table(rows: list[dict], columns: list[str], formats: dict | None =
 
 
 def build_report(out_dir: Path | str, options: ReportOptions = ReportOptions()) -> dict:
-    from . import __version__
+    from .. import __version__
 
     started = time.perf_counter()
-    from .safe_io import check_output_directory, write_text
+    from ..run.safe_io import check_output_directory, write_text
 
     out_dir = check_output_directory(out_dir)
     figures_dir = check_output_directory(out_dir / "figures")
@@ -500,7 +500,7 @@ def build_report(out_dir: Path | str, options: ReportOptions = ReportOptions()) 
     figures["cases_growth"] = plot_case_growth(runs, options, figures_dir / "cases_growth.png")
     regime_summary = None
     if options.regime_map:
-        from .regime_map import RegimeMapOptions, regime_map
+        from ..maps.regime_map import RegimeMapOptions, regime_map
 
         map_options = RegimeMapOptions(executor=options.executor, workers=options.workers,
                                        scheduler=options.scheduler, progress=options.progress)
@@ -845,7 +845,7 @@ def render_markdown(result: dict, options: ReportOptions, out_dir: Path) -> str:
     ]
     lines += _cross_model_table(out_dir)
     lines += _crease_onset_section(out_dir)
-    from .calibrate_explain import report_section  # "What explains the measurements" (docs/parts/what-explains.md)
+    from ..calibration.explain import report_section  # "What explains the measurements" (docs/parts/what-explains.md)
 
     lines += report_section()
     if result["failed_runs"]:

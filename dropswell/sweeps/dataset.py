@@ -1,6 +1,6 @@
 """The store collected into one xarray Dataset (and written atomically as netCDF).
 
-Part of :mod:`dropswell.sweep` (see its docstring for the sweep file and the store)."""
+Part of :mod:`dropswell.sweeps` (see its docstring for the sweep file and the store)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 
 from hierarchy.errors import InputError
 
-from ..safe_io import atomic_path, json_safe
+from ..run.safe_io import atomic_path, json_safe
 
 from .spec import MAX_DATASET_BYTES, MAX_UNION_TIMES, SERIES, Point, Sweep
 from .store import Store
@@ -58,7 +58,7 @@ def collect(sweep: Sweep, store: Store, points: list[Point] | None = None):
     import xarray as xr
 
     from .. import __version__
-    from ..runner import MODEL_VERSIONS
+    from ..run.runner import MODEL_VERSIONS
 
     points = sweep.points() if points is None else points
     shape = sweep.shape

@@ -3,7 +3,7 @@
 
 A hypothesis is a set of fixed settings (``--set`` overrides of any case section, for every
 observation's case and per case preset) plus the parameters it varies. Each is fitted by the
-one calibration engine (:func:`dropswell.calibrate.fit`), then compared by chi-square and its
+one calibration engine (:func:`dropswell.calibration.engine.fit`), then compared by chi-square and its
 p-value, AICc and BIC (with its own parameter count), its admissibility against the sourced
 bounds of docs/data/pdms-hexane-literature.toml, and cross-prediction: fitted to the
 observations of one experiment (plus the material-only ones), it predicts the other's.
@@ -20,7 +20,7 @@ from pathlib import Path
 from hierarchy.case import load_case
 from hierarchy.errors import InputError
 
-from .calibrate_obs import RUN_MODELS, Observation
+from .observations import RUN_MODELS, Observation
 
 _KEYS = {"name", "title", "vary", "set", "cases", "reading"}
 
@@ -99,7 +99,7 @@ def load_hypotheses(path: Path | str) -> list[Hypothesis]:
 def observations_for(observations: list[Observation], hypothesis: Hypothesis) -> list[Observation]:
     """The observations of ``hypothesis``'s reading with its settings applied before each
     observation's own ``set`` (which wins: a first-droplet observation keeps its puddle)."""
-    from .calibrate_obs import reading
+    from .observations import reading
 
     known = {o.name for o in observations}
     for name in hypothesis.reading:
@@ -130,8 +130,8 @@ def groups(observations: list[Observation]) -> dict[str, list[Observation]]:
 def assess(hypothesis: Hypothesis, observations: list[Observation], store, workers: int, profile: bool = True,
            cross: bool = True, admissibility=None) -> dict:
     """Fit one hypothesis, then its cross-predictions and admissibility (a JSON-ready dict)."""
-    from . import calibrate
-    from .calibrate_forward import Forward, parse_vary
+    from . import engine as calibrate
+    from .forward import Forward, parse_vary
 
     obs = observations_for(observations, hypothesis)
     params = parse_vary(hypothesis.vary)
@@ -151,9 +151,9 @@ def assess(hypothesis: Hypothesis, observations: list[Observation], store, worke
 def cross_predictions(observations: list[Observation], params, store, workers: int) -> list[dict]:
     """For each experiment (case) with run observations: fit to its observations plus the shared
     ones, predict the other experiments' observations (linearised 95 % interval checked by
-    re-runs, :func:`dropswell.calibrate.predict_held_out`)."""
-    from . import calibrate
-    from .calibrate_forward import Forward
+    re-runs, :func:`dropswell.calibration.engine.predict_held_out`)."""
+    from . import engine as calibrate
+    from .forward import Forward
 
     by_case = groups(observations)
     shared = [o for o in observations if o.model not in RUN_MODELS]

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .safe_io import atomic_path
+from ..run.safe_io import atomic_path
 
 
 def plot(result: dict, out_dir: Path | str) -> list[Path]:
-    from .plot import subplots
+    from ..plot import subplots
 
     out_dir = Path(out_dir)
     written = []

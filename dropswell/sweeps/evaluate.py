@@ -1,6 +1,6 @@
 """One point of a sweep, run in a worker: the case through the runner, a JSON-ready record.
 
-Part of :mod:`dropswell.sweep` (see its docstring for the sweep file and the store)."""
+Part of :mod:`dropswell.sweeps` (see its docstring for the sweep file and the store)."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ def check_model(model, allow_models=()) -> str:
     :data:`MODEL_ENTRY_POINTS` group, or a ``"package.module:function"`` the caller
     allowed (``--allow-model``; a sweep file alone never chooses code to import).
     The custom ones are loaded now: a typo is an input error, not 100 failed points."""
-    from ..runner import MODELS  # noqa: PLC0415
+    from ..run.runner import MODELS  # noqa: PLC0415
 
     expected = ("one of: " + ", ".join(MODELS) + ", a model registered in the '" + MODEL_ENTRY_POINTS
                 + "' entry-point group, or a 'package.module:function' allowed on the command line "
@@ -72,7 +72,7 @@ def _custom_model(spec: str):
 
 def point_key(case: Case, model: str) -> str:
     """Content hash of the resolved case and the model (version)."""
-    from ..runner import MODELS, case_hash
+    from ..run.runner import MODELS, case_hash
 
     if model in MODELS:
         return case_hash(case, model)
@@ -120,7 +120,7 @@ def evaluate_point(case: Case, model: str) -> dict:
     are deterministic, so they count as finished; ``error`` for anything else
     (recomputed on the next run).
     """
-    from ..runner import MODELS, build_summary
+    from ..run.runner import MODELS, build_summary
 
     started = time.perf_counter()
     record = {"model": model, "status": "ok", "error": ""}

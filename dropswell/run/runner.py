@@ -99,7 +99,7 @@ def instability_warning(result: RunResult) -> str | None:
 
 def build_summary(result: RunResult, level0: dict | None = None) -> dict:
     """The summary.json dictionary (docs/interface.md, "Outputs of dropswell run")."""
-    from . import __version__
+    from .. import __version__
     from .outputs import instability_time
 
     case = result.case
@@ -153,7 +153,7 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
     """``dropswell run``: simulate, keep checkpoints, write every output file.
 
     ``out_dir`` is checked for writing and locked (``DIR/.lock``: a second run or
-    sweep into it at the same time is refused, :func:`dropswell.locking.directory_lock`)
+    sweep into it at the same time is refused, :func:`dropswell.run.locking.directory_lock`)
     before anything is solved; temporary files that a killed run left there are removed.
     On solver failure the last good state is written (``completed: false`` in
     summary.json) before the :class:`SolverError` propagates (exit status 3).
@@ -167,7 +167,7 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
     (e.g. another model's fields.xdmf) stays beside the new ones. ``warn``
     receives a list of messages for stderr (the instability warning, the
     cleaned files, a ``--resume`` without a checkpoint). ``figures=False``
-    writes no figures (:func:`dropswell.outputs.write_outputs`). summary.json is written last and lists the files written.
+    writes no figures (:func:`dropswell.run.outputs.write_outputs`). summary.json is written last and lists the files written.
     """
     from .locking import directory_lock
     from .safe_io import check_output_directory

@@ -1,7 +1,7 @@
 """Files of a run (docs/interface.md, "Outputs of dropswell run"): summary.json,
 timeseries.csv, profiles.csv, thickness_profiles.csv (1-D models),
 fields.xdmf (2-D models) and PNG figures. The only place that turns a
-RunResult into files; every file goes through :mod:`dropswell.safe_io`
+RunResult into files; every file goes through :mod:`dropswell.run.safe_io`
 (temporary name, renamed on success), so a failure leaves the previous
 file as it was.
 
@@ -31,7 +31,7 @@ TIMESERIES_COLUMNS = (
     "time_s", "center_displacement_m", "max_displacement_m", "absorbed_volume_m3", "puddle_volume_m3", "wet",
     "post_instability", "evaporated_volume_m3", "vapour_uptake_m3", "crease_margin",
 )
-FIGURE_FILES = ("timeseries.png", "profiles.png")  # dropswell.figures.plot_run
+FIGURE_FILES = ("timeseries.png", "profiles.png")  # dropswell.run.figures.plot_run
 # every file `dropswell run` may write into its directory (a directory holding
 # another run's files is cleaned of these before a new run writes there)
 RUN_FILES = ("summary.json", "timeseries.csv", "profiles.csv", "thickness_profiles.csv", "fields.xdmf", "fields.h5",
@@ -149,7 +149,7 @@ def clean_run_directory(out_dir: Path, keep=()) -> list[str]:
 
 def remove_stale_temporaries(out_dir: Path) -> list[str]:
     """Remove what writers killed before they could clean up left in ``out_dir`` (SIGKILL, a power cut):
-    the temporary files and directories of :mod:`dropswell.safe_io` whose process is gone (and empty
+    the temporary files and directories of :mod:`dropswell.run.safe_io` whose process is gone (and empty
     unnamed ``.tmp-*`` directories of older versions). Names removed."""
     import shutil
 
@@ -186,7 +186,7 @@ def _alive(pid: int) -> bool:
 
 
 def write_figures(result: RunResult, out_dir: Path) -> None:
-    """timeseries.png and profiles.png (:func:`dropswell.figures.plot_run`), each file complete or absent."""
+    """timeseries.png and profiles.png (:func:`dropswell.run.figures.plot_run`), each file complete or absent."""
     from .figures import plot_run
 
     with atomic_files(out_dir) as tmp:

@@ -1,6 +1,6 @@
 """Sweep files and grids: parsing, axes, points (the sweep description).
 
-Part of :mod:`dropswell.sweep` (see its docstring for the sweep file and the store)."""
+Part of :mod:`dropswell.sweeps` (see its docstring for the sweep file and the store)."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ SPACINGS = ("linear", "log")
 EXECUTORS = ("local", "dask")
 DATASET_NAME = "sweep.nc"  # the dataset of a programmatic sweep (Sweep.name = "sweep")
 POINTS_DIR = "points"
-LOCK_FILE = ".lock"  # dropswell.locking.LOCK_FILE
+LOCK_FILE = ".lock"  # dropswell.run.locking.LOCK_FILE
 MAX_SWEEP_POINTS = 100_000  # hard limit of a grid (each point is resolved and kept in memory)
 # variables that differ between two runs of the same point (timings): compare datasets without them
 TIMING_VARIABLES = ("wall_time_s", "compile_time_s", "elapsed_s")
@@ -215,7 +215,7 @@ def parse_sweep(raw: dict, base_dir: Path | str = ".", name: str = "sweep", allo
     """A validated :class:`Sweep` from a raw (TOML) dictionary; paths relative to ``base_dir``;
     ``name`` names its dataset (``DIR/<name>.nc``). ``allow_models``: the custom
     ``"package.module:function"`` models the caller allows the file to name
-    (:func:`dropswell.sweep.evaluate.check_model`)."""
+    (:func:`dropswell.sweeps.evaluate.check_model`)."""
     if not isinstance(raw, dict):
         raise InputError("sweep file", raw, "a TOML table")
     dataset_stem = name

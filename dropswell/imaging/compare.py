@@ -32,7 +32,7 @@ import numpy as np
 
 from hierarchy.errors import InputError
 
-from .safe_io import atomic_path
+from ..run.safe_io import atomic_path
 
 COLUMNS = ("time_s", "r_m", "z_m")
 RESAMPLE_POINTS = 400
@@ -213,7 +213,7 @@ def compare_profiles(experiment_csv, run_dir, *, figure_dir=None, reference_thic
 
 
 def _overlay(r_exp, z_exp, r_model, z_model, entry, path) -> None:
-    from .plot import subplots
+    from ..plot import subplots
 
     fig, ax = subplots(figsize=(6.4, 4.2))
     ax.plot(np.asarray(r_model) * 1e3, np.asarray(z_model) * 1e3, "-", color="tab:blue", lw=1.6, label="model")

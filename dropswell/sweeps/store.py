@@ -1,6 +1,6 @@
 """The sweep store: one JSON file per finished point, a lock, the datasets beside them.
 
-Part of :mod:`dropswell.sweep` (see its docstring for the sweep file and the store)."""
+Part of :mod:`dropswell.sweeps` (see its docstring for the sweep file and the store)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from pathlib import Path
 
 from hierarchy.errors import InputError
 
-from ..locking import directory_lock
-from ..safe_io import write_json
+from ..run.locking import directory_lock
+from ..run.safe_io import write_json
 from .spec import POINTS_DIR
 
 
@@ -53,7 +53,7 @@ class Store:
 
     @contextlib.contextmanager
     def lock(self):
-        """Hold ``DIR/.lock`` for the block (:func:`dropswell.locking.directory_lock`, the lock of a run
+        """Hold ``DIR/.lock`` for the block (:func:`dropswell.run.locking.directory_lock`, the lock of a run
         directory too); InputError if another sweep or run holds it."""
         with directory_lock(self.root, what="a store no other sweep is using"):
             yield self

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from .calibrate_forward import MODEL_ERROR_FACTOR, REFINE_RESOLUTION, REFINE_TOLERANCE, Forward, start_values
+from .forward import MODEL_ERROR_FACTOR, REFINE_RESOLUTION, REFINE_TOLERANCE, Forward, start_values
 
 STEP = 0.02  # forward-difference step in internal units (2 % in ln; the runs are deterministic)
 Z95 = 1.959963984540054
@@ -423,7 +423,7 @@ def information_criteria(chi2: float, n: int, k: int) -> dict:
 
 def fit(forward: Forward, x0=None, do_profile=True, model_error=False) -> dict:
     """Fit, intervals and status. ``model_error``: estimate each observation's forward-model error
-    at the first optimum (:func:`dropswell.calibrate_forward.model_error`), add it to the sigmas
+    at the first optimum (:func:`dropswell.calibration.forward.model_error`), add it to the sigmas
     in quadrature and fit again from there (docs/parts/calibrate.md, "Model error")."""
     problem = Problem(forward)
     if x0 is None:
@@ -432,7 +432,7 @@ def fit(forward: Forward, x0=None, do_profile=True, model_error=False) -> dict:
     x, fun, opt_status = _least_squares(problem, x0, free)
     estimate = None
     if model_error:
-        from .calibrate_forward import model_error as estimate_model_error
+        from .forward import model_error as estimate_model_error
 
         estimate = [np.where(np.isfinite(e), e, 0.0) for e in estimate_model_error(forward, x)]
         forward.model_sigma = estimate
@@ -511,7 +511,7 @@ def check_model(fitted: dict, forward: Forward, model: str) -> dict:
     """Every run observation re-evaluated at the optimum with ``model`` instead of its own."""
     import dataclasses
 
-    from .calibrate_obs import RUN_MODELS
+    from .observations import RUN_MODELS
 
     swapped = [dataclasses.replace(o, model=model) if o.model in RUN_MODELS else o for o in forward.observations]
     checker = Forward(swapped, forward.parameters, forward.fixed, forward.store, forward.workers)

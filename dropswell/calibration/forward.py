@@ -3,8 +3,8 @@
 A :class:`Parameter` is a material key with bounds; positive scale parameters
 (D, G, k_s) are fitted in ln, the others linearly. :class:`Forward` turns
 parameter vectors into every observation's model values: each (case, model)
-is run once (``dropswell.runner.MODELS``, a batch in forked processes on the
-cores) and kept in a sweep store (``dropswell.sweep.Store``) under the runner's
+is run once (``dropswell.run.runner.MODELS``, a batch in forked processes on the
+cores) and kept in a sweep store (``dropswell.sweeps.Store``) under the runner's
 content hash, so a re-run, a profile or a hold-out reuses every run it has seen.
 """
 
@@ -18,7 +18,7 @@ import numpy as np
 from hierarchy.case import load_case
 from hierarchy.errors import InputError
 
-from .calibrate_obs import RUN_MODELS, Observation, predict
+from .observations import RUN_MODELS, Observation, predict
 
 # key -> (default lower, default upper, fitted in ln?)
 PARAMETERS = {
@@ -296,7 +296,7 @@ def bound_residual(kind: str, model: np.ndarray, value: np.ndarray, sigma: np.nd
 def model_error(forward: Forward, x) -> list[np.ndarray]:
     """Each observation's estimated forward-model error at ``x``: MODEL_ERROR_FACTOR times the
     change when every run is repeated with the refined numerics (zero for closed forms and priors)."""
-    from .calibrate_obs import RUN_MODELS
+    from .observations import RUN_MODELS
 
     coarse = forward.values([x])[0]
     fine = forward.refined().values([x])[0]
@@ -307,7 +307,7 @@ def model_error(forward: Forward, x) -> list[np.ndarray]:
 def run_key(case, model: str) -> str:
     """The store key of a forward run: the runner's content hash of the case and the model
     version, under its own prefix (these records are lighter than a sweep point's)."""
-    from .runner import case_hash
+    from ..run.runner import case_hash
 
     return "calibrate-" + case_hash(case, model)
 
@@ -320,8 +320,8 @@ def evaluate(case, model: str) -> dict:
 
     from hierarchy.errors import SolverError
 
-    from .runner import build_summary, model_function
-    from .sweep import flatten_summary, series_record
+    from ..run.runner import build_summary, model_function
+    from ..sweeps import flatten_summary, series_record
 
     started = time.perf_counter()
     record = {"model": model, "status": "ok", "error": ""}
@@ -344,8 +344,8 @@ def _evaluate_task(task):
 
 
 def in_pool(tasks, workers: int) -> list[dict]:
-    """``evaluate`` over ``tasks`` in local worker processes (:func:`dropswell.pools.local_pool`)."""
-    from .pools import local_pool
+    """``evaluate`` over ``tasks`` in local worker processes (:func:`dropswell.run.pools.local_pool`)."""
+    from ..run.pools import local_pool
 
     with local_pool(min(workers, len(tasks))) as pool:
         return list(pool.map(_evaluate_task, tasks))

@@ -796,7 +796,7 @@ def _onset_status(theta, half_width):
 def fit_figure(result: dict, path, file_format: str | None = None) -> None:
     """Data against the fitted curve, with the curves at the interval's ends
     (``file_format``: matplotlib's format name when ``path`` has no telling suffix)."""
-    from .plot import subplots
+    from ..plot import subplots
 
     fig, (ax, ax_res) = subplots(2, 1, figsize=(6.4, 5.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     if "onset_time_s" in result:

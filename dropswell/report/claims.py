@@ -29,7 +29,7 @@ from hierarchy.crease import CREASE_RATIO
 from hierarchy.classify import classify
 from hierarchy.equilibrium import equilibrium_stretch, equilibrium_swelling
 
-from .report_records import MATERIALS, Runs, first_emptying, is_ok, series, summary_value, value_at
+from .records import MATERIALS, Runs, first_emptying, is_ok, series, summary_value, value_at
 
 CASES = ("case-ii", "case-iii", "case-iv", "case-v", "case-vi")
 # each experiment's claims read from the paper's FE model and from the experiment as done
