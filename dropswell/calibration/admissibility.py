@@ -32,7 +32,7 @@ from hierarchy.constitutive import GAS_CONSTANT
 from hierarchy.equilibrium import mobility_max
 from hierarchy.errors import InputError
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]  # the source tree: dropswell/calibration/ is two levels down
 DEFAULT_FILE = ROOT / "docs" / "data" / "pdms-hexane-literature.toml"
 
 KINDS = ("upper_bound", "lower_bound", "range", "prior")

@@ -19,7 +19,7 @@ import math
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]  # the source tree: dropswell/calibration/ is two levels down
 DATA = ROOT / "docs" / "data" / "phadnis2018.toml"
 HYPOTHESES = ROOT / "docs" / "data" / "phadnis2018-hypotheses.toml"
 JSON_PATH = ROOT / "docs" / "data" / "what-explains.json"
