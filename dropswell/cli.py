@@ -104,7 +104,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-def _command_named(argv) -> str | None:
+def command_named(argv) -> str | None:
     """The command ``argv`` runs (the first word that is not an option: the
     top-level options take no value), None when it names none of ours."""
     for word in argv:
@@ -205,7 +205,7 @@ def _main(argv) -> int:
     try:
         return _command(argv)
     except KeyboardInterrupt as error:  # a signal before the command started, or after it printed
-        print(f"dropswell {_command_named(argv) or ''}: interrupted ({interrupts.requested() or 'SIGINT'})".replace(
+        print(f"dropswell {command_named(argv) or ''}: interrupted ({interrupts.requested() or 'SIGINT'})".replace(
             " :", ":"), file=sys.stderr)
         return interrupts.exit_status(error)
 
@@ -216,7 +216,7 @@ def _command(argv) -> int:
     from .run import interrupts
     from .run.safe_io import OutputPathError, json_safe
 
-    parser = build_parser(only=_command_named(argv))
+    parser = build_parser(only=command_named(argv))
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
@@ -298,7 +298,7 @@ def entry() -> None:
     for number in (signal.SIGINT, getattr(signal, "SIGTERM", None)):
         if number is not None:
             signal.signal(number, signal.SIG_IGN)
-    name = _command_named(sys.argv[1:])
+    name = command_named(sys.argv[1:])
     module = _command_module(name) if name else None
     # stopped by a signal: its files are complete or absent, and a pool or cluster stopped half-way
     # has nothing to tear down that could be waited for

@@ -181,6 +181,12 @@ def test_no_module_imports_another_modules_private_names(name):
     assert not _private_imports(name, MODULES[name])
 
 
+@pytest.mark.parametrize("path", sorted((ROOT / "tests").glob("*.py")), ids=lambda p: p.name)
+def test_tests_use_public_names(path):
+    """A test reaches dropswell through its public names, so that a private helper can change freely."""
+    assert not [name for name in _private_imports("tests." + path.stem, path) if name.startswith("dropswell")]
+
+
 def test_one_process_pool_helper():
     """Local worker processes are started in one place (dropswell.run.pools: fork on Linux, the parent watch,
     SIGINT ignored), not once per feature (sweeps, regime maps and calibrations had three copies)."""

@@ -340,7 +340,7 @@ def test_the_temporal_map_legend_fits_and_its_boundaries_follow_the_cells(small_
     contours through the cell centres, which on a coarse grid (8 x 6 here) cross cells of one regime."""
     from matplotlib.collections import LineCollection
 
-    from dropswell.maps.figures import _edges, plot_temporal
+    from dropswell.maps.figures import cell_edges, plot_temporal
 
     _, _, ds = small_map
     thresholds = Thresholds()
@@ -357,7 +357,7 @@ def test_the_temporal_map_legend_fits_and_its_boundaries_follow_the_cells(small_
     ax = fig.axes[0]
     boundaries = [c for c in ax.collections if isinstance(c, LineCollection) and c.get_linewidth()[0] == 2.2]
     assert len(boundaries) == 1
-    x_edges, y_edges = _edges(ds["period_s"].values), _edges(ds["absorption_s"].values[0])
+    x_edges, y_edges = cell_edges(ds["period_s"].values), cell_edges(ds["absorption_s"].values[0])
     for segment in boundaries[0].get_segments():  # every boundary runs along a cell edge
         (x0, y0), (x1, y1) = segment
         assert (np.isclose(x0, x1) and np.any(np.isclose(x0, x_edges, rtol=1e-12))) or \

@@ -131,8 +131,8 @@ def test_fv2d_fields_open_as_an_xdmf_time_series(tmp_path, monkeypatch):
 
 _IMPORT_PROBE = r"""
 import json, sys
-from dropswell.cli import build_parser, _command_named
-build_parser(only=_command_named(["run", "seed-disc"])).parse_args(["run", "seed-disc"])
+from dropswell.cli import build_parser, command_named
+build_parser(only=command_named(["run", "seed-disc"])).parse_args(["run", "seed-disc"])
 parsed = sorted(sys.modules)
 from hierarchy.case import load_case
 from hierarchy.classify import classify

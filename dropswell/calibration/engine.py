@@ -299,82 +299,20 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
     jac = problem.jacobian(x)
     chi2 = float(fun @ fun)
     n, k = jac.shape
-    singular = np.linalg.svd(jac, compute_uv=False) if k else np.array([])
-    rank_deficient = bool(k and (n < k or singular[-1] <= RANK_TOL * max(singular[0], 1e-300)))
-    cov = np.linalg.pinv(jac.T @ jac)
-    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    if rank_deficient:
-        # parameters with a component along an undetermined direction have no finite interval
-        _, s_full, vt = np.linalg.svd(jac, full_matrices=True)
-        null = vt[int(np.sum(s_full > RANK_TOL * max(s_full[0], 1e-300))):]
-        sd = np.where(np.max(np.abs(null), axis=0) > 1e-3, math.inf, sd)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(sd, sd)
-    # a pair with an undetermined member has no correlation (cov / inf gave +0.000)
-    undetermined = ~np.isfinite(sd) | (sd <= 0)
-    corr[undetermined, :] = math.nan
-    corr[:, undetermined] = math.nan
+    cov, sd, corr, rank_deficient = _covariance(jac)
     warnings = []
     status = "ok"
     if opt_status <= 0:
         status = "not converged"
-    parameters, profiles = {}, {}
-    flat = []
-    curves = profile_likelihood(problem, x, fun, jac, cov, sd) if do_profile else {}
-    for i, p in enumerate(params):
-        entry = {"value": p.to_value(x[i]), "ci95": _interval(p, x[i], sd[i]), "sd_internal": float(sd[i]),
-                 "scale": "log" if p.log else "linear", "bounds": [p.lower, p.upper]}
-        lo, hi = p.bounds
-        if min(x[i] - lo, hi - x[i]) <= 1e-3 * (hi - lo):
-            entry["at_bound"] = True
-            if status == "ok":
-                status = "at bound"
-            warnings.append(f"{p.name} is at its bound ({p.to_value(x[i]):.4g})")
-        if do_profile:
-            grid, delta, interval, extrapolated = curves[i]
-            interval = [None if e is None else p.to_value(min(max(e, lo), hi)) for e in interval]
-            entry["ci95_profile"] = [interval[0] if interval[0] is not None else p.lower,
-                                     interval[1] if interval[1] is not None else p.upper]
-            entry["ci95_profile_open"] = [interval[0] is None, interval[1] is None]
-            entry["ci95_profile_approximate"] = extrapolated
-            if extrapolated:
-                warnings.append(f"{p.name}: a profile crossing of 3.84 was not located to the tolerance within "
-                                f"{PROFILE_POINTS} profile points (interpolated across a wide bracket or "
-                                f"extrapolated): approximate")
-            profiles[p.name] = {"values": [p.to_value(g) for g in grid], "delta_chi_square": delta.tolist()}
-            if interval[0] is None and interval[1] is None:
-                flat.append(p.name)
-        parameters[p.name] = entry
+    parameters, profiles, flat, at_bound = _parameter_entries(problem, x, fun, jac, cov, sd, do_profile, warnings)
+    if at_bound and status == "ok":
+        status = "at bound"
     if flat or rank_deficient:
         status = "not identifiable" if status in ("ok", "at bound") else status
         names = ", ".join(flat) or "a combination of " + ", ".join(p.name for p in params)
         warnings.append(f"not identifiable: {names} (the profile chi^2 stays within 3.84 of its minimum up to "
                         f"both bounds, or the Jacobian is rank deficient)")
-    # a satisfied bound carries no residual and no degree of freedom (docs/parts/calibrate.md, "Bounds")
-    inactive = 0
-    observations, offset = [], 0
-    values = forward.values([x])[0]
-    model_sigma = forward.model_sigma or [None] * len(forward.observations)
-    for obs, model, extra in zip(forward.observations, values, model_sigma):
-        m = obs.size
-        r = fun[offset:offset + m]
-        offset += m
-        row = {"name": obs.name, "quantity": obs.quantity, "model": obs.model, "kind": obs.kind}
-        if obs.kind != "value":
-            row["active"] = bool(np.any(r != 0.0))
-            inactive += 0 if row["active"] else m
-        if m == 1:
-            row |= {"value": float(obs.value[0]), "sigma": float(obs.sigma[0]), "fitted": float(model[0]),
-                    "residual": float(r[0])}
-        else:
-            row |= {"value": obs.value.tolist(), "sigma": obs.sigma.tolist(), "fitted": model.tolist(),
-                    "residual": float(np.sqrt(np.mean(r ** 2))), "residual_note": "RMS over the curve's points",
-                    "times_s": obs.times.tolist()}
-        if extra is not None:
-            total = np.sqrt(obs.sigma ** 2 + extra ** 2)
-            row |= ({"model_error": float(extra[0]), "sigma_total": float(total[0])} if m == 1
-                    else {"model_error": extra.tolist(), "sigma_total": total.tolist()})
-        observations.append(row)
+    observations, inactive = _observation_rows(forward, x, fun)
     if forward.failed_runs:
         warnings.append(f"{len(forward.failed_runs)} forward run(s) failed (charged a residual of 30): "
                         + "; ".join(sorted(forward.failed_runs))[:300])
@@ -410,6 +348,92 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
         "warnings": warnings,
         "_x": x, "_cov": cov, "_jac": jac,
     }
+
+
+def _covariance(jac: np.ndarray):
+    """(covariance, standard deviations, correlation, rank deficient) of the internal parameters from the
+    Jacobian of the weighted residuals; an undetermined parameter has sd inf and no correlation."""
+    n, k = jac.shape
+    singular = np.linalg.svd(jac, compute_uv=False) if k else np.array([])
+    rank_deficient = bool(k and (n < k or singular[-1] <= RANK_TOL * max(singular[0], 1e-300)))
+    cov = np.linalg.pinv(jac.T @ jac)
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    if rank_deficient:
+        # parameters with a component along an undetermined direction have no finite interval
+        _, s_full, vt = np.linalg.svd(jac, full_matrices=True)
+        null = vt[int(np.sum(s_full > RANK_TOL * max(s_full[0], 1e-300))):]
+        sd = np.where(np.max(np.abs(null), axis=0) > 1e-3, math.inf, sd)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    # a pair with an undetermined member has no correlation (cov / inf gave +0.000)
+    undetermined = ~np.isfinite(sd) | (sd <= 0)
+    corr[undetermined, :] = math.nan
+    corr[:, undetermined] = math.nan
+    return cov, sd, corr, rank_deficient
+
+
+def _parameter_entries(problem: Problem, x, fun, jac, cov, sd, do_profile: bool, warnings: list):
+    """Each parameter's value, Jacobian and profile intervals; (entries, profile curves, the names whose
+    profile is flat to both bounds, whether any is at a bound). Warnings are appended to ``warnings``."""
+    params = problem.forward.parameters
+    parameters, profiles = {}, {}
+    flat = []
+    at_bound = False
+    curves = profile_likelihood(problem, x, fun, jac, cov, sd) if do_profile else {}
+    for i, p in enumerate(params):
+        entry = {"value": p.to_value(x[i]), "ci95": _interval(p, x[i], sd[i]), "sd_internal": float(sd[i]),
+                 "scale": "log" if p.log else "linear", "bounds": [p.lower, p.upper]}
+        lo, hi = p.bounds
+        if min(x[i] - lo, hi - x[i]) <= 1e-3 * (hi - lo):
+            entry["at_bound"] = True
+            at_bound = True
+            warnings.append(f"{p.name} is at its bound ({p.to_value(x[i]):.4g})")
+        if do_profile:
+            grid, delta, interval, extrapolated = curves[i]
+            interval = [None if e is None else p.to_value(min(max(e, lo), hi)) for e in interval]
+            entry["ci95_profile"] = [interval[0] if interval[0] is not None else p.lower,
+                                     interval[1] if interval[1] is not None else p.upper]
+            entry["ci95_profile_open"] = [interval[0] is None, interval[1] is None]
+            entry["ci95_profile_approximate"] = extrapolated
+            if extrapolated:
+                warnings.append(f"{p.name}: a profile crossing of 3.84 was not located to the tolerance within "
+                                f"{PROFILE_POINTS} profile points (interpolated across a wide bracket or "
+                                f"extrapolated): approximate")
+            profiles[p.name] = {"values": [p.to_value(g) for g in grid], "delta_chi_square": delta.tolist()}
+            if interval[0] is None and interval[1] is None:
+                flat.append(p.name)
+        parameters[p.name] = entry
+    return parameters, profiles, flat, at_bound
+
+
+def _observation_rows(forward, x, fun):
+    """The observation table at ``x`` (value, sigma, fitted, residual; a bound's activity) and the number
+    of residuals of satisfied bounds, which carry no degree of freedom (docs/parts/calibrate.md, "Bounds")."""
+    inactive = 0
+    observations, offset = [], 0
+    values = forward.values([x])[0]
+    model_sigma = forward.model_sigma or [None] * len(forward.observations)
+    for obs, model, extra in zip(forward.observations, values, model_sigma):
+        m = obs.size
+        r = fun[offset:offset + m]
+        offset += m
+        row = {"name": obs.name, "quantity": obs.quantity, "model": obs.model, "kind": obs.kind}
+        if obs.kind != "value":
+            row["active"] = bool(np.any(r != 0.0))
+            inactive += 0 if row["active"] else m
+        if m == 1:
+            row |= {"value": float(obs.value[0]), "sigma": float(obs.sigma[0]), "fitted": float(model[0]),
+                    "residual": float(r[0])}
+        else:
+            row |= {"value": obs.value.tolist(), "sigma": obs.sigma.tolist(), "fitted": model.tolist(),
+                    "residual": float(np.sqrt(np.mean(r ** 2))), "residual_note": "RMS over the curve's points",
+                    "times_s": obs.times.tolist()}
+        if extra is not None:
+            total = np.sqrt(obs.sigma ** 2 + extra ** 2)
+            row |= ({"model_error": float(extra[0]), "sigma_total": float(total[0])} if m == 1
+                    else {"model_error": extra.tolist(), "sigma_total": total.tolist()})
+        observations.append(row)
+    return observations, inactive
 
 
 def information_criteria(chi2: float, n: int, k: int) -> dict:

@@ -189,86 +189,10 @@ def _read_curve(name, path: Path, relative_sigma):
 
 
 def _parse_one(index: int, raw, base_dir: Path) -> Observation:
-    if not isinstance(raw, dict):
-        raise InputError(f"observation[{index}]", raw, "a table")
-    name = raw.get("name", f"#{index + 1}")
-    if not isinstance(name, str) or not name:
-        raise InputError(f"observation[{index}].name", name, "a non-empty string")
-    unknown = sorted(set(raw) - _KEYS)
-    if unknown:
-        raise _error(name, unknown[0], raw[unknown[0]], "a known key: " + ", ".join(sorted(_KEYS)))
-    model = raw.get("model")
-    if model not in MODELS:
-        raise _error(name, "model", model, "one of: " + ", ".join(MODELS))
-    quantity = raw.get("quantity")
-    if not isinstance(quantity, str):
-        raise _error(name, "quantity", quantity, "a quantity name (see docs/parts/calibrate.md)")
-    if model == "prior":
-        dimension = PRIOR_KEYS.get(quantity)
-        if dimension is None:
-            raise _error(name, "quantity", quantity, "for model 'prior', one of: " + ", ".join(PRIOR_KEYS))
-    else:
-        dimension = DERIVED.get(quantity) or TIMESERIES.get(quantity) or SUMMARY.get(quantity)
-        if dimension is None:  # (the time series' columns are summary keys too: each name once)
-            known = sorted(DERIVED) + sorted(set(TIMESERIES) | set(SUMMARY))
-            raise _error(name, "quantity", quantity, "one of: " + ", ".join(known))
-        if model == "level0" and quantity not in LEVEL0_QUANTITIES:
-            raise _error(name, "quantity", quantity, "for model 'level0', one of: " + ", ".join(LEVEL0_QUANTITIES)
-                         + " (other quantities need a run)")
-        if model != "level0" and quantity in LEVEL0_QUANTITIES:
-            raise _error(name, "model", model, f"level0 for quantity {quantity!r} (a closed form)")
-    overrides = raw.get("set", [])
-    if not isinstance(overrides, list) or not all(isinstance(s, str) for s in overrides):
-        raise _error(name, "set", overrides, "a list of 'section.key=value' strings")
-    case_source = raw.get("case", "seed-disc")
-    if not isinstance(case_source, str):
-        raise _error(name, "case", case_source, "a case preset name or a .toml path")
-    from hierarchy import presets
-
-    if case_source not in presets.CASE_PRESETS:
-        case_source = str((base_dir / case_source).resolve())
-    try:
-        case = load_case(case_source, overrides)
-    except InputError as error:
-        raise _error(name, "case" if error.field == "case" else f"set ({error.field})", error.value,
-                     error.expected) from None
-    unit = raw.get("unit", "")
-    if not isinstance(unit, str):
-        raise _error(name, "unit", unit, "a unit string ('' = dimensionless)")
-    obs_time = None
-    if "time" in raw:
-        if quantity not in _TIMED:
-            raise _error(name, "time", raw["time"], f"no time for quantity {quantity!r}")
-        obs_time = _time_seconds(name, raw["time"])
-        if not 0 < obs_time <= case.run.duration * (1 + 1e-9):
-            raise _error(name, "time", raw["time"], f"a time within run.duration ({case.run.duration:g} s)")
-    kind = raw.get("kind", "value")
-    if kind not in KINDS:
-        raise _error(name, "kind", kind, "one of: " + ", ".join(KINDS))
-    alternative_of = raw.get("alternative_of", "")
-    if not isinstance(alternative_of, str):
-        raise _error(name, "alternative_of", alternative_of, "the name of the observation this one reads differently")
-    optional = raw.get("optional", False)
-    if not isinstance(optional, bool):
-        raise _error(name, "optional", optional, "true or false")
-    if optional and alternative_of:
-        raise _error(name, "optional", optional, "false for an alternative_of (an alternative is used only when asked for)")
-    if kind != "value" and quantity == "uptake_curve":
-        raise _error(name, "kind", kind, "value for an uptake curve")
-    radius = None
-    if quantity == "top_displacement_m":
-        if "radius" not in raw:
-            raise _error(name, "radius", "(missing)", "the radius on the top where the displacement is read ('10 mm')")
-        from hierarchy.units import parse_quantity
-
-        try:
-            radius = parse_quantity(raw["radius"], "length", "radius")
-        except InputError as error:
-            raise _error(name, "radius", raw["radius"], error.expected) from None
-        if not 0 <= radius <= case.sample.radius:
-            raise _error(name, "radius", raw["radius"], f"a radius within the sample ({case.sample.radius * 1e3:g} mm)")
-    elif "radius" in raw:
-        raise _error(name, "radius", raw["radius"], "no radius for quantity " + repr(quantity))
+    name, model, quantity, dimension = _parse_what(index, raw)
+    overrides, case_source, case = _parse_case(name, raw, base_dir)
+    unit, obs_time, kind, alternative_of, optional = _parse_reading(name, raw, quantity, case)
+    radius = _parse_radius(name, raw, quantity, case)
     if quantity in _PROFILE_QUANTITIES and obs_time is not None and not any(
             abs(obs_time - t) <= 1e-9 * max(t, 1.0) for t in (*case.run.output_times, case.run.duration)):
         raise _error(name, "time", raw["time"], "an output time of the case (profiles are kept at output times)")
@@ -299,6 +223,106 @@ def _parse_one(index: int, raw, base_dir: Path) -> Observation:
         raise _error(name, "source", source, "a string")
     return Observation(name, case_source, tuple(overrides), model, quantity, np.array([value]), np.array([sigma]),
                        obs_time, None, unit, source, case, kind, alternative_of, optional, radius)
+
+
+def _parse_what(index: int, raw):
+    """The observation's name, model, quantity and the quantity's dimension."""
+    if not isinstance(raw, dict):
+        raise InputError(f"observation[{index}]", raw, "a table")
+    name = raw.get("name", f"#{index + 1}")
+    if not isinstance(name, str) or not name:
+        raise InputError(f"observation[{index}].name", name, "a non-empty string")
+    unknown = sorted(set(raw) - _KEYS)
+    if unknown:
+        raise _error(name, unknown[0], raw[unknown[0]], "a known key: " + ", ".join(sorted(_KEYS)))
+    model = raw.get("model")
+    if model not in MODELS:
+        raise _error(name, "model", model, "one of: " + ", ".join(MODELS))
+    quantity = raw.get("quantity")
+    if not isinstance(quantity, str):
+        raise _error(name, "quantity", quantity, "a quantity name (see docs/parts/calibrate.md)")
+    if model == "prior":
+        dimension = PRIOR_KEYS.get(quantity)
+        if dimension is None:
+            raise _error(name, "quantity", quantity, "for model 'prior', one of: " + ", ".join(PRIOR_KEYS))
+    else:
+        dimension = DERIVED.get(quantity) or TIMESERIES.get(quantity) or SUMMARY.get(quantity)
+        if dimension is None:  # (the time series' columns are summary keys too: each name once)
+            known = sorted(DERIVED) + sorted(set(TIMESERIES) | set(SUMMARY))
+            raise _error(name, "quantity", quantity, "one of: " + ", ".join(known))
+        if model == "level0" and quantity not in LEVEL0_QUANTITIES:
+            raise _error(name, "quantity", quantity, "for model 'level0', one of: " + ", ".join(LEVEL0_QUANTITIES)
+                         + " (other quantities need a run)")
+        if model != "level0" and quantity in LEVEL0_QUANTITIES:
+            raise _error(name, "model", model, f"level0 for quantity {quantity!r} (a closed form)")
+    return name, model, quantity, dimension
+
+
+def _parse_case(name: str, raw, base_dir: Path):
+    """The ``set`` overrides, the case source (a preset, or a path resolved against ``base_dir``) and the case."""
+    overrides = raw.get("set", [])
+    if not isinstance(overrides, list) or not all(isinstance(s, str) for s in overrides):
+        raise _error(name, "set", overrides, "a list of 'section.key=value' strings")
+    case_source = raw.get("case", "seed-disc")
+    if not isinstance(case_source, str):
+        raise _error(name, "case", case_source, "a case preset name or a .toml path")
+    from hierarchy import presets
+
+    if case_source not in presets.CASE_PRESETS:
+        case_source = str((base_dir / case_source).resolve())
+    try:
+        case = load_case(case_source, overrides)
+    except InputError as error:
+        raise _error(name, "case" if error.field == "case" else f"set ({error.field})", error.value,
+                     error.expected) from None
+    return overrides, case_source, case
+
+
+def _parse_reading(name: str, raw, quantity: str, case):
+    """How the observation is read: unit, time, kind (value or bound), alternative_of, optional."""
+    unit = raw.get("unit", "")
+    if not isinstance(unit, str):
+        raise _error(name, "unit", unit, "a unit string ('' = dimensionless)")
+    obs_time = None
+    if "time" in raw:
+        if quantity not in _TIMED:
+            raise _error(name, "time", raw["time"], f"no time for quantity {quantity!r}")
+        obs_time = _time_seconds(name, raw["time"])
+        if not 0 < obs_time <= case.run.duration * (1 + 1e-9):
+            raise _error(name, "time", raw["time"], f"a time within run.duration ({case.run.duration:g} s)")
+    kind = raw.get("kind", "value")
+    if kind not in KINDS:
+        raise _error(name, "kind", kind, "one of: " + ", ".join(KINDS))
+    alternative_of = raw.get("alternative_of", "")
+    if not isinstance(alternative_of, str):
+        raise _error(name, "alternative_of", alternative_of, "the name of the observation this one reads differently")
+    optional = raw.get("optional", False)
+    if not isinstance(optional, bool):
+        raise _error(name, "optional", optional, "true or false")
+    if optional and alternative_of:
+        raise _error(name, "optional", optional, "false for an alternative_of (an alternative is used only when asked for)")
+    if kind != "value" and quantity == "uptake_curve":
+        raise _error(name, "kind", kind, "value for an uptake curve")
+    return unit, obs_time, kind, alternative_of, optional
+
+
+def _parse_radius(name: str, raw, quantity: str, case):
+    """The radius on the top where ``top_displacement_m`` is read (None for other quantities)."""
+    if quantity == "top_displacement_m":
+        if "radius" not in raw:
+            raise _error(name, "radius", "(missing)", "the radius on the top where the displacement is read ('10 mm')")
+        from hierarchy.units import parse_quantity
+
+        try:
+            radius = parse_quantity(raw["radius"], "length", "radius")
+        except InputError as error:
+            raise _error(name, "radius", raw["radius"], error.expected) from None
+        if not 0 <= radius <= case.sample.radius:
+            raise _error(name, "radius", raw["radius"], f"a radius within the sample ({case.sample.radius * 1e3:g} mm)")
+        return radius
+    if "radius" in raw:
+        raise _error(name, "radius", raw["radius"], "no radius for quantity " + repr(quantity))
+    return None
 
 
 def parse_observations(raw: dict, base_dir: Path | str = ".") -> list[Observation]:

@@ -527,6 +527,65 @@ def add_discretisation_error(summary: dict, error: float, resolutions: list) -> 
     return summary
 
 
+def _check_uptake_data(case: Case, data: UptakeData, geometry: str, material, p: int) -> float:
+    """Bad input before any forward run (no positive time, too few points, volumes no sample of this size
+    takes up); returns the largest dimensionless time ``tau`` the forward family must cover."""
+    length = _sample_length(case, geometry)
+    t_pos = data.times[data.times > 0]
+    if t_pos.size == 0:
+        raise InputError("DATA.csv:time_s", 0.0, "some positive times")
+    tau_max = 10 ** SCAN_DECADES * material.diffusivity * float(data.times.max()) / length ** 2 * 1.01
+    n = data.times.size
+    if n <= p:
+        raise InputError("DATA.csv", f"{n} points", f"more data points than fitted parameters ({p}), to estimate the noise")
+    if geometry in GEOMETRIES:
+        volume_eq, _ = _equilibrium_volume(case, material, geometry)
+        largest = float(np.max(np.abs(data.volumes)))
+        if largest > PLAUSIBLE_UPTAKE * volume_eq:
+            raise InputError(f"DATA.csv:{data.column}", f"{largest:.4g} m^3",
+                             f"uptake volumes up to {PLAUSIBLE_UPTAKE:g} x the equilibrium uptake {volume_eq:.4g} m^3 of "
+                             "this sample (wrong unit or sample size?)")
+    return tau_max
+
+
+def _refined_fit(family_at, data: UptakeData, D0: float, top: int):
+    """D fitted with the forward family refined until the Richardson error estimate is below
+    :data:`NEGLIGIBLE_FRACTION` of the half-width (or ``top`` refinements): (family, summary, error,
+    the resolutions of the families fitted)."""
+    level = 0
+    family = family_at(0)
+    used = [family.resolution]
+    summary = fit_family(family, data.times, data.volumes, D0)
+    coarse = fit_family(family_at(-1), data.times, data.volumes, D0)
+    error = discretisation_error(summary["ln_D"], coarse["ln_D"])
+    while summary["status"] == "ok" and error > NEGLIGIBLE_FRACTION * summary["ln_D_half_width"] and level < top:
+        level += 1
+        previous = summary
+        family = family_at(level)
+        summary = fit_family(family, data.times, data.volumes, D0)
+        error = discretisation_error(summary["ln_D"], previous["ln_D"])
+        used.append(family.resolution)
+    return family, summary, error, used
+
+
+def _result_fields(family: UptakeFamily, data: UptakeData, geometry: str, chi_source: str, p: int, fitted_D: float) -> dict:
+    """What the result reports besides the fit itself: the forward model, the material it implies, the data
+    against the fitted curve, the interval method."""
+    material = family.material
+    J_free = equilibrium_swelling(material, "free")
+    J_lateral = equilibrium_swelling(material, "lateral")
+    return {
+        "geometry": geometry, "forward_model": family.model, "forward_resolution": family.resolution,
+        "n_points": int(data.times.size), "parameters": p,
+        "chi": material.chi, "chi_source": chi_source, "J_eq_free_implied": J_free, "J_eq_lateral_implied": J_lateral,
+        "equilibrium_volume_m3": family.volume_eq, "length_m": family.length, "data_column": data.column,
+        "times_s": data.times.tolist(), "data_volume_m3": data.volumes.tolist(),
+        "fitted_volume_m3": family.volume(data.times, fitted_D).tolist(),
+        "ci_method": ("Gauss-Newton covariance of ln D, s^2 = SSR/(n-p), Student t(0.975, n-p), plus the Richardson "
+                      "estimate of the forward model's discretisation error; interval mapped to D"),
+    }
+
+
 def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | None = None, fit_chi_too: bool = False,
                cells: int | None = None, cylinder_bottom: str = "wetted", max_refinement: int | None = None) -> dict:
     """Fit ``D`` (and optionally ``chi``) to an uptake curve; see the module docstring.
@@ -545,41 +604,16 @@ def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | Non
         material = material.with_changes(chi=fit_chi_in_range(material, J_eq, "free", field="--J-eq"))
         chi_source = f"fit_chi to the measured free J_eq = {J_eq:g}"
     D0 = material.diffusivity
-    length = _sample_length(case, geometry)
-    t_pos = data.times[data.times > 0]
-    if t_pos.size == 0:
-        raise InputError("DATA.csv:time_s", 0.0, "some positive times")
-    tau_max = 10 ** SCAN_DECADES * D0 * float(data.times.max()) / length ** 2 * 1.01
-    n = data.times.size
     p = 2 if fit_chi_too else 1
-    if n <= p:
-        raise InputError("DATA.csv", f"{n} points", f"more data points than fitted parameters ({p}), to estimate the noise")
+    tau_max = _check_uptake_data(case, data, geometry, material, p)
     top = MAX_REFINEMENT.get(geometry, 0) if max_refinement is None else int(max_refinement)
-    if geometry in GEOMETRIES:
-        volume_eq, _ = _equilibrium_volume(case, material, geometry)
-        largest = float(np.max(np.abs(data.volumes)))
-        if largest > PLAUSIBLE_UPTAKE * volume_eq:
-            raise InputError(f"DATA.csv:{data.column}", f"{largest:.4g} m^3",
-                             f"uptake volumes up to {PLAUSIBLE_UPTAKE:g} x the equilibrium uptake {volume_eq:.4g} m^3 of "
-                             "this sample (wrong unit or sample size?)")
 
     def family_at(level, chosen=material):
         return forward_family(case, geometry, tau_max, chosen, cells, cylinder_bottom, refinement=level)
 
     if not fit_chi_too:
-        level = 0
-        family = family_at(0)
-        summary = fit_family(family, data.times, data.volumes, D0)
-        coarse = fit_family(family_at(-1), data.times, data.volumes, D0)
-        error = discretisation_error(summary["ln_D"], coarse["ln_D"])
-        resolutions = [family_at_resolution(geometry, case, cells, -1), family.resolution]
-        while summary["status"] == "ok" and error > NEGLIGIBLE_FRACTION * summary["ln_D_half_width"] and level < top:
-            level += 1
-            previous = summary
-            family = family_at(level)
-            summary = fit_family(family, data.times, data.volumes, D0)
-            error = discretisation_error(summary["ln_D"], previous["ln_D"])
-            resolutions.append(family.resolution)
+        family, summary, error, used = _refined_fit(family_at, data, D0, top)
+        resolutions = [family_at_resolution(geometry, case, cells, -1), *used]
     else:
         family, summary = _fit_with_chi(case, data, geometry, material, tau_max, cells, cylinder_bottom)
         chi_source = "fitted together with D"
@@ -596,7 +630,6 @@ def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | Non
                 f"the forward model's estimated discretisation error in D ({math.expm1(error):.2%}) is not negligible "
                 f"against the statistical half-width ({math.expm1(summary['ln_D_statistical_half_width']):.2%}); it is "
                 "added to the interval (a finer --cells, or numerics.resolution for bonded-film, shrinks it)")
-    material = family.material
     if summary["status"] != "ok":
         summary["warnings"].insert(0, f"fit status '{summary['status']}': {summary['status_reason']}")
     if geometry == "cylinder":
@@ -604,18 +637,7 @@ def fit_uptake(case: Case, data: UptakeData, geometry: str, *, J_eq: float | Non
             "cylinder: product-rule surrogate (sheet x long cylinder), exact only in the linear limit; checked "
             "against the level-3 FE for one case only (seed cylinder, bottom on substrate, first minute: 2 %)")
         summary["cylinder_bottom"] = cylinder_bottom
-    J_free = equilibrium_swelling(material, "free")
-    J_lateral = equilibrium_swelling(material, "lateral")
-    summary.update({
-        "geometry": geometry, "forward_model": family.model, "forward_resolution": family.resolution,
-        "n_points": int(n), "parameters": p,
-        "chi": material.chi, "chi_source": chi_source, "J_eq_free_implied": J_free, "J_eq_lateral_implied": J_lateral,
-        "equilibrium_volume_m3": family.volume_eq, "length_m": family.length, "data_column": data.column,
-        "times_s": data.times.tolist(), "data_volume_m3": data.volumes.tolist(),
-        "fitted_volume_m3": family.volume(data.times, summary["D"]).tolist(),
-        "ci_method": ("Gauss-Newton covariance of ln D, s^2 = SSR/(n-p), Student t(0.975, n-p), plus the Richardson "
-                      "estimate of the forward model's discretisation error; interval mapped to D"),
-    })
+    summary.update(_result_fields(family, data, geometry, chi_source, p, summary["D"]))
     summary["_family"] = family
     return summary
 

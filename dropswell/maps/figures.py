@@ -48,7 +48,7 @@ def _outline():
     return patheffects.withStroke(linewidth=3.6, foreground="#333333")
 
 
-def _edges(values: np.ndarray) -> np.ndarray:
+def cell_edges(values: np.ndarray) -> np.ndarray:
     """Cell edges of a log-spaced grid (geometric midpoints)."""
     logv = np.log(np.asarray(values, float))
     if logv.size == 1:
@@ -89,10 +89,8 @@ def plot_temporal(dataset, path: Path, thresholds, marks) -> Path:
     from matplotlib.colors import ListedColormap
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
-    from matplotlib.ticker import FuncFormatter
 
     periods = dataset["period_s"].values
-    volumes = dataset["droplet_volume_m3"].values
     ta_row = dataset["absorption_s"].values[0]  # t_a depends on V_d only
     regime = dataset["temporal_regime"].values  # (period, volume)
     order = ["flooding", "matched", "quantized"]
@@ -103,7 +101,7 @@ def plot_temporal(dataset, path: Path, thresholds, marks) -> Path:
 
     fig = new_figure(figsize=(8.6, 7.8), layout="constrained")
     ax = fig.subplots()
-    x_edges, y_edges = _edges(periods), _edges(ta_row)
+    x_edges, y_edges = cell_edges(periods), cell_edges(ta_row)
     ax.pcolormesh(x_edges, y_edges, codes.T, cmap=cmap, vmin=-0.5, vmax=3.5, shading="flat", rasterized=True)
     # the boundaries between regimes along the cells' own edges: a contour through the cell centres
     # cuts across cells of one regime on a coarse grid
@@ -141,6 +139,23 @@ def plot_temporal(dataset, path: Path, thresholds, marks) -> Path:
     if creased is not None and np.any(creased):
         _hatch(ax, x_edges, y_edges, creased)
         handles.append(_crease_patch(dataset, "level 1's top face"))
+    _temporal_axes(ax, dataset, x_edges, y_edges)
+    # every label within half the figure's width (two columns): a wider legend was clipped at both edges
+    fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=7.5, title_fontsize=7.5,
+               title=_wrap("flooding = the puddle never empties during the train; quantized = every droplet absorbed "
+                           "and the layer uniform (to 0.1 of one droplet's J quantum) before the next lands; matched "
+                           "= otherwise. Lines: level 0's estimate from t_a / t_dt", LEGEND_TITLE_CHARS))
+    fig.savefig(path, dpi=130)
+    return path
+
+
+def _temporal_axes(ax, dataset, x_edges: np.ndarray, y_edges: np.ndarray) -> None:
+    """Map (a)'s log axes, t_a on the left and the droplet volume it stands for on the right, and the title."""
+    from matplotlib.ticker import FuncFormatter
+
+    periods = dataset["period_s"].values
+    volumes = dataset["droplet_volume_m3"].values
+    ta_row = dataset["absorption_s"].values[0]
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlim(x_edges[0], x_edges[-1])
@@ -159,13 +174,6 @@ def plot_temporal(dataset, path: Path, thresholds, marks) -> Path:
         f"footprint {base['train']['footprint_radius'] * 1e3:g} mm, material {base['material']['name']}",
         fontsize=10)
     _plain_log_ticks(ax)
-    # every label within half the figure's width (two columns): a wider legend was clipped at both edges
-    fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=7.5, title_fontsize=7.5,
-               title=_wrap("flooding = the puddle never empties during the train; quantized = every droplet absorbed "
-                           "and the layer uniform (to 0.1 of one droplet's J quantum) before the next lands; matched "
-                           "= otherwise. Lines: level 0's estimate from t_a / t_dt", LEGEND_TITLE_CHARS))
-    fig.savefig(path, dpi=130)
-    return path
 
 
 def _hatch(ax, x_edges: np.ndarray, y_edges: np.ndarray, mask: np.ndarray) -> None:
@@ -192,24 +200,11 @@ def _cap_note(base: dict) -> str:
             f"here {footprint * 1e3:.2g} mm: {verdict} (level-3 gallery: docs/parts/shapes.md).")
 
 
-def plot_geometric(dataset, path: Path, thresholds, marks) -> Path:
-    from matplotlib.collections import LineCollection
-    from matplotlib.colors import ListedColormap
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
+def _case_bands(ax, thresholds, limits, level2: bool) -> None:
+    """Level 0's six geometric cases: filled (when no level-2 shapes are drawn over them), named, bounded."""
     from hierarchy.classify import SHAPES
 
-    x = dataset["width_over_droplet_radius"].values
-    y = dataset["thickness_over_droplet_radius"].values
-    x_edges, y_edges = _edges(x), _edges(y)
-    x_lo = min(x_edges[0], *(m["width_ratio"] / 1.3 for m in marks))
-    x_hi = max(x_edges[-1], *(m["width_ratio"] * 1.3 for m in marks))
-    y_lo, y_hi = min(y_edges[0], thresholds.thin_ratio / 2), max(y_edges[-1], thresholds.thick_ratio * 2)
-    fig = new_figure(figsize=(8.8, 8.2), layout="constrained")
-    ax = fig.subplots()
-    level2 = bool(dataset.attrs.get("level2_available", 0)) and "raster_shape" in dataset
-    handles = []
+    x_lo, x_hi, y_lo, y_hi = limits
     names = ("i", "ii", "iii", "iv", "v", "vi")
     x_bands = [(x_lo, thresholds.wide_ratio, 0), (thresholds.wide_ratio, x_hi, 3)]
     y_bands = [(y_lo, thresholds.thin_ratio, 0), (thresholds.thin_ratio, thresholds.thick_ratio, 1),
@@ -225,52 +220,81 @@ def plot_geometric(dataset, path: Path, thresholds, marks) -> Path:
     ax.axvline(thresholds.wide_ratio, color="black", lw=1.0, ls=":", zorder=4)
     for level in (thresholds.thin_ratio, thresholds.thick_ratio):
         ax.axhline(level, color="black", lw=1.0, ls=":", zorder=4)
+
+
+def _level2_layers(ax, dataset, x_edges: np.ndarray, y_edges: np.ndarray, limits, handles: list) -> tuple[str, str]:
+    """Map (b)'s simulated layers: the shape raster and its boundaries, crease hatching, the runs, the
+    runs whose shape is not level 0's, the max displacement at the coarse nodes; their legend entries
+    go to ``handles``. Returns the subtitle and the legend's note."""
+    from matplotlib import patheffects
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import ListedColormap
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    x_lo, x_hi, y_lo, y_hi = limits
+    shapes = dataset["raster_shape"].values  # (width node, thickness node)
+    order = [s for s in SHAPE_COLOURS if np.any(shapes == s)]
+    codes = np.vectorize(order.index)(shapes).astype(float)
+    cmap = ListedColormap([SHAPE_COLOURS[s] for s in order])
+    ax.pcolormesh(x_edges, y_edges, codes.T, cmap=cmap, vmin=-0.5, vmax=len(order) - 0.5, shading="flat",
+                  zorder=1, rasterized=True)
+    ax.add_collection(LineCollection(_class_edges(shapes, x_edges, y_edges), colors="black", linewidths=1.4,
+                                     zorder=3))
+    handles += [Patch(color=SHAPE_COLOURS[s], label=f"level 2 shape: {s}" if s != "failed" else "run failed")
+                for s in order if s]
+    if "raster_crease" in dataset and np.any(dataset["raster_crease"].values == "creased"):
+        _hatch(ax, x_edges, y_edges, dataset["raster_crease"].values == "creased")
+        handles.append(_crease_patch(dataset, "level 2's top"))
+    handles.append(Line2D([], [], color="black", lw=1.4, label="boundary of the simulated shapes"))
+    rx = dataset["run_width_over_droplet_radius"].values
+    ry = dataset["run_thickness_over_droplet_radius"].values
+    ax.plot(rx, ry, ls="none", marker=".", ms=2.5, color="#333333", zorder=7)  # above every label
+    handles.append(Line2D([], [], ls="none", marker=".", ms=5, color="#333333",
+                          label=f"level-2 run ({dataset.sizes['run']} runs)"))
+    wrong = (dataset["run_shape"].values != dataset["run_expected_shape"].values) & (
+        dataset["run_status"].values == "ok")
+    if np.any(wrong):
+        ax.plot(rx[wrong], ry[wrong], ls="none", marker="x", ms=4.5, mew=1.0, color="#b2182b", zorder=7)
+        handles.append(Line2D([], [], ls="none", marker="x", ms=6, mew=1.2, color="#b2182b",
+                              label="level 2's shape differs from level 0's expected class"))
+    coarse = dataset["run_coarse"].values.astype(bool) & (dataset["run_status"].values == "ok")
+    u_max = dataset["run_train_end_max_displacement_m"].values
+    # outlined text, no box: the markers (drawn above) stay visible; inward at the right and top edges
+    halo = [patheffects.withStroke(linewidth=2.4, foreground="white")]
+    for k in np.nonzero(coarse)[0]:
+        right, top = rx[k] > math.sqrt(x_lo * x_hi), ry[k] > math.sqrt(y_lo * y_hi)
+        ax.annotate(f"{u_max[k] * 1e3:.2g} mm", (rx[k], ry[k]), xytext=(-3 if right else 3, -3 if top else 3),
+                    textcoords="offset points", ha="right" if right else "left", va="top" if top else "bottom",
+                    fontsize=7, zorder=6, color="#000000", path_effects=halo)
+    base = json.loads(dataset.attrs["geometric_base_case_json"])
+    subtitle = (f"level 2 ({dataset.attrs['geometric_model']}, resolution {dataset.attrs['geometric_resolution']:g}):"
+                f" shape at the end of the train, max displacement at the coarse nodes (labels)\n"
+                f"{base['train']['count']} droplets of {base['train']['droplet_volume'] * 1e9:.3g} uL every "
+                f"{base['train']['period']:g} s, {base['train']['contact']} contact, footprint min(5 mm, R_s), "
+                f"material {base['material']['name']}; {dataset.attrs['geometric_runs']} runs, effective "
+                f"{dataset.attrs['geometric_effective_resolution']} cells per axis")
+    note = dataset.attrs.get("level2_validity", "") + " " + _cap_note(base)
+    return subtitle, note
+
+
+def plot_geometric(dataset, path: Path, thresholds, marks) -> Path:
+    from matplotlib.lines import Line2D
+
+    x = dataset["width_over_droplet_radius"].values
+    y = dataset["thickness_over_droplet_radius"].values
+    x_edges, y_edges = cell_edges(x), cell_edges(y)
+    x_lo = min(x_edges[0], *(m["width_ratio"] / 1.3 for m in marks))
+    x_hi = max(x_edges[-1], *(m["width_ratio"] * 1.3 for m in marks))
+    y_lo, y_hi = min(y_edges[0], thresholds.thin_ratio / 2), max(y_edges[-1], thresholds.thick_ratio * 2)
+    fig = new_figure(figsize=(8.8, 8.2), layout="constrained")
+    ax = fig.subplots()
+    level2 = bool(dataset.attrs.get("level2_available", 0)) and "raster_shape" in dataset
+    handles = []
+    _case_bands(ax, thresholds, (x_lo, x_hi, y_lo, y_hi), level2)
     handles.append(Line2D([], [], color="black", lw=1.0, ls=":", label="level 0's case boundaries"))
     if level2:
-        shapes = dataset["raster_shape"].values  # (width node, thickness node)
-        order = [s for s in SHAPE_COLOURS if np.any(shapes == s)]
-        codes = np.vectorize(order.index)(shapes).astype(float)
-        cmap = ListedColormap([SHAPE_COLOURS[s] for s in order])
-        ax.pcolormesh(x_edges, y_edges, codes.T, cmap=cmap, vmin=-0.5, vmax=len(order) - 0.5, shading="flat",
-                      zorder=1, rasterized=True)
-        ax.add_collection(LineCollection(_class_edges(shapes, x_edges, y_edges), colors="black", linewidths=1.4,
-                                         zorder=3))
-        handles += [Patch(color=SHAPE_COLOURS[s], label=f"level 2 shape: {s}" if s != "failed" else "run failed")
-                    for s in order if s]
-        if "raster_crease" in dataset and np.any(dataset["raster_crease"].values == "creased"):
-            _hatch(ax, x_edges, y_edges, dataset["raster_crease"].values == "creased")
-            handles.append(_crease_patch(dataset, "level 2's top"))
-        handles.append(Line2D([], [], color="black", lw=1.4, label="boundary of the simulated shapes"))
-        rx = dataset["run_width_over_droplet_radius"].values
-        ry = dataset["run_thickness_over_droplet_radius"].values
-        ax.plot(rx, ry, ls="none", marker=".", ms=2.5, color="#333333", zorder=7)  # above every label
-        handles.append(Line2D([], [], ls="none", marker=".", ms=5, color="#333333",
-                              label=f"level-2 run ({dataset.sizes['run']} runs)"))
-        wrong = (dataset["run_shape"].values != dataset["run_expected_shape"].values) & (
-            dataset["run_status"].values == "ok")
-        if np.any(wrong):
-            ax.plot(rx[wrong], ry[wrong], ls="none", marker="x", ms=4.5, mew=1.0, color="#b2182b", zorder=7)
-            handles.append(Line2D([], [], ls="none", marker="x", ms=6, mew=1.2, color="#b2182b",
-                                  label="level 2's shape differs from level 0's expected class"))
-        coarse = dataset["run_coarse"].values.astype(bool) & (dataset["run_status"].values == "ok")
-        u_max = dataset["run_train_end_max_displacement_m"].values
-        from matplotlib import patheffects
-
-        # outlined text, no box: the markers (drawn above) stay visible; inward at the right and top edges
-        halo = [patheffects.withStroke(linewidth=2.4, foreground="white")]
-        for k in np.nonzero(coarse)[0]:
-            right, top = rx[k] > math.sqrt(x_lo * x_hi), ry[k] > math.sqrt(y_lo * y_hi)
-            ax.annotate(f"{u_max[k] * 1e3:.2g} mm", (rx[k], ry[k]), xytext=(-3 if right else 3, -3 if top else 3),
-                        textcoords="offset points", ha="right" if right else "left", va="top" if top else "bottom",
-                        fontsize=7, zorder=6, color="#000000", path_effects=halo)
-        base = json.loads(dataset.attrs["geometric_base_case_json"])
-        subtitle = (f"level 2 ({dataset.attrs['geometric_model']}, resolution {dataset.attrs['geometric_resolution']:g}):"
-                    f" shape at the end of the train, max displacement at the coarse nodes (labels)\n"
-                    f"{base['train']['count']} droplets of {base['train']['droplet_volume'] * 1e9:.3g} uL every "
-                    f"{base['train']['period']:g} s, {base['train']['contact']} contact, footprint min(5 mm, R_s), "
-                    f"material {base['material']['name']}; {dataset.attrs['geometric_runs']} runs, effective "
-                    f"{dataset.attrs['geometric_effective_resolution']} cells per axis")
-        note = dataset.attrs.get("level2_validity", "") + " " + _cap_note(base)
+        subtitle, note = _level2_layers(ax, dataset, x_edges, y_edges, (x_lo, x_hi, y_lo, y_hi), handles)
     else:
         subtitle = "LEVEL 2 NOT AVAILABLE: level-0 case regions only, no simulated shapes"
         note = dataset.attrs.get("level2_note", "")

@@ -638,188 +638,222 @@ def regime_map(out_dir: Path | str, options: RegimeMapOptions = RegimeMapOptions
     ``max_temporal_blocks``: compute at most this many new temporal blocks and stop before
     the figures (an interrupted map, for the resume test); the summary then has ``complete: False``.
     """
-    from hierarchy.classify import SHAPES, geometric_case
-
-    from ..run.runner import MODEL_VERSIONS
-
-    from ..run.safe_io import check_output_directory
-
     started = time.perf_counter()
-    out_dir = Path(out_dir)
-    thresholds, executor, workers = _check_options(options)
-    # temporal grid
-    _check_grid({name: max(_range_spec(name, spec)[2], 1) for name, spec in (("--periods", options.periods),
-                                                                             ("--volumes", options.volumes))},
-                MAX_TEMPORAL_POINTS, "temporal points")
-    coarse = {name: max(_range_spec(name, spec)[2], 1) for name, spec in (("--width-ratios", options.width_ratios),
-                                                                          ("--thickness-ratios", options.thickness_ratios))}
-    _check_grid({name: (n - 1) * 2 ** options.refine_levels + 1 for name, n in coarse.items()}, MAX_LATTICE_NODES,
-                f"lattice nodes ({options.refine_levels} refinement levels)")
-    periods = _quantity_range("--periods", options.periods, "time")
-    volumes = _quantity_range("--volumes", options.volumes, "volume")
-    t_base = temporal_base_case(options)
-    fixed_duration = _fixed_duration(options, t_base)
-    marks = experiment_marks(options, thresholds)
-    experiments = experiment_cases(options)
-    # geometric grid
-    g_raw = dict(geometric_base(options))
-    g_base = _build(g_raw, options.overrides)
-    droplet_radius = g_base.train.droplet_radius
-    x_coarse = _ratio_range("--width-ratios", options.width_ratios)
-    y_coarse = _ratio_range("--thickness-ratios", options.thickness_ratios)
-    tree = QuadTree(x_coarse, y_coarse, options.refine_levels)
-    level2_ok, level2_reason = _level2_status(options.geometric_model)
-    store_dir = out_dir / "store"
-    check_output_directory(out_dir)
-    temporal = TemporalStore(store_dir, t_base, periods, volumes, fixed_duration, options.block_size)
-    g_payload = {"base": g_base.to_dict(), "x": x_coarse.tolist(), "y": y_coarse.tolist(),
-                 "levels": options.refine_levels, "model": options.geometric_model,
-                 "model_version": MODEL_VERSIONS.get(options.geometric_model, 0), "map_version": MAP_VERSION,
-                 "overrides": list(options.overrides), "resolution": options.geometric_resolution,
-                 "thresholds": asdict(thresholds)}
-    geometric = GeometricStore(store_dir, g_payload)
+    run = _MapRun(Path(out_dir), options)
+    run.compute(max_temporal_blocks)
+    temporal = run.temporal
+    if max_temporal_blocks is not None and temporal.pending_blocks():
+        return {"out": str(run.out_dir), "complete": False, "temporal_blocks_done": int(temporal.done.sum()),
+                "temporal_blocks": len(temporal.blocks)}
+    dataset = run.dataset()
+    return {**run.write(dataset), "wall_time_s": time.perf_counter() - started}
 
-    def case_label(node):
-        return geometric_case(droplet_radius, tree.y[node[1]] * droplet_radius, tree.x[node[0]] * droplet_radius,
-                              thresholds)
 
-    def shape_label(node):
-        run = geometric.runs[node]
+class _MapRun:
+    """One ``regime_map`` call: the two grids and their stores, the labels the quadtree refines on,
+    the scheduling of the runs over one pool, and the files written from them."""
+
+    def __init__(self, out_dir: Path, options: RegimeMapOptions):
+        from hierarchy.classify import geometric_case
+
+        from ..run.runner import MODEL_VERSIONS
+        from ..run.safe_io import check_output_directory
+
+        self._geometric_case = geometric_case
+        self.out_dir, self.options = out_dir, options
+        self.thresholds, self.executor, self.workers = _check_options(options)
+        _check_grid({name: max(_range_spec(name, spec)[2], 1) for name, spec in (("--periods", options.periods),
+                                                                                 ("--volumes", options.volumes))},
+                    MAX_TEMPORAL_POINTS, "temporal points")
+        coarse = {name: max(_range_spec(name, spec)[2], 1) for name, spec in (("--width-ratios", options.width_ratios),
+                                                                              ("--thickness-ratios", options.thickness_ratios))}
+        _check_grid({name: (n - 1) * 2 ** options.refine_levels + 1 for name, n in coarse.items()}, MAX_LATTICE_NODES,
+                    f"lattice nodes ({options.refine_levels} refinement levels)")
+        periods = _quantity_range("--periods", options.periods, "time")
+        volumes = _quantity_range("--volumes", options.volumes, "volume")
+        self.t_base = temporal_base_case(options)
+        self.fixed_duration = _fixed_duration(options, self.t_base)
+        self.marks = experiment_marks(options, self.thresholds)
+        self.experiments = experiment_cases(options)
+        self.g_base = _build(dict(geometric_base(options)), options.overrides)
+        self.droplet_radius = self.g_base.train.droplet_radius
+        x_coarse = _ratio_range("--width-ratios", options.width_ratios)
+        y_coarse = _ratio_range("--thickness-ratios", options.thickness_ratios)
+        self.tree = QuadTree(x_coarse, y_coarse, options.refine_levels)
+        self.level2_ok, self.level2_reason = _level2_status(options.geometric_model)
+        store_dir = out_dir / "store"
+        check_output_directory(out_dir)
+        self.temporal = TemporalStore(store_dir, self.t_base, periods, volumes, self.fixed_duration, options.block_size)
+        self.geometric = GeometricStore(store_dir, {
+            "base": self.g_base.to_dict(), "x": x_coarse.tolist(), "y": y_coarse.tolist(),
+            "levels": options.refine_levels, "model": options.geometric_model,
+            "model_version": MODEL_VERSIONS.get(options.geometric_model, 0), "map_version": MAP_VERSION,
+            "overrides": list(options.overrides), "resolution": options.geometric_resolution,
+            "thresholds": asdict(self.thresholds)})
+        self.coarse_size = (x_coarse.size, y_coarse.size)
+        self.pending = {}  # future -> (kind, key)
+        self.computed = {"temporal_blocks": 0, "geometric_runs": 0}
+        self.experiment_regimes = {}
+        self.pool = self.bar = None
+
+    # the labels the quadtree refines on: level 0's case and the simulated shape at a lattice node
+    def case_label(self, node):
+        tree, radius = self.tree, self.droplet_radius
+        return self._geometric_case(radius, tree.y[node[1]] * radius, tree.x[node[0]] * radius, self.thresholds)
+
+    def shape_label(self, node):
+        run = self.geometric.runs[node]
         return run["shape"] if run["status"] == "ok" else "failed"
 
-    def label(node):
-        return (case_label(node), shape_label(node) if level2_ok else "")
+    def label(self, node):
+        return (self.case_label(node), self.shape_label(node) if self.level2_ok else "")
 
-    pool = _Pool(executor, workers, options.scheduler, options.dask_processes)
-    bar = _bar(options.progress, first=(
-        f"(temporal map: {temporal.periods.size} x {temporal.volumes.size} level-1 points in "
-        f"{len(temporal.pending_blocks())} blocks to compute; geometric map: {x_coarse.size} x {y_coarse.size} "
-        f"coarse nodes, {options.refine_levels} refinement levels, {options.geometric_model}; a cold start "
-        f"compiles the kernels first)"))
-    pending = {}  # future -> (kind, key)
-    computed = {"temporal_blocks": 0, "geometric_runs": 0}
-    experiment_regimes = {}
-    threads = 1 if pool.kind != "inline" else None  # one numba thread per worker: the pool is the parallelism
+    # scheduling
+    def compute(self, max_temporal_blocks=None) -> None:
+        """Every pending block of the temporal map, the geometric map's runs round by round as the
+        quadtree refines, and the experiments' level-1 regimes, on one pool."""
+        options, temporal, tree = self.options, self.temporal, self.tree
+        self.pool = _Pool(self.executor, self.workers, options.scheduler, options.dask_processes)
+        self.bar = _bar(options.progress, first=(
+            f"(temporal map: {temporal.periods.size} x {temporal.volumes.size} level-1 points in "
+            f"{len(temporal.pending_blocks())} blocks to compute; geometric map: {self.coarse_size[0]} x "
+            f"{self.coarse_size[1]} coarse nodes, {options.refine_levels} refinement levels, {options.geometric_model}; "
+            f"a cold start compiles the kernels first)"))
+        try:
+            blocks = temporal.pending_blocks()
+            if max_temporal_blocks is not None:
+                blocks = blocks[:max_temporal_blocks]
+            # one temporal block first: on a cold numba cache one worker compiles level 1 while the
+            # others compile level 2, instead of all compiling the same kernels; then the long
+            # level-2 runs, so no core idles at the end
+            if blocks:
+                self._submit_block(blocks[0])
+            if self.level2_ok:
+                self._submit_nodes(tree.coarse_nodes())
+            for name, case in self.experiments.items():
+                self.pending[self.pool.submit(_experiment_run, case)] = ("experiment", name)
+            for k in blocks[1:]:
+                self._submit_block(k)
+            if not self.level2_ok:
+                while tree.cells:
+                    tree.refine(lambda node: (self.case_label(node), ""))
+            else:
+                self._advance_tree()
+            while self.pending:
+                self._collect_finished()
+        except KeyboardInterrupt:
+            self.pool.close(interrupted=True)
+            raise
+        except BaseException:
+            self.pool.close()
+            raise
+        else:
+            self.pool.close()
+        finally:
+            if self.bar is not None:
+                self.bar.close()
 
-    def submit_nodes(nodes):
+    def _threads(self):
+        return 1 if self.pool.kind != "inline" else None  # one numba thread per worker: the pool is the parallelism
+
+    def _submit_block(self, k):
+        p, v = self.temporal.block_points(k)
+        args = (self.t_base, p, v, self.fixed_duration, self._threads())
+        self.pending[self.pool.submit(_temporal_block, *args)] = ("temporal", k)
+        _grow(self.bar, 1)
+
+    def _level2_pending(self) -> bool:
+        return any(kind == "level2" for kind, _ in self.pending.values())
+
+    def _submit_nodes(self, nodes):
         for node in nodes:
-            if node in geometric.runs or any(key == node for kind, key in pending.values() if kind == "level2"):
+            if node in self.geometric.runs or any(key == node for kind, key in self.pending.values() if kind == "level2"):
                 continue
-            case = geometric_case_at(options, tree.x[node[0]], tree.y[node[1]], droplet_radius)
-            pending[pool.submit(_level2_run, case, options.geometric_model)] = ("level2", node)
-            _grow(bar, 1)
+            case = geometric_case_at(self.options, self.tree.x[node[0]], self.tree.y[node[1]], self.droplet_radius)
+            self.pending[self.pool.submit(_level2_run, case, self.options.geometric_model)] = ("level2", node)
+            _grow(self.bar, 1)
 
-    def advance_tree():
+    def _advance_tree(self):
         """Refine as far as the finished runs allow; submit the next round's new nodes."""
-        if any(kind == "level2" for kind, _ in pending.values()):
+        if self._level2_pending():
             return
-        while tree.cells:
-            new = [n for n in tree.refine(label) if n not in geometric.runs]
+        while self.tree.cells:
+            new = [n for n in self.tree.refine(self.label) if n not in self.geometric.runs]
             if new:
-                submit_nodes(new)
+                self._submit_nodes(new)
                 return
 
-    try:
-        blocks = temporal.pending_blocks()
-        if max_temporal_blocks is not None:
-            blocks = blocks[:max_temporal_blocks]
+    def _collect_finished(self):
+        """Store what has finished; after a finished refinement round, save it and start the next."""
+        round_done = False
+        for future, result in self.pool.wait_some(list(self.pending)):
+            kind, key = self.pending.pop(future)
+            if kind == "temporal":
+                self.temporal.put(key, result)
+                self.temporal.save()
+                self.computed["temporal_blocks"] += 1
+            elif kind == "level2":
+                self.geometric.runs[key] = result
+                self.computed["geometric_runs"] += 1
+                round_done = not self._level2_pending()
+            else:
+                self.experiment_regimes[key] = result
+            if self.bar is not None and kind != "experiment":
+                self.bar.update(1)
+        if self.level2_ok and round_done:
+            self.geometric.save({"refinement_rule": REFINEMENT_RULE})
+            self._advance_tree()
 
-        def submit_block(k):
-            p, v = temporal.block_points(k)
-            pending[pool.submit(_temporal_block, t_base, p, v, fixed_duration, threads)] = ("temporal", k)
-            _grow(bar, 1)
+    # outputs
+    def dataset(self):
+        """The combined Dataset of both maps (level 2 dropped when every run of it failed)."""
+        from hierarchy.classify import SHAPES
 
-        # one temporal block first: on a cold numba cache one worker compiles level 1 while the
-        # others compile level 2, instead of all compiling the same kernels; then the long
-        # level-2 runs, so no core idles at the end
-        if blocks:
-            submit_block(blocks[0])
-        if level2_ok:
-            submit_nodes(tree.coarse_nodes())
-        for name, case in experiments.items():
-            pending[pool.submit(_experiment_run, case)] = ("experiment", name)
-        for k in blocks[1:]:
-            submit_block(k)
-        if not level2_ok:
-            while tree.cells:
-                tree.refine(lambda node: (case_label(node), ""))
-        else:
-            advance_tree()
-        while pending:
-            round_done = False
-            for future, result in pool.wait_some(list(pending)):
-                kind, key = pending.pop(future)
-                if kind == "temporal":
-                    temporal.put(key, result)
-                    temporal.save()
-                    computed["temporal_blocks"] += 1
-                elif kind == "level2":
-                    geometric.runs[key] = result
-                    computed["geometric_runs"] += 1
-                    round_done = not any(kind == "level2" for kind, _ in pending.values())
-                else:
-                    experiment_regimes[key] = result
-                if bar is not None and kind != "experiment":
-                    bar.update(1)
-            if level2_ok and round_done:
-                geometric.save({"refinement_rule": REFINEMENT_RULE})
-                advance_tree()
-    except KeyboardInterrupt:
-        pool.close(interrupted=True)
-        raise
-    except BaseException:
-        pool.close()
-        raise
-    else:
-        pool.close()
-    finally:
-        if bar is not None:
-            bar.close()
-    if max_temporal_blocks is not None and temporal.pending_blocks():
-        return {"out": str(out_dir), "complete": False, "temporal_blocks_done": int(temporal.done.sum()),
-                "temporal_blocks": len(temporal.blocks)}
-    if level2_ok and geometric.runs and all(r["status"] != "ok" for r in geometric.runs.values()):
-        level2_ok = False
-        level2_reason = "every level-2 run failed: " + next(iter(geometric.runs.values()))["error"]
-    validity = validity_statement(options.geometric_model) if level2_ok else ""
-    dataset = combine(options, thresholds, temporal, tree, geometric if level2_ok else None, case_label,
-                      shape_label if level2_ok else None, droplet_radius, g_base, level2_ok, level2_reason, validity,
-                      experiment_regimes, SHAPES)
-    for mark in marks:  # where the markers are drawn: level 0 of the map's material
-        dataset.attrs[f"experiment_{mark['name']}_absorption_s"] = float(mark["absorption_s"])
-        dataset.attrs[f"experiment_{mark['name']}_period_s"] = float(mark["period_s"])
-    from . import figures as plots
+        runs = self.geometric.runs
+        if self.level2_ok and runs and all(r["status"] != "ok" for r in runs.values()):
+            self.level2_ok = False
+            self.level2_reason = "every level-2 run failed: " + next(iter(runs.values()))["error"]
+        validity = validity_statement(self.options.geometric_model) if self.level2_ok else ""
+        dataset = combine(self, validity, SHAPES)
+        for mark in self.marks:  # where the markers are drawn: level 0 of the map's material
+            dataset.attrs[f"experiment_{mark['name']}_absorption_s"] = float(mark["absorption_s"])
+            dataset.attrs[f"experiment_{mark['name']}_period_s"] = float(mark["period_s"])
+        return dataset
 
-    nc_path = out_dir / "regime_map.nc"
-    from ..run.safe_io import atomic_path
+    def write(self, dataset) -> dict:
+        """regime_map.nc, regime_map.csv and the two figures; the summary (without its wall time)."""
+        from ..run.safe_io import atomic_path
+        from . import figures as plots
 
-    with atomic_path(nc_path) as tmp:
-        dataset.to_netcdf(tmp)
-    csv_path = write_csv(dataset, out_dir / "regime_map.csv")
-    figures = [plots.plot_temporal(dataset, out_dir / "temporal_map.png", thresholds, marks),
-               plots.plot_geometric(dataset, out_dir / "geometric_map.png", thresholds, marks)]
-    regimes = sorted({str(v) for v in dataset["temporal_regime"].values.ravel()} - {""})
-    cases = sorted({str(v) for v in dataset["raster_case"].values.ravel()} - {""})
-    shapes = sorted({str(v) for v in dataset["run_shape"].values} - {"", "failed"}) if level2_ok else []
-    failed_t = int(np.sum(dataset["temporal_status"].values != "ok"))
-    failed_g = int(np.sum(dataset["run_status"].values != "ok")) if level2_ok else 0
-    return {
-        "out": str(out_dir), "complete": True,
-        "dataset": str(nc_path), "csv": str(csv_path), "figures": [str(p) for p in figures],
-        "temporal_points": int(periods.size * volumes.size),
-        "temporal_grid": [int(periods.size), int(volumes.size)],
-        "geometric_runs": int(dataset.attrs["geometric_runs"]),
-        "geometric_effective_resolution": int(dataset.attrs["geometric_effective_resolution"]),
-        "geometric_refinement_rule": REFINEMENT_RULE,
-        "geometric_points": int(dataset.attrs["geometric_runs"]),
-        "computed": computed["temporal_blocks"] + computed["geometric_runs"],
-        "computed_temporal_blocks": computed["temporal_blocks"], "computed_geometric_runs": computed["geometric_runs"],
-        "failed": failed_t + failed_g,
-        "temporal_regimes_found": regimes, "geometric_cases_found": cases, "shapes_found": shapes,
-        "level2": "ok" if level2_ok else f"not available: {level2_reason}",
-        "executor": pool.kind if pool.kind != "inline" else "local", "workers": workers,
-        "wall_time_s": time.perf_counter() - started,
-    }
+        out_dir, thresholds, level2_ok = self.out_dir, self.thresholds, self.level2_ok
+        nc_path = out_dir / "regime_map.nc"
+        with atomic_path(nc_path) as tmp:
+            dataset.to_netcdf(tmp)
+        csv_path = write_csv(dataset, out_dir / "regime_map.csv")
+        figures = [plots.plot_temporal(dataset, out_dir / "temporal_map.png", thresholds, self.marks),
+                   plots.plot_geometric(dataset, out_dir / "geometric_map.png", thresholds, self.marks)]
+        regimes = sorted({str(v) for v in dataset["temporal_regime"].values.ravel()} - {""})
+        cases = sorted({str(v) for v in dataset["raster_case"].values.ravel()} - {""})
+        shapes = sorted({str(v) for v in dataset["run_shape"].values} - {"", "failed"}) if level2_ok else []
+        failed_t = int(np.sum(dataset["temporal_status"].values != "ok"))
+        failed_g = int(np.sum(dataset["run_status"].values != "ok")) if level2_ok else 0
+        periods, volumes, computed = self.temporal.periods, self.temporal.volumes, self.computed
+        return {
+            "out": str(out_dir), "complete": True,
+            "dataset": str(nc_path), "csv": str(csv_path), "figures": [str(p) for p in figures],
+            "temporal_points": int(periods.size * volumes.size),
+            "temporal_grid": [int(periods.size), int(volumes.size)],
+            "geometric_runs": int(dataset.attrs["geometric_runs"]),
+            "geometric_effective_resolution": int(dataset.attrs["geometric_effective_resolution"]),
+            "geometric_refinement_rule": REFINEMENT_RULE,
+            "geometric_points": int(dataset.attrs["geometric_runs"]),
+            "computed": computed["temporal_blocks"] + computed["geometric_runs"],
+            "computed_temporal_blocks": computed["temporal_blocks"], "computed_geometric_runs": computed["geometric_runs"],
+            "failed": failed_t + failed_g,
+            "temporal_regimes_found": regimes, "geometric_cases_found": cases, "shapes_found": shapes,
+            "level2": "ok" if level2_ok else f"not available: {self.level2_reason}",
+            "executor": self.pool.kind if self.pool.kind != "inline" else "local", "workers": self.workers,
+        }
 
 
 def _bar(show, first: str = ""):
@@ -846,17 +880,33 @@ def _grow(bar, n):
 # ---------------------------------------------------------------------------
 # the combined Dataset and the CSV
 # ---------------------------------------------------------------------------
-def combine(options, thresholds, temporal: TemporalStore, tree: QuadTree, geometric, case_label, shape_label,
-            droplet_radius, g_base, level2_ok, level2_reason, validity, experiment_regimes, expected_shapes):
+def combine(run: _MapRun, validity: str, expected_shapes):
     """One Dataset: dims (period_s, droplet_volume_m3) for map (a); ``run`` (the level-2 runs) and
     (width_node, thickness_node) (the refined lattice) for map (b)."""
     import xarray as xr
 
-    from hierarchy.classify import REGIMES, classify, temporal_regime
-    from hierarchy.crease import CREASE_RATIO, CRITERION
-    from hierarchy.equilibrium import equilibrium_swelling
+    temporal, tree = run.temporal, run.tree
+    geometric = run.geometric if run.level2_ok else None
+    data = _temporal_variables(temporal, run.thresholds)
+    data.update(_geometric_variables(tree, geometric, run.case_label, run.shape_label if run.level2_ok else None,
+                                     expected_shapes))
+    coords = {
+        "period_s": ("period_s", temporal.periods, {"units": "s", "long_name": "train period t_dt"}),
+        "droplet_volume_m3": ("droplet_volume_m3", temporal.volumes, {"units": "m^3", "long_name": "droplet volume V_d"}),
+        "width_over_droplet_radius": ("width_node", tree.x, {"long_name": "L / R_d (refined lattice)"}),
+        "thickness_over_droplet_radius": ("thickness_node", tree.y, {"long_name": "delta / R_d (refined lattice)"}),
+    }
+    dataset = xr.Dataset(data, coords=coords)
+    dataset.attrs = _attributes(run, geometric, validity, n_runs=len(geometric.runs) if geometric is not None else 0)
+    for name, regime_name in run.experiment_regimes.items():
+        dataset.attrs[f"experiment_{name}_temporal_regime"] = str(regime_name)
+    return dataset
 
-    from .. import __version__
+
+def _temporal_variables(temporal: TemporalStore, thresholds) -> dict:
+    """Map (a): the simulated regime and its numbers per (period, volume), with level 0's regime beside it."""
+    from hierarchy.classify import REGIMES, classify, temporal_regime
+    from hierarchy.equilibrium import equilibrium_swelling
 
     base = temporal.base
     periods, volumes = temporal.periods, temporal.volumes
@@ -873,7 +923,7 @@ def combine(options, thresholds, temporal: TemporalStore, tree: QuadTree, geomet
     J0 = base.material.reference_swelling
     capacity_per_area = base.sample.thickness * (equilibrium_swelling(base.material, "lateral") - J0) / J0
     capacity = base.train.count * volumes / base.train.footprint_area / capacity_per_area
-    data = {
+    return {
         "temporal_regime": (tdims, regime.astype(str)),
         "temporal_regime_level0": (tdims, level0.astype(str)),
         "absorption_s": (tdims, np.broadcast_to(t_a, regime.shape).copy(), {"units": "s"}),
@@ -893,9 +943,13 @@ def combine(options, thresholds, temporal: TemporalStore, tree: QuadTree, geomet
             "count V_d / (pi a^2 delta (J_lateral_eq - J0)/J0): train volume over what the column absorbs at "
             "equilibrium")}),
     }
-    # geometric: the runs
+
+
+def _geometric_variables(tree: QuadTree, geometric, case_label, shape_label, expected_shapes) -> dict:
+    """Map (b): one entry per level-2 run (``run``) and the refined raster of cases, shapes and creases."""
     nodes = sorted(geometric.runs) if geometric is not None else []
     xr_, yr_ = tree.x, tree.y
+    data = {}
     data["run_width_over_droplet_radius"] = ("run", np.array([xr_[n[0]] for n in nodes], dtype=float))
     data["run_thickness_over_droplet_radius"] = ("run", np.array([yr_[n[1]] for n in nodes], dtype=float))
     data["run_i"] = ("run", np.array([n[0] for n in nodes], dtype=np.int64))
@@ -917,32 +971,36 @@ def combine(options, thresholds, temporal: TemporalStore, tree: QuadTree, geomet
             return "" if not margin == margin else ("creased" if margin >= 0.0 else "smooth")
 
         data["raster_crease"] = (gdims, tree.raster(crease_label).astype(str))
-    coords = {
-        "period_s": ("period_s", periods, {"units": "s", "long_name": "train period t_dt"}),
-        "droplet_volume_m3": ("droplet_volume_m3", volumes, {"units": "m^3", "long_name": "droplet volume V_d"}),
-        "width_over_droplet_radius": ("width_node", tree.x, {"long_name": "L / R_d (refined lattice)"}),
-        "thickness_over_droplet_radius": ("thickness_node", tree.y, {"long_name": "delta / R_d (refined lattice)"}),
-    }
-    dataset = xr.Dataset(data, coords=coords)
-    dataset.attrs = {
+    return data
+
+
+def _attributes(run: _MapRun, geometric, validity: str, n_runs: int) -> dict:
+    """The Dataset's attributes: options, base cases, rules, counts, level 2's availability."""
+    from hierarchy.crease import CREASE_RATIO, CRITERION
+
+    from .. import __version__
+
+    options, temporal, tree = run.options, run.temporal, run.tree
+    level2_ok, level2_reason = run.level2_ok, run.level2_reason
+    return {
         "title": "dropswell regime maps: (a) temporal regimes from level-1 runs, (b) geometric cases and shapes",
         "software": "dropswell", "software_version": __version__,
         "options_json": json.dumps(options.to_dict()),
-        "thresholds_json": json.dumps(asdict(thresholds)),
-        "droplet_radius_m": float(droplet_radius),
+        "thresholds_json": json.dumps(asdict(run.thresholds)),
+        "droplet_radius_m": float(run.droplet_radius),
         "temporal_model": "fv1d (reduced.fv1d_batch)",
-        "temporal_points": int(periods.size * volumes.size),
+        "temporal_points": int(temporal.periods.size * temporal.volumes.size),
         "temporal_store": str(temporal.path.name),
-        "temporal_base_case_json": json.dumps(base.to_dict(), default=str),
+        "temporal_base_case_json": json.dumps(temporal.base.to_dict(), default=str),
         "geometric_model": options.geometric_model,
-        "geometric_base_case_json": json.dumps(g_base.to_dict(), default=str),
+        "geometric_base_case_json": json.dumps(run.g_base.to_dict(), default=str),
         "geometric_store": geometric.path.name if geometric is not None else "",
         "geometric_refinement_rule": REFINEMENT_RULE,
         "geometric_coarse_grid": f"{tree.x.size if tree.levels == 0 else (tree.nx - 1) // tree.step + 1} x "
                                  f"{(tree.ny - 1) // tree.step + 1} nodes",
         "geometric_refine_levels": tree.levels,
         "geometric_refinement_rounds": tree.round,
-        "geometric_runs": len(nodes),
+        "geometric_runs": n_runs,
         "geometric_effective_resolution": tree.effective_resolution(),
         "geometric_resolution": -1.0 if options.geometric_resolution is None else float(options.geometric_resolution),
         "level2_available": int(bool(level2_ok)),
@@ -956,9 +1014,6 @@ def combine(options, thresholds, temporal: TemporalStore, tree: QuadTree, geomet
         "crease_criterion": CRITERION,
         "crease_ratio": float(CREASE_RATIO),
     }
-    for name, regime_name in experiment_regimes.items():
-        dataset.attrs[f"experiment_{name}_temporal_regime"] = str(regime_name)
-    return dataset
 
 
 def write_csv(dataset, path: Path) -> Path:

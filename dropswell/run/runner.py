@@ -179,59 +179,79 @@ def run_case(case: Case, model: str, out_dir: Path, resume: bool = False, progre
         return _run_locked(case, model, simulate, out_dir, resume, progress, warn, figures, stop)
 
 
+def _clear_other_run(out_dir: Path, key: str, resume: bool, warn) -> None:
+    """Remove the files of another case's or model's run from ``out_dir`` (a checkpoint of this run is kept for
+    ``--resume``)."""
+    from .outputs import clean_run_directory
+    from .safe_io import OutputPathError
+
+    if not _other_run(out_dir, key):
+        return
+    try:
+        removed = clean_run_directory(out_dir, keep=(CHECKPOINT,) if resume else ())
+    except OSError as error:
+        raise OutputPathError(f"{out_dir}: cannot remove another run's files ({error.strerror or error})") from None
+    if removed:
+        warn([f"{out_dir} held another run: removed its " + ", ".join(removed)])
+
+
+class _Checkpoints:
+    """The model's ``save_checkpoint`` / ``load_checkpoint``: the last state is kept in memory and written at
+    most after :data:`CHECKPOINT_AFTER_S` (or when the run is stopped); a loaded file must be this run's."""
+
+    def __init__(self, path: Path, key: str, warn):
+        self.path, self.key, self.warn = path, key, warn
+        self.started = time.monotonic()
+        self.state, self.written, self.loaded = None, True, False
+
+    def write(self, state) -> None:
+        from .safe_io import write_pickle
+
+        write_pickle(self.path, {"key": self.key, "state": state})
+        self.state, self.written = state, True
+
+    def save(self, state) -> None:
+        self.state, self.written = state, False  # written now or, when the run is stopped, then
+        if time.monotonic() - self.started >= CHECKPOINT_AFTER_S:
+            self.write(state)
+
+    def load(self):
+        from .safe_io import UntrustedPickleError, read_pickle
+
+        self.loaded = True
+        if not self.path.is_file():
+            return None
+        try:
+            stored = read_pickle(self.path)
+        except UntrustedPickleError as error:
+            raise InputError("--resume", str(self.path),
+                             f"a checkpoint of dropswell (this file {error}: not loaded, it could run code)") from None
+        except (OSError, EOFError, ValueError, pickle.UnpicklingError, AttributeError, ImportError, IndexError):
+            self.warn([f"--resume: {self.path} is damaged or of another version: the run starts from t = 0"])
+            return None
+        if not isinstance(stored, dict) or stored.get("key") != self.key:
+            raise InputError("--resume", str(self.path),
+                             "a checkpoint of the same case and model (this one belongs to another run)")
+        return stored["state"]
+
+
 def _run_locked(case, model, simulate, out_dir, resume, progress, warn, figures, stop) -> dict:
-    from .outputs import clean_run_directory, remove_stale_temporaries, write_outputs
-    from .safe_io import OutputPathError, UntrustedPickleError, read_pickle, write_pickle
+    from .outputs import remove_stale_temporaries, write_outputs
 
     remove_stale_temporaries(out_dir)
     key = case_hash(case, model)
     checkpoint_path = out_dir / CHECKPOINT
-    if _other_run(out_dir, key):
-        try:
-            removed = clean_run_directory(out_dir, keep=(CHECKPOINT,) if resume else ())
-        except OSError as error:
-            raise OutputPathError(f"{out_dir}: cannot remove another run's files ({error.strerror or error})") from None
-        if removed:
-            warn([f"{out_dir} held another run: removed its " + ", ".join(removed)])
+    _clear_other_run(out_dir, key, resume, warn)
     if resume and not checkpoint_path.is_file():
         warn([f"--resume: no checkpoint in {out_dir} (nothing to continue): the run starts from t = 0"])
-
-    started = time.monotonic()
-    kept = {"state": None, "written": True, "loaded": False}
-
-    def write_checkpoint(state):
-        write_pickle(checkpoint_path, {"key": key, "state": state})
-        kept.update(state=state, written=True)
-
-    def save(state):
-        kept.update(state=state, written=False)  # written now or, when the run is stopped, then
-        if time.monotonic() - started >= CHECKPOINT_AFTER_S:
-            write_checkpoint(state)
-
-    def load():
-        kept["loaded"] = True
-        if not checkpoint_path.is_file():
-            return None
-        try:
-            stored = read_pickle(checkpoint_path)
-        except UntrustedPickleError as error:
-            raise InputError("--resume", str(checkpoint_path),
-                             f"a checkpoint of dropswell (this file {error}: not loaded, it could run code)") from None
-        except (OSError, EOFError, ValueError, pickle.UnpicklingError, AttributeError, ImportError, IndexError):
-            warn([f"--resume: {checkpoint_path} is damaged or of another version: the run starts from t = 0"])
-            return None
-        if not isinstance(stored, dict) or stored.get("key") != key:
-            raise InputError("--resume", str(checkpoint_path),
-                             "a checkpoint of the same case and model (this one belongs to another run)")
-        return stored["state"]
-
+    kept = _Checkpoints(checkpoint_path, key, warn)
     if progress:
         from .progress import progress_display
 
         update, close = progress_display(f"dropswell run {case.name} --model {model}", case.run.duration)
     else:
         update, close = None, lambda: None
-    options = RunOptions(resume=resume, save_checkpoint=save, load_checkpoint=load, progress=update, stop=stop)
+    options = RunOptions(resume=resume, save_checkpoint=kept.save, load_checkpoint=kept.load, progress=update, stop=stop)
     level0 = classify(case)
     if stop is not None and stop():  # asked before the model started: nothing to keep
         close()
@@ -248,12 +268,12 @@ def _run_locked(case, model, simulate, out_dir, resume, progress, warn, figures,
         raise
     finally:
         close()
-    if resume and checkpoint_path.is_file() and not kept["loaded"]:
+    if resume and checkpoint_path.is_file() and not kept.loaded:
         warn([f"--resume: {model} does not continue from checkpoints: the run started from t = 0"])
     reason = stop() if stop is not None else None
     if reason and not result.completed:
-        if kept["state"] is not None and not kept["written"]:
-            write_checkpoint(kept["state"])
+        if kept.state is not None and not kept.written:
+            kept.write(kept.state)
         summary = build_summary(result, level0) | {"interrupted": reason}
         write_outputs(result, summary, out_dir, figures, keep=(CHECKPOINT,) if checkpoint_path.is_file() else ())
         raise KeyboardInterrupt(reason)

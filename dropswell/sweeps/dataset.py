@@ -57,9 +57,6 @@ def collect(sweep: Sweep, store: Store, points: list[Point] | None = None):
     """
     import xarray as xr
 
-    from .. import __version__
-    from ..run.runner import MODEL_VERSIONS
-
     points = sweep.points() if points is None else points
     shape = sweep.shape
     dims = [axis.key for axis in sweep.axes]
@@ -67,7 +64,32 @@ def collect(sweep: Sweep, store: Store, points: list[Point] | None = None):
     for point in points:
         record = store.load(point.key)
         records[point.index] = record if record is not None else {"status": "missing", "error": "not computed"}
+    data_vars = _summary_variables(points, records, shape, dims)
+    time_grid = _time_grid([r for r in records.values() if r.get("series")], len(points))
+    if time_grid.size:
+        data_vars.update(_series_variables(records, time_grid, shape, dims))
+    data_vars.update(_profile_variables(records, len(points), shape, dims))
+    coords = {}
+    for axis in sweep.axes:
+        values = list(axis.coords)
+        coords[axis.key] = np.asarray(values, dtype=object).astype(str) if any(isinstance(v, str) for v in values) \
+            else np.asarray(values)
+    if time_grid.size:
+        coords["time"] = ("time", time_grid, {"units": "s"})
+    dataset = xr.Dataset(data_vars, coords=coords, attrs=_attributes(sweep, dims))
+    for name in dataset.data_vars:
+        if name.endswith("_m"):
+            dataset[name].attrs["units"] = "m"
+        elif name.endswith("_m3"):
+            dataset[name].attrs["units"] = "m^3"
+        elif name.endswith("_s"):
+            dataset[name].attrs["units"] = "s"
+    return dataset
 
+
+def _summary_variables(points: list[Point], records: dict, shape, dims) -> dict:
+    """Every scalar of the run summaries over the sweep's dimensions (float64 NaN or "" where a point lacks
+    it), and each point's status, error, key, overrides and run time."""
     def empty(kind):
         return np.full(shape, np.nan) if kind == "float" else np.full(shape, "", dtype=object)
 
@@ -93,55 +115,59 @@ def collect(sweep: Sweep, store: Store, points: list[Point] | None = None):
         meta["overrides"][point.index] = "; ".join(point.overrides)
         if record.get("elapsed_s") is not None:
             meta_float["elapsed_s"][point.index] = record["elapsed_s"]
-
     data_vars = {name: (dims, values if names[name] == "float" else values.astype(str))
                  for name, values in variables.items()}
     data_vars.update({name: (dims, values.astype(str)) for name, values in meta.items()})
     data_vars.update({name: (dims, values) for name, values in meta_float.items()})
+    return data_vars
 
-    with_series = [r for r in records.values() if r.get("series")]
-    time_grid = _time_grid(with_series, len(points))
-    if time_grid.size:
-        for name in SERIES.values():
-            values = np.full(shape + (time_grid.size,), np.nan)
-            for index, record in records.items():
-                if not record.get("series"):
-                    continue
-                t = np.asarray(record["series"]["time_s"], float)
-                y = np.asarray([np.nan if v is None else v for v in record["series"][name]], float)
-                inside = (time_grid >= t[0] - 1e-12) & (time_grid <= t[-1] + 1e-12)
-                values[index][inside] = np.interp(time_grid[inside], t, y)
-            data_vars[f"series_{name}"] = (dims + ["time"], values)
+
+def _series_variables(records: dict, time_grid: np.ndarray, shape, dims) -> dict:
+    """``series_<quantity>`` on the common time grid (linear interpolation, NaN outside a point's run)."""
+    data_vars = {}
+    for name in SERIES.values():
+        values = np.full(shape + (time_grid.size,), np.nan)
+        for index, record in records.items():
+            if not record.get("series"):
+                continue
+            t = np.asarray(record["series"]["time_s"], float)
+            y = np.asarray([np.nan if v is None else v for v in record["series"][name]], float)
+            inside = (time_grid >= t[0] - 1e-12) & (time_grid <= t[-1] + 1e-12)
+            values[index][inside] = np.interp(time_grid[inside], t, y)
+        data_vars[f"series_{name}"] = (dims + ["time"], values)
+    return data_vars
+
+
+def _profile_variables(records: dict, n_points: int, shape, dims) -> dict:
+    """The profiles at the output times, NaN-padded to the longest; refused beyond half the dataset limit."""
     n_out = max((len(r.get("profiles") or []) for r in records.values()), default=0)
     n_node = max((len(p["r_m"]) for r in records.values() for p in (r.get("profiles") or [])), default=0)
-    needed = 8 * len(points) * n_out * (1 + 2 * n_node)
+    needed = 8 * n_points * n_out * (1 + 2 * n_node)
     if needed > MAX_DATASET_BYTES // 2:
-        raise InputError("sweep", f"{len(points)} points x {n_out} output times x {n_node} profile nodes",
+        raise InputError("sweep", f"{n_points} points x {n_out} output times x {n_node} profile nodes",
                          f"profiles within {MAX_DATASET_BYTES // 2 // 2 ** 20} MiB (these need {needed / 2 ** 20:.0f} "
                          "MiB; the points are kept in the store: a sweep with fewer points or output times collects "
                          "them)")
-    if n_out and n_node:
-        p_time = np.full(shape + (n_out,), np.nan)
-        p_r = np.full(shape + (n_out, n_node), np.nan)
-        p_z = np.full(shape + (n_out, n_node), np.nan)
-        for index, record in records.items():
-            for k, profile in enumerate(record.get("profiles") or []):
-                p_time[index][k] = profile["time_s"]
-                p_r[index][k, : len(profile["r_m"])] = profile["r_m"]
-                p_z[index][k, : len(profile["z_m"])] = profile["z_m"]
-        data_vars["profile_time_s"] = (dims + ["output_index"], p_time)
-        data_vars["profile_r_m"] = (dims + ["output_index", "profile_node"], p_r)
-        data_vars["profile_z_m"] = (dims + ["output_index", "profile_node"], p_z)
+    if not (n_out and n_node):
+        return {}
+    p_time = np.full(shape + (n_out,), np.nan)
+    p_r = np.full(shape + (n_out, n_node), np.nan)
+    p_z = np.full(shape + (n_out, n_node), np.nan)
+    for index, record in records.items():
+        for k, profile in enumerate(record.get("profiles") or []):
+            p_time[index][k] = profile["time_s"]
+            p_r[index][k, : len(profile["r_m"])] = profile["r_m"]
+            p_z[index][k, : len(profile["z_m"])] = profile["z_m"]
+    return {"profile_time_s": (dims + ["output_index"], p_time),
+            "profile_r_m": (dims + ["output_index", "profile_node"], p_r),
+            "profile_z_m": (dims + ["output_index", "profile_node"], p_z)}
 
-    coords = {}
-    for axis in sweep.axes:
-        values = list(axis.coords)
-        coords[axis.key] = np.asarray(values, dtype=object).astype(str) if any(isinstance(v, str) for v in values) \
-            else np.asarray(values)
-    if time_grid.size:
-        coords["time"] = ("time", time_grid, {"units": "s"})
-    base_case = sweep.base_case
-    attrs = {
+
+def _attributes(sweep: Sweep, dims) -> dict:
+    from .. import __version__
+    from ..run.runner import MODEL_VERSIONS
+
+    return {
         "title": f"dropswell sweep of {sweep.base_name} with model {sweep.model}",
         "software": "dropswell",
         "software_version": __version__,
@@ -149,21 +175,12 @@ def collect(sweep: Sweep, store: Store, points: list[Point] | None = None):
         "model_version": int(MODEL_VERSIONS.get(sweep.model, 0)),
         "base": sweep.base,
         "base_overrides": json.dumps(list(sweep.base_overrides)),
-        "base_case_json": json.dumps(json_safe(base_case.to_dict()), sort_keys=True),
+        "base_case_json": json.dumps(json_safe(sweep.base_case.to_dict()), sort_keys=True),
         "sweep_json": json.dumps(json_safe(sweep.to_dict())),
         "description": sweep.description,
         "swept_keys": json.dumps(dims),
         "units_note": "all quantities in SI; coordinates are the resolved case fields (case.to_dict())",
     }
-    dataset = xr.Dataset(data_vars, coords=coords, attrs=attrs)
-    for name in dataset.data_vars:
-        if name.endswith("_m"):
-            dataset[name].attrs["units"] = "m"
-        elif name.endswith("_m3"):
-            dataset[name].attrs["units"] = "m^3"
-        elif name.endswith("_s"):
-            dataset[name].attrs["units"] = "s"
-    return dataset
 
 
 def write_netcdf(dataset, path: Path | str) -> Path:
