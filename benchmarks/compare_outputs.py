@@ -12,8 +12,8 @@ defaults. ``compare`` checks summary.json's numbers, timeseries.csv,
 profiles.csv, regime_map.csv and every variable and attribute of regime_map.nc. Tolerance:
 exactly 0 for the reduced models and the map (the same arithmetic must give the
 same bits), 1e-12 relative for the fe (its sparse direct solver may order
-sums differently between library builds). Timings (wall, compile, CPU, a map
-run's elapsed seconds), paths and dates are not compared. Exit 1 when anything differs.
+sums differently between library builds). Timings (wall, compile, CPU, the fe run's
+assembly/solve/setup timers, a map run's elapsed seconds), paths and dates are not compared. Exit 1 when anything differs.
 """
 
 from __future__ import annotations
@@ -33,7 +33,8 @@ EXPERIMENTS = ("phadnis-film", "phadnis-cylinder")
 FE_TOLERANCE = 1e-12
 # run-dependent entries of summary.json: timings, where the files went, when
 TIMING_SUFFIXES = ("elapsed_s", "wall_time_s", "compile_time_s")  # the dataset's run times
-SKIPPED = ("wall_time_s", "compile_time_s", "cpu_time_s", "out", "created", "date", "files", "elapsed_s", "time_s_wall")
+SKIPPED = ("wall_time_s", "compile_time_s", "cpu_time_s", "out", "created", "date", "files", "elapsed_s", "time_s_wall",
+           "assembly_s", "linear_solve_s", "rest_s", "setup_s")  # the fe run's own timers (diagnostics)
 
 
 def runs(fe: bool):
