@@ -52,6 +52,7 @@ hoop contribution ``P_tt v_r / r * r`` is regular.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -79,6 +80,29 @@ IDENTITY5 = np.array([1.0, 0.0, 0.0, 1.0, 1.0])
 # components [rr, rz, zr, zz, tt] = 0..4
 HESSIAN_J = [(0, 3, 4, 1), (0, 4, 3, 1), (1, 2, 4, -1), (1, 4, 2, -1), (2, 1, 4, -1), (2, 4, 1, -1),
              (3, 0, 4, 1), (3, 4, 0, 1), (4, 0, 3, 1), (4, 1, 2, -1), (4, 2, 1, -1), (4, 3, 0, 1)]
+
+
+@dataclass
+class _Pointwise:
+    """What the residual and the Jacobian share at the quadrature points (:meth:`Discretisation._pointwise`)."""
+
+    F: np.ndarray  # dry-referenced F, (5, ne, nq)
+    cof: np.ndarray  # its cofactor
+    J: np.ndarray
+    f: np.ndarray  # the reference-frame in-plane block F[:4] / l0
+    s: np.ndarray  # W_vol'/G - 1/J
+    d2W: np.ndarray  # W_vol''/G
+    P: np.ndarray  # nominal stress / G (with the viscous term)
+    Ci00: np.ndarray  # C^-1
+    Ci01: np.ndarray
+    Ci11: np.ndarray
+    mob: np.ndarray  # the mobility and J0 times its J-derivative (a scalar for the Hong law)
+    dmob: np.ndarray | float
+    flux_r: np.ndarray  # C^-1 Grad m
+    flux_z: np.ndarray
+    rate: np.ndarray  # the storage rate (J - J_old) / (J0 dtau)
+    dtau: float
+    viscosity: float
 
 
 class Condenser:
@@ -271,11 +295,30 @@ class Discretisation:
         (:meth:`admissible`, on the F computed here anyway).
         """
         surfaces = _surface_terms(surface)
+        q = self._pointwise(x, J_old, dtau, F_old, viscosity, check)
+        if q is None:
+            return None, None
+        R = self._residual(x, q)
+        for term, data in surfaces:
+            R += term.residual(x, data)
+        if extra is not None:
+            R += extra
+        if not jacobian:
+            return R, None
+        data = self._jacobian_compiled(q) if self.compiled else self._jacobian_reference(q)
+        for term, value in surfaces:
+            term.add_jacobian(data, x, value)
+        return R, self.csr(data)
+
+    def _pointwise(self, x: np.ndarray, J_old: np.ndarray, dtau: float, F_old: np.ndarray | None,
+                   viscosity: float, check: bool) -> _Pointwise | None:
+        """The kinematics, the stress and the solvent flux at the quadrature
+        points (None when ``check`` and the state is outside ``J > 1``)."""
         F = self.deformation(x)
         planar = F[0] * F[3] - F[1] * F[2]
         J = planar * F[4]
         if check and not (np.all(planar > 0) and np.all(F[4] > 0) and np.all(J > 1.0 + ADMISSIBLE_MARGIN)):
-            return None, None
+            return None
         cof = np.stack([F[3] * F[4], -F[2] * F[4], -F[1] * F[4], F[0] * F[4], planar])
         if self.compiled:
             m_q, grad_m = np.empty_like(J), np.empty((2, *J.shape))
@@ -291,7 +334,6 @@ class Discretisation:
         P = F + s * cof  # nominal stress / G, (5, ne, nq)
         if viscosity > 0.0:
             P = P + viscosity * (F - F_old) / self.l0
-        w = self.weight
         # reference-frame in-plane block and C^-1
         f = F[:4] / self.l0  # [rr, rz, zr, zz]
         C00 = f[0] * f[0] + f[2] * f[2]
@@ -309,51 +351,54 @@ class Discretisation:
         flux_r = Ci00 * grad_m[0] + Ci01 * grad_m[1]  # C^-1 Grad m
         flux_z = Ci01 * grad_m[0] + Ci11 * grad_m[1]
         rate = (J - J_old) / (self.J0 * dtau) if math.isfinite(dtau) else np.zeros_like(J)
+        return _Pointwise(F, cof, J, f, s, d2W, P, Ci00, Ci01, Ci11, mob, dmob, flux_r, flux_z, rate, dtau, viscosity)
 
+    def _residual(self, x: np.ndarray, q: _Pointwise) -> np.ndarray:
+        """The element part of the residual (without the facet terms)."""
+        w = self.weight
         if self.compiled:
             R = np.zeros(self.n)
-            mob_w = mob * w
-            kernels.residual(P * w, rate * w, mob_w * flux_r, mob_w * flux_z, self._ku, self._km, self._kB,
+            mob_w = q.mob * w
+            kernels.residual(q.P * w, q.rate * w, mob_w * q.flux_r, mob_w * q.flux_z, self._ku, self._km, self._kB,
                              self._kN, self._kG, R)
-        else:
-            R_u = np.einsum("keq,bkeq->be", P * w, self.B)
-            R_m = np.einsum("eq,ieq->ie", rate * w, self.N) + np.einsum(
-                "eq,ieq->ie", mob * flux_r * w, self.G[:, 0]
-            ) + np.einsum("eq,ieq->ie", mob * flux_z * w, self.G[:, 1])
-            R = np.bincount(self.u_dofs.ravel(), weights=R_u.ravel(), minlength=self.n)
-            R += np.bincount(self.m_dofs.ravel(), weights=R_m.ravel(), minlength=self.n)
-        for term, data in surfaces:
-            R += term.residual(x, data)
-        if extra is not None:
-            R += extra
-        if not jacobian:
-            return R, None
+            return R
+        R_u = np.einsum("keq,bkeq->be", q.P * w, self.B)
+        R_m = np.einsum("eq,ieq->ie", q.rate * w, self.N) + np.einsum(
+            "eq,ieq->ie", q.mob * q.flux_r * w, self.G[:, 0]
+        ) + np.einsum("eq,ieq->ie", q.mob * q.flux_z * w, self.G[:, 1])
+        R = np.bincount(self.u_dofs.ravel(), weights=R_u.ravel(), minlength=self.n)
+        R += np.bincount(self.m_dofs.ravel(), weights=R_m.ravel(), minlength=self.n)
+        return R
 
+    def _jacobian_compiled(self, q: _Pointwise) -> np.ndarray:
+        """The element part of the Jacobian as CSR data in the fixed pattern (fullfe.kernels)."""
+        l0, J, w = self.l0, q.J, self.weight
+        data = np.zeros(self._nnz)
+        shape = J.shape
+        gstore = np.full(shape, 1.0 / (self.J0 * q.dtau))
+        gmob = np.full(shape, q.dmob / self.J0) if np.ndim(q.dmob) == 0 else q.dmob / self.J0
+        kernels.jacobian(q.F, q.cof, w, l0 * (1.0 / (J * J) + q.d2W), l0 * q.s, l0 + q.viscosity, 1.0 / self.g,
+                         q.mob * w, q.Ci00, q.Ci01, q.Ci11, gstore, gmob, q.flux_r, q.flux_z, l0,
+                         self._kBc, self._kidx, self._kN, self._kG, self._kslot, data)
+        return data
+
+    def _jacobian_reference(self, q: _Pointwise) -> np.ndarray:
+        """:meth:`_jacobian_compiled` by numpy contractions (the reference the kernels are tested against)."""
+        F, cof, J, f, w, l0 = q.F, q.cof, q.J, q.f, self.weight, self.l0
+        mob, flux_r, flux_z = q.mob, q.flux_r, q.flux_z
         ne = F.shape[1]
-        l0 = self.l0
-        if self.compiled:
-            data = np.zeros(self._nnz)
-            shape = J.shape
-            gstore = np.full(shape, 1.0 / (self.J0 * dtau))
-            gmob = np.full(shape, dmob / self.J0) if np.ndim(dmob) == 0 else dmob / self.J0
-            kernels.jacobian(F, cof, w, l0 * (1.0 / (J * J) + d2W), l0 * s, l0 + viscosity, 1.0 / self.g,
-                             mob_w, Ci00, Ci01, Ci11, gstore, gmob, flux_r, flux_z, l0,
-                             self._kBc, self._kidx, self._kN, self._kG, self._kslot, data)
-            for term, value in surfaces:
-                term.add_jacobian(data, x, value)
-            return R, self.csr(data)
         # ---- K_uu: B^T A B with A/G = l0 [I + (1/J^2 + W'') cof x cof + s d2J/dF2]
         # (+ the viscous I), the 5x5 A formed per quadrature point and contracted
         # by batched matmul with the precomputed layouts of B (5x faster than
         # forming A B_b for all 18 shape functions elementwise and einsum)
-        coef = l0 * (1.0 / (J * J) + d2W)
+        coef = l0 * (1.0 / (J * J) + q.d2W)
         ct = cof.transpose(1, 2, 0)  # (ne, nq, 5)
         A = (coef[..., None, None] * ct[..., :, None]) * ct[..., None, :]
-        ls = l0 * s
+        ls = l0 * q.s
         for k, l, comp, sign in HESSIAN_J:
             A[..., k, l] += sign * ls * F[comp]
         diag = np.arange(5)
-        A[..., diag, diag] += l0 + viscosity
+        A[..., diag, diag] += l0 + q.viscosity
         AB = np.matmul(A, self._Bt).reshape(ne, -1, self.nu_loc)  # (ne, nq*5, 18)
         cB = np.einsum("keq,bkeq->beq", cof, self.B)  # cof : dF_b, (18, ne, nq)
         nu, nl = self.nu_loc, self.nu_loc + self.nm_loc
@@ -364,12 +409,12 @@ class Discretisation:
         K[:nu, nu:] = np.einsum("aeq,jeq->aje", cBw, self.N) * (-1.0 / self.g)
         # ---- K_mm
         Gr, Gz = self.G[:, 0], self.G[:, 1]
-        aR = Ci00 * Gr + Ci01 * Gz  # a_i = C^-1 Grad eta_i, (4, ne, nq)
-        aZ = Ci01 * Gr + Ci11 * Gz
+        aR = q.Ci00 * Gr + q.Ci01 * Gz  # a_i = C^-1 Grad eta_i, (4, ne, nq)
+        aZ = q.Ci01 * Gr + q.Ci11 * Gz
         K[nu:, nu:] = np.einsum("ieq,jeq->ije", (mob * w) * Gr, aR) + np.einsum("ieq,jeq->ije", (mob * w) * Gz, aZ)
         # ---- K_mu: through J (storage and mobility) and through C^-1
         dJ_b = l0 * cB  # dJ along the trial displacement, (18, ne, nq)
-        gi = self.N / (self.J0 * dtau) + (flux_r * Gr + flux_z * Gz) * dmob / self.J0  # (4, ne, nq)
+        gi = self.N / (self.J0 * q.dtau) + (flux_r * Gr + flux_z * Gz) * q.dmob / self.J0  # (4, ne, nq)
         K[nu:, :nu] = np.einsum("ieq,beq->ibe", gi * w, dJ_b)
         # T_i[k, l] = -((f bb)_k a_l + (f a_i)_k bb_l), bb = C^-1 Grad m
         fb_r = f[0] * flux_r + f[1] * flux_z
@@ -383,10 +428,7 @@ class Discretisation:
             fb_z * aZ + fa_z * flux_z,  # zz
         ], axis=1)  # (4, 4, ne, nq)
         K[nu:, :nu] += np.einsum("ikeq,bkeq->ibe", T * (mob * w), self.B[:, :4])
-        data = self._matrix(K)
-        for term, value in surfaces:
-            term.add_jacobian(data, x, value)
-        return R, self.csr(data)
+        return self._matrix(K)
 
     def mechanical_tangent(self, x: np.ndarray) -> sp.csr_matrix:
         """Drained mechanical tangent ``d R_u / d u`` at fixed ``mu`` (symmetric)."""

@@ -120,106 +120,140 @@ def _factorize(A: sp.csc_matrix) -> spla.SuperLU:
         return spla.splu(A)
 
 
-def solve(disc: Discretisation, x_start: np.ndarray, J_old: np.ndarray, dtau: float, free: np.ndarray, timers: Timers,
-          F_old: np.ndarray | None = None, viscosity: float = 0.0, factor: Factorization | None = None,
-          surface=None, extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None, NewtonStats]:
-    """Solve ``R(x) = 0`` on the free dofs from ``x_start`` (Dirichlet values
-    already set in ``x_start``; ``surface``: the facet terms, ``extra``: a
-    constant vector, both passed to ``disc.assemble``). ``factor`` (a
-    :class:`Factorization`) carries the LU between calls; ``free`` must be the
-    same array object for reuse. Returns (x, R at x, stats)."""
-    stats = NewtonStats()
-    factor = factor if factor is not None else Factorization()
-    x = x_start.copy()
-    if not disc.admissible(x):
-        stats.reason = "start outside J > 1"
-        return x, None, stats
+@dataclass
+class _Trial:
+    """The outcome of a line search along ``delta_f``."""
 
-    condenser = disc.condenser(free)
+    accepted: bool
+    alpha: float = 1.0
+    x: np.ndarray | None = None
+    R: np.ndarray | None = None
+    next_f: np.ndarray | None = None  # the (simplified) Newton correction at ``x``
+    theta: float = 0.0  # its contraction against the correction the search started from
 
-    def residual(state: np.ndarray, check: bool = False) -> np.ndarray | None:
+
+class _Stage:
+    """The residual, the factorisation and the corrections of one stage's
+    equations, with the work counted in ``timers``."""
+
+    def __init__(self, disc: Discretisation, J_old: np.ndarray, dtau: float, free: np.ndarray, timers: Timers,
+                 factor: Factorization, stats: NewtonStats, assembly: dict):
+        self.disc, self.J_old, self.dtau, self.free = disc, J_old, dtau, free
+        self.timers, self.factor, self.stats = timers, factor, stats
+        self.assembly = assembly  # the keyword arguments of disc.assemble: F_old, viscosity, surface, extra
+        self.condenser = disc.condenser(free)
+
+    def residual(self, state: np.ndarray, check: bool = False) -> np.ndarray | None:
         """The residual at ``state`` (None when ``check`` and it is outside J > 1)."""
         t0 = time.perf_counter()
-        R, _ = disc.assemble(state, J_old, dtau, jacobian=False, F_old=F_old, viscosity=viscosity,
-                             surface=surface, extra=extra, check=check)
-        timers.assembly_s += time.perf_counter() - t0
+        R, _ = self.disc.assemble(state, self.J_old, self.dtau, jacobian=False, check=check, **self.assembly)
+        self.timers.assembly_s += time.perf_counter() - t0
         return R
 
-    def refactor(state: np.ndarray) -> bool:
+    def refactor(self, state: np.ndarray) -> bool:
+        """The exact Jacobian at ``state`` factorised (False, with the reason in the stats, if singular)."""
         t0 = time.perf_counter()
-        _, K = disc.assemble(state, J_old, dtau, F_old=F_old, viscosity=viscosity, surface=surface, extra=extra)
-        timers.assembly_s += time.perf_counter() - t0
+        _, K = self.disc.assemble(state, self.J_old, self.dtau, **self.assembly)
+        self.timers.assembly_s += time.perf_counter() - t0
         t0 = time.perf_counter()
         try:
             # the transpose, in CSC, of the condensed CSR: solved with trans="T"
-            factor.lu = _factorize(condenser.transposed_csc(K))
+            self.factor.lu = _factorize(self.condenser.transposed_csc(K))
         except RuntimeError as error:  # singular factor
-            factor.lu = None
-            stats.reason = f"linear solve failed: {error}"
+            self.factor.lu = None
+            self.stats.reason = f"linear solve failed: {error}"
             return False
         finally:
-            timers.solve_s += time.perf_counter() - t0
-        factor.free, factor.dtau = free, dtau
-        timers.factorizations += 1
+            self.timers.solve_s += time.perf_counter() - t0
+        self.factor.free, self.factor.dtau = self.free, self.dtau
+        self.timers.factorizations += 1
         return True
 
-    def direction(R: np.ndarray) -> np.ndarray:
+    def direction(self, R: np.ndarray) -> np.ndarray:
+        """The chord (or, on a fresh factorisation, Newton) correction for the residual ``R``."""
         t0 = time.perf_counter()
-        d = factor.lu.solve(-R[free], trans="T")
-        timers.solve_s += time.perf_counter() - t0
+        d = self.factor.lu.solve(-R[self.free], trans="T")
+        self.timers.solve_s += time.perf_counter() - t0
         return d
 
-    R = residual(x)
-    fresh = False
-    if not factor.usable(free, dtau):
-        if not refactor(x):
-            return x, None, stats
-        fresh = True
-    f = direction(R)  # the chord (or Newton) correction at x
-    delta_f = f
-    memory: list[tuple[np.ndarray, np.ndarray]] = []  # Anderson: (change of x, change of f) of the last steps
-    while stats.iterations < MAX_ITERATIONS:
-        if not np.all(np.isfinite(delta_f)):
-            if fresh or not refactor(x):
-                stats.reason = stats.reason or "non-finite Newton update"
-                break
-            fresh, f, memory = True, direction(R), []
-            delta_f = f
-            continue
-        stats.iterations += 1
-        timers.newton_iterations += 1
-        size = _norm(f)
-        alpha, accepted = 1.0, False
+    def line_search(self, x: np.ndarray, delta_f: np.ndarray, size: float, backtrack: bool) -> _Trial:
+        """Halve the step along ``delta_f`` until the iterate is admissible and
+        the next correction is smaller than this one (``size``: the norm of the
+        plain correction); ``backtrack`` False: give up at the first
+        admissible trial that fails the test (a stale or accelerated
+        direction is refreshed or restarted rather than backtracked)."""
+        alpha = 1.0
         for _ in range(MAX_HALVINGS):
             trial = x.copy()
-            trial[free] += alpha * delta_f
-            R_trial = residual(trial, check=True)
+            trial[self.free] += alpha * delta_f
+            R_trial = self.residual(trial, check=True)
             if R_trial is not None:
-                next_f = direction(R_trial)
+                next_f = self.direction(R_trial)
                 # natural monotonicity (Deuflhard): the next (simplified) Newton
                 # correction must shrink; affine invariant, unlike a residual
                 # norm that mixes force and solvent-flux rows of different scales
                 theta = _norm(next_f) / size if size > 0 else 0.0
                 small = alpha * np.max(np.abs(delta_f)) < STEP_TOLERANCE
                 if theta <= 1.0 - 0.25 * alpha or small:
-                    accepted = True
+                    return _Trial(True, alpha, trial, R_trial, next_f, theta)
+                if not backtrack:
                     break
-                if not fresh or memory:
-                    break  # a stale or accelerated direction: refresh or restart rather than backtrack
             alpha *= 0.5
-        if not accepted:
+        return _Trial(False)
+
+
+def solve_stage(disc: Discretisation, x_start: np.ndarray, J_old: np.ndarray, dtau: float, free: np.ndarray,
+                timers: Timers, F_old: np.ndarray | None = None, viscosity: float = 0.0,
+                factor: Factorization | None = None, surface=None,
+                extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None, NewtonStats]:
+    """Solve a stage's equations ``R(x) = 0`` on the free dofs from ``x_start``
+    (Dirichlet values already set in ``x_start``; ``surface``: the facet
+    terms, ``extra``: a constant vector, both passed to ``disc.assemble``).
+    ``factor`` (a :class:`Factorization`) carries the LU between calls;
+    ``free`` must be the same array object for reuse. Returns (x, R at x, stats)."""
+    stats = NewtonStats()
+    factor = factor if factor is not None else Factorization()
+    x = x_start.copy()
+    if not disc.admissible(x):
+        stats.reason = "start outside J > 1"
+        return x, None, stats
+    stage = _Stage(disc, J_old, dtau, free, timers, factor, stats,
+                   {"F_old": F_old, "viscosity": viscosity, "surface": surface, "extra": extra})
+
+    R = stage.residual(x)
+    fresh = False
+    if not factor.usable(free, dtau):
+        if not stage.refactor(x):
+            return x, None, stats
+        fresh = True
+    f = stage.direction(R)  # the chord (or Newton) correction at x
+    delta_f = f
+    memory: list[tuple[np.ndarray, np.ndarray]] = []  # Anderson: (change of x, change of f) of the last steps
+    while stats.iterations < MAX_ITERATIONS:
+        if not np.all(np.isfinite(delta_f)):
+            if fresh or not stage.refactor(x):
+                stats.reason = stats.reason or "non-finite Newton update"
+                break
+            fresh, f, memory = True, stage.direction(R), []
+            delta_f = f
+            continue
+        stats.iterations += 1
+        timers.newton_iterations += 1
+        trial = stage.line_search(x, delta_f, _norm(f), backtrack=fresh and not memory)
+        if not trial.accepted:
             if memory:  # the accelerated step failed: restart from the plain correction
                 memory, delta_f = [], f
                 continue
             if not fresh:
-                if not refactor(x):
+                if not stage.refactor(x):
                     break
-                fresh, f = True, direction(R)
+                fresh, f = True, stage.direction(R)
                 delta_f = f
                 continue
             stats.reason = "line search failed"
             stats.last_update_location = int(free[np.argmax(np.abs(delta_f))])
             break
+        alpha, next_f, theta = trial.alpha, trial.next_f, trial.theta
         # converged when this update or, after a full contracting step, the next
         # one (the chord's estimate of the error left) is below the tolerance
         remaining = np.max(np.abs(next_f)) if next_f.size else 0.0
@@ -229,14 +263,14 @@ def solve(disc: Discretisation, x_start: np.ndarray, J_old: np.ndarray, dtau: fl
             memory = [*memory, (alpha * delta_f, next_f - f)][-ANDERSON_DEPTH:]
         else:
             memory = []
-        x, R = trial, R_trial
+        x, R = trial.x, trial.R
         if converged:
             stats.converged = True
             return x, R, stats
         if theta > REFRESH_RATIO or alpha < 1.0:
-            if not refactor(x):
+            if not stage.refactor(x):
                 break
-            fresh, f, memory = True, direction(R), []
+            fresh, f, memory = True, stage.direction(R), []
             delta_f = f
         else:
             fresh, f = False, next_f

@@ -54,7 +54,7 @@ from hierarchy.results import RunOptions
 from hierarchy.schedule import train_schedule
 
 from . import boundary
-from .newton import Factorization, NewtonStats, solve
+from .newton import Factorization, NewtonStats, solve_stage
 from .output import drained_stability
 from .problem import FEProblem
 from .state import IntegratorState, Row, StepState, checkpoint, restore
@@ -325,8 +325,8 @@ class Integrator:
         free = p.free_wet if wet else p.free_dry
         # the viscous regularisation: t_v over twice the stage's k (the stage's length for the trapezoid)
         visc = p.viscous_s / (2.0 * dtau * p.T) if p.viscous_s > 0 else 0.0
-        x, R, stats = solve(p.disc, x0, J_base, dtau, free, self.state.counters.timers, F_old=F_base,
-                            viscosity=visc, factor=self.factor, surface=surfaces, extra=extra)
+        x, R, stats = solve_stage(p.disc, x0, J_base, dtau, free, self.state.counters.timers, F_old=F_base,
+                                  viscosity=visc, factor=self.factor, surface=surfaces, extra=extra)
         if R is None:
             self._last_failure = stats
             return None

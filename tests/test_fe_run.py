@@ -170,7 +170,7 @@ def test_newton_failure_stops_with_solver_error_and_partial_state(monkeypatch):
     import fullfe.solver
 
     case = _column(duration="4 s", outputs=("2 s", "4 s"))
-    original = fullfe.solver.solve
+    original = fullfe.solver.solve_stage
 
     def failing_after_a_while(disc, x, *args, **kwargs):
         if failing_after_a_while.calls > 20:
@@ -180,7 +180,7 @@ def test_newton_failure_stops_with_solver_error_and_partial_state(monkeypatch):
         return original(disc, x, *args, **kwargs)
 
     failing_after_a_while.calls = 0
-    monkeypatch.setattr(fullfe.solver, "solve", failing_after_a_while)
+    monkeypatch.setattr(fullfe.solver, "solve_stage", failing_after_a_while)
     with pytest.raises(SolverError) as info:
         fullfe.simulate(case)
     error = info.value
