@@ -13,11 +13,12 @@ Method (docs/parts/calibrate.md):
   interval's ends where ``chi^2 - chi^2_min = 3.84``, each found by a secant on
   ``sqrt(delta chi^2)`` (a few points per side, each a warm-started Gauss-Newton
   sub-fit with a Broyden-updated Jacobian; all sides advance in one batch);
-* status ``not identifiable`` when a profile stays below 3.84 up to both bounds
-  or the Jacobian is rank deficient; ``at bound`` when a best value is on a bound;
-  ``not converged`` when the optimiser gave up; ``poor fit`` when chi^2 rejects the
-  fit (p < 0.05; then ``ci95_scaled``, the Jacobian interval widened by
-  ``sqrt(chi^2/dof)``, besides the known-sigma intervals).
+* status (:func:`fit_status`, shared with ``fit-diffusivity``), the first that applies of:
+  ``not converged`` when the optimiser gave up; ``at bound`` when a best value is on a
+  bound; ``not identifiable`` when a profile stays below 3.84 up to both bounds or the
+  Jacobian is rank deficient; ``poor fit`` when chi^2 rejects the fit (p < 0.05; then
+  ``ci95_scaled``, the Jacobian interval widened by ``sqrt(chi^2/dof)``, besides the
+  known-sigma intervals).
 """
 
 from __future__ import annotations
@@ -37,6 +38,45 @@ SUBFIT_STEPS = 3  # Gauss-Newton steps of the other parameters at a profile poin
 SUBFIT_TOL = 0.02  # predicted chi^2 decrease below which a sub-fit counts as converged
 RANK_TOL = 1e-6  # singular value ratio below which a direction counts as undetermined
 POOR_FIT_P = 0.05  # a chi-square p-value below this: status "poor fit" (the fit is rejected at the 5 % level)
+BOUND_FRACTION = 1e-3  # a best value within this fraction of its range from a bound: "at bound"
+
+# the statuses of a fit in their precedence: the first that applies is the status
+STATUSES = ("not converged", "at bound", "not identifiable", "poor fit", "ok")
+
+
+def at_bound(x, bounds, tolerance) -> list[int]:
+    """The indices of the internal values ``x`` within ``tolerance`` (internal units, one per value
+    or one for all) of a bound of ``bounds`` (``[(lo, hi), ...]``)."""
+    x = np.asarray(x, float)
+    tol = np.broadcast_to(np.asarray(tolerance, float), x.shape)
+    return [i for i, ((lo, hi), t) in enumerate(zip(bounds, tol)) if min(x[i] - lo, hi - x[i]) <= t]
+
+
+def fit_status(x, bounds, half_widths, converged: bool, *, bound_tolerance, max_half_width=math.inf,
+               undetermined=(), p_value=math.nan, poor_fit_p=POOR_FIT_P) -> tuple[str, dict]:
+    """The status of a fit at the internal values ``x`` and what found it: the first of
+    :data:`STATUSES` that applies.
+
+    * ``not converged``: the optimiser stopped without meeting its tolerances (nothing else is
+      judged at a point that is not an optimum);
+    * ``at bound``: a value within ``bound_tolerance`` of a bound of ``bounds`` (the best value is
+      the search range's edge, not a stationary point: the intervals do not hold there);
+    * ``not identifiable``: a 95 % half-width (internal units) not finite or above
+      ``max_half_width`` (per value or one for all), or an index in ``undetermined`` (found by the
+      caller: a flat profile, a rank-deficient Jacobian);
+    * ``poor fit``: a chi-square ``p_value`` below ``poor_fit_p`` (nan, as for sigmas estimated
+      from the residuals, never is);
+    * ``ok``.
+
+    Returns ``(status, findings)``: ``findings[status]`` for every status but ``ok`` (a bool, or the
+    list of indices concerned), for the caller's messages."""
+    half = np.asarray(half_widths, float)
+    limit = np.broadcast_to(np.asarray(max_half_width, float), half.shape)
+    wide = {i for i in range(half.size) if not (math.isfinite(half[i]) and half[i] <= limit[i])}
+    findings = {"not converged": not converged, "at bound": at_bound(x, bounds, bound_tolerance),
+                "not identifiable": sorted(wide | set(undetermined)),
+                "poor fit": bool(p_value < poor_fit_p)}
+    return next((s for s in STATUSES[:-1] if findings[s]), "ok"), findings
 
 
 def _steps(forward: Forward, x):
@@ -301,14 +341,8 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
     n, k = jac.shape
     cov, sd, corr, rank_deficient = _covariance(jac)
     warnings = []
-    status = "ok"
-    if opt_status <= 0:
-        status = "not converged"
-    parameters, profiles, flat, at_bound = _parameter_entries(problem, x, fun, jac, cov, sd, do_profile, warnings)
-    if at_bound and status == "ok":
-        status = "at bound"
+    parameters, profiles, flat = _parameter_entries(problem, x, fun, jac, cov, sd, do_profile, warnings)
     if flat or rank_deficient:
-        status = "not identifiable" if status in ("ok", "at bound") else status
         names = ", ".join(flat) or "a combination of " + ", ".join(p.name for p in params)
         warnings.append(f"not identifiable: {names} (the profile chi^2 stays within 3.84 of its minimum up to "
                         f"both bounds, or the Jacobian is rank deficient)")
@@ -321,14 +355,15 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
     if n_data < k:
         warnings.append(f"fewer observed values ({n_data}) than parameters ({k}): no degrees of freedom, no p-value")
     p_value = float(chi2_dist.sf(chi2, dof)) if dof > 0 else math.nan
+    undetermined = range(k) if rank_deficient else [i for i, p in enumerate(params) if p.name in flat]
+    status, _ = fit_status(x, [p.bounds for p in params], Z95 * sd, opt_status > 0,
+                           bound_tolerance=_bound_tolerance(params), undetermined=undetermined, p_value=p_value)
     if dof > 0 and p_value < POOR_FIT_P:
         # the model does not describe the observations within their sigmas: the intervals (which take the
         # sigmas as right) are too narrow; ci95_scaled widens the Jacobian interval by sqrt(chi^2/dof)
         scale = math.sqrt(chi2 / dof)
         for i, p in enumerate(params):
             parameters[p.name]["ci95_scaled"] = _interval(p, x[i], scale * sd[i])
-        if status == "ok":
-            status = "poor fit"
         warnings.append(f"poor fit: chi-square {chi2:.4g} on {dof} dof, p = {p_value:.2g} < {POOR_FIT_P:g}: the "
                         f"model does not describe the observations within their sigmas; ci95 and ci95_profile "
                         f"take the sigmas as right and are too narrow, ci95_scaled is the Jacobian interval "
@@ -374,19 +409,18 @@ def _covariance(jac: np.ndarray):
 
 def _parameter_entries(problem: Problem, x, fun, jac, cov, sd, do_profile: bool, warnings: list):
     """Each parameter's value, Jacobian and profile intervals; (entries, profile curves, the names whose
-    profile is flat to both bounds, whether any is at a bound). Warnings are appended to ``warnings``."""
+    profile is flat to both bounds). Warnings are appended to ``warnings``."""
     params = problem.forward.parameters
     parameters, profiles = {}, {}
     flat = []
-    at_bound = False
+    bounded = at_bound(x, [p.bounds for p in params], _bound_tolerance(params))
     curves = profile_likelihood(problem, x, fun, jac, cov, sd) if do_profile else {}
     for i, p in enumerate(params):
         entry = {"value": p.to_value(x[i]), "ci95": _interval(p, x[i], sd[i]), "sd_internal": float(sd[i]),
                  "scale": "log" if p.log else "linear", "bounds": [p.lower, p.upper]}
         lo, hi = p.bounds
-        if min(x[i] - lo, hi - x[i]) <= 1e-3 * (hi - lo):
+        if i in bounded:
             entry["at_bound"] = True
-            at_bound = True
             warnings.append(f"{p.name} is at its bound ({p.to_value(x[i]):.4g})")
         if do_profile:
             grid, delta, interval, extrapolated = curves[i]
@@ -403,7 +437,11 @@ def _parameter_entries(problem: Problem, x, fun, jac, cov, sd, do_profile: bool,
             if interval[0] is None and interval[1] is None:
                 flat.append(p.name)
         parameters[p.name] = entry
-    return parameters, profiles, flat, at_bound
+    return parameters, profiles, flat
+
+
+def _bound_tolerance(params) -> np.ndarray:
+    return np.array([BOUND_FRACTION * (p.bounds[1] - p.bounds[0]) for p in params])
 
 
 def _observation_rows(forward, x, fun):

@@ -56,8 +56,9 @@ is ``theta +- (h + e)`` mapped back to ``D`` (asymmetric;
 Checked by coverage on data from an independent converged solver
 (``benchmarks/fit_coverage.py``, docs/parts/calibration.md).
 
-Status (:func:`fit_status`): ``ok``, ``at bound`` (optimum on the edge of the
-searched range), ``not converged``, ``not identifiable`` (interval wider than a
+Status (:func:`fit_status`, the calibration engine's, first that applies):
+``not converged``, ``at bound`` (optimum on the edge of the searched range),
+``not identifiable`` (interval wider than a
 factor 10 either way, or ``J^T J`` singular); the command prints the result
 and exits 3 when it is not ``ok``.
 
@@ -390,7 +391,7 @@ def _fv1d_bath_fraction(case, material, length, volume_eq, tau_max, resolution=N
 # the fit
 # --------------------------------------------------------------------------
 PLAUSIBLE_UPTAKE = 1e3  # |volume| above this many V_eq is a unit or sample-size error (bad input), not a fit
-STATUSES = ("ok", "at bound", "not converged", "not identifiable")
+STATUSES = ("ok", "not converged", "at bound", "not identifiable")  # of engine.STATUSES: no "poor fit" (sigma estimated)
 BOUND_TOLERANCE = 1e-3  # |ln D - ln bound| below this: the optimum is on the search edge
 IDENTIFIABLE_HALF_WIDTH = math.log(10.0)  # a 95 % interval wider than a factor 10 either way says nothing
 RICHARDSON_RATIO = 4.0  # error ratio of one refinement level (second order in space and time)
@@ -441,17 +442,30 @@ def fit_family(family: UptakeFamily, times, volumes, D0: float) -> dict:
 
 def fit_status(summary: dict, lo: float, hi: float, converged: bool, volume_eq: float | None = None,
                volumes=None) -> tuple[str, str]:
-    """``(status, reason)`` of a fit of ``ln D`` searched on ``[lo, hi]``:
+    """``(status, reason)`` of a fit of ``ln D`` searched on ``[lo, hi]``, by the
+    calibration engine's :func:`~dropswell.calibration.engine.fit_status` (the first
+    that applies, in this order):
 
+    * ``"not converged"``: the optimiser stopped without meeting its tolerances;
     * ``"at bound"``: the optimum is within :data:`BOUND_TOLERANCE` of the edge
       of the searched range (the data want a D outside ``D0 * 10^[-3, 3]``, or
       no D fits them: negative uptake, data above the model's equilibrium);
-    * ``"not converged"``: the optimiser stopped without meeting its tolerances;
     * ``"not identifiable"``: the 95 % interval of D spans more than a factor
       10 either way (or ``J^T J`` is singular: the model does not change with D
       at these times);
     * ``"ok"`` otherwise. ``reason`` says why in one sentence ("" for ok)."""
+    from .engine import fit_status as engine_status
+
     theta = summary["ln_D"]
+    half_width = summary.get("ln_D_half_width", summary["student_t_0975"] * summary["ln_D_standard_error"])
+    status, _ = engine_status([theta], [(lo, hi)], [half_width], converged, bound_tolerance=BOUND_TOLERANCE,
+                              max_half_width=IDENTIFIABLE_HALF_WIDTH)
+    return status, _status_reason(status, lo, hi, volume_eq, volumes)
+
+
+def _status_reason(status: str, lo: float, hi: float, volume_eq=None, volumes=None) -> str:
+    """One sentence saying why a fit of ``ln D`` searched on ``[lo, hi]`` has ``status`` ("" for ok),
+    with what the data show when they are outside what the model can reach."""
     hint = ""
     if volumes is not None and volume_eq:
         volumes = np.asarray(volumes, float)
@@ -460,16 +474,12 @@ def fit_status(summary: dict, lo: float, hi: float, converged: bool, volume_eq: 
                     f"{volume_eq:.4g} m^3 (check the sample size, geometry and chi / --J-eq)")
         elif volumes.size and float(np.median(volumes)) <= 0:
             hint = "; the uptake data are mostly zero or negative"
-    if abs(theta - lo) < BOUND_TOLERANCE or abs(theta - hi) < BOUND_TOLERANCE:
-        return "at bound", ("the best D is at the edge of the searched range D0 * 10^[-3, 3] "
-                            f"(D0 = {math.exp(0.5 * (lo + hi)):.4g} m^2/s): no D in it fits the data" + hint)
-    if not converged:
-        return "not converged", "the least-squares optimiser stopped before meeting its tolerances" + hint
-    half_width = summary.get("ln_D_half_width", summary["student_t_0975"] * summary["ln_D_standard_error"])
-    if not math.isfinite(half_width) or half_width > IDENTIFIABLE_HALF_WIDTH:
-        return "not identifiable", ("the data do not determine D: the 95 % interval spans more than a factor 10 "
-                                    "either way" + hint)
-    return "ok", ""
+    return {"ok": "",
+            "at bound": ("the best D is at the edge of the searched range D0 * 10^[-3, 3] "
+                         f"(D0 = {math.exp(0.5 * (lo + hi)):.4g} m^2/s): no D in it fits the data" + hint),
+            "not converged": "the least-squares optimiser stopped before meeting its tolerances" + hint,
+            "not identifiable": ("the data do not determine D: the 95 % interval spans more than a factor 10 "
+                                 "either way" + hint)}[status]
 
 
 def _jacobian_ln_d(family, times, theta, step=1e-5):
