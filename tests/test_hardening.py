@@ -191,10 +191,14 @@ def test_a_fit_rejected_by_chi_square_is_a_poor_fit_with_a_scaled_interval(tmp_p
     assert result["chi_square"] == pytest.approx(50.0, rel=0.02)  # J_eq ~ linear in chi over 2.5..3.0
     assert result["p_value"] < 1e-10
     chi = result["parameters"]["material.chi"]
-    # the scaled interval: the Jacobian half-width times sqrt(chi^2/dof) = sqrt(50) = 7.07 (chi is linear)
+    # the scaled interval: sigma estimated from the residuals, the Jacobian half-width times
+    # sqrt(chi^2/dof) = sqrt(50) = 7.07 and Student's t(0.975, 1) = 12.71 for 1.96 (chi is linear: the
+    # widths' ratio is exact to the rounding of the interval's ends, hence 1e-6)
+    from scipy.stats import t as student
+
     jac = chi["ci95"][1] - chi["ci95"][0]
-    assert chi["ci95_scaled"][1] - chi["ci95_scaled"][0] == pytest.approx(math.sqrt(result["chi_square"]) * jac,
-                                                                          rel=1e-6)
+    factor = math.sqrt(result["chi_square"]) * student.ppf(0.975, 1) / 1.959963984540054
+    assert chi["ci95_scaled"][1] - chi["ci95_scaled"][0] == pytest.approx(factor * jac, rel=1e-6)
     assert "poor fit" in err and "too narrow" in err and "sqrt(chi^2/dof)" in err
 
 

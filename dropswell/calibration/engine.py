@@ -8,7 +8,9 @@ Method (docs/parts/calibrate.md):
 * Jacobian by forward differences, each column one batch of forward runs in
   parallel (step :data:`STEP` in internal units);
 * the sigmas are taken as known: covariance ``(J^T J)^-1`` (not rescaled by
-  chi^2/dof), 95 % interval ``x +- 1.96 sd`` mapped back (asymmetric in ln);
+  chi^2/dof), 95 % interval ``x +- 1.96 sd`` mapped back (asymmetric in ln); :func:`spread`
+  and :func:`interval` are the one interval method (also of ``fit-diffusivity``, whose
+  sigmas are estimated from the residuals);
 * profile likelihood: for each parameter, ``chi^2`` minimised over the others; the
   interval's ends where ``chi^2 - chi^2_min = 3.84``, each found by a secant on
   ``sqrt(delta chi^2)`` (a few points per side, each a warm-started Gauss-Newton
@@ -17,13 +19,15 @@ Method (docs/parts/calibrate.md):
   ``not converged`` when the optimiser gave up; ``at bound`` when a best value is on a
   bound; ``not identifiable`` when a profile stays below 3.84 up to both bounds or the
   Jacobian is rank deficient; ``poor fit`` when chi^2 rejects the fit (p < 0.05; then
-  ``ci95_scaled``, the Jacobian interval widened by ``sqrt(chi^2/dof)``, besides the
-  known-sigma intervals).
+  ``ci95_scaled``, the interval with the sigmas estimated from the residuals:
+  ``sd`` widened by ``sqrt(chi^2/dof)`` and Student's ``t(0.975, dof)`` for 1.96,
+  besides the known-sigma intervals).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -150,9 +154,69 @@ def _least_squares(problem: Problem, x0, free, fixed_jacobian=None, max_nfev=Non
     return full(result.x), result.fun, result.status
 
 
-def _interval(p, x, sd):
-    lo, hi = p.bounds
-    return [p.to_value(max(lo, x - Z95 * sd)), p.to_value(min(hi, x + Z95 * sd))]
+def student_t(dof: int) -> float:
+    """The 0.975 quantile of Student's t on ``dof`` degrees of freedom."""
+    from scipy.stats import t as student
+
+    return float(student.ppf(0.975, dof))
+
+
+@dataclass(frozen=True)
+class Spread:
+    """The spread of the internal parameters at an optimum: covariance, standard deviations,
+    correlation, whether the Jacobian is rank deficient, the 95 % quantile the half-widths take
+    (``quantile * sd``) and the residual variance ``s^2`` the covariance was scaled by (1 with
+    stated sigmas)."""
+
+    cov: np.ndarray
+    sd: np.ndarray
+    corr: np.ndarray
+    rank_deficient: bool
+    quantile: float
+    residual_variance: float = 1.0
+    dof: int | None = None
+
+    @property
+    def half_widths(self) -> np.ndarray:
+        return self.quantile * self.sd
+
+
+def spread(jac: np.ndarray, residuals, sigmas: str = "stated", dof: int | None = None) -> Spread:
+    """The one interval method of the calibration (``calibrate`` and ``fit-diffusivity``), from the
+    Jacobian ``jac`` of the ``residuals`` at the optimum:
+
+    * ``sigmas="stated"``: the residuals are divided by known sigmas; covariance ``(J^T J)^-1``,
+      quantile 1.96 (normal);
+    * ``sigmas="estimated"``: the noise is estimated from the residuals (an observation set without
+      stated sigmas, or stated sigmas rescaled so that chi^2/dof = 1): ``s^2 = SSR/dof``
+      (``dof`` default ``n - p``), covariance ``s^2 (J^T J)^-1``, quantile ``t(0.975, dof)``: the
+      standard nonlinear-regression interval.
+
+    A parameter along an undetermined direction has an infinite ``sd`` (:func:`_covariance`)."""
+    cov, sd, corr, rank_deficient = _covariance(jac)
+    if sigmas == "stated":
+        return Spread(cov, sd, corr, rank_deficient, Z95)
+    if sigmas != "estimated":
+        raise ValueError(f"sigmas: 'stated' or 'estimated', not {sigmas!r}")
+    residuals = np.asarray(residuals, float)
+    dof = jac.shape[0] - jac.shape[1] if dof is None else int(dof)
+    s2 = float(residuals @ residuals) / dof
+    return Spread(s2 * cov, math.sqrt(s2) * sd, corr, rank_deficient, student_t(dof), s2, dof)
+
+
+LARGEST_EXPONENT = 709.0  # exp() of more overflows a float: the interval end is infinite
+
+
+def interval(p, x: float, half_width: float, clip: bool = True) -> list[float]:
+    """The 95 % interval ``x +- half_width`` (internal units) of parameter ``p`` mapped back to its
+    values (asymmetric in ln), clipped to its bounds unless ``clip`` is False; an infinite or
+    undefined half-width gives the bounds (unclipped: ``[0, inf]`` for a log parameter)."""
+    lo, hi = p.bounds if clip else (-math.inf, math.inf)
+    if not math.isfinite(half_width):
+        ends = (lo, hi)
+    else:
+        ends = (max(lo, x - half_width), min(hi, x + half_width))
+    return [math.inf if p.log and e > LARGEST_EXPONENT else p.to_value(e) for e in ends]
 
 
 class _Side:
@@ -339,7 +403,8 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
     jac = problem.jacobian(x)
     chi2 = float(fun @ fun)
     n, k = jac.shape
-    cov, sd, corr, rank_deficient = _covariance(jac)
+    known = spread(jac, fun)
+    cov, sd, corr, rank_deficient = known.cov, known.sd, known.corr, known.rank_deficient
     warnings = []
     parameters, profiles, flat = _parameter_entries(problem, x, fun, jac, cov, sd, do_profile, warnings)
     if flat or rank_deficient:
@@ -356,18 +421,21 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
         warnings.append(f"fewer observed values ({n_data}) than parameters ({k}): no degrees of freedom, no p-value")
     p_value = float(chi2_dist.sf(chi2, dof)) if dof > 0 else math.nan
     undetermined = range(k) if rank_deficient else [i for i, p in enumerate(params) if p.name in flat]
-    status, _ = fit_status(x, [p.bounds for p in params], Z95 * sd, opt_status > 0,
+    status, _ = fit_status(x, [p.bounds for p in params], known.half_widths, opt_status > 0,
                            bound_tolerance=_bound_tolerance(params), undetermined=undetermined, p_value=p_value)
     if dof > 0 and p_value < POOR_FIT_P:
         # the model does not describe the observations within their sigmas: the intervals (which take the
-        # sigmas as right) are too narrow; ci95_scaled widens the Jacobian interval by sqrt(chi^2/dof)
-        scale = math.sqrt(chi2 / dof)
+        # sigmas as right) are too narrow; ci95_scaled is the interval with the sigmas estimated from the
+        # residuals instead (sd widened by sqrt(chi^2/dof), Student's t on dof)
+        scaled = spread(jac, fun, "estimated", dof)
+        scale = math.sqrt(scaled.residual_variance)
         for i, p in enumerate(params):
-            parameters[p.name]["ci95_scaled"] = _interval(p, x[i], scale * sd[i])
+            parameters[p.name]["ci95_scaled"] = interval(p, x[i], scaled.half_widths[i])
         warnings.append(f"poor fit: chi-square {chi2:.4g} on {dof} dof, p = {p_value:.2g} < {POOR_FIT_P:g}: the "
                         f"model does not describe the observations within their sigmas; ci95 and ci95_profile "
                         f"take the sigmas as right and are too narrow, ci95_scaled is the Jacobian interval "
-                        f"widened by sqrt(chi^2/dof) = {scale:.3g} (docs/parts/calibrate.md, \"Method\": status)")
+                        f"widened by sqrt(chi^2/dof) = {scale:.3g}, with t(0.975, {dof}) = {scaled.quantile:.4g} "
+                        f"for 1.96 (docs/parts/calibrate.md, \"Method\": status)")
     return {
         "status": status,
         "parameters": parameters,
@@ -416,25 +484,25 @@ def _parameter_entries(problem: Problem, x, fun, jac, cov, sd, do_profile: bool,
     bounded = at_bound(x, [p.bounds for p in params], _bound_tolerance(params))
     curves = profile_likelihood(problem, x, fun, jac, cov, sd) if do_profile else {}
     for i, p in enumerate(params):
-        entry = {"value": p.to_value(x[i]), "ci95": _interval(p, x[i], sd[i]), "sd_internal": float(sd[i]),
+        entry = {"value": p.to_value(x[i]), "ci95": interval(p, x[i], Z95 * sd[i]), "sd_internal": float(sd[i]),
                  "scale": "log" if p.log else "linear", "bounds": [p.lower, p.upper]}
         lo, hi = p.bounds
         if i in bounded:
             entry["at_bound"] = True
             warnings.append(f"{p.name} is at its bound ({p.to_value(x[i]):.4g})")
         if do_profile:
-            grid, delta, interval, extrapolated = curves[i]
-            interval = [None if e is None else p.to_value(min(max(e, lo), hi)) for e in interval]
-            entry["ci95_profile"] = [interval[0] if interval[0] is not None else p.lower,
-                                     interval[1] if interval[1] is not None else p.upper]
-            entry["ci95_profile_open"] = [interval[0] is None, interval[1] is None]
+            grid, delta, ends, extrapolated = curves[i]
+            ends = [None if e is None else p.to_value(min(max(e, lo), hi)) for e in ends]
+            entry["ci95_profile"] = [ends[0] if ends[0] is not None else p.lower,
+                                     ends[1] if ends[1] is not None else p.upper]
+            entry["ci95_profile_open"] = [ends[0] is None, ends[1] is None]
             entry["ci95_profile_approximate"] = extrapolated
             if extrapolated:
                 warnings.append(f"{p.name}: a profile crossing of 3.84 was not located to the tolerance within "
                                 f"{PROFILE_POINTS} profile points (interpolated across a wide bracket or "
                                 f"extrapolated): approximate")
             profiles[p.name] = {"values": [p.to_value(g) for g in grid], "delta_chi_square": delta.tolist()}
-            if interval[0] is None and interval[1] is None:
+            if ends[0] is None and ends[1] is None:
                 flat.append(p.name)
         parameters[p.name] = entry
     return parameters, profiles, flat

@@ -100,11 +100,16 @@ from hierarchy.equilibrium import equilibrium_swelling, fit_chi_in_range
 from hierarchy.errors import InputError, SolverError
 from hierarchy.material import Material
 
+from .forward import Parameter
+
 GEOMETRIES = ("bonded-film", "free-sheet", "sphere", "cylinder")
 CYLINDER_BOTTOMS = ("wetted", "substrate")
 SCAN_DECADES = 3.0  # the fit searches D0 * 10^[-3, 3]
 DEFAULT_ONSET_FRACTION = 0.02
 TAU_PER_DECADE = 40
+# the fitted parameters in the engine's terms (internal ln D, chi); the intervals here are not clipped
+DIFFUSIVITY = Parameter("material.diffusivity", 0.0, math.inf, True)
+CHI = Parameter("material.chi", -math.inf, math.inf, False)
 
 
 # --------------------------------------------------------------------------
@@ -400,12 +405,6 @@ NEGLIGIBLE_FRACTION = 1.0 / 3.0  # refine until the discretisation error is belo
 MAX_REFINEMENT = {"bonded-film": 3, "free-sheet": 1, "sphere": 1, "cylinder": 1}  # fv1d is cheap, bath_uptake O(N^3)
 
 
-def _student_t(dof: int) -> float:
-    from scipy.stats import t as student
-
-    return float(student.ppf(0.975, dof))
-
-
 def fit_family(family: UptakeFamily, times, volumes, D0: float) -> dict:
     """Least-squares ``ln D`` for one family (p = 1); Gauss–Newton interval
     (statistical only) and a ``status`` (see :func:`fit_status`)."""
@@ -434,7 +433,7 @@ def fit_family(family: UptakeFamily, times, volumes, D0: float) -> dict:
     theta = float(solution.x[0])
     res = residuals([theta]) * scale
     jac = _jacobian_ln_d(family, times, theta)
-    summary = _gauss_newton_summary(theta, res, jac[:, None], n, 1)
+    summary = _summary([theta], res, jac[:, None], [DIFFUSIVITY])
     summary["optimizer_converged"] = bool(solution.success)
     summary["status"], summary["status_reason"] = fit_status(summary, lo, hi, solution.success, family.volume_eq, volumes)
     return summary
@@ -488,31 +487,25 @@ def _jacobian_ln_d(family, times, theta, step=1e-5):
     return (plus - minus) / (2 * step)
 
 
-def _gauss_newton_summary(theta, res, jac, n, p, index=0):
-    dof = n - p
-    ssr = float(np.sum(res ** 2))
-    s2 = ssr / dof
-    JTJ = jac.T @ jac
-    try:
-        cov = s2 * np.linalg.inv(JTJ)
-        if not np.all(np.isfinite(cov)):
-            raise np.linalg.LinAlgError
-    except np.linalg.LinAlgError:  # the model does not change with D here: reported as "not identifiable"
-        cov = np.full(JTJ.shape, math.inf)
-    se = math.sqrt(max(cov[index, index], 0.0))
-    tq = _student_t(dof)
+def _summary(x, res, jac, parameters, index=0):
+    """The fit's numbers at the optimum ``x`` (internal units) from the residuals (m^3) and their
+    Jacobian: the calibration engine's interval with the noise estimated from the residuals
+    (:func:`dropswell.calibration.engine.spread`, ``s^2 = SSR/(n-p)``, Student's t), unclipped."""
+    from .engine import interval, spread
+
+    res = np.asarray(res, float)
+    fit = spread(jac, res, "estimated")
+    # an undetermined parameter (the model does not change with D here) has no finite covariance
+    cov = np.where(np.isfinite(np.outer(fit.sd, fit.sd)), fit.cov, math.inf)
+    se = float(fit.sd[index])
+    half_width = fit.quantile * se
     return {
-        "ln_D": theta, "ln_D_standard_error": se, "D": math.exp(theta),
-        "ci95": _interval(theta, tq * se), "ln_D_half_width": tq * se,
-        "student_t_0975": tq, "degrees_of_freedom": dof, "residual_rms": math.sqrt(ssr / n),
-        "residual_std": math.sqrt(s2), "residuals": res.tolist(), "covariance": cov.tolist(), "warnings": [],
+        "ln_D": float(x[index]), "ln_D_standard_error": se, "D": math.exp(x[index]),
+        "ci95": interval(parameters[index], x[index], half_width, clip=False), "ln_D_half_width": half_width,
+        "student_t_0975": fit.quantile, "degrees_of_freedom": fit.dof, "residual_rms": math.sqrt(float(res @ res) / res.size),
+        "residual_std": math.sqrt(fit.residual_variance), "residuals": res.tolist(), "covariance": cov.tolist(),
+        "warnings": [],
     }
-
-
-def _interval(theta, half_width):
-    if not math.isfinite(half_width) or half_width > 700.0:  # exp overflows: no finite interval
-        return [0.0, math.inf]
-    return [math.exp(theta - half_width), math.exp(theta + half_width)]
 
 
 def discretisation_error(ln_D_fine: float, ln_D_coarse: float) -> float:
@@ -527,12 +520,14 @@ def add_discretisation_error(summary: dict, error: float, resolutions: list) -> 
     """Widen the statistical 95 % interval of ``ln D`` by the estimated
     discretisation ``error`` (added to the half-width: a bias, not a random
     error, so not in quadrature) and record both parts."""
+    from .engine import interval
+
     theta, statistical = summary["ln_D"], summary["ln_D_half_width"]
     summary["ci95_statistical"] = summary["ci95"]
     summary["ln_D_statistical_half_width"] = statistical
     summary["ln_D_discretisation_error"] = error
     summary["ln_D_half_width"] = statistical + error
-    summary["ci95"] = _interval(theta, statistical + error)
+    summary["ci95"] = interval(DIFFUSIVITY, theta, statistical + error, clip=False)
     summary["forward_resolutions"] = resolutions
     return summary
 
@@ -690,7 +685,7 @@ def _fit_with_chi(case, data, geometry, material, tau_max, cells, cylinder_botto
         _jacobian_ln_d(family_for(chi), data.times, theta),
         (family_for(chi + h_chi).volume(data.times, math.exp(theta)) - family_for(chi - h_chi).volume(data.times, math.exp(theta))) / (2 * h_chi),
     ])
-    summary = _gauss_newton_summary(theta, res, jac, data.times.size, 2)
+    summary = _summary([theta, chi], res, jac, [DIFFUSIVITY, CHI])
     cov = np.array(summary["covariance"])
     tq = summary["student_t_0975"]
     summary["chi_standard_error"] = math.sqrt(max(cov[1, 1], 0.0))
@@ -774,6 +769,8 @@ def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FR
     time (e.g. 0.1); then ``se(ln D) = u / sqrt(n)`` with the normal quantile
     1.96, which also gives an interval for a single onset. Without it the
     noise is estimated from the residuals (at least 2 onsets)."""
+    from .engine import interval, spread
+
     thickness, onset = np.asarray(thickness, float), np.asarray(onset, float)
     n = thickness.size
     if onset_uncertainty is not None and not (np.isfinite(onset_uncertainty) and onset_uncertainty > 0):
@@ -791,18 +788,18 @@ def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FR
     estimates = np.log(tau_on * thickness ** 2) - np.log(onset)  # ln D from each film
     theta = float(np.mean(estimates))
     res = np.log(tau_on * thickness ** 2 / math.exp(theta)) - np.log(onset)  # residuals in ln t
+    # the residuals are linear in ln D (d res / d ln D = -1): the engine's interval is exact here
+    jac = -np.ones((n, 1))
     if onset_uncertainty is None:
-        s = float(np.sqrt(np.sum(res ** 2) / (n - 1)))
-        se = s / math.sqrt(n)
-        tq = _student_t(n - 1)
+        fit = spread(jac, res, "estimated")
         ci_method = "least squares on ln t_on; s^2 = SSR/(n-1), se(ln D) = s/sqrt(n), Student t(0.975, n-1)"
     else:
-        se = onset_uncertainty / math.sqrt(n)
-        tq = 1.959963984540054
+        fit = spread(jac / onset_uncertainty, res / onset_uncertainty, "stated")
         ci_method = "least squares on ln t_on; known relative onset uncertainty u: se(ln D) = u/sqrt(n), normal 1.96"
+    se, tq = float(fit.sd[0]), fit.quantile
     return {
         "geometry": "bonded-film (ATR onset)", "forward_model": "reduced.bath_uptake (bonded-film), onset at the crystal",
-        "D": math.exp(theta), "ci95": [math.exp(theta - tq * se), math.exp(theta + tq * se)], "ln_D": theta,
+        "D": math.exp(theta), "ci95": interval(DIFFUSIVITY, theta, tq * se, clip=False), "ln_D": theta,
         "ln_D_standard_error": se, "student_t_0975": tq, "degrees_of_freedom": n - 1 if onset_uncertainty is None else None,
         "onset_fraction": threshold, "tau_onset": tau_on, "n_points": int(n), "parameters": 1,
         "thickness_m": thickness.tolist(), "onset_time_s": onset.tolist(),
