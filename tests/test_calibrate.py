@@ -321,7 +321,7 @@ def _brute_force_interval(forward, index, x_best, chi2_best):
 def test_profile_root_finder_matches_a_brute_force_profile_of_a_curved_model():
     forward = _Analytic()
     problem = calibrate.Problem(forward)
-    x, fun, _ = calibrate._least_squares(problem, np.array([0.0, 0.0]), np.ones(2, bool))
+    x, fun, _ = calibrate.minimise(problem, np.array([0.0, 0.0]), np.ones(2, bool))
     jac = problem.jacobian(x)
     cov = np.linalg.inv(jac.T @ jac)
     sd = np.sqrt(np.diag(cov))

@@ -109,7 +109,7 @@ def test_chi_fitted_together_with_D(tmp_path):
     """Data from chi = 0.45 (J_eq 7.0) on a 1 mm sphere up to 72 % of the
     uptake, noise 0.5 % of V_eq: the joint fit (started from the case's
     chi = 0.4) recovers both within their intervals (measured chi = 0.445,
-    D = 3.80e-9, 12 forward runs)."""
+    D = 3.80e-9, 15 forward runs: central differences in chi)."""
     sphere = ['sample.thickness="0.5 mm"', 'sample.radius="1 mm"', 'train.footprint_radius="1 mm"']
     truth = load_case("seed-disc", sphere + ["material.chi=0.45"])
     family = _family(truth, "sphere", 10000.0, cells=24)

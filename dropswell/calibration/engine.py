@@ -86,6 +86,9 @@ def fit_status(x, bounds, half_widths, converged: bool, *, bound_tolerance, max_
 def _steps(forward: Forward, x):
     lo = np.array([p.bounds[0] for p in forward.parameters])
     hi = np.array([p.bounds[1] for p in forward.parameters])
+    stated = getattr(forward, "steps", None)
+    if stated is not None:
+        return np.asarray(stated, float) * np.ones(x.size), lo, hi
     scale = np.array([1.0 if p.log else max(abs(p.to_value(v)), 0.05 * (p.upper - p.lower))
                       for p, v in zip(forward.parameters, x)])
     h = STEP * scale
@@ -94,7 +97,13 @@ def _steps(forward: Forward, x):
 
 
 class Problem:
-    """The residual function and its Jacobian, memoised by parameter vector."""
+    """The residual function and its Jacobian, memoised by parameter vector.
+
+    A forward may state how it is differentiated and optimised (defaults tuned for expensive
+    runs: forward differences of :data:`STEP`, loose tolerances): ``steps`` (internal units, per
+    parameter), ``central`` (central differences: twice the runs, for a cheap, smooth forward
+    such as a tabulated family) and ``least_squares_options`` (passed to
+    ``scipy.optimize.least_squares`` over the defaults of :func:`minimise`)."""
 
     def __init__(self, forward: Forward):
         self.forward = forward
@@ -122,11 +131,22 @@ class Problem:
             y = x.copy()
             y[i] += h[i]
             shifted.append(y)
+        if getattr(self.forward, "central", False):
+            backward = []
+            for i in columns:
+                y = x.copy()
+                y[i] -= h[i]
+                backward.append(y)
+            rs = self.batch(shifted + backward)
+            plus, minus = rs[:len(columns)], rs[len(columns):]
+            if not columns:
+                return np.zeros((self.residual(x).size, 0))
+            return np.column_stack([(a - b) / (2 * h[i]) for a, b, i in zip(plus, minus, columns)])
         r0, *rs = self.batch([x] + shifted)
         return np.column_stack([(r - r0) / h[i] for r, i in zip(rs, columns)]) if columns else np.zeros((r0.size, 0))
 
 
-def _least_squares(problem: Problem, x0, free, fixed_jacobian=None, max_nfev=None):
+def minimise(problem: Problem, x0, free, fixed_jacobian=None, max_nfev=None):
     """Minimise over the ``free`` components (bool mask) starting at ``x0``."""
     from scipy.optimize import least_squares
 
@@ -148,9 +168,10 @@ def _least_squares(problem: Problem, x0, free, fixed_jacobian=None, max_nfev=Non
         return problem.jacobian(full(z), free)
 
     z0 = np.clip(x0[free], lo[free] + 1e-12, hi[free] - 1e-12)
+    options = {"x_scale": "jac", "xtol": 1e-4, "ftol": 1e-6, "gtol": 1e-8, "max_nfev": max_nfev or 30 * (1 + free.sum())}
+    options.update(getattr(problem.forward, "least_squares_options", {}))
     result = least_squares(lambda z: problem.residual(full(z)), z0, jac=jac, bounds=(lo[free], hi[free]),
-                           method="trf", x_scale="jac", xtol=1e-4, ftol=1e-6, gtol=1e-8,
-                           max_nfev=max_nfev or 30 * (1 + free.sum()))
+                           method="trf", **options)
     return full(result.x), result.fun, result.status
 
 
@@ -559,7 +580,7 @@ def fit(forward: Forward, x0=None, do_profile=True, model_error=False) -> dict:
     if x0 is None:
         x0 = start_values(forward.parameters, forward.observations[0].case)
     free = np.ones(len(forward.parameters), bool)
-    x, fun, opt_status = _least_squares(problem, x0, free)
+    x, fun, opt_status = minimise(problem, x0, free)
     estimate = None
     if model_error:
         from .forward import model_error as estimate_model_error
@@ -567,7 +588,7 @@ def fit(forward: Forward, x0=None, do_profile=True, model_error=False) -> dict:
         estimate = [np.where(np.isfinite(e), e, 0.0) for e in estimate_model_error(forward, x)]
         forward.model_sigma = estimate
         problem = Problem(forward)  # the residuals change with the sigmas; the runs are kept
-        x, fun, opt_status = _least_squares(problem, x, free)
+        x, fun, opt_status = minimise(problem, x, free)
     result = analyse(problem, x, fun, opt_status, do_profile)
     if estimate is not None:
         result["model_error"] = {

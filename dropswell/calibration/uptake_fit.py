@@ -38,11 +38,15 @@ forward run is an interpolation.
 Least squares and the interval
 ------------------------------
 Unweighted least squares in the data's unit (m^3) for ``theta = ln D``
-(positive ``D``, and the model is closer to linear in ``ln D``): a coarse
-scan over ``D0 * 10^[-3, 3]`` (``D0`` the case's value), then
-``scipy.optimize.least_squares``. The statistical 95 % half-width is the
-Gauss–Newton one: ``s^2 = SSR / (n - p)``, ``cov = s^2 (J^T J)^-1`` with
-``J = dV/dtheta`` at the optimum, ``h = t_{0.975, n-p} sqrt(cov)``.
+(positive ``D``, and the model is closer to linear in ``ln D``), by the
+calibration engine (:mod:`dropswell.calibration.engine`: :class:`UptakeForward`
+is its forward, with central differences of 1e-5 in ``ln D`` (1e-4 in ``chi``)
+and tight tolerances, as a cheap tabulated forward allows): a coarse scan over
+``D0 * 10^[-3, 3]`` (``D0`` the case's value) for the start, then the engine's
+``minimise``. The statistical 95 % half-width is the engine's interval with the
+noise estimated from the residuals (``spread(..., "estimated")``):
+``s^2 = SSR / (n - p)``, ``cov = s^2 (J^T J)^-1`` with ``J = dV/dtheta`` at the
+optimum, ``h = t_{0.975, n-p} sqrt(cov)``.
 
 Discretisation error (:func:`discretisation_error`). The forward family is
 a numerical solution; its error shifts ``theta`` by a bias the statistical
@@ -65,7 +69,7 @@ and exits 3 when it is not ``ok``.
 ``chi``: the fit uses the case's ``chi``; ``--J-eq X`` first sets
 ``chi = fit_chi(material, X, "free")`` (closed form), so that the model's
 equilibrium uptake is the measured one; ``--fit-chi`` fits ``chi`` together
-with ``D`` (p = 2; one forward run per trial ``chi``, finite differences),
+with ``D`` (p = 2; one forward run per trial ``chi``, central differences),
 and then the interval of ``D`` is the Gauss–Newton one of the 2 x 2
 covariance. The report gives the free (and lateral) ``J_eq`` the fitted
 material implies.
@@ -83,7 +87,8 @@ timing errors): ``ln D = mean(ln(tau_on h_k^2) - ln t_k)``, standard error
 ``s / sqrt(n)``, interval with Student's t on ``n - 1`` degrees of freedom
 (at least two onsets), or, with a known relative timing uncertainty ``u``
 (``--onset-uncertainty``), ``se = u / sqrt(n)`` and the normal quantile, which
-also works for a single film.
+also works for a single film: the engine's interval (``spread``) with the
+sigmas estimated or stated, exact for this model linear in ``ln D``.
 """
 
 from __future__ import annotations
@@ -405,37 +410,58 @@ NEGLIGIBLE_FRACTION = 1.0 / 3.0  # refine until the discretisation error is belo
 MAX_REFINEMENT = {"bonded-film": 3, "free-sheet": 1, "sphere": 1, "cylinder": 1}  # fv1d is cheap, bath_uptake O(N^3)
 
 
+class UptakeForward:
+    """The calibration engine's forward (:class:`dropswell.calibration.engine.Problem`) for the
+    tabulated uptake family: residuals ``(V(t; D, chi) - data) / V_eq`` (``least_squares``' tolerances
+    are absolute: in units of ``V_eq``) at internal ``x = [ln D]`` or ``[ln D, chi]``.
+
+    ``family_for(chi)`` gives the family (``chi`` None for a fit of D alone). The forward is cheap
+    and smooth, so it states central differences of ``steps`` (1e-5 in ln D, 1e-4 in chi) and tight
+    tolerances instead of the engine's defaults for expensive runs."""
+
+    central = True
+
+    def __init__(self, family_for, times, volumes, parameters, scale: float, steps, least_squares_options: dict):
+        self.family_for = family_for
+        self.times, self.volumes = np.asarray(times, float), np.asarray(volumes, float)
+        self.parameters, self.scale = parameters, scale
+        self.steps = np.asarray(steps, float)
+        self.least_squares_options = least_squares_options
+
+    def model(self, x):
+        family = self.family_for(x[1] if len(x) > 1 else None)
+        return family.volume(self.times, math.exp(x[0]))
+
+    def residuals(self, xs):
+        return [(self.model(x) - self.volumes) / self.scale for x in xs]
+
+
+def _search_range(D0: float) -> tuple[float, float]:
+    """``ln D`` of ``D0 * 10^[-3, 3]``."""
+    return math.log(D0) - SCAN_DECADES * math.log(10), math.log(D0) + SCAN_DECADES * math.log(10)
+
+
 def fit_family(family: UptakeFamily, times, volumes, D0: float) -> dict:
-    """Least-squares ``ln D`` for one family (p = 1); Gauss–Newton interval
-    (statistical only) and a ``status`` (see :func:`fit_status`)."""
-    from scipy.optimize import least_squares
+    """Least-squares ``ln D`` for one family (p = 1) by the calibration engine (a coarse scan of
+    the search range for the start, then :func:`~dropswell.calibration.engine.minimise`);
+    Gauss–Newton interval (statistical only) and a ``status`` (see :func:`fit_status`)."""
+    from .engine import Problem, minimise
 
     times, volumes = np.asarray(times, float), np.asarray(volumes, float)
     n = times.size
     if n <= 1:
         raise InputError("DATA.csv", n, "more data points than fitted parameters (1: D), to estimate the noise")
-
-    scale = family.volume_eq  # least_squares' tolerances are absolute: work in units of V_eq
-
-    def residuals(theta):
-        return (family.volume(times, math.exp(theta[0])) - volumes) / scale
-
-    lo, hi = math.log(D0) - SCAN_DECADES * math.log(10), math.log(D0) + SCAN_DECADES * math.log(10)
+    lo, hi = _search_range(D0)
+    parameters = [replace(DIFFUSIVITY, lower=math.exp(lo), upper=math.exp(hi))]
+    forward = UptakeForward(lambda chi: family, times, volumes, parameters, family.volume_eq, [1e-5],
+                            {"x_scale": 1.0, "xtol": 1e-12, "ftol": 1e-14, "gtol": 1e-14, "max_nfev": 100})
+    problem = Problem(forward)
     scan = np.linspace(lo, hi, 121)
-    ssr = [float(np.sum(residuals([th]) ** 2)) for th in scan]
-    start = float(scan[int(np.argmin(ssr))])
-
-    def jacobian(theta):
-        return _jacobian_ln_d(family, times, theta[0])[:, None] / scale
-
-    solution = least_squares(residuals, [start], jac=jacobian, bounds=([lo], [hi]), x_scale=[1.0],
-                             xtol=1e-12, ftol=1e-14, gtol=1e-14)
-    theta = float(solution.x[0])
-    res = residuals([theta]) * scale
-    jac = _jacobian_ln_d(family, times, theta)
-    summary = _summary([theta], res, jac[:, None], [DIFFUSIVITY])
-    summary["optimizer_converged"] = bool(solution.success)
-    summary["status"], summary["status_reason"] = fit_status(summary, lo, hi, solution.success, family.volume_eq, volumes)
+    ssr = [float(r @ r) for r in problem.batch([np.array([th]) for th in scan])]
+    x, fun, opt_status = minimise(problem, np.array([scan[int(np.argmin(ssr))]]), np.ones(1, bool))
+    summary = _summary(x, fun * forward.scale, problem.jacobian(x) * forward.scale, parameters)
+    summary["optimizer_converged"] = bool(opt_status > 0)
+    summary["status"], summary["status_reason"] = fit_status(summary, lo, hi, opt_status > 0, family.volume_eq, volumes)
     return summary
 
 
@@ -479,12 +505,6 @@ def _status_reason(status: str, lo: float, hi: float, volume_eq=None, volumes=No
             "not converged": "the least-squares optimiser stopped before meeting its tolerances" + hint,
             "not identifiable": ("the data do not determine D: the 95 % interval spans more than a factor 10 "
                                  "either way" + hint)}[status]
-
-
-def _jacobian_ln_d(family, times, theta, step=1e-5):
-    plus = family.volume(times, math.exp(theta + step))
-    minus = family.volume(times, math.exp(theta - step))
-    return (plus - minus) / (2 * step)
 
 
 def _summary(x, res, jac, parameters, index=0):
@@ -656,8 +676,8 @@ def family_at_resolution(geometry: str, case: Case, cells: int | None, refinemen
 
 
 def _fit_with_chi(case, data, geometry, material, tau_max, cells, cylinder_bottom="wetted"):
-    """Joint least squares in (ln D, chi); one forward run per trial chi."""
-    from scipy.optimize import least_squares
+    """Joint least squares in (ln D, chi) by the calibration engine; one forward run per trial chi."""
+    from .engine import Problem, fit_status as engine_status, minimise
 
     cache = {}
 
@@ -667,35 +687,29 @@ def _fit_with_chi(case, data, geometry, material, tau_max, cells, cylinder_botto
             cache[key] = forward_family(case, geometry, tau_max, material.with_changes(chi=key), cells, cylinder_bottom)
         return cache[key]
 
-    scale = family_for(material.chi).volume_eq
-
-    def residuals(x):
-        return (family_for(x[1]).volume(data.times, math.exp(x[0])) - data.volumes) / scale
-
     first = fit_family(family_for(material.chi), data.times, data.volumes, material.diffusivity)
-    lo_chi, hi_chi = material.chi - 0.3, material.chi + 0.3
-    D0 = material.diffusivity
-    lo, hi = math.log(D0) - SCAN_DECADES * math.log(10), math.log(D0) + SCAN_DECADES * math.log(10)
-    solution = least_squares(residuals, [first["ln_D"], material.chi], bounds=([lo, lo_chi], [hi, hi_chi]),
-                             diff_step=[1e-6, 1e-4], xtol=1e-10, ftol=1e-12)
-    theta, chi = float(solution.x[0]), float(solution.x[1])
-    res = residuals([theta, chi]) * scale
-    h_chi = 1e-4
-    jac = np.column_stack([
-        _jacobian_ln_d(family_for(chi), data.times, theta),
-        (family_for(chi + h_chi).volume(data.times, math.exp(theta)) - family_for(chi - h_chi).volume(data.times, math.exp(theta))) / (2 * h_chi),
-    ])
-    summary = _summary([theta, chi], res, jac, [DIFFUSIVITY, CHI])
+    lo, hi = _search_range(material.diffusivity)
+    parameters = [replace(DIFFUSIVITY, lower=math.exp(lo), upper=math.exp(hi)),
+                  replace(CHI, lower=material.chi - 0.3, upper=material.chi + 0.3)]
+    forward = UptakeForward(family_for, data.times, data.volumes, parameters, family_for(material.chi).volume_eq,
+                            [1e-5, 1e-4], {"x_scale": 1.0, "xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-8, "max_nfev": 200})
+    problem = Problem(forward)
+    x, fun, opt_status = minimise(problem, np.array([first["ln_D"], material.chi]), np.ones(2, bool))
+    summary = _summary(x, fun * forward.scale, problem.jacobian(x) * forward.scale, parameters)
     cov = np.array(summary["covariance"])
     tq = summary["student_t_0975"]
+    chi = float(x[1])
     summary["chi_standard_error"] = math.sqrt(max(cov[1, 1], 0.0))
     summary["chi_ci95"] = [chi - tq * summary["chi_standard_error"], chi + tq * summary["chi_standard_error"]]
     summary["forward_runs"] = len(cache)
-    summary["optimizer_converged"] = bool(solution.success)
-    summary["status"], summary["status_reason"] = fit_status(summary, lo, hi, solution.success, scale, data.volumes)
-    if summary["status"] == "ok" and (abs(chi - lo_chi) < 1e-6 or abs(chi - hi_chi) < 1e-6):
-        summary["status"] = "at bound"
-        summary["status_reason"] = f"the best chi is at the edge of the searched range chi0 +- 0.3 ({chi:.4g})"
+    summary["optimizer_converged"] = bool(opt_status > 0)
+    status, findings = engine_status(x, [p.bounds for p in parameters], [summary["ln_D_half_width"], 0.0],
+                                     opt_status > 0, bound_tolerance=[BOUND_TOLERANCE, 1e-6],
+                                     max_half_width=[IDENTIFIABLE_HALF_WIDTH, math.inf])
+    reason = _status_reason(status, lo, hi, forward.scale, data.volumes)
+    if status == "at bound" and 0 not in findings["at bound"]:
+        reason = f"the best chi is at the edge of the searched range chi0 +- 0.3 ({chi:.4g})"
+    summary["status"], summary["status_reason"] = status, reason
     return family_for(chi), summary
 
 
