@@ -105,6 +105,7 @@ from hierarchy.equilibrium import equilibrium_swelling, fit_chi_in_range
 from hierarchy.errors import InputError, SolverError
 from hierarchy.material import Material
 
+from .engine import STATUSES as ENGINE_STATUSES
 from .forward import Parameter
 
 GEOMETRIES = ("bonded-film", "free-sheet", "sphere", "cylinder")
@@ -401,7 +402,8 @@ def _fv1d_bath_fraction(case, material, length, volume_eq, tau_max, resolution=N
 # the fit
 # --------------------------------------------------------------------------
 PLAUSIBLE_UPTAKE = 1e3  # |volume| above this many V_eq is a unit or sample-size error (bad input), not a fit
-STATUSES = ("ok", "not converged", "at bound", "not identifiable")  # of engine.STATUSES: no "poor fit" (sigma estimated)
+# the engine's statuses but "poor fit": with the noise estimated from the residuals chi-square cannot reject a fit
+STATUSES = tuple(s for s in ENGINE_STATUSES if s != "poor fit")
 BOUND_TOLERANCE = 1e-3  # |ln D - ln bound| below this: the optimum is on the search edge
 IDENTIFIABLE_HALF_WIDTH = math.log(10.0)  # a 95 % interval wider than a factor 10 either way says nothing
 RICHARDSON_RATIO = 4.0  # error ratio of one refinement level (second order in space and time)

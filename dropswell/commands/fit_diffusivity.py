@@ -118,7 +118,8 @@ def run(args) -> dict:
 def execute(args) -> None:
     """Fit, print the result (text or ``--json``) at once, then write the figure:
     a failing figure path (exit 2) cannot lose the fit. A fit whose ``status`` is
-    not ``ok`` exits 3 after printing (docs/parts/uptake_fit.md, "Status")."""
+    not ``ok`` exits 3 after printing (docs/parts/calibration.md, section 4, "Status"; the
+    status is the calibration engine's, ``calibrate`` exits 0 on the same words: docs/interface.md)."""
     import json
     import sys
 
