@@ -8,21 +8,26 @@ Method (docs/parts/calibrate.md):
 * Jacobian by forward differences, each column one batch of forward runs in
   parallel (step :data:`STEP` in internal units);
 * the sigmas are taken as known: covariance ``(J^T J)^-1`` (not rescaled by
-  chi^2/dof), 95 % interval ``x +- 1.96 sd`` mapped back (asymmetric in ln);
+  chi^2/dof), 95 % interval ``x +- 1.96 sd`` mapped back (asymmetric in ln); :func:`spread`
+  and :func:`interval` are the one interval method (also of ``fit-diffusivity``, whose
+  sigmas are estimated from the residuals);
 * profile likelihood: for each parameter, ``chi^2`` minimised over the others; the
   interval's ends where ``chi^2 - chi^2_min = 3.84``, each found by a secant on
   ``sqrt(delta chi^2)`` (a few points per side, each a warm-started Gauss-Newton
   sub-fit with a Broyden-updated Jacobian; all sides advance in one batch);
-* status ``not identifiable`` when a profile stays below 3.84 up to both bounds
-  or the Jacobian is rank deficient; ``at bound`` when a best value is on a bound;
-  ``not converged`` when the optimiser gave up; ``poor fit`` when chi^2 rejects the
-  fit (p < 0.05; then ``ci95_scaled``, the Jacobian interval widened by
-  ``sqrt(chi^2/dof)``, besides the known-sigma intervals).
+* status (:func:`fit_status`, shared with ``fit-diffusivity``), the first that applies of:
+  ``not converged`` when the optimiser gave up; ``at bound`` when a best value is on a
+  bound; ``not identifiable`` when a profile stays below 3.84 up to both bounds or the
+  Jacobian is rank deficient; ``poor fit`` when chi^2 rejects the fit (p < 0.05; then
+  ``ci95_scaled``, the interval with the sigmas estimated from the residuals:
+  ``sd`` widened by ``sqrt(chi^2/dof)`` and Student's ``t(0.975, dof)`` for 1.96,
+  besides the known-sigma intervals).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,11 +42,53 @@ SUBFIT_STEPS = 3  # Gauss-Newton steps of the other parameters at a profile poin
 SUBFIT_TOL = 0.02  # predicted chi^2 decrease below which a sub-fit counts as converged
 RANK_TOL = 1e-6  # singular value ratio below which a direction counts as undetermined
 POOR_FIT_P = 0.05  # a chi-square p-value below this: status "poor fit" (the fit is rejected at the 5 % level)
+BOUND_FRACTION = 1e-3  # a best value within this fraction of its range from a bound: "at bound"
+
+# the statuses of a fit in their precedence: the first that applies is the status
+STATUSES = ("not converged", "at bound", "not identifiable", "poor fit", "ok")
+
+
+def at_bound(x, bounds, tolerance) -> list[int]:
+    """The indices of the internal values ``x`` within ``tolerance`` (internal units, one per value
+    or one for all) of a bound of ``bounds`` (``[(lo, hi), ...]``)."""
+    x = np.asarray(x, float)
+    tol = np.broadcast_to(np.asarray(tolerance, float), x.shape)
+    return [i for i, ((lo, hi), t) in enumerate(zip(bounds, tol)) if min(x[i] - lo, hi - x[i]) <= t]
+
+
+def fit_status(x, bounds, half_widths, converged: bool, *, bound_tolerance, max_half_width=math.inf,
+               undetermined=(), p_value=math.nan, poor_fit_p=POOR_FIT_P) -> tuple[str, dict]:
+    """The status of a fit at the internal values ``x`` and what found it: the first of
+    :data:`STATUSES` that applies.
+
+    * ``not converged``: the optimiser stopped without meeting its tolerances (nothing else is
+      judged at a point that is not an optimum);
+    * ``at bound``: a value within ``bound_tolerance`` of a bound of ``bounds`` (the best value is
+      the search range's edge, not a stationary point: the intervals do not hold there);
+    * ``not identifiable``: a 95 % half-width (internal units) not finite or above
+      ``max_half_width`` (per value or one for all), or an index in ``undetermined`` (found by the
+      caller: a flat profile, a rank-deficient Jacobian);
+    * ``poor fit``: a chi-square ``p_value`` below ``poor_fit_p`` (nan, as for sigmas estimated
+      from the residuals, never is);
+    * ``ok``.
+
+    Returns ``(status, findings)``: ``findings[status]`` for every status but ``ok`` (a bool, or the
+    list of indices concerned), for the caller's messages."""
+    half = np.asarray(half_widths, float)
+    limit = np.broadcast_to(np.asarray(max_half_width, float), half.shape)
+    wide = {i for i in range(half.size) if not (math.isfinite(half[i]) and half[i] <= limit[i])}
+    findings = {"not converged": not converged, "at bound": at_bound(x, bounds, bound_tolerance),
+                "not identifiable": sorted(wide | set(undetermined)),
+                "poor fit": bool(p_value < poor_fit_p)}
+    return next((s for s in STATUSES[:-1] if findings[s]), "ok"), findings
 
 
 def _steps(forward: Forward, x):
     lo = np.array([p.bounds[0] for p in forward.parameters])
     hi = np.array([p.bounds[1] for p in forward.parameters])
+    stated = getattr(forward, "steps", None)
+    if stated is not None:
+        return np.asarray(stated, float) * np.ones(x.size), lo, hi
     scale = np.array([1.0 if p.log else max(abs(p.to_value(v)), 0.05 * (p.upper - p.lower))
                       for p, v in zip(forward.parameters, x)])
     h = STEP * scale
@@ -50,7 +97,13 @@ def _steps(forward: Forward, x):
 
 
 class Problem:
-    """The residual function and its Jacobian, memoised by parameter vector."""
+    """The residual function and its Jacobian, memoised by parameter vector.
+
+    A forward may state how it is differentiated and optimised (defaults tuned for expensive
+    runs: forward differences of :data:`STEP`, loose tolerances): ``steps`` (internal units, per
+    parameter), ``central`` (central differences: twice the runs, for a cheap, smooth forward
+    such as a tabulated family) and ``least_squares_options`` (passed to
+    ``scipy.optimize.least_squares`` over the defaults of :func:`minimise`)."""
 
     def __init__(self, forward: Forward):
         self.forward = forward
@@ -78,11 +131,22 @@ class Problem:
             y = x.copy()
             y[i] += h[i]
             shifted.append(y)
+        if getattr(self.forward, "central", False):
+            backward = []
+            for i in columns:
+                y = x.copy()
+                y[i] -= h[i]
+                backward.append(y)
+            rs = self.batch(shifted + backward)
+            plus, minus = rs[:len(columns)], rs[len(columns):]
+            if not columns:
+                return np.zeros((self.residual(x).size, 0))
+            return np.column_stack([(a - b) / (2 * h[i]) for a, b, i in zip(plus, minus, columns)])
         r0, *rs = self.batch([x] + shifted)
         return np.column_stack([(r - r0) / h[i] for r, i in zip(rs, columns)]) if columns else np.zeros((r0.size, 0))
 
 
-def _least_squares(problem: Problem, x0, free, fixed_jacobian=None, max_nfev=None):
+def minimise(problem: Problem, x0, free, fixed_jacobian=None, max_nfev=None):
     """Minimise over the ``free`` components (bool mask) starting at ``x0``."""
     from scipy.optimize import least_squares
 
@@ -104,15 +168,76 @@ def _least_squares(problem: Problem, x0, free, fixed_jacobian=None, max_nfev=Non
         return problem.jacobian(full(z), free)
 
     z0 = np.clip(x0[free], lo[free] + 1e-12, hi[free] - 1e-12)
+    options = {"x_scale": "jac", "xtol": 1e-4, "ftol": 1e-6, "gtol": 1e-8, "max_nfev": max_nfev or 30 * (1 + free.sum())}
+    options.update(getattr(problem.forward, "least_squares_options", {}))
     result = least_squares(lambda z: problem.residual(full(z)), z0, jac=jac, bounds=(lo[free], hi[free]),
-                           method="trf", x_scale="jac", xtol=1e-4, ftol=1e-6, gtol=1e-8,
-                           max_nfev=max_nfev or 30 * (1 + free.sum()))
+                           method="trf", **options)
     return full(result.x), result.fun, result.status
 
 
-def _interval(p, x, sd):
-    lo, hi = p.bounds
-    return [p.to_value(max(lo, x - Z95 * sd)), p.to_value(min(hi, x + Z95 * sd))]
+def student_t(dof: int) -> float:
+    """The 0.975 quantile of Student's t on ``dof`` degrees of freedom."""
+    from scipy.stats import t as student
+
+    return float(student.ppf(0.975, dof))
+
+
+@dataclass(frozen=True)
+class Spread:
+    """The spread of the internal parameters at an optimum: covariance, standard deviations,
+    correlation, whether the Jacobian is rank deficient, the 95 % quantile the half-widths take
+    (``quantile * sd``) and the residual variance ``s^2`` the covariance was scaled by (1 with
+    stated sigmas)."""
+
+    cov: np.ndarray
+    sd: np.ndarray
+    corr: np.ndarray
+    rank_deficient: bool
+    quantile: float
+    residual_variance: float = 1.0
+    dof: int | None = None
+
+    @property
+    def half_widths(self) -> np.ndarray:
+        return self.quantile * self.sd
+
+
+def spread(jac: np.ndarray, residuals, sigmas: str = "stated", dof: int | None = None) -> Spread:
+    """The one interval method of the calibration (``calibrate`` and ``fit-diffusivity``), from the
+    Jacobian ``jac`` of the ``residuals`` at the optimum:
+
+    * ``sigmas="stated"``: the residuals are divided by known sigmas; covariance ``(J^T J)^-1``,
+      quantile 1.96 (normal);
+    * ``sigmas="estimated"``: the noise is estimated from the residuals (an observation set without
+      stated sigmas, or stated sigmas rescaled so that chi^2/dof = 1): ``s^2 = SSR/dof``
+      (``dof`` default ``n - p``), covariance ``s^2 (J^T J)^-1``, quantile ``t(0.975, dof)``: the
+      standard nonlinear-regression interval.
+
+    A parameter along an undetermined direction has an infinite ``sd`` (:func:`_covariance`)."""
+    cov, sd, corr, rank_deficient = _covariance(jac)
+    if sigmas == "stated":
+        return Spread(cov, sd, corr, rank_deficient, Z95)
+    if sigmas != "estimated":
+        raise ValueError(f"sigmas: 'stated' or 'estimated', not {sigmas!r}")
+    residuals = np.asarray(residuals, float)
+    dof = jac.shape[0] - jac.shape[1] if dof is None else int(dof)
+    s2 = float(residuals @ residuals) / dof
+    return Spread(s2 * cov, math.sqrt(s2) * sd, corr, rank_deficient, student_t(dof), s2, dof)
+
+
+LARGEST_EXPONENT = 709.0  # exp() of more overflows a float: the interval end is infinite
+
+
+def interval(p, x: float, half_width: float, clip: bool = True) -> list[float]:
+    """The 95 % interval ``x +- half_width`` (internal units) of parameter ``p`` mapped back to its
+    values (asymmetric in ln), clipped to its bounds unless ``clip`` is False; an infinite or
+    undefined half-width gives the bounds (unclipped: ``[0, inf]`` for a log parameter)."""
+    lo, hi = p.bounds if clip else (-math.inf, math.inf)
+    if not math.isfinite(half_width):
+        ends = (lo, hi)
+    else:
+        ends = (max(lo, x - half_width), min(hi, x + half_width))
+    return [math.inf if p.log and e > LARGEST_EXPONENT else p.to_value(e) for e in ends]
 
 
 class _Side:
@@ -299,16 +424,11 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
     jac = problem.jacobian(x)
     chi2 = float(fun @ fun)
     n, k = jac.shape
-    cov, sd, corr, rank_deficient = _covariance(jac)
+    known = spread(jac, fun)
+    cov, sd, corr, rank_deficient = known.cov, known.sd, known.corr, known.rank_deficient
     warnings = []
-    status = "ok"
-    if opt_status <= 0:
-        status = "not converged"
-    parameters, profiles, flat, at_bound = _parameter_entries(problem, x, fun, jac, cov, sd, do_profile, warnings)
-    if at_bound and status == "ok":
-        status = "at bound"
+    parameters, profiles, flat = _parameter_entries(problem, x, fun, jac, cov, sd, do_profile, warnings)
     if flat or rank_deficient:
-        status = "not identifiable" if status in ("ok", "at bound") else status
         names = ", ".join(flat) or "a combination of " + ", ".join(p.name for p in params)
         warnings.append(f"not identifiable: {names} (the profile chi^2 stays within 3.84 of its minimum up to "
                         f"both bounds, or the Jacobian is rank deficient)")
@@ -321,18 +441,22 @@ def analyse(problem: Problem, x, fun, opt_status, do_profile=True) -> dict:
     if n_data < k:
         warnings.append(f"fewer observed values ({n_data}) than parameters ({k}): no degrees of freedom, no p-value")
     p_value = float(chi2_dist.sf(chi2, dof)) if dof > 0 else math.nan
+    undetermined = range(k) if rank_deficient else [i for i, p in enumerate(params) if p.name in flat]
+    status, _ = fit_status(x, [p.bounds for p in params], known.half_widths, opt_status > 0,
+                           bound_tolerance=_bound_tolerance(params), undetermined=undetermined, p_value=p_value)
     if dof > 0 and p_value < POOR_FIT_P:
         # the model does not describe the observations within their sigmas: the intervals (which take the
-        # sigmas as right) are too narrow; ci95_scaled widens the Jacobian interval by sqrt(chi^2/dof)
-        scale = math.sqrt(chi2 / dof)
+        # sigmas as right) are too narrow; ci95_scaled is the interval with the sigmas estimated from the
+        # residuals instead (sd widened by sqrt(chi^2/dof), Student's t on dof)
+        scaled = spread(jac, fun, "estimated", dof)
+        scale = math.sqrt(scaled.residual_variance)
         for i, p in enumerate(params):
-            parameters[p.name]["ci95_scaled"] = _interval(p, x[i], scale * sd[i])
-        if status == "ok":
-            status = "poor fit"
+            parameters[p.name]["ci95_scaled"] = interval(p, x[i], scaled.half_widths[i])
         warnings.append(f"poor fit: chi-square {chi2:.4g} on {dof} dof, p = {p_value:.2g} < {POOR_FIT_P:g}: the "
                         f"model does not describe the observations within their sigmas; ci95 and ci95_profile "
                         f"take the sigmas as right and are too narrow, ci95_scaled is the Jacobian interval "
-                        f"widened by sqrt(chi^2/dof) = {scale:.3g} (docs/parts/calibrate.md, \"Method\": status)")
+                        f"widened by sqrt(chi^2/dof) = {scale:.3g}, with t(0.975, {dof}) = {scaled.quantile:.4g} "
+                        f"for 1.96 (docs/parts/calibrate.md, \"Method\": status)")
     return {
         "status": status,
         "parameters": parameters,
@@ -374,36 +498,39 @@ def _covariance(jac: np.ndarray):
 
 def _parameter_entries(problem: Problem, x, fun, jac, cov, sd, do_profile: bool, warnings: list):
     """Each parameter's value, Jacobian and profile intervals; (entries, profile curves, the names whose
-    profile is flat to both bounds, whether any is at a bound). Warnings are appended to ``warnings``."""
+    profile is flat to both bounds). Warnings are appended to ``warnings``."""
     params = problem.forward.parameters
     parameters, profiles = {}, {}
     flat = []
-    at_bound = False
+    bounded = at_bound(x, [p.bounds for p in params], _bound_tolerance(params))
     curves = profile_likelihood(problem, x, fun, jac, cov, sd) if do_profile else {}
     for i, p in enumerate(params):
-        entry = {"value": p.to_value(x[i]), "ci95": _interval(p, x[i], sd[i]), "sd_internal": float(sd[i]),
+        entry = {"value": p.to_value(x[i]), "ci95": interval(p, x[i], Z95 * sd[i]), "sd_internal": float(sd[i]),
                  "scale": "log" if p.log else "linear", "bounds": [p.lower, p.upper]}
         lo, hi = p.bounds
-        if min(x[i] - lo, hi - x[i]) <= 1e-3 * (hi - lo):
+        if i in bounded:
             entry["at_bound"] = True
-            at_bound = True
             warnings.append(f"{p.name} is at its bound ({p.to_value(x[i]):.4g})")
         if do_profile:
-            grid, delta, interval, extrapolated = curves[i]
-            interval = [None if e is None else p.to_value(min(max(e, lo), hi)) for e in interval]
-            entry["ci95_profile"] = [interval[0] if interval[0] is not None else p.lower,
-                                     interval[1] if interval[1] is not None else p.upper]
-            entry["ci95_profile_open"] = [interval[0] is None, interval[1] is None]
+            grid, delta, ends, extrapolated = curves[i]
+            ends = [None if e is None else p.to_value(min(max(e, lo), hi)) for e in ends]
+            entry["ci95_profile"] = [ends[0] if ends[0] is not None else p.lower,
+                                     ends[1] if ends[1] is not None else p.upper]
+            entry["ci95_profile_open"] = [ends[0] is None, ends[1] is None]
             entry["ci95_profile_approximate"] = extrapolated
             if extrapolated:
                 warnings.append(f"{p.name}: a profile crossing of 3.84 was not located to the tolerance within "
                                 f"{PROFILE_POINTS} profile points (interpolated across a wide bracket or "
                                 f"extrapolated): approximate")
             profiles[p.name] = {"values": [p.to_value(g) for g in grid], "delta_chi_square": delta.tolist()}
-            if interval[0] is None and interval[1] is None:
+            if ends[0] is None and ends[1] is None:
                 flat.append(p.name)
         parameters[p.name] = entry
-    return parameters, profiles, flat, at_bound
+    return parameters, profiles, flat
+
+
+def _bound_tolerance(params) -> np.ndarray:
+    return np.array([BOUND_FRACTION * (p.bounds[1] - p.bounds[0]) for p in params])
 
 
 def _observation_rows(forward, x, fun):
@@ -453,7 +580,7 @@ def fit(forward: Forward, x0=None, do_profile=True, model_error=False) -> dict:
     if x0 is None:
         x0 = start_values(forward.parameters, forward.observations[0].case)
     free = np.ones(len(forward.parameters), bool)
-    x, fun, opt_status = _least_squares(problem, x0, free)
+    x, fun, opt_status = minimise(problem, x0, free)
     estimate = None
     if model_error:
         from .forward import model_error as estimate_model_error
@@ -461,7 +588,7 @@ def fit(forward: Forward, x0=None, do_profile=True, model_error=False) -> dict:
         estimate = [np.where(np.isfinite(e), e, 0.0) for e in estimate_model_error(forward, x)]
         forward.model_sigma = estimate
         problem = Problem(forward)  # the residuals change with the sigmas; the runs are kept
-        x, fun, opt_status = _least_squares(problem, x, free)
+        x, fun, opt_status = minimise(problem, x, free)
     result = analyse(problem, x, fun, opt_status, do_profile)
     if estimate is not None:
         result["model_error"] = {

@@ -38,11 +38,15 @@ forward run is an interpolation.
 Least squares and the interval
 ------------------------------
 Unweighted least squares in the data's unit (m^3) for ``theta = ln D``
-(positive ``D``, and the model is closer to linear in ``ln D``): a coarse
-scan over ``D0 * 10^[-3, 3]`` (``D0`` the case's value), then
-``scipy.optimize.least_squares``. The statistical 95 % half-width is the
-Gauss–Newton one: ``s^2 = SSR / (n - p)``, ``cov = s^2 (J^T J)^-1`` with
-``J = dV/dtheta`` at the optimum, ``h = t_{0.975, n-p} sqrt(cov)``.
+(positive ``D``, and the model is closer to linear in ``ln D``), by the
+calibration engine (:mod:`dropswell.calibration.engine`: :class:`UptakeForward`
+is its forward, with central differences of 1e-5 in ``ln D`` (1e-4 in ``chi``)
+and tight tolerances, as a cheap tabulated forward allows): a coarse scan over
+``D0 * 10^[-3, 3]`` (``D0`` the case's value) for the start, then the engine's
+``minimise``. The statistical 95 % half-width is the engine's interval with the
+noise estimated from the residuals (``spread(..., "estimated")``):
+``s^2 = SSR / (n - p)``, ``cov = s^2 (J^T J)^-1`` with ``J = dV/dtheta`` at the
+optimum, ``h = t_{0.975, n-p} sqrt(cov)``.
 
 Discretisation error (:func:`discretisation_error`). The forward family is
 a numerical solution; its error shifts ``theta`` by a bias the statistical
@@ -56,15 +60,16 @@ is ``theta +- (h + e)`` mapped back to ``D`` (asymmetric;
 Checked by coverage on data from an independent converged solver
 (``benchmarks/fit_coverage.py``, docs/parts/calibration.md).
 
-Status (:func:`fit_status`): ``ok``, ``at bound`` (optimum on the edge of the
-searched range), ``not converged``, ``not identifiable`` (interval wider than a
+Status (:func:`fit_status`, the calibration engine's, first that applies):
+``not converged``, ``at bound`` (optimum on the edge of the searched range),
+``not identifiable`` (interval wider than a
 factor 10 either way, or ``J^T J`` singular); the command prints the result
 and exits 3 when it is not ``ok``.
 
 ``chi``: the fit uses the case's ``chi``; ``--J-eq X`` first sets
 ``chi = fit_chi(material, X, "free")`` (closed form), so that the model's
 equilibrium uptake is the measured one; ``--fit-chi`` fits ``chi`` together
-with ``D`` (p = 2; one forward run per trial ``chi``, finite differences),
+with ``D`` (p = 2; one forward run per trial ``chi``, central differences),
 and then the interval of ``D`` is the Gauss–Newton one of the 2 x 2
 covariance. The report gives the free (and lateral) ``J_eq`` the fitted
 material implies.
@@ -82,7 +87,8 @@ timing errors): ``ln D = mean(ln(tau_on h_k^2) - ln t_k)``, standard error
 ``s / sqrt(n)``, interval with Student's t on ``n - 1`` degrees of freedom
 (at least two onsets), or, with a known relative timing uncertainty ``u``
 (``--onset-uncertainty``), ``se = u / sqrt(n)`` and the normal quantile, which
-also works for a single film.
+also works for a single film: the engine's interval (``spread``) with the
+sigmas estimated or stated, exact for this model linear in ``ln D``.
 """
 
 from __future__ import annotations
@@ -99,11 +105,17 @@ from hierarchy.equilibrium import equilibrium_swelling, fit_chi_in_range
 from hierarchy.errors import InputError, SolverError
 from hierarchy.material import Material
 
+from .engine import STATUSES as ENGINE_STATUSES
+from .forward import Parameter
+
 GEOMETRIES = ("bonded-film", "free-sheet", "sphere", "cylinder")
 CYLINDER_BOTTOMS = ("wetted", "substrate")
 SCAN_DECADES = 3.0  # the fit searches D0 * 10^[-3, 3]
 DEFAULT_ONSET_FRACTION = 0.02
 TAU_PER_DECADE = 40
+# the fitted parameters in the engine's terms (internal ln D, chi); the intervals here are not clipped
+DIFFUSIVITY = Parameter("material.diffusivity", 0.0, math.inf, True)
+CHI = Parameter("material.chi", -math.inf, math.inf, False)
 
 
 # --------------------------------------------------------------------------
@@ -390,7 +402,8 @@ def _fv1d_bath_fraction(case, material, length, volume_eq, tau_max, resolution=N
 # the fit
 # --------------------------------------------------------------------------
 PLAUSIBLE_UPTAKE = 1e3  # |volume| above this many V_eq is a unit or sample-size error (bad input), not a fit
-STATUSES = ("ok", "at bound", "not converged", "not identifiable")
+# the engine's statuses but "poor fit": with the noise estimated from the residuals chi-square cannot reject a fit
+STATUSES = tuple(s for s in ENGINE_STATUSES if s != "poor fit")
 BOUND_TOLERANCE = 1e-3  # |ln D - ln bound| below this: the optimum is on the search edge
 IDENTIFIABLE_HALF_WIDTH = math.log(10.0)  # a 95 % interval wider than a factor 10 either way says nothing
 RICHARDSON_RATIO = 4.0  # error ratio of one refinement level (second order in space and time)
@@ -399,59 +412,87 @@ NEGLIGIBLE_FRACTION = 1.0 / 3.0  # refine until the discretisation error is belo
 MAX_REFINEMENT = {"bonded-film": 3, "free-sheet": 1, "sphere": 1, "cylinder": 1}  # fv1d is cheap, bath_uptake O(N^3)
 
 
-def _student_t(dof: int) -> float:
-    from scipy.stats import t as student
+class UptakeForward:
+    """The calibration engine's forward (:class:`dropswell.calibration.engine.Problem`) for the
+    tabulated uptake family: residuals ``(V(t; D, chi) - data) / V_eq`` (``least_squares``' tolerances
+    are absolute: in units of ``V_eq``) at internal ``x = [ln D]`` or ``[ln D, chi]``.
 
-    return float(student.ppf(0.975, dof))
+    ``family_for(chi)`` gives the family (``chi`` None for a fit of D alone). The forward is cheap
+    and smooth, so it states central differences of ``steps`` (1e-5 in ln D, 1e-4 in chi) and tight
+    tolerances instead of the engine's defaults for expensive runs."""
+
+    central = True
+
+    def __init__(self, family_for, times, volumes, parameters, scale: float, steps, least_squares_options: dict):
+        self.family_for = family_for
+        self.times, self.volumes = np.asarray(times, float), np.asarray(volumes, float)
+        self.parameters, self.scale = parameters, scale
+        self.steps = np.asarray(steps, float)
+        self.least_squares_options = least_squares_options
+
+    def model(self, x):
+        family = self.family_for(x[1] if len(x) > 1 else None)
+        return family.volume(self.times, math.exp(x[0]))
+
+    def residuals(self, xs):
+        return [(self.model(x) - self.volumes) / self.scale for x in xs]
+
+
+def _search_range(D0: float) -> tuple[float, float]:
+    """``ln D`` of ``D0 * 10^[-3, 3]``."""
+    return math.log(D0) - SCAN_DECADES * math.log(10), math.log(D0) + SCAN_DECADES * math.log(10)
 
 
 def fit_family(family: UptakeFamily, times, volumes, D0: float) -> dict:
-    """Least-squares ``ln D`` for one family (p = 1); Gauss–Newton interval
-    (statistical only) and a ``status`` (see :func:`fit_status`)."""
-    from scipy.optimize import least_squares
+    """Least-squares ``ln D`` for one family (p = 1) by the calibration engine (a coarse scan of
+    the search range for the start, then :func:`~dropswell.calibration.engine.minimise`);
+    Gauss–Newton interval (statistical only) and a ``status`` (see :func:`fit_status`)."""
+    from .engine import Problem, minimise
 
     times, volumes = np.asarray(times, float), np.asarray(volumes, float)
     n = times.size
     if n <= 1:
         raise InputError("DATA.csv", n, "more data points than fitted parameters (1: D), to estimate the noise")
-
-    scale = family.volume_eq  # least_squares' tolerances are absolute: work in units of V_eq
-
-    def residuals(theta):
-        return (family.volume(times, math.exp(theta[0])) - volumes) / scale
-
-    lo, hi = math.log(D0) - SCAN_DECADES * math.log(10), math.log(D0) + SCAN_DECADES * math.log(10)
+    lo, hi = _search_range(D0)
+    parameters = [replace(DIFFUSIVITY, lower=math.exp(lo), upper=math.exp(hi))]
+    forward = UptakeForward(lambda chi: family, times, volumes, parameters, family.volume_eq, [1e-5],
+                            {"x_scale": 1.0, "xtol": 1e-12, "ftol": 1e-14, "gtol": 1e-14, "max_nfev": 100})
+    problem = Problem(forward)
     scan = np.linspace(lo, hi, 121)
-    ssr = [float(np.sum(residuals([th]) ** 2)) for th in scan]
-    start = float(scan[int(np.argmin(ssr))])
-
-    def jacobian(theta):
-        return _jacobian_ln_d(family, times, theta[0])[:, None] / scale
-
-    solution = least_squares(residuals, [start], jac=jacobian, bounds=([lo], [hi]), x_scale=[1.0],
-                             xtol=1e-12, ftol=1e-14, gtol=1e-14)
-    theta = float(solution.x[0])
-    res = residuals([theta]) * scale
-    jac = _jacobian_ln_d(family, times, theta)
-    summary = _gauss_newton_summary(theta, res, jac[:, None], n, 1)
-    summary["optimizer_converged"] = bool(solution.success)
-    summary["status"], summary["status_reason"] = fit_status(summary, lo, hi, solution.success, family.volume_eq, volumes)
+    ssr = [float(r @ r) for r in problem.batch([np.array([th]) for th in scan])]
+    x, fun, opt_status = minimise(problem, np.array([scan[int(np.argmin(ssr))]]), np.ones(1, bool))
+    summary = _summary(x, fun * forward.scale, problem.jacobian(x) * forward.scale, parameters)
+    summary["optimizer_converged"] = bool(opt_status > 0)
+    summary["status"], summary["status_reason"] = fit_status(summary, lo, hi, opt_status > 0, family.volume_eq, volumes)
     return summary
 
 
 def fit_status(summary: dict, lo: float, hi: float, converged: bool, volume_eq: float | None = None,
                volumes=None) -> tuple[str, str]:
-    """``(status, reason)`` of a fit of ``ln D`` searched on ``[lo, hi]``:
+    """``(status, reason)`` of a fit of ``ln D`` searched on ``[lo, hi]``, by the
+    calibration engine's :func:`~dropswell.calibration.engine.fit_status` (the first
+    that applies, in this order):
 
+    * ``"not converged"``: the optimiser stopped without meeting its tolerances;
     * ``"at bound"``: the optimum is within :data:`BOUND_TOLERANCE` of the edge
       of the searched range (the data want a D outside ``D0 * 10^[-3, 3]``, or
       no D fits them: negative uptake, data above the model's equilibrium);
-    * ``"not converged"``: the optimiser stopped without meeting its tolerances;
     * ``"not identifiable"``: the 95 % interval of D spans more than a factor
       10 either way (or ``J^T J`` is singular: the model does not change with D
       at these times);
     * ``"ok"`` otherwise. ``reason`` says why in one sentence ("" for ok)."""
+    from .engine import fit_status as engine_status
+
     theta = summary["ln_D"]
+    half_width = summary.get("ln_D_half_width", summary["student_t_0975"] * summary["ln_D_standard_error"])
+    status, _ = engine_status([theta], [(lo, hi)], [half_width], converged, bound_tolerance=BOUND_TOLERANCE,
+                              max_half_width=IDENTIFIABLE_HALF_WIDTH)
+    return status, _status_reason(status, lo, hi, volume_eq, volumes)
+
+
+def _status_reason(status: str, lo: float, hi: float, volume_eq=None, volumes=None) -> str:
+    """One sentence saying why a fit of ``ln D`` searched on ``[lo, hi]`` has ``status`` ("" for ok),
+    with what the data show when they are outside what the model can reach."""
     hint = ""
     if volumes is not None and volume_eq:
         volumes = np.asarray(volumes, float)
@@ -460,49 +501,33 @@ def fit_status(summary: dict, lo: float, hi: float, converged: bool, volume_eq: 
                     f"{volume_eq:.4g} m^3 (check the sample size, geometry and chi / --J-eq)")
         elif volumes.size and float(np.median(volumes)) <= 0:
             hint = "; the uptake data are mostly zero or negative"
-    if abs(theta - lo) < BOUND_TOLERANCE or abs(theta - hi) < BOUND_TOLERANCE:
-        return "at bound", ("the best D is at the edge of the searched range D0 * 10^[-3, 3] "
-                            f"(D0 = {math.exp(0.5 * (lo + hi)):.4g} m^2/s): no D in it fits the data" + hint)
-    if not converged:
-        return "not converged", "the least-squares optimiser stopped before meeting its tolerances" + hint
-    half_width = summary.get("ln_D_half_width", summary["student_t_0975"] * summary["ln_D_standard_error"])
-    if not math.isfinite(half_width) or half_width > IDENTIFIABLE_HALF_WIDTH:
-        return "not identifiable", ("the data do not determine D: the 95 % interval spans more than a factor 10 "
-                                    "either way" + hint)
-    return "ok", ""
+    return {"ok": "",
+            "at bound": ("the best D is at the edge of the searched range D0 * 10^[-3, 3] "
+                         f"(D0 = {math.exp(0.5 * (lo + hi)):.4g} m^2/s): no D in it fits the data" + hint),
+            "not converged": "the least-squares optimiser stopped before meeting its tolerances" + hint,
+            "not identifiable": ("the data do not determine D: the 95 % interval spans more than a factor 10 "
+                                 "either way" + hint)}[status]
 
 
-def _jacobian_ln_d(family, times, theta, step=1e-5):
-    plus = family.volume(times, math.exp(theta + step))
-    minus = family.volume(times, math.exp(theta - step))
-    return (plus - minus) / (2 * step)
+def _summary(x, res, jac, parameters, index=0):
+    """The fit's numbers at the optimum ``x`` (internal units) from the residuals (m^3) and their
+    Jacobian: the calibration engine's interval with the noise estimated from the residuals
+    (:func:`dropswell.calibration.engine.spread`, ``s^2 = SSR/(n-p)``, Student's t), unclipped."""
+    from .engine import interval, spread
 
-
-def _gauss_newton_summary(theta, res, jac, n, p, index=0):
-    dof = n - p
-    ssr = float(np.sum(res ** 2))
-    s2 = ssr / dof
-    JTJ = jac.T @ jac
-    try:
-        cov = s2 * np.linalg.inv(JTJ)
-        if not np.all(np.isfinite(cov)):
-            raise np.linalg.LinAlgError
-    except np.linalg.LinAlgError:  # the model does not change with D here: reported as "not identifiable"
-        cov = np.full(JTJ.shape, math.inf)
-    se = math.sqrt(max(cov[index, index], 0.0))
-    tq = _student_t(dof)
+    res = np.asarray(res, float)
+    fit = spread(jac, res, "estimated")
+    # an undetermined parameter (the model does not change with D here) has no finite covariance
+    cov = np.where(np.isfinite(np.outer(fit.sd, fit.sd)), fit.cov, math.inf)
+    se = float(fit.sd[index])
+    half_width = fit.quantile * se
     return {
-        "ln_D": theta, "ln_D_standard_error": se, "D": math.exp(theta),
-        "ci95": _interval(theta, tq * se), "ln_D_half_width": tq * se,
-        "student_t_0975": tq, "degrees_of_freedom": dof, "residual_rms": math.sqrt(ssr / n),
-        "residual_std": math.sqrt(s2), "residuals": res.tolist(), "covariance": cov.tolist(), "warnings": [],
+        "ln_D": float(x[index]), "ln_D_standard_error": se, "D": math.exp(x[index]),
+        "ci95": interval(parameters[index], x[index], half_width, clip=False), "ln_D_half_width": half_width,
+        "student_t_0975": fit.quantile, "degrees_of_freedom": fit.dof, "residual_rms": math.sqrt(float(res @ res) / res.size),
+        "residual_std": math.sqrt(fit.residual_variance), "residuals": res.tolist(), "covariance": cov.tolist(),
+        "warnings": [],
     }
-
-
-def _interval(theta, half_width):
-    if not math.isfinite(half_width) or half_width > 700.0:  # exp overflows: no finite interval
-        return [0.0, math.inf]
-    return [math.exp(theta - half_width), math.exp(theta + half_width)]
 
 
 def discretisation_error(ln_D_fine: float, ln_D_coarse: float) -> float:
@@ -517,12 +542,14 @@ def add_discretisation_error(summary: dict, error: float, resolutions: list) -> 
     """Widen the statistical 95 % interval of ``ln D`` by the estimated
     discretisation ``error`` (added to the half-width: a bias, not a random
     error, so not in quadrature) and record both parts."""
+    from .engine import interval
+
     theta, statistical = summary["ln_D"], summary["ln_D_half_width"]
     summary["ci95_statistical"] = summary["ci95"]
     summary["ln_D_statistical_half_width"] = statistical
     summary["ln_D_discretisation_error"] = error
     summary["ln_D_half_width"] = statistical + error
-    summary["ci95"] = _interval(theta, statistical + error)
+    summary["ci95"] = interval(DIFFUSIVITY, theta, statistical + error, clip=False)
     summary["forward_resolutions"] = resolutions
     return summary
 
@@ -651,8 +678,8 @@ def family_at_resolution(geometry: str, case: Case, cells: int | None, refinemen
 
 
 def _fit_with_chi(case, data, geometry, material, tau_max, cells, cylinder_bottom="wetted"):
-    """Joint least squares in (ln D, chi); one forward run per trial chi."""
-    from scipy.optimize import least_squares
+    """Joint least squares in (ln D, chi) by the calibration engine; one forward run per trial chi."""
+    from .engine import Problem, fit_status as engine_status, minimise
 
     cache = {}
 
@@ -662,35 +689,29 @@ def _fit_with_chi(case, data, geometry, material, tau_max, cells, cylinder_botto
             cache[key] = forward_family(case, geometry, tau_max, material.with_changes(chi=key), cells, cylinder_bottom)
         return cache[key]
 
-    scale = family_for(material.chi).volume_eq
-
-    def residuals(x):
-        return (family_for(x[1]).volume(data.times, math.exp(x[0])) - data.volumes) / scale
-
     first = fit_family(family_for(material.chi), data.times, data.volumes, material.diffusivity)
-    lo_chi, hi_chi = material.chi - 0.3, material.chi + 0.3
-    D0 = material.diffusivity
-    lo, hi = math.log(D0) - SCAN_DECADES * math.log(10), math.log(D0) + SCAN_DECADES * math.log(10)
-    solution = least_squares(residuals, [first["ln_D"], material.chi], bounds=([lo, lo_chi], [hi, hi_chi]),
-                             diff_step=[1e-6, 1e-4], xtol=1e-10, ftol=1e-12)
-    theta, chi = float(solution.x[0]), float(solution.x[1])
-    res = residuals([theta, chi]) * scale
-    h_chi = 1e-4
-    jac = np.column_stack([
-        _jacobian_ln_d(family_for(chi), data.times, theta),
-        (family_for(chi + h_chi).volume(data.times, math.exp(theta)) - family_for(chi - h_chi).volume(data.times, math.exp(theta))) / (2 * h_chi),
-    ])
-    summary = _gauss_newton_summary(theta, res, jac, data.times.size, 2)
+    lo, hi = _search_range(material.diffusivity)
+    parameters = [replace(DIFFUSIVITY, lower=math.exp(lo), upper=math.exp(hi)),
+                  replace(CHI, lower=material.chi - 0.3, upper=material.chi + 0.3)]
+    forward = UptakeForward(family_for, data.times, data.volumes, parameters, family_for(material.chi).volume_eq,
+                            [1e-5, 1e-4], {"x_scale": 1.0, "xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-8, "max_nfev": 200})
+    problem = Problem(forward)
+    x, fun, opt_status = minimise(problem, np.array([first["ln_D"], material.chi]), np.ones(2, bool))
+    summary = _summary(x, fun * forward.scale, problem.jacobian(x) * forward.scale, parameters)
     cov = np.array(summary["covariance"])
     tq = summary["student_t_0975"]
+    chi = float(x[1])
     summary["chi_standard_error"] = math.sqrt(max(cov[1, 1], 0.0))
     summary["chi_ci95"] = [chi - tq * summary["chi_standard_error"], chi + tq * summary["chi_standard_error"]]
     summary["forward_runs"] = len(cache)
-    summary["optimizer_converged"] = bool(solution.success)
-    summary["status"], summary["status_reason"] = fit_status(summary, lo, hi, solution.success, scale, data.volumes)
-    if summary["status"] == "ok" and (abs(chi - lo_chi) < 1e-6 or abs(chi - hi_chi) < 1e-6):
-        summary["status"] = "at bound"
-        summary["status_reason"] = f"the best chi is at the edge of the searched range chi0 +- 0.3 ({chi:.4g})"
+    summary["optimizer_converged"] = bool(opt_status > 0)
+    status, findings = engine_status(x, [p.bounds for p in parameters], [summary["ln_D_half_width"], 0.0],
+                                     opt_status > 0, bound_tolerance=[BOUND_TOLERANCE, 1e-6],
+                                     max_half_width=[IDENTIFIABLE_HALF_WIDTH, math.inf])
+    reason = _status_reason(status, lo, hi, forward.scale, data.volumes)
+    if status == "at bound" and 0 not in findings["at bound"]:
+        reason = f"the best chi is at the edge of the searched range chi0 +- 0.3 ({chi:.4g})"
+    summary["status"], summary["status_reason"] = status, reason
     return family_for(chi), summary
 
 
@@ -764,6 +785,8 @@ def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FR
     time (e.g. 0.1); then ``se(ln D) = u / sqrt(n)`` with the normal quantile
     1.96, which also gives an interval for a single onset. Without it the
     noise is estimated from the residuals (at least 2 onsets)."""
+    from .engine import interval, spread
+
     thickness, onset = np.asarray(thickness, float), np.asarray(onset, float)
     n = thickness.size
     if onset_uncertainty is not None and not (np.isfinite(onset_uncertainty) and onset_uncertainty > 0):
@@ -781,18 +804,18 @@ def fit_onsets(case: Case, thickness, onset, threshold: float = DEFAULT_ONSET_FR
     estimates = np.log(tau_on * thickness ** 2) - np.log(onset)  # ln D from each film
     theta = float(np.mean(estimates))
     res = np.log(tau_on * thickness ** 2 / math.exp(theta)) - np.log(onset)  # residuals in ln t
+    # the residuals are linear in ln D (d res / d ln D = -1): the engine's interval is exact here
+    jac = -np.ones((n, 1))
     if onset_uncertainty is None:
-        s = float(np.sqrt(np.sum(res ** 2) / (n - 1)))
-        se = s / math.sqrt(n)
-        tq = _student_t(n - 1)
+        fit = spread(jac, res, "estimated")
         ci_method = "least squares on ln t_on; s^2 = SSR/(n-1), se(ln D) = s/sqrt(n), Student t(0.975, n-1)"
     else:
-        se = onset_uncertainty / math.sqrt(n)
-        tq = 1.959963984540054
+        fit = spread(jac / onset_uncertainty, res / onset_uncertainty, "stated")
         ci_method = "least squares on ln t_on; known relative onset uncertainty u: se(ln D) = u/sqrt(n), normal 1.96"
+    se, tq = float(fit.sd[0]), fit.quantile
     return {
         "geometry": "bonded-film (ATR onset)", "forward_model": "reduced.bath_uptake (bonded-film), onset at the crystal",
-        "D": math.exp(theta), "ci95": [math.exp(theta - tq * se), math.exp(theta + tq * se)], "ln_D": theta,
+        "D": math.exp(theta), "ci95": interval(DIFFUSIVITY, theta, tq * se, clip=False), "ln_D": theta,
         "ln_D_standard_error": se, "student_t_0975": tq, "degrees_of_freedom": n - 1 if onset_uncertainty is None else None,
         "onset_fraction": threshold, "tau_onset": tau_on, "n_points": int(n), "parameters": 1,
         "thickness_m": thickness.tolist(), "onset_time_s": onset.tolist(),
