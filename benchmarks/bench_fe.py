@@ -53,13 +53,13 @@ import numpy as np
 t0 = time.perf_counter()
 c0 = time.process_time()
 import fullfe
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.errors import SolverError
 t_import = time.perf_counter() - t0
-case = load_case(sys.argv[1], overrides=sys.argv[2:])
+case = read_case(sys.argv[1], overrides=sys.argv[2:])
 start, cpu = time.perf_counter(), time.process_time()
 try:
-    res = fullfe.simulate(case)
+    res = fullfe.solve(case)
     ok, error = True, None
 except SolverError as exc:
     res, ok, error = exc.state, False, str(exc)

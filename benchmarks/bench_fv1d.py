@@ -5,7 +5,7 @@ One run of this script reports, for ``seed-disc`` with ``contact = "puddle"``
 
 * the default-resolution displacement against a 4x refined run (goal: within 0.5%);
 * the warm solve time (kernel only, excluding compilation; median of repeats)
-  and the whole ``simulate()`` call (goal: <= 20 ms);
+  and the whole ``solve()`` call (goal: <= 20 ms);
 * the compile time in a fresh process with an empty numba cache, and the load
   time from the on-disk cache in another fresh process;
 * the FiPy twin's time at the same resolution, and the ratio (goal: >= 100x);
@@ -66,7 +66,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--skip-fipy", action="store_true")
     args = parser.parse_args(argv)
 
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
     from reduced import fv1d
 
     report = {"machine": machine(), "case": "seed-disc, contact = puddle"}
@@ -77,12 +77,12 @@ def main(argv=None) -> dict:
     report["compile_cached_load_s"] = warm_load
     report["import_reduced_fv1d_s"] = import_s
 
-    case = load_case("seed-disc", PUDDLE)
+    case = read_case("seed-disc", PUDDLE)
     fv1d.compile_kernels()
     solves, calls = [], []
     for _ in range(args.repeats):
         start = time.perf_counter()
-        result = fv1d.simulate(case)
+        result = fv1d.solve(case)
         calls.append(time.perf_counter() - start)
         solves.append(result.wall_time_s)
     report["solve_warm_ms_median"] = 1e3 * statistics.median(solves)
@@ -95,7 +95,7 @@ def main(argv=None) -> dict:
     report["mass_balance_error"] = result.mass_balance_error
     report["temporal_regime"] = result.temporal_regime
 
-    fine = fv1d.simulate(load_case("seed-disc", PUDDLE + ["numerics.resolution=4", "numerics.time_tolerance=2e-5"]))
+    fine = fv1d.solve(read_case("seed-disc", PUDDLE + ["numerics.resolution=4", "numerics.time_tolerance=2e-5"]))
     report["displacement_4x_refined_m"] = float(fine.center_displacement[-1])
     report["relative_difference_to_4x"] = float(result.center_displacement[-1] / fine.center_displacement[-1] - 1.0)
     report["train_end_relative_difference_to_4x"] = float(
@@ -105,7 +105,7 @@ def main(argv=None) -> dict:
         from reduced import fipy_twin
 
         start = time.perf_counter()
-        twin = fipy_twin.simulate(case)
+        twin = fipy_twin.solve(case)
         report["fipy_s"] = time.perf_counter() - start
         report["fipy_solve_s"] = twin.wall_time_s
         report["fipy_steps"] = twin.steps

@@ -18,7 +18,7 @@ parts (imports, numba cache load, influence matrix, solve, files, figures).
 For every preset: compile time of a fresh process (numba cache in a new
 temporary directory: real compilation) and with the on-disk cache (what a user
 sees from the second run on), then the warm solve time (``wall_time_s`` of
-``simulate``: the compiled time loop, excluding imports and compilation; best
+``solve``: the compiled time loop, excluding imports and compilation; best
 of ``--repeat``), steps, Newton iterations, cells and the per-step cost.
 
 Prints a Markdown table (machine, date, load) for docs/performance.md.
@@ -80,13 +80,13 @@ def compile_times() -> dict:
 
 
 def bench_case(name: str, repeat: int, overrides: list[str]) -> dict:
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
     from reduced import fv2d
 
-    case = load_case(name, overrides=overrides)
+    case = read_case(name, overrides=overrides)
     best = None
     for _ in range(repeat):
-        result = fv2d.simulate(case)
+        result = fv2d.solve(case)
         if best is None or result.wall_time_s < best.wall_time_s:
             best = result
     d = best.diagnostics
@@ -103,14 +103,16 @@ def bench_case(name: str, repeat: int, overrides: list[str]) -> dict:
 _SOLVE_PROBE = """
 import json, sys, time
 import numpy as np
-from hierarchy.case import load_case
+from hierarchy import case as hc
 from reduced import fv2d, fv2d_kernels as K
+read_case = getattr(hc, "read_case", None) or hc.load_case  # (a baseline checkout may predate the names)
+solve = getattr(fv2d, "solve", None) or fv2d.simulate
 fv2d.compile_kernels()
-case = load_case(sys.argv[1], overrides=sys.argv[2:])
+case = read_case(sys.argv[1], overrides=sys.argv[2:])
 problem = fv2d.problem_from_case(case)
 fv2d.make_grid(problem)  # the influence matrix: outside the solve (cached in the process)
 cpu = time.thread_time()
-result = fv2d.simulate(case)
+result = solve(case)
 cpu = time.thread_time() - cpu
 d = result.diagnostics
 times = sorted(set(case.run.output_times) | {case.run.duration})
@@ -200,21 +202,21 @@ t0 = time.perf_counter()
 from pathlib import Path
 from dropswell.runner import build_summary
 from dropswell.outputs import write_fields, write_profiles, write_summary, write_timeseries
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.classify import classify
 model = sys.argv[1]
 module = importlib.import_module({"fv1d": "reduced.fv1d", "fv2d": "reduced.fv2d"}[model])  # (its compile_kernels too)
 t_import = time.perf_counter()
 compile_time = module.compile_kernels() if hasattr(module, "compile_kernels") else 0.0
 t_compile = time.perf_counter()
-case = load_case("seed-disc")
+case = read_case("seed-disc")
 grid_s = 0.0
 if model == "fv2d":
     g0 = time.perf_counter()
     module.make_grid(module.problem_from_case(case))
     grid_s = time.perf_counter() - g0
 t_grid = time.perf_counter()
-result = module.simulate(case)
+result = module.solve(case)
 summary = build_summary(result, classify(case))
 t_solve = time.perf_counter()
 out = Path(tempfile.mkdtemp())

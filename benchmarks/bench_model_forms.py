@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     parser.add_argument("--resolution", type=float, default=1.0,
                         help="numerics.resolution (fv1d runs take milliseconds at 1: use 8 for a measurable time)")
     args = parser.parse_args(argv)
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
     from reduced import fv1d, fv2d
 
     modules = {"fv1d": fv1d, "fv2d": fv2d}
@@ -49,7 +49,7 @@ def main(argv=None) -> int:
             best, steps = {}, {}
             for _ in range(args.repeats):  # interleaved: the machine's load drifts alike for all three
                 for option, overrides in OPTIONS.items():
-                    result = module.simulate(load_case(name, [f'train.contact="{args.contact}"',
+                    result = module.solve(read_case(name, [f'train.contact="{args.contact}"',
                                                                   f"numerics.resolution={args.resolution:g}", *overrides]))
                     best[option] = min(best.get(option, float("inf")), result.wall_time_s)
                     steps[option] = result.steps

@@ -21,11 +21,11 @@ imported) gives where the time goes, in exclusive wall seconds:
 
 * ``startup``: the interpreter before the command's first line (site, venv);
 * ``imports``: every module import, wherever it happens;
-* ``case``: parsing the case (``hierarchy.case.load_case``), ``units``: building
+* ``case``: parsing the case (``hierarchy.case.read_case``), ``units``: building
   the pint registry, ``level0``: ``hierarchy.classify.classify``;
 * ``numba_load``: the dispatchers loading compiled kernels from the cache;
 * ``influence``: the level-2 influence matrix (from its disk cache when warm);
-* ``solve``: the model's ``simulate`` without the three above;
+* ``solve``: the model's ``solve`` without the three above;
 * ``csv_json``, ``xdmf``, ``figures``: the files; ``other``: the rest.
 
 The phase timer costs a little (a Python-level ``__import__``): its total is
@@ -53,12 +53,12 @@ _PLAIN = ("import sys\ntry:\n    from dropswell.cli import entry\nexcept ImportE
 
 # phase name -> (module, attribute path) of the functions the phase timer wraps
 PHASES = {
-    "case": [("hierarchy.case", "load_case")],
+    "case": [("hierarchy.case", "read_case")],
     "units": [("hierarchy.units", "registry")],
     "level0": [("hierarchy.classify", "classify")],
     "numba_load": [("numba.core.dispatcher", "Dispatcher.compile")],
     "influence": [("reduced.fv2d_elastic", "influence_matrix")],
-    "solve": [("reduced.fv2d", "simulate"), ("reduced.fv1d", "simulate")],
+    "solve": [("reduced.fv2d", "solve"), ("reduced.fv1d", "solve")],
     "csv_json": [("dropswell.outputs", "write_summary"), ("dropswell.outputs", "write_timeseries"),
                  ("dropswell.outputs", "write_profiles")],
     "xdmf": [("dropswell.outputs", "write_fields")],

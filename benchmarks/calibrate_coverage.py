@@ -69,7 +69,7 @@ def observations(setup: str):
     """The setup's observations with their noise-free values from the fine solver."""
     from dropswell.calibrate_forward import evaluate, parse_vary
     from dropswell.calibrate_obs import parse_observations, predict
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
 
     vary, spec = SETUPS[setup]
     names = [p.name for p in parse_vary(vary)]
@@ -82,7 +82,7 @@ def observations(setup: str):
         for n, s, m, q, t, sig in spec]}
     obs = parse_observations(raw)
     for o in obs:
-        case = load_case("seed-disc", list(o.overrides) + FINE + truth)
+        case = read_case("seed-disc", list(o.overrides) + FINE + truth)
         o.value = predict(o, case, None if o.model == "level0" else evaluate(case, o.model))
     return vary, obs
 

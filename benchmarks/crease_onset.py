@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.crease import CRITERION
 from hierarchy.errors import SolverError
 
@@ -56,10 +56,10 @@ def run_one(case_name: str, material: str, model: str, resolution: float, ramp: 
 
     overrides = [f"material.preset={MATERIALS[material]}", f"numerics.resolution={resolution!r}"]
     if ramp == "fe":
-        overrides.append(f"numerics.wet_ramp_time={ramp_time(load_case(case_name, overrides))!r} s")
+        overrides.append(f"numerics.wet_ramp_time={ramp_time(read_case(case_name, overrides))!r} s")
     if duration:  # the output times at half the run and its end (the case's lie beyond it)
         overrides += [f"run.duration={duration!r} s", f"run.output_times=[{duration / 2!r}, {duration!r}]"]
-    case = load_case(case_name, overrides)
+    case = read_case(case_name, overrides)
     started = time.perf_counter()
     record = {"case": case_name, "material": material, "model": model, "resolution": resolution, "ramp": ramp,
               "status": "ok"}

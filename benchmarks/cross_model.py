@@ -64,7 +64,7 @@ def run_model(model: str, case) -> dict:
     else:
         import fullfe as module
     start = time.perf_counter()
-    result = module.simulate(case)
+    result = module.solve(case)
     elapsed = time.perf_counter() - start
     return {
         "model": model, "times": list(map(float, result.times)),
@@ -104,7 +104,7 @@ def compare(cases, materials, contacts, cache: Path, duration: float | None, mod
             on_row=None, fe_resolution: float | None = None, forms=("hong",)) -> list[dict]:
     """All rows; ``on_row(rows)`` is called after each one (the table is
     rewritten as the sweep goes, so an interrupted sweep still leaves one)."""
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
 
     rows = []
     combos = [(name, form) for name in cases for form in forms if form == "hong" or name in FORM_CASES]
@@ -112,12 +112,12 @@ def compare(cases, materials, contacts, cache: Path, duration: float | None, mod
         for material in materials:
             for contact in contacts:
                 base = [*overrides_for(material, contact, duration), *FORMS[form]]
-                case = load_case(name, overrides=base)
+                case = read_case(name, overrides=base)
                 key = (f"{name}--{material}--{contact}" + ("" if form == "hong" else f"--{form}")
                        + (f"--{duration:g}s" if duration else ""))
                 fe_case, fe_key = case, key
                 if fe_resolution is not None:
-                    fe_case = load_case(name, overrides=[*base, f"numerics.resolution={fe_resolution}"])
+                    fe_case = read_case(name, overrides=[*base, f"numerics.resolution={fe_resolution}"])
                     fe_key = f"{key}--res{fe_resolution:g}"
                 runs = {m: cached_run(cache, fe_key if m == "fe" else key, m, fe_case if m == "fe" else case)
                         for m in models}

@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from dropswell import uptake_fit as cal
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 
 GEOMETRIES = {  # times (s), noise as a fraction of V_eq
     "bonded-film": (np.geomspace(5.0, 600.0, 20), 0.001),
@@ -43,7 +43,7 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=14)
     parser.add_argument("--out", default=None, help="JSON with every draw")
     args = parser.parse_args(argv)
-    case = load_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5 mm"'])
+    case = read_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5 mm"'])
     original = cal.forward_family
     cal.forward_family = functools.lru_cache(maxsize=None)(original)  # same arguments, same run
 

@@ -34,12 +34,12 @@ def first_emptying(result) -> float:
 
 
 def point(overrides):
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
     from reduced import fv2d
 
-    run = fv2d.simulate(load_case("seed-disc", BASE + overrides))
+    run = fv2d.solve(read_case("seed-disc", BASE + overrides))
     stretch = 1.0 + run.max_displacement[-1] / run.case.sample.thickness
-    first = fv2d.simulate(load_case("seed-disc", BASE + overrides + [
+    first = fv2d.solve(read_case("seed-disc", BASE + overrides + [
         'train.contact="puddle"', "train.count=1", 'run.duration="400 s"', "run.output_times=[]"]))
     return float(stretch), first_emptying(first)
 

@@ -39,7 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dropswell.safe_io import write_json, write_text  # noqa: E402 (after the path set-up)
-from hierarchy.case import load_case  # noqa: E402
+from hierarchy.case import read_case  # noqa: E402
 
 DATA = ROOT / "tests" / "data" / "shapes"
 
@@ -138,7 +138,7 @@ def read_profile(path: Path):
 
 def run_one(name: str, model: str, out_dir: Path) -> list[dict]:
     preset, overrides = RUNS[name]
-    case = load_case(preset, overrides)
+    case = read_case(preset, overrides)
     start = time.perf_counter()
     parts = _parts_fe(case) if model == "fe" else _parts_fv2d(case)
     wall = time.perf_counter() - start

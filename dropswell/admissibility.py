@@ -338,12 +338,12 @@ def bound_observations(literature: Literature | None = None, case: str = "phadni
     the self-diffusion ceiling, for one, is known to a few percent and the room temperature
     not at all). Bounds on environment terms apply only where the vapour is modelled, so they
     are not imposed here (their admissibility is checked after the fit)."""
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
 
     from .calibrate_obs import PRIOR_KEYS, Observation
 
     literature = literature if literature is not None else load_literature()
-    case_obj = load_case(case)
+    case_obj = read_case(case)
     out = []
     for entry in literature.bounds:
         if entry.quantity in ENVIRONMENT_QUANTITIES:
@@ -375,13 +375,13 @@ def prior_observations(literature: Literature | None = None, case=None) -> list:
     other observations so that both see the same material. Priors on quantities that are not
     calibration parameters are refused (``InputError`` naming the entry)."""
     from hierarchy import presets
-    from hierarchy.case import Case, load_case
+    from hierarchy.case import Case, read_case
 
     from .calibrate_obs import PRIOR_KEYS, Observation
 
     literature = literature if literature is not None else load_literature()
     case_source = presets.DEFAULT_CASE if case is None else case
-    case_obj = case_source if isinstance(case_source, Case) else load_case(case_source)
+    case_obj = case_source if isinstance(case_source, Case) else read_case(case_source)
     name = case_obj.name if isinstance(case_source, Case) else str(case_source)
     out = []
     for entry in literature.priors:

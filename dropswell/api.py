@@ -65,7 +65,7 @@ def simulate(case: Case | str | Path, model: str = DEFAULT_MODEL, *, callback: C
     Parameters
     ----------
     case
-        From :func:`load_case` (or :func:`hierarchy.case.load_case`); a preset name or a case file
+        From :func:`load_case` (or :func:`hierarchy.case.read_case`); a preset name or a case file
         is loaded with :func:`load_case`.
     model
         Level 1 ``"fv1d"`` (milliseconds; the column under the footprint),

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.errors import InputError
 
 from .calibrate_obs import RUN_MODELS, Observation, predict
@@ -185,7 +185,7 @@ class Forward:
         import dataclasses
 
         if self._base is None:
-            self._base = [load_case(o.case_source, list(o.overrides) + self.fixed) for o in self.observations]
+            self._base = [read_case(o.case_source, list(o.overrides) + self.fixed) for o in self.observations]
             if self.refine:
                 self._base = [dataclasses.replace(c, numerics=dataclasses.replace(
                     c.numerics, resolution=min(8.0, REFINE_RESOLUTION * c.numerics.resolution),

@@ -17,7 +17,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.errors import InputError
 
 from .calibrate_obs import RUN_MODELS, Observation
@@ -110,7 +110,7 @@ def observations_for(observations: list[Observation], hypothesis: Hypothesis) ->
     for obs in chosen:
         overrides = (*hypothesis.settings, *hypothesis.case_settings.get(obs.case_source, ()), *obs.overrides)
         try:
-            case = load_case(obs.case_source, list(overrides))
+            case = read_case(obs.case_source, list(overrides))
         except InputError as error:
             raise InputError(f"hypothesis '{hypothesis.name}' on observation '{obs.name}': {error.field}",
                              error.value, error.expected) from None

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hierarchy.case import Case, load_case
+from hierarchy.case import Case, read_case
 from hierarchy.errors import InputError
 
 RUN_MODELS = ("fv1d", "fv2d", "fe", "fipy1d")
@@ -228,7 +228,7 @@ def _parse_one(index: int, raw, base_dir: Path) -> Observation:
     if case_source not in presets.CASE_PRESETS:
         case_source = str((base_dir / case_source).resolve())
     try:
-        case = load_case(case_source, overrides)
+        case = read_case(case_source, overrides)
     except InputError as error:
         raise _error(name, "case" if error.field == "case" else f"set ({error.field})", error.value,
                      error.expected) from None

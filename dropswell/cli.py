@@ -228,11 +228,11 @@ def _command(argv) -> int:
     _matplotlib_directory()
     try:
         if getattr(module, "TAKES_CASE", False):
-            from hierarchy.case import case_warnings, load_case
+            from hierarchy.case import case_warnings, read_case
             from hierarchy.presets import DEFAULT_CASE
 
             args.case_source = args.case or DEFAULT_CASE
-            args.case = load_case(args.case_source, args.overrides)
+            args.case = read_case(args.case_source, args.overrides)
             args.warn(case_warnings(args.case))
         result = module.execute(args)
     except InputError as error:

@@ -232,11 +232,11 @@ def geometric_case_at(options: RegimeMapOptions, width_ratio: float, thickness_r
 def experiment_cases(options: RegimeMapOptions) -> dict:
     """The paper's two experiments as they are (sample, 28 or 34 droplets) with the map's material
     and ``--set`` overrides, and puddle contact (their markers' regime is simulated by level 1)."""
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
 
     overrides = [f"material.preset={json.dumps(options.material)}", *options.overrides, "train.contact=puddle"]
     overrides += _numerics("--temporal-resolution", options.temporal_resolution)
-    return {name: load_case(name, overrides) for name in ("seed-cylinder", "seed-disc")}
+    return {name: read_case(name, overrides) for name in ("seed-cylinder", "seed-disc")}
 
 
 def experiment_marks(options: RegimeMapOptions, thresholds) -> tuple:
@@ -328,7 +328,7 @@ def _experiment_run(case):
     from reduced import fv1d
 
     try:
-        return fv1d.simulate(case).temporal_regime
+        return fv1d.solve(case).temporal_regime
     except Exception as error:  # noqa: BLE001 (a marker without its simulated colour, reported)
         return f"failed: {error}"
 

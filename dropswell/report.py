@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from hierarchy import crease
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.classify import classify
 from hierarchy.equilibrium import equilibrium_swelling
 
@@ -159,7 +159,7 @@ def _combo_label(material, contact):
 
 def plot_experiment_profiles(runs: Runs, experiment: str, options: ReportOptions, path: Path) -> Path:
     """Paper Fig. 3b / 4b: top profiles at the output times, band over D, line at the material's own D."""
-    case = load_case(experiment)
+    case = read_case(experiment)
     times = case.run.output_times
     combos = _combos(options)
     # one scale for every panel (they are compared by eye), zoomed on the swollen top
@@ -237,7 +237,7 @@ def _label_panel(ax, row, col, title, material, contact):
 
 def plot_side_views(runs: Runs, experiment: str, options: ReportOptions, path: Path) -> Path:
     """Paper Fig. 3a / 4a: side views (mirrored silhouettes) at the output times, the material's own D."""
-    case = load_case(experiment)
+    case = read_case(experiment)
     times = case.run.output_times
     combos = _combos(options)
     fig, axes = subplots(len(combos), len(times), figsize=(3.0 * len(times), 2.0 * len(combos)),
@@ -261,7 +261,7 @@ def plot_case_shapes(runs: Runs, options: ReportOptions, path: Path) -> Path:
     fig, axes = subplots(len(combos), len(CASES), figsize=(2.7 * len(CASES), 2.1 * len(combos)),
                              squeeze=False, constrained_layout=True)
     for col, name in enumerate(CASES):
-        case = load_case(name)
+        case = read_case(name)
         for row, (material, contact) in enumerate(combos):
             ax = axes[row, col]
             record = runs.get(name, material, contact)
@@ -289,7 +289,7 @@ def plot_case_growth(runs: Runs, options: ReportOptions, path: Path) -> Path:
             record = runs.get(name, material, contact)
             if not is_ok(record):
                 continue
-            case = load_case(name)
+            case = read_case(name)
             growth = series(record)
             ax.plot(growth["time_s"] / case.train.end_time, growth["max_displacement_m"] * 1e3, color=f"C{k}",
                     label=name)
@@ -311,7 +311,7 @@ def level0_table(options: ReportOptions, runs: Runs) -> list[dict]:
     rows = []
     for material in options.materials:
         for experiment in EXPERIMENTS:
-            case = load_case(experiment, [f"material.preset={MATERIALS[material]}"])
+            case = read_case(experiment, [f"material.preset={MATERIALS[material]}"])
             level0 = classify(case)
             record = runs.get(experiment, material, "puddle-fv1d")
             rows.append({
@@ -342,8 +342,8 @@ def discussion(runs: Runs, options: ReportOptions) -> list[str]:
     """Section 7, every number computed."""
     from hierarchy.sorption import similarity_solution
 
-    pub = load_case("seed-disc").material
-    cal = load_case("seed-disc", ["material.preset=pdms33-hexane-calibrated"]).material
+    pub = read_case("seed-disc").material
+    cal = read_case("seed-disc", ["material.preset=pdms33-hexane-calibrated"]).material
     lat = {name: equilibrium_swelling(m, "lateral") for name, m in (("published", pub), ("calibrated", cal))}
     free = {name: equilibrium_swelling(m, "free") for name, m in (("published", pub), ("calibrated", cal))}
     collapse = {name: m.lateral_effective_diffusivity(m.reference_swelling) / m.lateral_effective_diffusivity(lat[name])

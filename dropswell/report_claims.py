@@ -24,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.crease import CREASE_RATIO
 from hierarchy.classify import classify
 from hierarchy.equilibrium import equilibrium_stretch, equilibrium_swelling
@@ -152,7 +152,7 @@ class Claim:
 @lru_cache(maxsize=None)
 def _material_case(material):
     """seed-disc with a report material: the case the material-level claims read."""
-    return load_case("seed-disc", [f"material.preset={MATERIALS[material]}"])
+    return read_case("seed-disc", [f"material.preset={MATERIALS[material]}"])
 
 
 def _material(material):
@@ -191,7 +191,7 @@ def implied_diffusivity(runs, material, contact=None, times=(15.0, 12.0)):
 @lru_cache(maxsize=None)
 def _preset(case_name):
     """A case preset, parsed when a claim is first evaluated (not when this module is imported)."""
-    return load_case(case_name)
+    return read_case(case_name)
 
 
 def stretch(case_name, displacement_key):

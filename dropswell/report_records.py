@@ -22,9 +22,9 @@ EMPTY_PUDDLE_M3 = 1e-12 * 1e-8
 def nominal_diffusivity(material: str) -> float:
     """The diffusivity of a report material's preset (m^2/s): the run each figure's line and
     each claim is read from (6.1e-9 for the paper's sets)."""
-    from hierarchy.case import load_case  # noqa: PLC0415 (case parsing only when a record is looked up)
+    from hierarchy.case import read_case  # noqa: PLC0415 (case parsing only when a record is looked up)
 
-    return float(load_case("seed-disc", [f"material.preset={MATERIALS[material]}"]).material.diffusivity)
+    return float(read_case("seed-disc", [f"material.preset={MATERIALS[material]}"]).material.diffusivity)
 
 
 @dataclass

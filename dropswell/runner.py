@@ -21,27 +21,27 @@ from hierarchy.results import RunOptions, RunResult
 
 
 def _fv1d(case: Case, options: RunOptions | None = None) -> RunResult:
-    from reduced.fv1d import simulate  # each model's libraries are imported when it runs (start-up time)
+    from reduced.fv1d import solve  # each model's libraries are imported when it runs (start-up time)
 
-    return simulate(case, options)
+    return solve(case, options)
 
 
 def _fv2d(case: Case, options: RunOptions | None = None) -> RunResult:
-    from reduced.fv2d import simulate
+    from reduced.fv2d import solve
 
-    return simulate(case, options)
+    return solve(case, options)
 
 
 def _fe(case: Case, options: RunOptions | None = None) -> RunResult:
-    from fullfe import simulate
+    from fullfe import solve
 
-    return simulate(case, options)
+    return solve(case, options)
 
 
 def _fipy1d(case: Case, options: RunOptions | None = None) -> RunResult:
-    from reduced.fipy_twin import simulate
+    from reduced.fipy_twin import solve
 
-    return simulate(case, options)
+    return solve(case, options)
 
 
 # model name -> simulate(case, options=None) -> RunResult (``dropswell run --model``, ``ds.simulate(model=)``)

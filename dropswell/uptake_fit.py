@@ -8,7 +8,7 @@ Forward models (one per ``--geometry``; the sample's dimensions come from the ca
 * ``sphere``: a sphere of reference radius ``R_s`` (``sample.radius``) in a
   bath: :mod:`reduced.bath_uptake`, radial large deformation.
 * ``bonded-film``: a layer of thickness ``delta`` bonded to an impermeable
-  substrate, top face ``pi R_s^2`` wetted: ``reduced.fv1d.simulate`` with
+  substrate, top face ``pi R_s^2`` wetted: ``reduced.fv1d.solve`` with
   ``contact = "bath"`` (the bonded film of :mod:`reduced.bath_uptake` is the
   same equations and is checked against it to 0.1 % in the tests).
 * ``cylinder``: a finite cylinder (radius ``R_s``, thickness ``delta``) wetted
@@ -274,7 +274,7 @@ def forward_family(case: Case, geometry: str, tau_max: float, material: Material
     if geometry == "bonded-film":
         fv_resolution, tolerance = fv1d_resolution(case, refinement)
         tau, fraction = _fv1d_bath_fraction(case, material, length, volume_eq, tau_max, fv_resolution, tolerance)
-        model = "reduced.fv1d.simulate (contact = bath)"
+        model = "reduced.fv1d.solve (contact = bath)"
         resolution = {"numerics.resolution": fv_resolution, "time_tolerance": tolerance}
     elif geometry == "cylinder":
         if cylinder_bottom not in CYLINDER_BOTTOMS:
@@ -380,7 +380,7 @@ def _fv1d_bath_fraction(case, material, length, volume_eq, tau_max, resolution=N
         numerics = replace(numerics, time_tolerance=float(tolerance))
     run_case = replace(case, material=material, train=replace(case.train, contact="bath"), numerics=numerics,
                        run=Run(duration=t_end, output_times=outputs))
-    result = fv1d.simulate(run_case)
+    result = fv1d.solve(run_case)
     times = np.asarray(result.times, float)
     volumes = np.asarray(result.absorbed_volume, float)
     return _strictly_increasing(times * D / length ** 2, volumes / volume_eq)
@@ -690,7 +690,7 @@ def converged_uptake(case: Case, geometry: str, D: float, times, *, cells: int =
         run_case = replace(case, material=case.material.with_changes(diffusivity=D), numerics=numerics,
                            train=replace(case.train, contact="bath"),
                            run=Run(duration=float(times[-1]), output_times=tuple(float(t) for t in times)))
-        result = fv1d.simulate(run_case)
+        result = fv1d.solve(run_case)
         return np.interp(times, result.times, result.absorbed_volume)
     if geometry not in ("free-sheet", "sphere"):
         raise InputError("geometry", geometry, "bonded-film, free-sheet or sphere")

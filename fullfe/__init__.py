@@ -1,6 +1,6 @@
 """Level 3: scikit-fem coupled axisymmetric large-deformation u–mu solver (``--model fe``).
 
-``simulate(case, options) -> RunResult``; see docs/parts/fe.md.
+``solve(case, options) -> RunResult``; see docs/parts/fe.md.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ if TYPE_CHECKING:
     from hierarchy.case import Case
     from hierarchy.results import RunResult
 
-__all__ = ["simulate"]
+__all__ = ["solve"]
 
 
-def simulate(case: Case, options: RunOptions | None = None) -> RunResult:
+def solve(case: Case, options: RunOptions | None = None) -> RunResult:
     """Run the case with the full FE model and return a :class:`RunResult`.
 
     Raises :class:`~hierarchy.errors.InputError` for a material whose

@@ -27,7 +27,7 @@ land on every droplet arrival, output time, end of the wet period and end of
 each wetting ramp, the gap to the next split into equal steps; a wetting ramp
 is crossed in ``RAMP_STEPS`` equal steps. A Newton failure cuts the step by 4
 and retries; after ``MAX_CUTS`` consecutive cuts the run stops:
-:class:`IntegratorFailure`, which ``fullfe.simulate`` turns into a SolverError
+:class:`IntegratorFailure`, which ``fullfe.solve`` turns into a SolverError
 with the partial RunResult of the last good state attached.
 
 Puddle: the volume ``q`` jumps by ``V_d`` at each arrival; while ``q > 0``
@@ -61,7 +61,7 @@ from .state import IntegratorState, Row, StepState, checkpoint, restore
 
 
 class IntegratorFailure(SolverError):
-    """The integrator gave up (raised by :meth:`Integrator.run`); ``fullfe.simulate``
+    """The integrator gave up (raised by :meth:`Integrator.run`); ``fullfe.solve``
     turns it into a :class:`SolverError` carrying the partial result (so the
     integrator does not depend on the result module)."""
 

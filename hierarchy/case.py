@@ -927,7 +927,7 @@ def apply_overrides(raw: dict, overrides) -> dict:
     return raw
 
 
-def load_case(source: str | Path = presets.DEFAULT_CASE, overrides=()) -> Case:
+def read_case(source: str | Path = presets.DEFAULT_CASE, overrides=()) -> Case:
     """Load a case from a preset name or TOML path, then apply ``--set`` overrides."""
     raw, name = raw_case(source)
     return build_case(apply_overrides(raw, overrides), name=name)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from hierarchy.disk_cache import private_directory, unwritable
 
-# the models (each ``simulate(case, options=None) -> RunResult``) and the batched level 1 of the regime map,
+# the models (each ``solve(case, options=None) -> RunResult``) and the batched level 1 of the regime map,
 # imported by name (``from reduced import fv1d``); importing the package imports none of them
 __all__ = ["fv1d", "fv2d", "fipy_twin", "fv1d_batch", "bath_uptake", "KernelCacheWarning"]
 

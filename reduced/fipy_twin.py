@@ -343,9 +343,9 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
     )
 
 
-def simulate(case: Case, options: RunOptions | None = None, growth: float = DEFAULT_GROWTH,
+def solve(case: Case, options: RunOptions | None = None, growth: float = DEFAULT_GROWTH,
              face_coefficient: str = "secant") -> RunResult:
-    """Same contract as :func:`reduced.fv1d.simulate` (same mesh and outputs)."""
+    """Same contract as :func:`reduced.fv1d.solve` (same mesh and outputs)."""
     options = options if options is not None else RunOptions()
     case.require_modelled(MODEL, environment=True, exposure=True)
 

@@ -526,7 +526,7 @@ def _result(case: Case, solution: ColumnSolution, compile_time: float, completed
     )
 
 
-def simulate(case: Case, options: RunOptions | None = None) -> RunResult:
+def solve(case: Case, options: RunOptions | None = None) -> RunResult:
     """Run the column model for ``case`` (see the module docstring).
 
     Retries once with a ten times tighter tolerance and a hundred times smaller

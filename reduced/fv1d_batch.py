@@ -17,7 +17,7 @@ Only one value per quantity and point comes back (regime, displacements,
 ``J`` range, step count, status); histories live in per-point scratch buffers
 inside the compiled call. A point the kernel cannot finish (solver failure,
 or more history rows than the scratch buffer holds) is reported with its
-status; :func:`run_batch` then re-runs it through :func:`reduced.fv1d.simulate`
+status; :func:`run_batch` then re-runs it through :func:`reduced.fv1d.solve`
 (with its retry), so a batch never returns less than single runs would.
 """
 
@@ -80,7 +80,7 @@ class BatchResult:
     crease_max_margin: np.ndarray  # largest margin of the criterion over the run (>= 0: creased)
     steps: np.ndarray
     status: np.ndarray  # fv1d_kernels status codes of the compiled call (OK = 0)
-    fallback: np.ndarray  # bool: re-run through reduced.fv1d.simulate
+    fallback: np.ndarray  # bool: re-run through reduced.fv1d.solve
 
     @property
     def regime_names(self) -> np.ndarray:
@@ -256,9 +256,9 @@ def compile_batch() -> None:
     """Compile (or load from the cache) the batch kernel with a two-point problem."""
     global _COMPILED
     if not _COMPILED:
-        from hierarchy.case import load_case
+        from hierarchy.case import read_case
 
-        base = load_case("seed-disc", ["train.contact=puddle", "train.count=2"])
+        base = read_case("seed-disc", ["train.contact=puddle", "train.count=2"])
         base = dataclasses.replace(base, run=dataclasses.replace(base.run, output_times=()))
         _run_compiled(column_problems(base, [1.0, 2.0], [1e-9, 2e-9]), [2.0, 4.0], base, SCRATCH_ROWS)
         _COMPILED = True
@@ -343,7 +343,7 @@ def run_batch(base: Case, periods, volumes, fixed_duration: float | None = None,
     fallback = status != kernels.OK
     for k in np.nonzero(fallback)[0]:  # rare: the single-run path with its retry
         try:
-            result = fv1d.simulate(point_case(base, periods[k], volumes[k], fixed_duration))
+            result = fv1d.solve(point_case(base, periods[k], volumes[k], fixed_duration))
         except (SolverError, InputError):
             continue  # regime stays -1: a failed point (its kernel status is kept)
         regime[k] = REGIME_NAMES.index(result.temporal_regime)

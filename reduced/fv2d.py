@@ -753,7 +753,7 @@ def _exchange_diagnostics(solution: Solution) -> dict:
     }
 
 
-def simulate(case: Case, options: RunOptions | None = None) -> RunResult:
+def solve(case: Case, options: RunOptions | None = None) -> RunResult:
     """Run the level-2 model on a case (see the module docstring)."""
     options = options if options is not None else RunOptions()
     case.require_modelled(MODEL, environment=True, exposure=True, spreading=True, overflow=True)

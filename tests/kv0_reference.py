@@ -39,11 +39,11 @@ SERIES = ("times", "center_displacement", "max_displacement", "absorbed_volume",
 
 
 def simulate(model: str, preset: str, overrides: list):
-    from hierarchy.case import load_case  # noqa: PLC0415
+    from hierarchy.case import read_case  # noqa: PLC0415
     from reduced import fipy_twin, fv1d, fv2d  # noqa: PLC0415
 
-    run = {"fv1d": fv1d.simulate, "fv2d": fv2d.simulate, "fipy1d": fipy_twin.simulate}[model]
-    return run(load_case(preset, overrides))
+    run = {"fv1d": fv1d.solve, "fv2d": fv2d.solve, "fipy1d": fipy_twin.solve}[model]
+    return run(read_case(preset, overrides))
 
 
 def main() -> None:

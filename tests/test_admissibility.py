@@ -15,7 +15,7 @@ from scipy.optimize import brentq
 
 from dropswell import admissibility as ad
 from hierarchy import presets
-from hierarchy.case import Environment, build_material, load_case
+from hierarchy.case import Environment, build_material, read_case
 from hierarchy.constitutive import GAS_CONSTANT, free_chemical_potential
 from hierarchy.errors import InputError
 
@@ -85,7 +85,7 @@ def test_presets_against_the_bounds(literature, materials):
     assert checks["pdms33-hexane"][CEILING].value / ceiling == pytest.approx(1.449, abs=1e-3)
     # an exponential-mobility set (the one once shipped as a fitted preset): D exp(beta phi_eq) with
     # J_eq from an independent root, to the root's tolerance
-    fitted = load_case("seed-disc", ['material.diffusivity="4.68e-9 m^2/s"', "material.chi=0.6607",
+    fitted = read_case("seed-disc", ['material.diffusivity="4.68e-9 m^2/s"', "material.chi=0.6607",
                                      'material.mobility_law="exponential"', "material.mobility_exponent=6.2"]).material
     J = _free_J(fitted)
     expected = 4.68e-9 * np.exp(6.2 * (1.0 - 1.0 / J))

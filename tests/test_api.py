@@ -118,10 +118,10 @@ def test_models_are_functions_of_one_registry_with_options_none():
     import inspect
 
     from dropswell.runner import MODELS
-    from fullfe import simulate as fe
-    from reduced.fipy_twin import simulate as fipy1d
-    from reduced.fv1d import simulate as fv1d
-    from reduced.fv2d import simulate as fv2d
+    from fullfe import solve as fe
+    from reduced.fipy_twin import solve as fipy1d
+    from reduced.fv1d import solve as fv1d
+    from reduced.fv2d import solve as fv2d
 
     assert set(MODELS) == {"fv1d", "fv2d", "fe", "fipy1d"} and all(inspect.isfunction(f) for f in MODELS.values())
     for function in (fv1d, fv2d, fe, fipy1d, *MODELS.values()):

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.equilibrium import equilibrium_swelling
 from hierarchy.errors import InputError
 from hierarchy.sorption import sorptivity
@@ -25,12 +25,12 @@ UNIT = dict(diffusivity=1.0)  # D = 1 m^2/s, size 1 m: time = t D / L^2 (exact s
 
 @pytest.fixture(scope="module")
 def published():
-    return load_case("seed-disc").material.with_changes(**UNIT)
+    return read_case("seed-disc").material.with_changes(**UNIT)
 
 
 @pytest.fixture(scope="module")
 def calibrated():
-    return load_case("seed-disc", ['material.preset="pdms33-hexane-calibrated"']).material.with_changes(**UNIT)
+    return read_case("seed-disc", ['material.preset="pdms33-hexane-calibrated"']).material.with_changes(**UNIT)
 
 
 def crank_sheet(tau, terms=200):
@@ -223,9 +223,9 @@ def test_bonded_film_matches_fv1d_bath(forms, rel):
     0.02-0.07 %) for the seed disc in a bath."""
     from reduced import fv1d
 
-    case = load_case("seed-disc", ['train.contact="bath"', 'run.duration="30 min"',
+    case = read_case("seed-disc", ['train.contact="bath"', 'run.duration="30 min"',
                                    'run.output_times=["10 s", "1 min", "5 min", "30 min"]', *forms])
-    reference = fv1d.simulate(case)
+    reference = fv1d.solve(case)
     area = math.pi * case.sample.radius ** 2
     mine = bu.simulate_uptake(case.material, "bonded-film", case.sample.thickness, case.run.duration, area=area,
                               output_times=case.run.output_times)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from reduced import bath_uptake as bu
 
 OPTIONS = {
@@ -19,7 +19,7 @@ OPTIONS = {
 def test_mass_balance_with_model_forms(geometry, option):
     """absorbed = time integral of the (Robin) inflow, as for the Hong law (1e-10:
     the inflow is integrated with the storage term's own formula)."""
-    material = load_case("seed-disc", OPTIONS[option]).material
+    material = read_case("seed-disc", OPTIONS[option]).material
     solution = bu.simulate_uptake(material, geometry, 1e-3, 30.0, cells=20)
     assert solution.mass_balance_error < 1e-10
     assert solution.absorbed_volume[-1] > 0

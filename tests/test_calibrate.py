@@ -16,7 +16,7 @@ from dropswell import calibrate
 from dropswell.calibrate_forward import Forward, Parameter, parse_vary
 from dropswell.calibrate_obs import load_observations, parse_observations
 from dropswell.cli import main
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.errors import InputError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -98,8 +98,8 @@ def _synthetic(D, chi):
     from hierarchy.equilibrium import equilibrium_swelling
 
     truth = [f"material.diffusivity={D!r}", f"material.chi={chi!r}"]
-    absorb = load_case("seed-disc", PUDDLE + FINE + truth)
-    stretch = load_case("seed-disc", DISC_3MIN + FINE + truth)
+    absorb = read_case("seed-disc", PUDDLE + FINE + truth)
+    stretch = read_case("seed-disc", DISC_3MIN + FINE + truth)
     raw = {"observation": [
         {"name": "J_eq", "case": "seed-disc", "model": "level0", "quantity": "J_eq_free",
          "value": equilibrium_swelling(absorb.material, "free"), "sigma": 0.05},
@@ -266,7 +266,7 @@ def test_the_generated_study_applies_its_rules_and_ships_no_inadmissible_preset(
             overrides = [*fit["settings"], *(f"{k}={v['value']!r}" for k, v in fit["parameters"].items())]
             if "material.mobility_exponent" in fit["parameters"]:
                 overrides.append("material.mobility_law=exponential")
-            case = load_case("phadnis-film", overrides)
+            case = read_case("phadnis-film", overrides)
             ok, failing = ad.admissible(case.material, case.environment)
             assert (fit["admissibility"]["admissible"], fit["admissibility"]["failing"]) == (ok, failing), (r["name"], kind)
     lines = report_section()
@@ -278,7 +278,7 @@ def test_the_generated_study_applies_its_rules_and_ships_no_inadmissible_preset(
     else:
         assert fitted == ["pdms33-hexane-fitted"]
         preferred = next(r for r in results if r["name"] == data["verdict"]["preferred"])
-        material = load_case("phadnis-film", ["material.preset=pdms33-hexane-fitted"]).material.to_dict()
+        material = read_case("phadnis-film", ["material.preset=pdms33-hexane-fitted"]).material.to_dict()
         for name, entry in preferred["bounded"]["parameters"].items():
             if name.startswith("material."):  # the preset quotes the study's values to 3 digits
                 assert material[name.split(".", 1)[1]] == pytest.approx(entry["value"], rel=2e-3), name

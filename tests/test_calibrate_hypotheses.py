@@ -16,7 +16,7 @@ from dropswell import calibrate
 from dropswell.calibrate_forward import Forward, bound_residual, parse_vary
 from dropswell.calibrate_hypotheses import compare, load_hypotheses, observations_for, parse_hypotheses
 from dropswell.calibrate_obs import parse_observations, reading
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.equilibrium import equilibrium_swelling
 from hierarchy.errors import InputError
 
@@ -46,10 +46,10 @@ def test_a_bound_counts_only_where_it_is_violated():
 
 
 def test_evaporation_time_is_the_level0_closed_form():
-    case = load_case("phadnis-film", ["environment.vapour_activity=0.5", f"environment.vapour_transfer_coefficient={K_V}"])
+    case = read_case("phadnis-film", ["environment.vapour_activity=0.5", f"environment.vapour_transfer_coefficient={K_V}"])
     # V_d / (pi a^2 k_v (1 - a)): 10 uL on a 5 mm footprint, half-saturated gas
     assert case.droplet_evaporation_time == pytest.approx(1e-8 / (math.pi * 0.005 ** 2 * K_V * 0.5), rel=1e-12)
-    assert load_case("phadnis-film").droplet_evaporation_time == math.inf
+    assert read_case("phadnis-film").droplet_evaporation_time == math.inf
 
 
 def test_a_lower_bound_on_the_evaporation_time_bounds_the_activity_from_below():
@@ -134,7 +134,7 @@ def test_compare_ranks_by_aicc_on_closed_forms():
     assert second["aicc"] == math.inf  # 3 data, 2 parameters: AICc undefined
     assert (first["delta_aicc"], second["delta_aicc"]) == (0.0, math.inf)
     chi = first["parameters"]["material.chi"]["value"]
-    case = load_case("phadnis-film", [f"material.chi={float(chi)!r}"])
+    case = read_case("phadnis-film", [f"material.chi={float(chi)!r}"])
     assert equilibrium_swelling(case.material, "free") == pytest.approx(2.71, abs=1e-4)
 
 

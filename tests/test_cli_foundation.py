@@ -117,9 +117,9 @@ def test_good_case_file_with_units_and_presets(tmp_path):
     )
     proc = dropswell("classify", str(path), "--json", "--set", "train.period=1 min")
     assert proc.returncode == 0, proc.stderr
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
 
-    case = load_case(path, ["train.period=1 min"])
+    case = read_case(path, ["train.period=1 min"])
     assert case.material.shear_modulus == 150e3 and case.material.chi == 0.4
     assert case.sample.thickness == 0.002 and case.train.period == 60.0
     assert case.run.output_times == (60.0, 300.0)

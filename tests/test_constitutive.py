@@ -7,11 +7,11 @@ from hypothesis import strategies as st
 from scipy.optimize import root
 
 from hierarchy import constitutive as law
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.equilibrium import equilibrium_swelling, fit_chi
 from hierarchy.material import Material
 
-PUBLISHED = load_case("seed-disc").material
+PUBLISHED = read_case("seed-disc").material
 
 
 def material(chi, G, J0):

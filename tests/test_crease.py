@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from hierarchy import crease
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 
 PUBLISHED = 'material.preset="pdms33-hexane"'
 CALIBRATED = 'material.preset="pdms33-hexane-calibrated"'
@@ -123,8 +123,8 @@ def _l0(case):
 def test_level1_surface_is_the_constrained_closed_form_and_onset_follows_the_ramp():
     from reduced import fv1d
 
-    published = load_case("seed-disc", [PUBLISHED, "numerics.wet_ramp_time=0.1 s"])
-    result = fv1d.simulate(published)
+    published = read_case("seed-disc", [PUBLISHED, "numerics.wet_ramp_time=0.1 s"])
+    result = fv1d.solve(published)
     events = result.crease_events()
     # the ramp takes the surface J linearly from J0 to J_s: the ratio 2.4 at that fraction of it
     J0 = published.material.reference_swelling
@@ -133,7 +133,7 @@ def test_level1_surface_is_the_constrained_closed_form_and_onset_follows_the_ram
     assert events["max_margin"] == pytest.approx(
         crease.crease_margin(crease.constrained_layer_ratio(J_LATERAL["published"], _l0(published))), rel=1e-12)
     assert (events["inner_radius_m"], events["outer_radius_m"]) == (0.0, published.train.footprint_radius)
-    calibrated = fv1d.simulate(load_case("seed-disc", [CALIBRATED]))
+    calibrated = fv1d.solve(read_case("seed-disc", [CALIBRATED]))
     events = calibrated.crease_events()
     assert events["onset_s"] is None and events["end_s"] is None
     assert events["max_margin"] == pytest.approx(-0.0075, abs=1e-4)
@@ -142,14 +142,14 @@ def test_level1_surface_is_the_constrained_closed_form_and_onset_follows_the_ram
 def test_level2_constrained_column_equals_level1_and_the_skin_creases_within_the_footprint():
     from reduced import fv1d, fv2d
 
-    column = load_case("seed-cylinder", [PUBLISHED, "sample.side=roller", "train.footprint_radius=5 mm",
+    column = read_case("seed-cylinder", [PUBLISHED, "sample.side=roller", "train.footprint_radius=5 mm",
                                          "run.duration=2 s", "run.output_times=['2 s']"])
-    one, two = fv1d.simulate(column), fv2d.simulate(column)
+    one, two = fv1d.solve(column), fv2d.solve(column)
     # the closure is exact for the column (a_r = a_theta = l0): the same surface, the same onset
     assert two.crease_events()["onset_s"] == one.crease_events()["onset_s"] == 0.0
     assert two.crease_events()["max_margin"] == pytest.approx(one.crease_events()["max_margin"], rel=1e-9)
     # 5 s: the onset is at the wetting, the region the footprint from then on
-    disc = fv2d.simulate(load_case("seed-disc", [PUBLISHED, "run.duration=5 s", "run.output_times=['5 s']"]))
+    disc = fv2d.solve(read_case("seed-disc", [PUBLISHED, "run.duration=5 s", "run.output_times=['5 s']"]))
     events = disc.crease_events()
     assert events["onset_s"] == 0.0
     # the creased skin is the wetted footprint (5 mm): the top cells' centres within it
@@ -163,9 +163,9 @@ def test_level3_surface_on_the_constrained_column_is_the_closed_form():
     stretch is l0 exactly)."""
     import fullfe
 
-    case = load_case("seed-cylinder", [CALIBRATED, "sample.side=roller", "numerics.resolution=0.5",
+    case = read_case("seed-cylinder", [CALIBRATED, "sample.side=roller", "numerics.resolution=0.5",
                                        "run.duration=2 s", "run.output_times=['2 s']"])
-    result = fullfe.simulate(case)
+    result = fullfe.solve(case)
     expected = crease.crease_margin(crease.constrained_layer_ratio(J_LATERAL["calibrated"], _l0(case)))
     ramp = result.diagnostics["wet_ramp_time_s"]
     after = result.times > ramp * (1 + 1e-9)
@@ -187,7 +187,7 @@ def test_outputs_carry_the_crease_and_mark_what_follows_onset(tmp_path):
 
     from dropswell.runner import run_case
 
-    summary = run_case(load_case("seed-disc", [PUBLISHED, "numerics.wet_ramp_time=0.1 s"]), "fv1d",
+    summary = run_case(read_case("seed-disc", [PUBLISHED, "numerics.wet_ramp_time=0.1 s"]), "fv1d",
                        tmp_path / "published", progress=False)
     assert summary["crease_onset_s"] == pytest.approx(0.04957496, rel=1e-6)
     assert summary["crease_outer_radius_m"] == pytest.approx(5e-3)
@@ -198,7 +198,7 @@ def test_outputs_carry_the_crease_and_mark_what_follows_onset(tmp_path):
     for row in rows:
         assert int(row["post_instability"]) == (float(row["time_s"]) >= summary["crease_onset_s"]), row
         assert (float(row["crease_margin"]) >= 0) == (float(row["time_s"]) >= summary["crease_onset_s"]), row
-    calibrated = run_case(load_case("seed-disc", [CALIBRATED]), "fv1d", tmp_path / "calibrated", progress=False)
+    calibrated = run_case(read_case("seed-disc", [CALIBRATED]), "fv1d", tmp_path / "calibrated", progress=False)
     stored = json.loads((tmp_path / "calibrated" / "summary.json").read_text())
     for key in ("crease_onset_s", "crease_end_s", "crease_inner_radius_m", "crease_outer_radius_m"):
         assert stored[key] is None, key
@@ -207,7 +207,7 @@ def test_outputs_carry_the_crease_and_mark_what_follows_onset(tmp_path):
 
     from reduced import fv1d
 
-    dataset = fv1d.simulate(load_case("seed-disc", [CALIBRATED])).to_xarray()
+    dataset = fv1d.solve(read_case("seed-disc", [CALIBRATED])).to_xarray()
     assert "series_crease_margin" in dataset and math.isnan(float(dataset["crease_onset_s"]))
     assert dataset["crease_onset_s"].attrs["units"] == "s"
 
@@ -222,7 +222,7 @@ def test_the_temporal_map_batch_evaluates_the_criterion_as_single_runs():
     periods, volumes = [2.0, 40.0], [2e-9, 20e-9]
     batch = fv1d_batch.run_batch(base, periods, volumes)
     for k, (period, volume) in enumerate(zip(periods, volumes)):
-        single = fv1d.simulate(fv1d_batch.point_case(base, period, volume)).crease_events()
+        single = fv1d.solve(fv1d_batch.point_case(base, period, volume)).crease_events()
         assert batch.crease_onset[k] == pytest.approx(single["onset_s"], rel=1e-12)
         assert batch.crease_max_margin[k] == pytest.approx(single["max_margin"], rel=1e-12)
 

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 import fullfe
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.equilibrium import equilibrium_swelling
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -41,7 +41,7 @@ def _vapour(activity, k_v):
 def _layer(extra=(), duration="1 s", outputs=()):
     """A small laterally constrained layer (side roller), 0.3 mm thick, 1 mm radius."""
     out = "[" + ",".join(f"'{t}'" for t in outputs) + "]"
-    return load_case("seed-cylinder", [
+    return read_case("seed-cylinder", [
         CALIBRATED, "sample.side=roller", "sample.radius=1 mm", "sample.thickness=0.3 mm",
         "train.footprint_radius=1 mm", 'train.contact="puddle"', "train.count=1", "train.droplet_volume=1e-6 uL",
         "numerics.resolution=0.3", f"run.duration={duration}", f"run.output_times={out}", *extra,
@@ -55,7 +55,7 @@ def test_vapour_jacobian_matches_finite_differences():
     from fullfe.forms import Discretisation, VapourSurface
     from fullfe.mesh import build_mesh
 
-    case = load_case("seed-cylinder", ["numerics.resolution=0.15"])
+    case = read_case("seed-cylinder", ["numerics.resolution=0.15"])
     disc = Discretisation(build_mesh(case, 0.5), case.material)
     term = VapourSurface(disc, dry_free_facets(disc, case), 0.7)
     x = np.zeros(disc.n)
@@ -78,8 +78,8 @@ def test_zero_transfer_coefficient_is_the_run_without_vapour_to_the_bit():
     """k_v = 0 with a vapour activity set: no term exists, the same arithmetic."""
     overrides = [CALIBRATED, "numerics.resolution=0.3", 'train.contact="puddle"', "run.duration=1 s",
                  "run.output_times=['1 s']"]
-    a = fullfe.simulate(load_case("seed-cylinder", overrides))
-    b = fullfe.simulate(load_case("seed-cylinder", [*overrides, *_vapour(0.7, 0.0)]))
+    a = fullfe.solve(read_case("seed-cylinder", overrides))
+    b = fullfe.solve(read_case("seed-cylinder", [*overrides, *_vapour(0.7, 0.0)]))
     assert a.steps == b.steps
     for name in ("times", "center_displacement", "max_displacement", "absorbed_volume", "puddle_volume"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
@@ -92,7 +92,7 @@ def test_dry_constrained_layer_reaches_the_vapour_equilibrium():
     droplet, 1e-6 uL on 3 mm^2, evaporates and is absorbed within a second)."""
     activity = 0.5
     case = _layer(_vapour(activity, 1e-5), duration="20000 s")
-    res = fullfe.simulate(case)
+    res = fullfe.solve(case)
     m = case.material
     J_eq = equilibrium_swelling(m, "lateral", m.RT * math.log(activity))
     assert res.completed
@@ -110,7 +110,7 @@ def test_early_uptake_is_linear_with_slope_k_v_times_the_activity_difference():
     top pi R^2 of the as-made (reference) state."""
     k_v, activity = 1e-9, 0.6
     case = _layer([*_vapour(activity, k_v), "environment.exposure_before_train=20 s"])
-    res = fullfe.simulate(case)
+    res = fullfe.solve(case)
     m = case.material
     a0 = math.exp(m.reference_chemical_potential / m.RT)
     slope = k_v * (activity - a0) * math.pi * case.sample.radius ** 2
@@ -129,13 +129,13 @@ def test_solvent_balance_closes_with_evaporation_and_vapour_uptake(contact):
     activity 0.3 after a 5 s exposure: absorbed + puddle + evaporated =
     dispensed + vapour uptake (puddle), absorbed = inflow + uptake
     (continuous), to the Newton tolerance."""
-    case = load_case("seed-cylinder", [
+    case = read_case("seed-cylinder", [
         CALIBRATED, "sample.radius=5 mm", "sample.thickness=1 mm", "train.footprint_radius=2 mm",
         f'train.contact="{contact}"', "train.count=2", "train.period=3 s", "train.droplet_volume=0.05 uL",
         "numerics.resolution=0.3", "run.duration=6 s", "run.output_times=['6 s']",
         *_vapour(0.3, 2e-6), "environment.exposure_before_train=5 s",
     ])
-    res = fullfe.simulate(case)
+    res = fullfe.solve(case)
     assert res.completed
     assert res.times[0] == pytest.approx(-5.0)
     assert res.evaporated_volume[-1] > 0.0
@@ -157,7 +157,7 @@ def test_a_vapour_drier_than_the_as_made_state_dries_the_surface():
     """a = 0 < a0: the layer loses solvent (negative uptake), J stays above 1
     (the surface settles near J - 1 = (J0 - 1)/10 within the 500 s)."""
     case = _layer([*_vapour(0.0, 1e-6), "environment.exposure_before_train=500 s"], duration="1 s")
-    res = fullfe.simulate(case)
+    res = fullfe.solve(case)
     assert res.completed
     assert res.vapour_uptake[-1] < 0.0
     assert res.final_min_J > 1.0
@@ -173,7 +173,7 @@ def test_spreading_and_overflow_are_refused_by_name(override, field):
     """Not modelled at level 3: refused with the field named, never ignored."""
     from hierarchy.errors import InputError
 
-    case = load_case("seed-cylinder", ['train.contact="puddle"', override])
+    case = read_case("seed-cylinder", ['train.contact="puddle"', override])
     with pytest.raises(InputError) as error:
-        fullfe.simulate(case)
+        fullfe.solve(case)
     assert error.value.field == field and "--model fe" in str(error.value)

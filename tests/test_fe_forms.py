@@ -20,7 +20,7 @@ import math
 import numpy as np
 import pytest
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from fullfe.forms import Discretisation
 from fullfe.mesh import build_mesh, graded_points
 from fullfe.output import drained_stability
@@ -28,7 +28,7 @@ from fullfe.problem import FEProblem
 
 
 def _small(overrides=()):
-    case = load_case("seed-cylinder", ["numerics.resolution=0.15", *overrides])
+    case = read_case("seed-cylinder", ["numerics.resolution=0.15", *overrides])
     section = build_mesh(case, 0.5)
     return case, Discretisation(section, case.material)
 
@@ -149,7 +149,7 @@ def test_hoop_terms_only_at_interior_points_and_regular_at_axis():
 
 
 def test_axis_dofs_are_fixed_radially():
-    case = load_case("seed-cylinder", ["numerics.resolution=0.15"])
+    case = read_case("seed-cylinder", ["numerics.resolution=0.15"])
     problem = FEProblem(case)
     d = problem.disc
     on_axis = (np.abs(d.u_location[0]) < 1e-12) & (d.u_component == 0)
@@ -210,7 +210,7 @@ def test_coarsest_size_capped_along_the_longer_direction(name):
     grading still reaches the finest size at the wet edge and the top."""
     from fullfe import mesh as fm
 
-    case = load_case(name, [])
+    case = read_case(name, [])
     section = build_mesh(case, 0.5)
     hr, hz = np.diff(section.r_points), np.diff(section.z_points)
     R, H = section.radius, section.height
@@ -317,7 +317,7 @@ def test_compiled_assembly_equals_the_numpy_contractions_at_a_solver_state():
     from fullfe.solver import Integrator
     from hierarchy.results import RunOptions
 
-    case = load_case("seed-disc", [
+    case = read_case("seed-disc", [
         "numerics.resolution=0.3", 'material.mobility_law="exponential"', "material.mobility_exponent=2",
         "material.surface_permeance=2e-6 m/s", "environment.vapour_activity=0.5",
         "environment.vapour_transfer_coefficient=1e-4 m/s", "run.duration=0.5 s", "run.output_times=[]"])

@@ -23,7 +23,7 @@ from scipy.integrate import quad
 
 import fullfe
 from fullfe.boundary import ramp_time
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 
 sys.path.insert(0, os.path.dirname(__file__))
 from fe_column_reference import column_reference  # noqa: E402
@@ -34,7 +34,7 @@ PERMEANCE = ("material.surface_permeance=2e-7 m/s",)
 
 def _column(extra=(), resolution=0.5, duration="60 s", outputs=("1 s", "10 s", "60 s")):
     out = "[" + ",".join(f"'{t}'" for t in outputs) + "]"
-    return load_case("seed-cylinder", [
+    return read_case("seed-cylinder", [
         'material.preset="pdms33-hexane-calibrated"', "sample.side=roller", "sample.radius=5 mm",
         "sample.thickness=1 mm", "train.footprint_radius=5 mm", f"numerics.resolution={resolution}",
         f"run.duration={duration}", f"run.output_times={out}", *extra,
@@ -51,8 +51,8 @@ def test_zero_beta_and_infinite_permeance_reproduce_the_default_run_to_round_off
     """beta = 0 (exponential law) with k_s = inf is today's model: the same
     steps and the same outputs (the code takes the Hong branch and the
     Dirichlet surface; only round-off could differ, and none does)."""
-    a = fullfe.simulate(_column(duration="4 s", outputs=("2 s", "4 s")))
-    b = fullfe.simulate(_column(('material.mobility_law="exponential"', "material.mobility_exponent=0",
+    a = fullfe.solve(_column(duration="4 s", outputs=("2 s", "4 s")))
+    b = fullfe.solve(_column(('material.mobility_law="exponential"', "material.mobility_exponent=0",
                                  'material.surface_permeance="inf"'), duration="4 s", outputs=("2 s", "4 s")))
     assert a.steps == b.steps
     for name in ("center_displacement", "max_displacement", "absorbed_volume"):
@@ -62,7 +62,7 @@ def test_zero_beta_and_infinite_permeance_reproduce_the_default_run_to_round_off
 @pytest.fixture(scope="module")
 def permeance_run():
     case = _column(PERMEANCE)
-    return case, fullfe.simulate(case)
+    return case, fullfe.solve(case)
 
 
 def test_flux_limited_column_balance_and_level1(permeance_run):
@@ -88,7 +88,7 @@ def test_early_uptake_with_small_permeance_is_surface_limited():
     of the ramped (mu_ext - mu0)/(-mu0)."""
     k_s = 1e-10  # m/s; the surface mu rises by ~1e-4 of |mu0| in 10 s (J - 1 grows by ~0.1%)
     case = _column((f"material.surface_permeance={k_s} m/s",), duration="10 s", outputs=("1 s", "10 s"))
-    res = fullfe.simulate(case)
+    res = fullfe.solve(case)
     m = case.material
     m0 = m.reference_chemical_potential / m.RT
     ramp = ramp_time(case)
@@ -116,13 +116,13 @@ def test_flux_limited_puddle_empties_and_balances():
     """Puddle on part of the top (a = 2 mm of R = 5 mm): the Robin inflow
     drains the puddle; the emptying instant is located, the footprint is
     insulated afterwards and the droplet's volume is all in the sample."""
-    case = load_case("seed-cylinder", [
+    case = read_case("seed-cylinder", [
         'material.preset="pdms33-hexane-calibrated"', "sample.radius=5 mm", "sample.thickness=1 mm",
         "train.footprint_radius=2 mm", 'train.contact="puddle"', "train.count=1", "train.droplet_volume=0.05 uL",
         "material.surface_permeance=1e-6 m/s", "numerics.resolution=0.35", "run.duration=20 s",
         "run.output_times=['20 s']",
     ])
-    res = fullfe.simulate(case)
+    res = fullfe.solve(case)
     emptied = res.diagnostics["puddle_emptied_at_s"]
     assert len(emptied) == 1 and 0 < emptied[0] < 20.0
     # regula falsi to 1e-9 V_d on the puddle; Newton to 1e-9
@@ -149,8 +149,8 @@ def test_column_against_fv1d_and_the_converged_1d_reference_to_600_s(extra):
     ramp = ramp_time(_column(extra))
     case = _column((*extra, f"numerics.wet_ramp_time={ramp!r} s"), resolution=1.0, duration="600 s",
                    outputs=outputs)
-    res = fullfe.simulate(case)
-    level1 = fv1d.simulate(case, RunOptions())
+    res = fullfe.solve(case)
+    level1 = fv1d.solve(case, RunOptions())
     u, absorbed = column_reference(case, times)
     assert res.mass_balance_error < 1e-6
     for k, t in enumerate(times):

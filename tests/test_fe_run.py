@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import fullfe
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.errors import SolverError
 from hierarchy.results import RunOptions
 from hierarchy.sorption import similarity_solution
@@ -34,14 +34,14 @@ def _column(duration="60 s", outputs=("10 s", "60 s"), extra=(), same_ramp=False
         # constrained J_lat(mu) is linear in time: the same boundary data)
         from fullfe.boundary import ramp_time
 
-        overrides.append(f"numerics.wet_ramp_time={ramp_time(load_case('seed-cylinder', overrides))!r} s")
-    return load_case("seed-cylinder", overrides)
+        overrides.append(f"numerics.wet_ramp_time={ramp_time(read_case('seed-cylinder', overrides))!r} s")
+    return read_case("seed-cylinder", overrides)
 
 
 @pytest.fixture(scope="module")
 def column_run():
     case = _column(outputs=("1 s", "10 s", "60 s"), same_ramp=True)
-    return case, fullfe.simulate(case)
+    return case, fullfe.solve(case)
 
 
 def _at(result, t):
@@ -65,7 +65,7 @@ def test_column_max_displacement_matches_level1(column_run):
     from reduced import fv1d
 
     case, res = column_run
-    ref = fv1d.simulate(case, RunOptions())
+    ref = fv1d.solve(case, RunOptions())
     for t in (1.0, 10.0, 60.0):
         fe = res.max_displacement[_at(res, t)]
         level1 = ref.center_displacement[_at(ref, t)]
@@ -82,7 +82,7 @@ def test_column_top_stays_flat_and_matches_level1_on_the_axis(column_run):
     from reduced import fv1d
 
     case, res = column_run
-    ref = fv1d.simulate(case, RunOptions())
+    ref = fv1d.solve(case, RunOptions())
     for t in (10.0, 60.0):
         i = _at(res, t)
         assert res.center_displacement[i] == pytest.approx(res.max_displacement[i], rel=1e-9)
@@ -94,7 +94,7 @@ def test_viscous_regularisation_changes_the_column_little(column_run, monkeypatc
 
     case, res = column_run
     monkeypatch.setattr(fullfe.problem, "VISCOUS_FRACTION", 0.0)
-    plain = fullfe.simulate(case)
+    plain = fullfe.solve(case)
     assert plain.diagnostics["viscous_time_s"] == 0.0
     i, j = _at(res, 60.0), _at(plain, 60.0)
     # measured 2026-12-14 (Q2/Q1): +0.03% on both at 60 s
@@ -120,12 +120,12 @@ def test_column_early_uptake_follows_similarity_solution(column_run):
 
 def test_scale_invariance():
     base = _column(duration="4 s", outputs=("2 s", "4 s"))
-    scaled = load_case("seed-cylinder", [
+    scaled = read_case("seed-cylinder", [
         *COLUMN, "sample.radius=10 mm", "sample.thickness=25 mm", "train.footprint_radius=10 mm",
         "train.droplet_volume=80 uL", "train.period=70.4 s", "run.duration=16 s", "run.output_times=['8 s','16 s']",
     ])
-    a = fullfe.simulate(base)
-    b = fullfe.simulate(scaled)
+    a = fullfe.solve(base)
+    b = fullfe.solve(scaled)
     assert a.steps == b.steps
     for t in (2.0, 4.0):
         ia, ib = _at(a, t), _at(b, 4 * t)
@@ -140,7 +140,7 @@ class _Killed(Exception):
 
 def test_resume_gives_the_same_summary():
     case = _column(duration="4 s", outputs=("1 s", "2 s", "4 s"))
-    full = fullfe.simulate(case)
+    full = fullfe.solve(case)
     store = {}
 
     def save(state):
@@ -151,10 +151,10 @@ def test_resume_gives_the_same_summary():
             raise _Killed
 
     with pytest.raises(_Killed):
-        fullfe.simulate(case, RunOptions(save_checkpoint=save, checkpoint_interval_s=0.0, progress=kill_after_half))
+        fullfe.solve(case, RunOptions(save_checkpoint=save, checkpoint_interval_s=0.0, progress=kill_after_half))
     # a checkpoint from the middle of the run (TR-BDF2's steps here: 2 s -> 4 s is one step)
     assert 0.25 * case.run.duration <= store["last"]["state"]["step"]["t"] < case.run.duration
-    resumed = fullfe.simulate(case, RunOptions(resume=True, load_checkpoint=lambda: store["last"], save_checkpoint=save))
+    resumed = fullfe.solve(case, RunOptions(resume=True, load_checkpoint=lambda: store["last"], save_checkpoint=save))
     for name in ("center_displacement", "max_displacement", "absorbed_volume"):
         assert getattr(resumed, name)[-1] == pytest.approx(getattr(full, name)[-1], rel=1e-8, abs=1e-20)
     assert resumed.steps == full.steps
@@ -182,7 +182,7 @@ def test_newton_failure_stops_with_solver_error_and_partial_state(monkeypatch):
     failing_after_a_while.calls = 0
     monkeypatch.setattr(fullfe.solver, "solve", failing_after_a_while)
     with pytest.raises(SolverError) as info:
-        fullfe.simulate(case)
+        fullfe.solve(case)
     error = info.value
     assert 0 < error.time_reached < 4.0
     partial = error.state
@@ -197,12 +197,12 @@ def test_newton_failure_stops_with_solver_error_and_partial_state(monkeypatch):
 def test_free_swelling_in_a_bath_reaches_closed_form():
     from hierarchy.equilibrium import equilibrium_swelling
 
-    case = load_case("seed-cylinder", [
+    case = read_case("seed-cylinder", [
         CALIBRATED, "numerics.resolution=0.5", "sample.radius=1 mm", "sample.thickness=1 mm",
         "train.footprint_radius=1 mm", 'train.contact="bath"', "train.count=1", "train.period=30000 s",
         "run.duration=30000 s", "run.output_times=[]",
     ])
-    res = fullfe.simulate(case)
+    res = fullfe.solve(case)
     J_free = equilibrium_swelling(case.material, "free")
     assert res.final_mean_J == pytest.approx(J_free, rel=5e-3)  # measured: 1e-6
     assert (res.final_max_J - res.final_min_J) / res.final_mean_J < 1e-3  # uniform (measured 3e-6)
@@ -216,7 +216,7 @@ def test_free_swelling_in_a_bath_reaches_closed_form():
 
 def _coarse_cylinder():
     """A mesh that builds in about a second: the checkpoint is refused before any step."""
-    return load_case("seed-cylinder", ["numerics.resolution=0.15", "run.duration=4 s", "run.output_times=['4 s']"])
+    return read_case("seed-cylinder", ["numerics.resolution=0.15", "run.duration=4 s", "run.output_times=['4 s']"])
 
 
 def test_checkpoint_of_another_format_version_is_refused():
@@ -229,18 +229,18 @@ def test_checkpoint_of_another_format_version_is_refused():
     case = _coarse_cylinder()
     old = {"format": "fullfe-2", "case": case.to_dict(), "state": {"t": 1.0, "x": np.zeros(3), "rows": []}}
     with pytest.raises(CheckpointError) as info:
-        fullfe.simulate(case, RunOptions(resume=True, load_checkpoint=lambda: old))
+        fullfe.solve(case, RunOptions(resume=True, load_checkpoint=lambda: old))
     message = str(info.value)
     assert isinstance(info.value, InputError)  # exit status 2 from the command line
     assert f"format version 2; this dropswell reads format version {CHECKPOINT_VERSION}" in message
     assert "delete it or run without --resume" in message
 
     stored = {}
-    fullfe.simulate(case, RunOptions(save_checkpoint=lambda state: stored.setdefault("first", state)))
+    fullfe.solve(case, RunOptions(save_checkpoint=lambda state: stored.setdefault("first", state)))
     assert stored["first"]["version"] == CHECKPOINT_VERSION
     future = dict(stored["first"], version=CHECKPOINT_VERSION + 1)
     with pytest.raises(CheckpointError, match=f"format version {CHECKPOINT_VERSION + 1};"):
-        fullfe.simulate(case, RunOptions(resume=True, load_checkpoint=lambda: future))
+        fullfe.solve(case, RunOptions(resume=True, load_checkpoint=lambda: future))
 
 
 def test_cli_refuses_an_old_checkpoint_naming_the_file(tmp_path, capsys):
@@ -252,7 +252,7 @@ def test_cli_refuses_an_old_checkpoint_naming_the_file(tmp_path, capsys):
     from dropswell.cli import main
 
     overrides = ["numerics.resolution=0.15", "run.duration=4 s", "run.output_times=['4 s']"]
-    case = load_case("seed-cylinder", overrides)
+    case = read_case("seed-cylinder", overrides)
     path = tmp_path / runner.CHECKPOINT
     old = {"format": "fullfe-2", "case": case.to_dict(), "state": {"t": 1.0}}
     path.write_bytes(pickle.dumps({"key": runner.case_hash(case, "fe"), "state": old}))

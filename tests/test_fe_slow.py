@@ -12,15 +12,15 @@ from __future__ import annotations
 import pytest
 
 import fullfe
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.mark.parametrize("name, shape", [("seed-cylinder", "mushroom"), ("seed-disc", "mesa")])
 def test_seed_case_shape_and_balance(name, shape):
-    case = load_case(name, ["numerics.resolution=0.5"])
-    res = fullfe.simulate(case)
+    case = read_case(name, ["numerics.resolution=0.5"])
+    res = fullfe.solve(case)
     assert res.completed
     assert res.shape == shape
     assert res.mass_balance_error < 1e-6
@@ -34,9 +34,9 @@ def test_seed_case_shape_and_balance(name, shape):
 def test_wetting_ramp_halved_changes_late_uptake_little():
     base = ['material.preset="pdms33-hexane-calibrated"', "sample.side=roller", "numerics.resolution=0.5",
             "run.duration=60 s", "run.output_times=['60 s']"]
-    a = fullfe.simulate(load_case("seed-cylinder", base))
+    a = fullfe.solve(read_case("seed-cylinder", base))
     ramp = a.diagnostics["wet_ramp_time_s"]
-    b = fullfe.simulate(load_case("seed-cylinder", [*base, f"numerics.wet_ramp_time={ramp / 2} s"]))
+    b = fullfe.solve(read_case("seed-cylinder", [*base, f"numerics.wet_ramp_time={ramp / 2} s"]))
     # a linear ramp delays the uptake by ~ramp/2: expected change ramp/(8 t) = 0.12% at 60 s
     # for the 0.59 s ramp used until 2026-12-18, measured +0.28% (the smallest mesh size
     # scales with sqrt(D t_ramp), so halving the ramp also refines the mesh at the top);
@@ -55,17 +55,17 @@ def test_wetting_ramp_does_not_bias_the_first_droplet_absorption_time(name):
 
     base = ['material.preset="pdms33-hexane-calibrated"', "numerics.resolution=0.5", 'train.contact="puddle"',
             "train.count=1", "run.duration=40 s", "run.output_times=[]"]
-    ramp = ramp_time(load_case(name, base))
-    times = [fullfe.simulate(load_case(name, [*base, f"numerics.wet_ramp_time={r!r} s"]))
+    ramp = ramp_time(read_case(name, base))
+    times = [fullfe.solve(read_case(name, [*base, f"numerics.wet_ramp_time={r!r} s"]))
              .diagnostics["puddle_emptied_at_s"][0] for r in (ramp, ramp / 2)]
     assert times[1] == pytest.approx(times[0], rel=5e-3)
 
 
 def test_puddle_mode_balance_and_emptying():
     # measured: first droplet gone at 8.52 s, balance 3.4e-11, regime matched
-    case = load_case("seed-disc", ["numerics.resolution=0.5", 'train.contact="puddle"', "train.count=3",
+    case = read_case("seed-disc", ["numerics.resolution=0.5", 'train.contact="puddle"', "train.count=3",
                                    "run.duration=45 s", "run.output_times=['15 s','45 s']"])
-    res = fullfe.simulate(case)
+    res = fullfe.solve(case)
     emptied = res.diagnostics["puddle_emptied_at_s"]
     assert emptied and 0.0 < emptied[0] < case.train.period
     assert res.mass_balance_error < 1e-6
@@ -80,8 +80,8 @@ def _published_column(res):
 
     overrides = ["sample.side=roller", f"numerics.resolution={res}", "run.duration=600 s",
                  "run.output_times=['1 s','10 s','60 s','600 s']"]
-    ramp = ramp_time(load_case("seed-cylinder", overrides))
-    return load_case("seed-cylinder", [*overrides, f"numerics.wet_ramp_time={ramp!r} s"])
+    ramp = ramp_time(read_case("seed-cylinder", overrides))
+    return read_case("seed-cylinder", [*overrides, f"numerics.wet_ramp_time={ramp!r} s"])
 
 
 def test_published_column_follows_level1_until_its_skin_instability_grows():
@@ -98,8 +98,8 @@ def test_published_column_follows_level1_until_its_skin_instability_grows():
     from reduced import fv1d
 
     case = _published_column(1)
-    fe = fullfe.simulate(case)
-    ref = fv1d.simulate(case, RunOptions())
+    fe = fullfe.solve(case)
+    ref = fv1d.solve(case, RunOptions())
     for t in (1.0, 10.0):
         i, j = abs(fe.times - t).argmin(), abs(ref.times - t).argmin()
         assert fe.max_displacement[i] == pytest.approx(ref.center_displacement[j], rel=0.01), t
@@ -116,10 +116,10 @@ def test_published_disc_runs_without_viscosity_and_viscosity_changes_little(monk
     displacement within 0.01% of the regularised run."""
     import fullfe.problem
 
-    case = load_case("seed-disc", ["numerics.resolution=0.5", "run.duration=60 s", "run.output_times=['60 s']"])
-    regularised = fullfe.simulate(case)
+    case = read_case("seed-disc", ["numerics.resolution=0.5", "run.duration=60 s", "run.output_times=['60 s']"])
+    regularised = fullfe.solve(case)
     monkeypatch.setattr(fullfe.problem, "VISCOUS_FRACTION", 0.0)
-    plain = fullfe.simulate(case)
+    plain = fullfe.solve(case)
     assert plain.completed and plain.diagnostics["viscous_time_s"] == 0.0
     assert plain.absorbed_volume[-1] == pytest.approx(regularised.absorbed_volume[-1], rel=2e-3)
     assert plain.max_displacement[-1] == pytest.approx(regularised.max_displacement[-1], rel=2e-3)

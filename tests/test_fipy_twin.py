@@ -18,7 +18,7 @@ import sys
 import numpy as np
 import pytest
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from reduced import fipy_twin, fv1d, fv1d_kernels as kernels
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -27,7 +27,7 @@ from fipy_twin_checks import GROWTHS, assert_first_order_time_error, column_prob
 
 @pytest.fixture(scope="module")
 def material():
-    return load_case("seed-disc").material
+    return read_case("seed-disc").material
 
 
 def _empty_time(solution):
@@ -63,10 +63,10 @@ def test_puddle_emptying_and_balance_agree(material):
 
 
 def test_twin_simulate_returns_a_complete_result():
-    case = load_case("seed-disc", ['train.contact="puddle"', "train.count=2", 'train.period="20 s"',
+    case = read_case("seed-disc", ['train.contact="puddle"', "train.count=2", 'train.period="20 s"',
                                    'run.duration="40 s"', 'run.output_times=["20 s"]', "numerics.resolution=0.5"])
-    twin = fipy_twin.simulate(case, growth=1.1)
-    fast = fv1d.simulate(case)
+    twin = fipy_twin.solve(case, growth=1.1)
+    fast = fv1d.solve(case)
     assert twin.model == "fipy1d" and "fipy twin" in twin.model_note
     assert set(twin.profiles) == set(fast.profiles)
     assert twin.temporal_regime == fast.temporal_regime

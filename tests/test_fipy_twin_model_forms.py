@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from reduced import fipy_twin
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -30,14 +30,14 @@ def test_twin_agrees_with_fv1d_to_its_first_order_time_error(option):
     growth -> 1 agrees with fv1d within 2e-3 (as for the Hong law in
     test_fipy_twin.py; what is left is fv1d's own time error at tolerance
     2e-4 and the O(dt^2) rest of the extrapolation)."""
-    material = load_case("seed-disc").material.with_changes(**OPTIONS[option])
+    material = read_case("seed-disc").material.with_changes(**OPTIONS[option])
     assert_first_order_time_error(column_problem(material, mode="bath", t_end=10.0, output_times=np.array([1.0, 10.0])))
 
 
 @pytest.mark.slow  # two FiPy runs (~90 s each on the shared machine)
 def test_twin_beta_zero_is_todays_twin():
     """exp(0) = 1 and a drained face: the twin's arithmetic is unchanged."""
-    material = load_case("seed-disc").material
+    material = read_case("seed-disc").material
     same = material.with_changes(mobility_law="exponential", mobility_exponent=0.0)
     a = fipy_twin.solve_column(column_problem(material, mode="bath", t_end=2.0, output_times=np.array([2.0])))
     b = fipy_twin.solve_column(column_problem(same, mode="bath", t_end=2.0, output_times=np.array([2.0])))

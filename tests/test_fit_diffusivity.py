@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from dropswell import uptake_fit as cal
 from dropswell.commands import fit_diffusivity as command
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.errors import InputError
 
 D_TRUE = 4.0e-9  # the "unknown" truth, away from the case's 6.1e-9
@@ -25,7 +25,7 @@ D_TRUE = 4.0e-9  # the "unknown" truth, away from the case's 6.1e-9
 @pytest.fixture(scope="module")
 def case():
     # a 0.5 mm sheet / film of radius 5 mm, or a sphere of radius 5 mm
-    return load_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5 mm"'])
+    return read_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5 mm"'])
 
 
 def _write_uptake(path, times, volumes, column="absorbed_volume_m3", factor=1.0):
@@ -93,7 +93,7 @@ def test_mass_gain_column_is_converted_with_the_solvent_density(case, tmp_path):
 
 
 def test_measured_J_eq_calibrates_chi_first(case, tmp_path):
-    calibrated = load_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5 mm"',
+    calibrated = read_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5 mm"',
                                          'material.preset="pdms33-hexane-calibrated"'])
     family = _family(calibrated, "free-sheet", 600.0)
     times = np.linspace(0.0, 600.0, 12)
@@ -111,14 +111,14 @@ def test_chi_fitted_together_with_D(tmp_path):
     chi = 0.4) recovers both within their intervals (measured chi = 0.445,
     D = 3.80e-9, 12 forward runs)."""
     sphere = ['sample.thickness="0.5 mm"', 'sample.radius="1 mm"', 'train.footprint_radius="1 mm"']
-    truth = load_case("seed-disc", sphere + ["material.chi=0.45"])
+    truth = read_case("seed-disc", sphere + ["material.chi=0.45"])
     family = _family(truth, "sphere", 10000.0, cells=24)
     times = np.linspace(0.0, 10000.0, 20)
     rng = np.random.default_rng(3)
     volumes = family.volume(times, D_TRUE) + 0.005 * family.volume_eq * rng.standard_normal(times.size)
     data = tmp_path / "uptake.csv"
     _write_uptake(data, times, volumes)
-    result = command.run(_args(load_case("seed-disc", sphere), data, "sphere", tmp_path, fit_chi=True, cells=24))
+    result = command.run(_args(read_case("seed-disc", sphere), data, "sphere", tmp_path, fit_chi=True, cells=24))
     assert result["parameters"] == 2
     assert result["ci95"][0] < D_TRUE < result["ci95"][1]
     assert result["chi_ci95"][0] < 0.45 < result["chi_ci95"][1]
@@ -243,11 +243,11 @@ def test_cylinder_surrogate_limits_and_recovery(case, tmp_path):
 
     unit = case.material.with_changes(diffusivity=1.0)
     tau = np.logspace(-4, 0, 30)
-    flat = load_case("seed-disc", ['sample.thickness="0.05 mm"', 'sample.radius="5 mm"'])
+    flat = read_case("seed-disc", ['sample.thickness="0.05 mm"', 'sample.radius="5 mm"'])
     surrogate = cal.forward_family(flat, "cylinder", 10.0, cells=30)
     sheet = bath_uptake.simulate_uptake(unit, "free-sheet", 1.0, 10.0, cells=30)
     assert np.allclose(surrogate.fraction_at(tau), np.interp(tau, sheet.times, sheet.fraction), atol=1e-3)
-    rod = load_case("seed-disc", ['sample.thickness="100 mm"', 'sample.radius="1 mm"', 'train.footprint_radius="1 mm"'])
+    rod = read_case("seed-disc", ['sample.thickness="100 mm"', 'sample.radius="1 mm"', 'train.footprint_radius="1 mm"'])
     surrogate = cal.forward_family(rod, "cylinder", 1e-3, cells=30)
     long_cylinder = bath_uptake.simulate_uptake(unit, "long-cylinder", 1.0, 10.0, cells=30)
     tau_rod = tau * 1e-4  # tau = D t / delta^2 = (D t / R^2) (R / delta)^2
@@ -316,10 +316,10 @@ def test_cylinder_surrogate_against_the_fe_bath():
         pytest.skip("fullfe not available")
     from hierarchy.errors import SolverError
 
-    case = load_case("seed-cylinder", ['train.contact="bath"', 'run.duration="60 s"',
+    case = read_case("seed-cylinder", ['train.contact="bath"', 'run.duration="60 s"',
                                        'run.output_times=["10 s", "30 s", "60 s"]', "numerics.resolution=0.5"])
     try:
-        fe = fullfe.simulate(case)
+        fe = fullfe.solve(case)
     except SolverError as error:
         pytest.skip(f"the FE did not finish: {error}")
     D, delta = case.material.diffusivity, case.sample.thickness
@@ -343,7 +343,7 @@ def test_tables_merge_points_one_rounding_apart():
 
 def _film_case():
     # the issue's bonded film: R = 5.64 mm, 0.5 mm thick
-    return load_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5.64 mm"'])
+    return read_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5.64 mm"'])
 
 
 @pytest.mark.parametrize("t_cut", [55.0, 800.0, 3000.0])
@@ -368,7 +368,7 @@ def test_forward_family_tables_over_random_time_ranges(geometry):
     tau_max) at the coarsest resolution: every family builds a strictly
     increasing table (merged points at least 1e-9 apart) whose fractions stay
     in [0, 1.001] (1 + the closed form's 1e-4 agreement, and interpolation)."""
-    case = load_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5 mm"'])
+    case = read_case("seed-disc", ['sample.thickness="0.5 mm"', 'sample.radius="5 mm"'])
     L = case.sample.radius if geometry == "sphere" else case.sample.thickness
     rng = np.random.default_rng(14)
     for t_max in 10 ** rng.uniform(0.0, 5.0, 5):

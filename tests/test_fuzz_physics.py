@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from dropswell.runner import MODELS, build_summary
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.errors import InputError, SolverError
 
 SETTINGS = settings(deadline=None, derandomize=True, database=None,
@@ -69,7 +69,7 @@ def physics(draw, resolution=(0.25, 0.5), max_count=3, max_period=60.0):
 def check_run(model: str, overrides) -> str:
     """Run ``seed-disc`` with ``overrides``; which of the three ends it had."""
     try:
-        case = load_case("seed-disc", overrides)
+        case = read_case("seed-disc", overrides)
     except InputError:  # a combination the case refuses (e.g. duration rule and limits): bad input, exit 2
         return "input"
     try:

@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.classify import quantized_swelling, timescales
 from hierarchy.equilibrium import equilibrium_swelling
 from hierarchy.errors import InputError, SolverError
@@ -25,7 +25,7 @@ PUDDLE = ['train.contact="puddle"']
 
 @pytest.fixture(scope="module")
 def material():
-    return load_case("seed-disc").material
+    return read_case("seed-disc").material
 
 
 @pytest.fixture(scope="module")
@@ -108,11 +108,11 @@ def test_bath_long_time_is_the_constrained_equilibrium(material, J_wet):
 def test_quantized_plateaus_and_final_state():
     # whole top wet (a = R_s), roller side: the column is the whole sample and
     # J_n = J0 + n V_d / V_p exactly; period 2e5 s >> delta^2 / min D_eff (~ 1e3 s here)
-    case = load_case("seed-disc", PUDDLE + [
+    case = read_case("seed-disc", PUDDLE + [
         'sample.side="roller"', 'sample.radius="5 mm"', 'train.footprint_radius="5 mm"', 'sample.thickness="0.5 mm"',
         "train.count=3", 'train.period="2e5 s"', 'run.duration="6e5 s"', 'run.output_times=["1.9e5 s", "3.9e5 s"]',
     ])
-    result = fv1d.simulate(case)
+    result = fv1d.solve(case)
     J_n = quantized_swelling(case, np.arange(1, 4))
     plateaus = [result.thickness_profiles[t][1] for t in (1.9e5, 3.9e5, 6e5)]
     for J, expected in zip(plateaus, J_n):
@@ -161,9 +161,9 @@ def test_early_uptake_is_sorptivity_times_sqrt_Dt(material, J_wet):
 
 def test_first_puddle_empties_at_level0_absorption_time():
     # thick sample (front far from the bottom), a single droplet on the default footprint
-    case = load_case("seed-cylinder", PUDDLE + ["train.count=1", 'run.duration="60 s"', "run.output_times=[]",
+    case = read_case("seed-cylinder", PUDDLE + ["train.count=1", 'run.duration="60 s"', "run.output_times=[]",
                                                ])
-    result = fv1d.simulate(case)
+    result = fv1d.solve(case)
     t_a = timescales(case).absorption_s
     emptied = result.diagnostics["puddle_emptied_times_s"]
     assert len(emptied) == 1
@@ -182,12 +182,12 @@ def _nondimensional(result, length, time_scale):
 def test_diffusivity_scaling_is_exact():
     """D x k with all times / k: the same non-dimensional run (to round-off)."""
     k = 3.0
-    base = load_case("seed-disc", PUDDLE)
-    scaled = load_case("seed-disc", PUDDLE + [
+    base = read_case("seed-disc", PUDDLE)
+    scaled = read_case("seed-disc", PUDDLE + [
         f'material.diffusivity="{6.1e-9 * k} m^2/s"', f'train.period="{15.0 / k} s"',
         f'run.duration="{420.0 / k} s"', f'run.output_times=["{60 / k} s", "{180 / k} s", "{300 / k} s"]',
     ])
-    a, b = fv1d.simulate(base), fv1d.simulate(scaled)
+    a, b = fv1d.solve(base), fv1d.solve(scaled)
     ta, ua, qa = _nondimensional(a, 1.0, 1.0)
     tb, ub, qb = _nondimensional(b, 1.0, 1.0 / k)
     assert ta.shape == tb.shape
@@ -201,14 +201,14 @@ def test_diffusivity_scaling_is_exact():
 def test_length_scaling_is_exact():
     """Lengths x k, droplet volume x k^3, times x k^2: same non-dimensional run."""
     k = 2.5
-    base = load_case("seed-disc", PUDDLE)
-    scaled = load_case("seed-disc", PUDDLE + [
+    base = read_case("seed-disc", PUDDLE)
+    scaled = read_case("seed-disc", PUDDLE + [
         f'sample.thickness="{1.0 * k} mm"', f'sample.radius="{12.5 * k} mm"', f'train.footprint_radius="{5.0 * k} mm"',
         f'train.droplet_volume="{10.0 * k ** 3} uL"', f'train.period="{15.0 * k * k} s"',
         f'run.duration="{420.0 * k * k} s"',
         f'run.output_times=["{60 * k * k} s", "{180 * k * k} s", "{300 * k * k} s"]',
     ])
-    a, b = fv1d.simulate(base), fv1d.simulate(scaled)
+    a, b = fv1d.solve(base), fv1d.solve(scaled)
     ta, ua, qa = _nondimensional(a, 1e-3, 1.0)
     tb, ub, qb = _nondimensional(b, 1e-3 * k, k * k)
     assert ta.shape == tb.shape
@@ -254,8 +254,8 @@ def test_time_convergence_is_second_order(material, J_wet):
 
 
 def test_default_resolution_is_within_half_a_percent_of_4x_refined():
-    coarse = fv1d.simulate(load_case("seed-disc", PUDDLE))
-    fine = fv1d.simulate(load_case("seed-disc", PUDDLE + ["numerics.resolution=4", "numerics.time_tolerance=2e-5"]))
+    coarse = fv1d.solve(read_case("seed-disc", PUDDLE))
+    fine = fv1d.solve(read_case("seed-disc", PUDDLE + ["numerics.resolution=4", "numerics.time_tolerance=2e-5"]))
     assert abs(coarse.center_displacement[-1] / fine.center_displacement[-1] - 1.0) < 5e-3
     assert abs(coarse.train_end_max_displacement / fine.train_end_max_displacement - 1.0) < 5e-3
 
@@ -298,8 +298,8 @@ def test_first_step_size_does_not_matter(material, J_wet):
 # the RunResult of a droplet train
 # ---------------------------------------------------------------------------
 def test_seed_disc_puddle_result_is_complete():
-    case = load_case("seed-disc", PUDDLE)
-    result = fv1d.simulate(case)
+    case = read_case("seed-disc", PUDDLE)
+    result = fv1d.solve(case)
     arrivals = case.train.arrival_times
     for t in list(arrivals) + list(case.run.output_times):
         assert np.any(np.isclose(result.times, t, rtol=0, atol=1e-9)), t
@@ -319,8 +319,8 @@ def test_seed_disc_puddle_result_is_complete():
 
 @pytest.mark.parametrize("contact", ["continuous", "bath"])
 def test_continuous_and_bath_report_inflow(contact):
-    case = load_case("seed-disc", [f'train.contact="{contact}"'])
-    result = fv1d.simulate(case)
+    case = read_case("seed-disc", [f'train.contact="{contact}"'])
+    result = fv1d.solve(case)
     inflow = result.diagnostics["inflow_volume_m3"]
     assert abs(result.absorbed_volume[-1] - inflow) < 1e-9 * inflow
     dispensed = np.searchsorted(np.asarray(case.train.arrival_times), result.times, side="right") * case.train.droplet_volume
@@ -333,14 +333,14 @@ def test_continuous_and_bath_report_inflow(contact):
 
 
 def test_regimes_from_the_simulation():
-    flooding = fv1d.simulate(load_case("seed-disc", PUDDLE + ['train.period="2 s"', 'run.duration="120 s"',
+    flooding = fv1d.solve(read_case("seed-disc", PUDDLE + ['train.period="2 s"', 'run.duration="120 s"',
                                                               'run.output_times=["60 s"]']))
     assert flooding.temporal_regime == "flooding"
     assert flooding.diagnostics["puddle_emptied_times_s"] == [] or min(
         flooding.diagnostics["puddle_emptied_times_s"]) > flooding.case.train.end_time
     results = {}
     for period in (60, 200, 1000):
-        results[period] = fv1d.simulate(load_case("seed-disc", PUDDLE + [
+        results[period] = fv1d.solve(read_case("seed-disc", PUDDLE + [
             f'train.period="{period} s"', "train.count=4", f'run.duration="{4 * period} s"', "run.output_times=[]"]))
         # every droplet is absorbed within its period (t_a = 9.9 s on the fresh layer, ~ 15-30 s later)
         assert results[period].diagnostics["regime"]["droplets_absorbed_before_next"] == 4
@@ -373,9 +373,9 @@ def test_spinodal_through_simulate_is_input_error(monkeypatch):
 
     monkeypatch.setattr(equilibrium, "equilibrium_swelling", lambda material, constraint="free", mu=0.0: 3.0)
     monkeypatch.setattr("hierarchy.sorption.check_positive_diffusivity", lambda *a, **k: None)
-    case = load_case("seed-disc", ["material.chi=1.0"])
+    case = read_case("seed-disc", ["material.chi=1.0"])
     with pytest.raises(InputError, match="spinodal"):
-        fv1d.simulate(case)
+        fv1d.solve(case)
 
 
 def test_step_budget_exhausted_is_solver_error_with_partial_state(material, J_wet):

@@ -16,7 +16,7 @@ import pytest
 from scipy.integrate import quad
 
 from hierarchy import constitutive as law
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.classify import quantized_swelling
 from hierarchy.errors import InputError, SolverError
 from hierarchy.sorption import sorptivity
@@ -31,7 +31,7 @@ from fv2d_checks import level1_and_level2  # noqa: E402
 
 @pytest.fixture(scope="module")
 def material():
-    return load_case("seed-disc").material
+    return read_case("seed-disc").material
 
 
 def small_problem(material, **kw):
@@ -256,7 +256,7 @@ def test_compiled_time_loop_matches_scipy_on_the_numpy_reference(material):
 # ---------------------------------------------------------------------------
 @pytest.mark.parametrize("contact", ["puddle", "continuous"])
 def test_constrained_column_reproduces_level1_step_for_step(contact):
-    case = load_case("seed-disc", overrides=[
+    case = read_case("seed-disc", overrides=[
         'sample.side="roller"', "sample.radius=5 mm", f'train.contact="{contact}"', "train.period=20 s",
         "train.count=5", "run.duration=200 s", 'run.output_times=["50 s", "150 s"]'])
     s1, s2 = level1_and_level2(case)
@@ -330,11 +330,11 @@ def test_solvent_is_conserved(contact):
     """Absorbed + puddle = dispensed (puddle), absorbed = time integral of the
     inflow (continuous, bath), to 1e-9 relative: the discrete balance holds to
     the Newton tolerance (measured 1e-13 .. 1e-12)."""
-    case = load_case("seed-disc", overrides=[
+    case = read_case("seed-disc", overrides=[
         "sample.radius=4 mm", "sample.thickness=1 mm", "train.footprint_radius=2 mm", "train.droplet_volume=1 uL",
         f'train.contact="{contact}"', "train.period=8 s", "train.count=4", "run.duration=60 s",
         'run.output_times=["10 s", "30 s"]'])
-    result = fv2d.simulate(case)
+    result = fv2d.solve(case)
     assert result.mass_balance_error < 1e-9, result.mass_balance_error
     if contact == "puddle":
         assert result.diagnostics["puddle_emptied"] >= 1  # the located emptying was exercised
@@ -350,11 +350,11 @@ def test_equilibrates_to_quantized_swelling_and_free_shape():
     """Small droplets, long period, small free sample: after the train the
     field relaxes to J_n = J0 + n V_d / V_p, uniform to 1% of the swelling
     J_n - J0, and the closure's shape is free isotropic swelling."""
-    case = load_case("seed-disc", overrides=[
+    case = read_case("seed-disc", overrides=[
         "sample.radius=2 mm", "sample.thickness=0.5 mm", "train.footprint_radius=1 mm",
         "train.droplet_volume=0.05 uL", 'train.contact="puddle"', "train.period=1500 s", "train.count=3",
         "run.duration=12000 s", 'run.output_times=["1000 s"]'])
-    result = fv2d.simulate(case)
+    result = fv2d.solve(case)
     J0 = case.material.reference_swelling
     Jn = float(quantized_swelling(case, 3))
     assert result.mass_balance_error < 1e-9
@@ -470,8 +470,8 @@ def test_first_step_size_does_not_matter(material):
 # the RunResult of a preset, regularity at the axis
 # ---------------------------------------------------------------------------
 def test_seed_disc_run_result():
-    case = load_case("seed-disc")
-    result = fv2d.simulate(case)
+    case = read_case("seed-disc")
+    result = fv2d.solve(case)
     assert result.model == "fv2d" and result.completed
     assert result.mass_balance_error < 1e-9
     for t in list(case.train.arrival_times) + list(case.run.output_times):
@@ -502,10 +502,10 @@ def test_nonpositive_effective_diffusivity_is_input_error(material):
     path J0 .. J(mu = 0) (docs/parts/fv2d.md), so the guards are exercised with
     an unphysical constant set: D_eff <= 0 -> InputError, in the case check and
     in the compiled kernel."""
-    case = load_case("seed-disc")
+    case = read_case("seed-disc")
     object.__setattr__(case.material, "diffusivity", -6.1e-9)  # bypass validation on purpose
     with pytest.raises(InputError, match="D_eff"):
-        fv2d.simulate(case)
+        fv2d.solve(case)
     c = material.constants().copy()
     c[C_D] = -6.1e-9
     with pytest.raises(InputError, match="D_eff"):
@@ -519,13 +519,13 @@ def test_checkpoint_resume_gives_the_same_run():
 
     from hierarchy.results import RunOptions
 
-    case = load_case("seed-disc", overrides=[
+    case = read_case("seed-disc", overrides=[
         "sample.radius=4 mm", "train.footprint_radius=2 mm", "train.droplet_volume=1 uL", 'train.contact="puddle"',
         "train.period=8 s", "train.count=3", "run.duration=40 s", 'run.output_times=["10 s", "20 s"]'])
     saved = []
-    full = fv2d.simulate(case, RunOptions(save_checkpoint=lambda state: saved.append(pickle.dumps(state))))
+    full = fv2d.solve(case, RunOptions(save_checkpoint=lambda state: saved.append(pickle.dumps(state))))
     assert len(saved) == 4  # 10 s, 20 s, the train end (24 s), the end (40 s)
-    resumed = fv2d.simulate(case, RunOptions(resume=True, load_checkpoint=lambda: pickle.loads(saved[0])))
+    resumed = fv2d.solve(case, RunOptions(resume=True, load_checkpoint=lambda: pickle.loads(saved[0])))
     assert resumed.steps == full.steps
     assert resumed.absorbed_volume[-1] == pytest.approx(full.absorbed_volume[-1], rel=1e-12)
     assert resumed.mass_balance_error < 1e-9
@@ -576,7 +576,7 @@ PUBLISHED_COLUMN = ['sample.side="roller"', "sample.radius=5 mm", 'train.contact
     PUBLISHED_COLUMN,
 ], ids=["calibrated-exponential-2", "calibrated-exponential-4", "published-hong"])
 def test_constrained_column_on_the_default_radial_grid_equals_level1(overrides):
-    case = load_case("seed-disc", overrides=overrides)
+    case = read_case("seed-disc", overrides=overrides)
     s1, s2 = level1_and_level2(case, default_radial_grid=True)
     # the closure is a = l0 to round-off (u = 0 for an r-independent field on a roller side): the same
     # steps as level 1 and the same field to the Newton tolerance, as in the test above (measured

@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from reduced import fv2d, fv2d_kernels as kernels
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -33,7 +33,7 @@ def test_constrained_column_with_model_forms_reproduces_level1_step_for_step(opt
     """Same integrator, same axial mesh, closure a = l0 exactly, the same face
     factor and Robin face: the same number of steps and the same field to the
     Newton tolerance (1e-10 per iterate; measured <= 1e-12)."""
-    case = load_case("seed-disc", COLUMN + OPTIONS[option])
+    case = read_case("seed-disc", COLUMN + OPTIONS[option])
     s1, s2 = level1_and_level2(case)
     assert s2.counters[kernels.CNT_STEPS] == s1.counters[0]
     J2 = s2.J[s2.grid.kmap]
@@ -47,8 +47,8 @@ def test_default_law_is_unchanged_by_the_new_paths():
     """beta = 0 and k_s = inf take exactly today's arithmetic (face factor 1.0,
     drained face): the exponential law with beta = 0 gives the identical
     history, bit for bit."""
-    case = load_case("seed-disc", COLUMN)
-    same = load_case("seed-disc", COLUMN + ['material.mobility_law="exponential"', "material.mobility_exponent=0"])
+    case = read_case("seed-disc", COLUMN)
+    same = read_case("seed-disc", COLUMN + ['material.mobility_law="exponential"', "material.mobility_exponent=0"])
     p, q = fv2d.problem_from_case(case), fv2d.problem_from_case(same)
     for problem in (p, q):
         problem.base_inner = 3
@@ -59,7 +59,7 @@ def test_default_law_is_unchanged_by_the_new_paths():
 def test_free_side_bath_with_permeance_is_an_input_error():
     from hierarchy.errors import InputError
 
-    case = load_case("seed-disc", ['train.contact="bath"', 'sample.side="free"', "material.surface_permeance=1e-7",
+    case = read_case("seed-disc", ['train.contact="bath"', 'sample.side="free"', "material.surface_permeance=1e-7",
                                    "run.duration=1 s", "run.output_times=[]"])
     with pytest.raises(InputError):
         fv2d.run_problem(fv2d.problem_from_case(case))
@@ -77,10 +77,10 @@ def test_level2_step_wetting_first_droplet_time_is_unbiased(preset):
     from hierarchy.classify import spreading_time
 
     base = ['train.contact="puddle"', "train.count=1", 'run.duration="60 s"', "run.output_times=[]"]
-    t_s = spreading_time(load_case(preset, base))
+    t_s = spreading_time(read_case(preset, base))
     times = []
     for ramp in ([], [f"numerics.wet_ramp_time={t_s}"]):
-        result = fv2d.simulate(load_case(preset, base + ramp))
+        result = fv2d.solve(read_case(preset, base + ramp))
         wet = np.asarray(result.wet, dtype=bool)
         drop = np.nonzero(wet[:-1] & ~wet[1:])[0]
         assert drop.size == 1

@@ -395,9 +395,9 @@ def test_api_conveniences_that_raised():
 
     case = ds.load_case("seed-disc", overrides="train.count=3")
     assert case.train.count == 3
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
 
-    assert load_case("seed-disc", "train.count=4").train.count == 4
+    assert read_case("seed-disc", "train.count=4").train.count == 4
     calibrated = case.replace(material="pdms33-hexane-calibrated")
     assert calibrated.material.chi == pytest.approx(0.6614, abs=1e-4) and calibrated.train.count == 3
     result = ds.simulate("seed-disc", "fv1d")

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from dropswell import runner
-from hierarchy.case import LIMITS, MAX_DROPLETS, Case, Sample, Train, case_warnings, load_case
+from hierarchy.case import LIMITS, MAX_DROPLETS, Case, Sample, Train, case_warnings, read_case
 from hierarchy.errors import InputError
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -54,16 +54,16 @@ def test_unknown_sections_and_keys_are_refused_in_every_form(tmp_path, capsys, t
 # defect 2: a train that does not fit in the run never passes silently
 # ---------------------------------------------------------------------------
 def test_changed_train_keeps_every_droplet_and_the_post_train_time():
-    base = load_case("seed-disc")
-    slow = load_case("seed-disc", ["train.period=60"])
+    base = read_case("seed-disc")
+    slow = read_case("seed-disc", ["train.period=60"])
     assert slow.train.arrivals_until(slow.run.duration) == 28  # 8 of 28 before
     # seed-disc's own post-train time is 7 min - 28 x 15 s = 0; case-ii's is 20 min - 30 x 15 s = 750 s
     assert slow.run.duration == pytest.approx(28 * 60.0, rel=1e-12)
-    ii = load_case("case-ii", ["train.period=60"])
+    ii = read_case("case-ii", ["train.period=60"])
     assert ii.run.duration == pytest.approx(30 * 60.0 + 750.0, rel=1e-12)
     assert case_warnings(slow) == [] and base.run.duration == 420.0  # unchanged train: unchanged duration
     # an explicit duration is kept, and the cut train is reported
-    cut = load_case("seed-disc", ["train.period=60", "run.duration=7 min"])
+    cut = read_case("seed-disc", ["train.period=60", "run.duration=7 min"])
     assert cut.run.duration == 420.0
     assert any("only 8 of 28 droplets" in w for w in case_warnings(cut))
 
@@ -135,7 +135,7 @@ def test_sample_and_train_validate_themselves():
 
 
 def test_case_replace_validates_parts_and_dotted_fields():
-    case = load_case("seed-disc")
+    case = read_case("seed-disc")
     ten = case.replace(train=case.train.replace(count=10))
     assert ten.train.count == 10 and ten.run == case.run and isinstance(ten, Case)
     dotted = case.replace(**{"train.count": 10, "sample.thickness": "2 mm", "material.chi": 0.5})
@@ -289,7 +289,7 @@ def fv1d_with(monkeypatch):
     from reduced import fv1d
 
     def install(model, edit):
-        monkeypatch.setitem(runner.MODELS, model, lambda case, options=None: edit(fv1d.simulate(case)))
+        monkeypatch.setitem(runner.MODELS, model, lambda case, options=None: edit(fv1d.solve(case)))
 
     return install
 
@@ -348,10 +348,10 @@ def test_temperature_is_echoed_with_its_unit(capsys):
 
 
 def test_footprint_defaults_to_the_smaller_of_the_preset_and_the_radius(capsys):
-    case = load_case("seed-disc", ["sample.radius=1 mm"])
+    case = read_case("seed-disc", ["sample.radius=1 mm"])
     assert case.train.footprint_radius == pytest.approx(1e-3, rel=1e-12)
     with pytest.raises(InputError, match="train.footprint_radius"):  # a footprint the user gave must fit
-        load_case("seed-disc", ["sample.radius=1 mm", "train.footprint_radius=2 mm"])
+        read_case("seed-disc", ["sample.radius=1 mm", "train.footprint_radius=2 mm"])
 
 
 def test_run_defaults_to_fv2d_and_names_the_model_first(tmp_path, capsys, fv1d_with):

@@ -5,14 +5,14 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.sparse import diags
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.classify import Thresholds, classify, geometric_case, quantized_swelling, temporal_regime
 from hierarchy.equilibrium import equilibrium_swelling
 from hierarchy.errors import InputError
 from hierarchy.sorption import similarity_solution
 
-PUBLISHED = load_case("seed-disc").material
-CALIBRATED = load_case("seed-disc", ["material.preset=pdms33-hexane-calibrated"]).material
+PUBLISHED = read_case("seed-disc").material
+CALIBRATED = read_case("seed-disc", ["material.preset=pdms33-hexane-calibrated"]).material
 
 
 def method_of_lines_uptake(material, cells, depth, t_end):
@@ -80,7 +80,7 @@ def test_similarity_profile_and_flux_identity():
 
 
 def test_first_droplet_absorption_time_seed_disc():
-    result = classify(load_case("seed-disc"))
+    result = classify(read_case("seed-disc"))
     t_a = result["timescales"]["absorption_s"]
     # issue 2: near 10 s (the paper measured 12-15 s; see docs/theory.md)
     assert 9.0 < t_a < 11.0
@@ -93,7 +93,7 @@ def test_first_droplet_absorption_time_seed_disc():
      ("case-iv", "iv"), ("case-v", "v"), ("case-vi", "vi")],
 )
 def test_geometric_case_of_presets(preset, case):
-    assert classify(load_case(preset))["geometric_case"] == case
+    assert classify(read_case(preset))["geometric_case"] == case
 
 
 def test_geometric_case_thresholds_cover_all_cases():
@@ -116,12 +116,12 @@ def test_temporal_regime_thresholds():
     with pytest.raises(InputError):
         Thresholds(quantized_ratio=2.0)
     # the paper's experiments are matched (t_a comparable to the period)
-    assert classify(load_case("seed-disc"))["temporal_regime"] == "matched"
-    assert classify(load_case("seed-cylinder"))["temporal_regime"] == "matched"
+    assert classify(read_case("seed-disc"))["temporal_regime"] == "matched"
+    assert classify(read_case("seed-cylinder"))["temporal_regime"] == "matched"
 
 
 def test_quantized_growth_counts_solvent_volume_over_dry_volume():
-    case = load_case("seed-cylinder")
+    case = read_case("seed-cylinder")
     V_dry = np.pi * 5e-3 ** 2 * 12.5e-3 / 1.003
     assert quantized_swelling(case, 34) == pytest.approx(1.003 + 34 * 1e-8 / V_dry, rel=1e-12)
     assert quantized_swelling(case, 0) == pytest.approx(1.003)

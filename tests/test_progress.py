@@ -102,15 +102,15 @@ def test_heartbeat_speaks_while_a_compiled_level1_run_holds_the_cpu():
     call runs (a 40000-droplet train: about a second of kernel, longer under load). The clock jumps a
     second per reading, so every wake-up of the thread (every 12.5 ms) that gets the GIL prints a line:
     held by the kernel, it would get it only in the run's few milliseconds of Python."""
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
     from reduced import fv1d
 
-    case = load_case("seed-disc", ["train.contact=puddle", "train.count=40000", "train.period=2 s"])
-    fv1d.simulate(load_case("seed-disc", ["train.count=2"]))  # compile (or load the cache) outside the run
+    case = read_case("seed-disc", ["train.contact=puddle", "train.count=40000", "train.period=2 s"])
+    fv1d.solve(read_case("seed-disc", ["train.count=2"]))  # compile (or load the cache) outside the run
     stream, readings = Recording(), iter(range(10**9))
     with ProgressLines("run", case.run.duration, stream, interval_s=0.05, clock=lambda: float(next(readings))):
         stream.running = True
-        fv1d.simulate(case)
+        fv1d.solve(case)
         stream.running = False
     assert stream.while_running >= 5, stream.getvalue()
 
@@ -119,11 +119,11 @@ def test_level2_progress_moves_between_output_times(monkeypatch):
     """A long level-2 segment (here 200 droplets before the only output time) reports its progress while
     it runs: 17db64f reported at output times only ("t = 420 s of 7.5e+04 s (1 %)" for the whole of a
     5000-droplet run). The same field either way: the reports only read the running segment's rows."""
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
     from hierarchy.results import RunOptions
     from reduced import fv2d
 
-    case = load_case("seed-disc", overrides=["train.count=200", "train.period=15 s", "run.duration=3000 s",
+    case = read_case("seed-disc", overrides=["train.count=200", "train.period=15 s", "run.duration=3000 s",
                                              'run.output_times=["3000 s"]', "numerics.resolution=0.5"])
     plain = fv2d.run_problem(fv2d.problem_from_case(case))
     monkeypatch.setattr(fv2d, "WATCH_INTERVAL_S", 0.005, raising=False)  # the segment takes ~0.1-0.3 s here

@@ -39,7 +39,7 @@ POINTS = [(0.3, 1e-9), (3.0, 1e-8), (30.0, 3e-8), (300.0, 1e-7), (3000.0, 5e-9),
                                        ("numerics.resolution=0.5", "material.mobility_law=exponential",
                                         "material.mobility_exponent=2.0", 'material.surface_permeance="2e-5 m/s"')])
 def test_batch_equals_single_runs(overrides):
-    """Same kernel, same mesh, same steps: the batch must reproduce ``reduced.fv1d.simulate`` of
+    """Same kernel, same mesh, same steps: the batch must reproduce ``reduced.fv1d.solve`` of
     each point's own case (built by the case parser, as a sweep would) to round-off (1e-12)."""
     from hierarchy.case import apply_overrides, build_case
     from reduced import fv1d, fv1d_batch
@@ -53,7 +53,7 @@ def test_batch_equals_single_runs(overrides):
     regimes = set()
     for k, (period, volume) in enumerate(POINTS):
         case = build_case(apply_overrides(raw, [*overrides, f"train.period={period}", f"train.droplet_volume={volume}"]))
-        single = fv1d.simulate(case)
+        single = fv1d.solve(case)
         assert batch.regime_names[k] == single.temporal_regime
         assert batch.steps[k] == single.steps
         regimes.add(single.temporal_regime)
@@ -70,7 +70,7 @@ def test_batch_equals_single_runs(overrides):
 
 
 def test_batch_falls_back_to_single_runs_when_its_scratch_is_too_small():
-    """A point whose history does not fit the scratch buffer is re-run by reduced.fv1d.simulate."""
+    """A point whose history does not fit the scratch buffer is re-run by reduced.fv1d.solve."""
     from reduced import fv1d_batch
 
     base = RegimeMapOptions()
@@ -128,11 +128,11 @@ def test_absorption_time_is_level0s_at_every_volume(small_map):
 def test_a_train_beyond_the_layer_capacity_is_never_quantized(small_map):
     """capacity_fraction = count V_d / (pi a^2 delta (J_lat - J0)/J0); above 1 the layer cannot
     absorb every droplet, so the simulation must not report quantized growth there."""
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
     from hierarchy.equilibrium import equilibrium_swelling
 
     _, _, ds = small_map
-    material = load_case("seed-disc").material
+    material = read_case("seed-disc").material
     J0 = material.reference_swelling
     capacity = 1e-3 * (equilibrium_swelling(material, "lateral") - J0) / J0
     expected = 6 * ds["droplet_volume_m3"].values / (np.pi * 5e-3 ** 2) / capacity
@@ -177,13 +177,13 @@ def test_an_interrupted_map_resumes_to_the_uninterrupted_one(small_map, tmp_path
 def test_experiment_markers_sit_at_the_material_of_the_map(tmp_path):
     """Defect 12 of issue 14: with --material pdms33-hexane-calibrated the paper's experiments are
     marked at the calibrated material's t_a (level 0 of that material), not the published one's."""
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
 
     calibrated = small_options(material="pdms33-hexane-calibrated")
     marks = {m["name"]: m for m in experiment_marks(calibrated, Thresholds())}
     published = {m["name"]: m for m in experiment_marks(small_options(), Thresholds())}
     for name in ("seed-cylinder", "seed-disc"):
-        case = load_case(name, ['material.preset="pdms33-hexane-calibrated"'])
+        case = read_case(name, ['material.preset="pdms33-hexane-calibrated"'])
         expected = classify(case)["timescales"]["absorption_s"]
         assert marks[name]["absorption_s"] == pytest.approx(expected, rel=1e-12)
         # the two materials' t_a differ by far more than the comparison's tolerance

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.regime import UNIFORM_FRACTION, droplet_quantum, simulated_regime
 
 
@@ -46,11 +46,11 @@ MATCHED = ["train.contact=puddle", "train.count=3", "run.duration=60 s", "run.ou
 def test_three_models_see_the_same_regime(name, overrides):
     """The same case through levels 1, 2 and 3 (coarse FE: the regime is a
     property of the puddle and the spread, both far from the thresholds here)."""
-    from fullfe import simulate as fe
+    from fullfe import solve as fe
     from reduced import fv1d, fv2d
 
-    case = load_case("seed-disc", overrides)
-    coarse = load_case("seed-disc", [*overrides, "numerics.resolution=0.5"])
-    regimes = {"fv1d": fv1d.simulate(case).temporal_regime, "fv2d": fv2d.simulate(case).temporal_regime,
+    case = read_case("seed-disc", overrides)
+    coarse = read_case("seed-disc", [*overrides, "numerics.resolution=0.5"])
+    regimes = {"fv1d": fv1d.solve(case).temporal_regime, "fv2d": fv2d.solve(case).temporal_regime,
                "fe": fe(coarse).temporal_regime}
     assert regimes == {"fv1d": name, "fv2d": name, "fe": name}

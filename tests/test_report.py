@@ -117,9 +117,9 @@ def test_the_profile_grid_shares_its_axes_and_zooms_on_the_swollen_top(tmp_path,
 
     from dropswell import report
     from dropswell.report_records import MATERIALS, nominal_diffusivity
-    from hierarchy.case import load_case
+    from hierarchy.case import read_case
 
-    case = load_case("seed-disc")
+    case = read_case("seed-disc")
     H, R = case.sample.thickness, case.sample.radius
     records = {}
     for k, material in enumerate(MATERIALS):

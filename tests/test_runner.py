@@ -11,7 +11,7 @@ import pytest
 
 from dropswell import runner
 from dropswell.cli import main
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.errors import SolverError
 
 SUMMARY_KEYS = {
@@ -68,7 +68,7 @@ def test_timeseries_has_a_row_at_every_arrival_and_output_time(puddle_run):
 def _failing_model(case, options):
     from reduced import fv1d
 
-    partial = fv1d.simulate(case)
+    partial = fv1d.solve(case)
     partial.completed = False
     raise SolverError("Newton did not converge after 8 step cuts", time_reached=42.0, state=partial)
 
@@ -94,11 +94,11 @@ def test_resume_refuses_a_checkpoint_of_another_case(tmp_path, capsys):
 
 
 def test_case_hash_changes_with_any_input():
-    a = load_case("seed-disc")
-    b = load_case("seed-disc", ["material.diffusivity=6.2e-9"])
+    a = read_case("seed-disc")
+    b = read_case("seed-disc", ["material.diffusivity=6.2e-9"])
     assert runner.case_hash(a, "fv1d") != runner.case_hash(b, "fv1d")
     assert runner.case_hash(a, "fv1d") != runner.case_hash(a, "fe")
-    assert runner.case_hash(a, "fv1d") == runner.case_hash(load_case("seed-disc"), "fv1d")
+    assert runner.case_hash(a, "fv1d") == runner.case_hash(read_case("seed-disc"), "fv1d")
 
 
 def test_unknown_model_is_bad_input(capsys):
@@ -134,10 +134,10 @@ import json, sys
 from dropswell.cli import build_parser, _command_named
 build_parser(only=_command_named(["run", "seed-disc"])).parse_args(["run", "seed-disc"])
 parsed = sorted(sys.modules)
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.classify import classify
-from reduced.fv1d import simulate  # noqa: F401 (the model module, without solving)
-level0 = classify(load_case("seed-disc", []))
+from reduced.fv1d import solve  # noqa: F401 (the model module, without solving)
+level0 = classify(read_case("seed-disc", []))
 print(json.dumps({"parsed": parsed, "level0": sorted(sys.modules), "result": level0}))
 """
 # what the command line and a level-0 classification with warm caches must not
@@ -176,7 +176,7 @@ def test_figures_are_written_after_the_result_with_fixed_margins(tmp_path):
 
     from dropswell.figures import plot_run
 
-    case = load_case("seed-disc", ["train.count=2", "run.duration=40 s", 'run.output_times=["20 s", "40 s"]'])
+    case = read_case("seed-disc", ["train.count=2", "run.duration=40 s", 'run.output_times=["20 s", "40 s"]'])
     written = plot_run(runner.MODELS["fv1d"](case), tmp_path)
     assert [p.name for p in written] == ["timeseries.png", "profiles.png"]
     with Image.open(tmp_path / "timeseries.png") as image:
@@ -210,6 +210,6 @@ def test_python_m_dropswell_under_a_profiler_writes_its_profile(tmp_path):
     assert (tmp_path / "run" / "summary.json").is_file()
     import pstats
 
-    # the profile holds the run: the level-1 model's simulate among its functions
+    # the profile holds the run: the level-1 model's solve among its functions
     names = {(Path(file).name, name) for file, _, name in pstats.Stats(str(stats)).stats}
-    assert ("fv1d.py", "simulate") in names
+    assert ("fv1d.py", "solve") in names

@@ -16,7 +16,7 @@ import pytest
 from scipy.special import erfcx
 
 from hierarchy import constitutive as law
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.equilibrium import equilibrium_swelling
 from hierarchy.errors import SolverError
 from reduced import fipy_twin, fv1d, fv1d_kernels as k1, fv2d, fv2d_kernels as k2
@@ -30,7 +30,7 @@ VAPOUR = ["environment.vapour_activity=0.8", f'environment.vapour_transfer_coeff
 
 @pytest.fixture(scope="module")
 def material():
-    return load_case("seed-disc").material
+    return read_case("seed-disc").material
 
 
 def vapour_equilibrium(material, a):
@@ -198,8 +198,8 @@ def test_fv1d_puddle_train_with_evaporation_and_exposure_keeps_the_balance():
     J itself); the evaporated volume is k_v (1 - a) A times the time the top was wet
     (constant rate: exact to round-off, measured 2e-16); the run starts at -5 min from the
     as-made state and takes up vapour before the first droplet."""
-    case = load_case("seed-disc", ['train.contact="puddle"', 'environment.exposure_before_train="5 min"'] + VAPOUR)
-    result = fv1d.simulate(case)
+    case = read_case("seed-disc", ['train.contact="puddle"', 'environment.exposure_before_train="5 min"'] + VAPOUR)
+    result = fv1d.solve(case)
     assert result.mass_balance_error < 1e-9, result.mass_balance_error
     assert result.times[0] == -300.0 and result.absorbed_volume[0] == 0.0 and result.center_displacement[0] == 0.0
     before = result.times <= 0.0
@@ -220,7 +220,7 @@ def test_the_volume_plot_shows_the_exchange_with_the_gas_only_when_there_is_one(
     short = ['train.contact="puddle"', "train.count=2", 'run.duration="60 s"', 'run.output_times=["60 s"]']
     labels = {}
     for name, extra in (("dry", []), ("vapour", VAPOUR + ['environment.exposure_before_train="1 min"'])):
-        result = fv1d.simulate(load_case("seed-disc", short + extra))
+        result = fv1d.solve(read_case("seed-disc", short + extra))
         fig, ax = plot.subplots()
         lines = plot.volumes(result, ax, arrivals=False)
         labels[name] = {line.get_label(): line for line in lines}
@@ -242,8 +242,8 @@ def test_fv1d_first_puddle_with_evaporation_empties_at_the_level0_lifetime():
 
     overrides = ['train.contact="puddle"', "train.count=1", 'run.duration="60 s"', "run.output_times=[]",
                  "environment.vapour_activity=0.0", 'environment.vapour_transfer_coefficient="20 um/s"']
-    case = load_case("seed-cylinder", overrides)
-    emptied = fv1d.simulate(case).diagnostics["puddle_emptied_times_s"]
+    case = read_case("seed-cylinder", overrides)
+    emptied = fv1d.solve(case).diagnostics["puddle_emptied_times_s"]
     ts = timescales(case)
     assert len(emptied) == 1
     assert abs(emptied[0] / ts.absorption_with_evaporation_s - 1.0) < 5e-3
@@ -256,7 +256,7 @@ def test_fv1d_exposure_is_a_dry_run_before_the_train(material):
     that state: the same steps offset in time by T (measured: the uptake identical, the
     absorbed volume within 7e-13 relative; 1e-9 allows the times' rounding to move a step)."""
     T = 120.0
-    case = load_case("phadnis-film", [f'environment.exposure_before_train="{T} s"', 'run.duration="1 min"',
+    case = read_case("phadnis-film", [f'environment.exposure_before_train="{T} s"', 'run.duration="1 min"',
                                       'run.output_times=["30 s"]'] + VAPOUR)
     exposed = fv1d.solve_column(fv1d.problem_from_case(case))
     at_zero = exposed.history[np.nonzero(exposed.history[:, 0] == 0.0)[0][0]]
@@ -380,7 +380,7 @@ def test_fv2d_equals_fv1d_on_the_constrained_column_in_vapour(material):
     assert np.abs(s2.J[s2.grid.kmap] - s1.J[None, :]).max() < 1e-10
     area = math.pi * p2.radius ** 2
     assert s2.history[-1, k2.COL_UPTAKE] == pytest.approx(s1.history[-1, k1.COL_UPTAKE] * area, rel=1e-9)
-    case = load_case("seed-disc", overrides=[
+    case = read_case("seed-disc", overrides=[
         'sample.side="roller"', "sample.radius=5 mm", 'train.contact="puddle"', "train.period=20 s",
         "train.count=5", "run.duration=200 s", 'run.output_times=["50 s", "150 s"]',
         'environment.exposure_before_train="60 s"'] + VAPOUR)
@@ -458,9 +458,9 @@ def test_fv2d_puddle_train_in_vapour_keeps_the_balance():
     absorbed + puddle + evaporated = dispensed + uptake to 1e-9 (measured 8.7e-12: every
     stage's balance holds to the Newton tolerance); the dry top beyond the footprint and
     the side wall take up vapour all along, the puddle evaporates while it lasts."""
-    case = load_case("phadnis-film", ["numerics.resolution=0.5", 'run.duration="2 min"', 'run.output_times=["1 min"]',
+    case = read_case("phadnis-film", ["numerics.resolution=0.5", 'run.duration="2 min"', 'run.output_times=["1 min"]',
                                       'environment.exposure_before_train="5 min"'] + VAPOUR)
-    result = fv2d.simulate(case)
+    result = fv2d.solve(case)
     assert result.mass_balance_error < 1e-9, result.mass_balance_error
     # the as-made state at the start (the column integral of J/(A l0) - 1: round-off, 2e-19 m)
     assert result.times[0] == -300.0 and abs(result.max_displacement[0]) < 1e-15 * case.sample.thickness
@@ -483,7 +483,7 @@ def test_spreading_puddle_wets_what_its_volume_covers_and_keeps_the_balance():
     a, so sum f A = pi a^2 to round-off); every step that the receding edge crossed a face
     radius ends there (q at the level pi h r^2 within 1e-10 V_d); the balance closes to
     1e-9 (measured 2.6e-11)."""
-    case = load_case("phadnis-film", SPREADING + VAPOUR)
+    case = read_case("phadnis-film", SPREADING + VAPOUR)
     problem = fv2d.problem_from_case(case)
     solution = fv2d.run_problem(problem)
     q = solution.history[-1, k2.COL_Q]
@@ -503,15 +503,15 @@ def test_spreading_is_capped_by_the_sample_and_floored_at_the_footprint():
     the wetted radius R_s (not more); with the default layer (one droplet on the footprint)
     a single droplet wets exactly the footprint, so the first droplet's run equals the fixed
     footprint's up to the exchange faces' bookkeeping (measured identical)."""
-    capped = load_case("phadnis-film", SPREADING[:1] + ['train.puddle_thickness="1 um"', 'run.duration="0.1 s"',
+    capped = read_case("phadnis-film", SPREADING[:1] + ['train.puddle_thickness="1 um"', 'run.duration="0.1 s"',
                                                         "run.output_times=[]"])
     solution = fv2d.run_problem(fv2d.problem_from_case(capped))
     top = solution.grid.boundary_direction == k2.AXIAL
     assert np.all(solution.wet_fraction[top] == 1.0)
     assert solution.wetted_radius() == pytest.approx(capped.sample.radius, rel=1e-12)
     one = ['train.count=1', 'run.duration="10 s"', "run.output_times=[]", "numerics.resolution=0.5"]
-    spread = fv2d.simulate(load_case("phadnis-film", one + ['train.wetted_area="spreading"']))
-    fixed = fv2d.simulate(load_case("phadnis-film", one))
+    spread = fv2d.solve(read_case("phadnis-film", one + ['train.wetted_area="spreading"']))
+    fixed = fv2d.solve(read_case("phadnis-film", one))
     assert np.array_equal(spread.absorbed_volume, fixed.absorbed_volume)
     assert np.array_equal(spread.times, fixed.times)
 
@@ -526,8 +526,8 @@ def test_spreading_converges_under_refinement_in_space_and_time():
     the absorbed volume at 1 min; at 2 min 0.36 % and 0.19 %). Takes ~8 min on a loaded
     2-core machine (resolution 2: 2688 cells)."""
     base = ['train.wetted_area="spreading"', 'run.duration="1 min"', 'run.output_times=["30 s"]'] + VAPOUR
-    space = [fv2d.simulate(load_case("phadnis-film", base + [f"numerics.resolution={r}"])) for r in (0.5, 1, 2)]
-    time = [fv2d.simulate(load_case("phadnis-film", base + ["numerics.resolution=0.5",
+    space = [fv2d.solve(read_case("phadnis-film", base + [f"numerics.resolution={r}"])) for r in (0.5, 1, 2)]
+    time = [fv2d.solve(read_case("phadnis-film", base + ["numerics.resolution=0.5",
                                                            f"numerics.time_tolerance={tol}"]))
             for tol in (2e-4, 2e-5, 2e-6)]
     for runs in (space, time):
@@ -551,14 +551,14 @@ def test_overflow_wets_the_side_wall_only_above_the_capacity():
     3.4e-12)."""
     short = ['train.overflow="side-wall"', "numerics.resolution=0.5", 'run.duration="2 min"',
              'run.output_times=["1 min"]']
-    below = fv2d.simulate(load_case("phadnis-cylinder", short))
-    plain = fv2d.simulate(load_case("phadnis-cylinder", short[1:]))
+    below = fv2d.solve(read_case("phadnis-cylinder", short))
+    plain = fv2d.solve(read_case("phadnis-cylinder", short[1:]))
     assert below.puddle_volume.max() < below.case.overflow_capacity
     for name in ("times", "absorbed_volume", "max_displacement", "puddle_volume"):
         assert np.array_equal(getattr(below, name), getattr(plain, name)), name
-    case = load_case("phadnis-cylinder", OVERFLOW_CYLINDER + ['train.overflow="side-wall"'])
-    overflow = fv2d.simulate(case)
-    pinned = fv2d.simulate(load_case("phadnis-cylinder", OVERFLOW_CYLINDER))
+    case = read_case("phadnis-cylinder", OVERFLOW_CYLINDER + ['train.overflow="side-wall"'])
+    overflow = fv2d.solve(case)
+    pinned = fv2d.solve(read_case("phadnis-cylinder", OVERFLOW_CYLINDER))
     ends = overflow.diagnostics["overflow_end_times_s"]
     assert len(ends) >= 2 and overflow.puddle_volume.max() > case.overflow_capacity
     at_ends = np.interp(ends, overflow.times, overflow.puddle_volume)
@@ -579,8 +579,8 @@ def test_dry_and_saturated_gas_run_through(model, a):
     """a = 0 (below a0: the dry surfaces dry out towards J -> 1) and a = 1 (no evaporation,
     the dry surfaces swell to the wet equilibrium) run through the models' front door with
     an exposure and a puddle train: a complete result, the balance closed to 1e-9."""
-    run = {"fv1d": fv1d.simulate, "fv2d": fv2d.simulate}[model]
-    case = load_case("phadnis-film", ["numerics.resolution=0.5", 'run.duration="1 min"', 'run.output_times=["30 s"]',
+    run = {"fv1d": fv1d.solve, "fv2d": fv2d.solve}[model]
+    case = read_case("phadnis-film", ["numerics.resolution=0.5", 'run.duration="1 min"', 'run.output_times=["30 s"]',
                                       f"environment.vapour_activity={a}", 'environment.exposure_before_train="2 min"',
                                       'environment.vapour_transfer_coefficient="2 um/s"'])
     try:

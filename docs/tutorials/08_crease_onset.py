@@ -28,12 +28,12 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from hierarchy import crease
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.equilibrium import equilibrium_swelling
 from reduced import fv1d
 
 for preset in ("pdms33-hexane", "pdms33-hexane-calibrated"):
-    material = load_case("seed-disc", [f"material.preset={preset}"]).material
+    material = read_case("seed-disc", [f"material.preset={preset}"]).material
     J_s = equilibrium_swelling(material, "lateral")  # the wet, laterally constrained surface
     ratio = crease.constrained_layer_ratio(J_s, material.reference_stretch)
     print(f"{preset:26s}: constrained surface J = {J_s:.4f}, ratio J/l0^3 = {ratio:.4f}, "
@@ -58,9 +58,9 @@ print(f"threshold: {crease.CREASE_RATIO} (plane-strain compressive strain {creas
 # %%
 runs = {}
 for preset in ("pdms33-hexane", "pdms33-hexane-calibrated"):
-    case = load_case("phadnis-film", [f"material.preset={preset}", "numerics.wet_ramp_time=0.2 s",
+    case = read_case("phadnis-film", [f"material.preset={preset}", "numerics.wet_ramp_time=0.2 s",
                                       "train.count=4", "run.duration=60 s", "run.output_times=[]"])
-    result = fv1d.simulate(case)
+    result = fv1d.solve(case)
     runs[preset] = (case, result)
     events = result.crease_events()
     print(f"{preset:26s}: onset {events['onset_s']}, creased intervals {events['intervals_s']}, "

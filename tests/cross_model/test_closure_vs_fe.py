@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import RegularGridInterpolator
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from reduced import fv2d, fv2d_reference as reference
 
 fullfe = pytest.importorskip("fullfe")
@@ -43,11 +43,11 @@ def _grid_field(field, values):
 def test_closure_hoop_strain_matches_fe_on_fe_swelling_field(name, limits):
     overrides = ['material.preset="pdms33-hexane-calibrated"', "numerics.resolution=0.35",
                  "run.duration=90 s", 'run.output_times=["90 s"]']
-    case = load_case(name, overrides)
-    fe = fullfe.simulate(case)
+    case = read_case(name, overrides)
+    fe = fullfe.solve(case)
     field = fe.fields[-1]
     assert field.time == pytest.approx(90.0)
-    problem = fv2d.problem_from_case(load_case(name, ['material.preset="pdms33-hexane-calibrated"']))
+    problem = fv2d.problem_from_case(read_case(name, ['material.preset="pdms33-hexane-calibrated"']))
     grid = fv2d.make_grid(problem)
     H = problem.thickness
     J_at = _grid_field(field, field.point_data["J"])

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.classify import quantized_swelling
 
 fullfe = pytest.importorskip("fullfe")
@@ -44,10 +44,10 @@ def test_constrained_column_fe_equals_fv2d():
     overrides = ['material.preset="pdms33-hexane-calibrated"',
                  'sample.side="roller"', "sample.radius=2 mm", "train.footprint_radius=2 mm", 'train.contact="continuous"',
                  "train.count=4", "run.duration=120 s", 'run.output_times=["30 s", "60 s", "120 s"]']
-    ramp = ramp_time(load_case("seed-disc", overrides))
-    case = load_case("seed-disc", [*overrides, f"numerics.wet_ramp_time={ramp!r} s"])
-    fe = fullfe.simulate(case)
-    f2 = fv2d.simulate(case)
+    ramp = ramp_time(read_case("seed-disc", overrides))
+    case = read_case("seed-disc", [*overrides, f"numerics.wet_ramp_time={ramp!r} s"])
+    fe = fullfe.solve(case)
+    f2 = fv2d.solve(case)
     times = np.array(case.run.output_times)
     for name in ("absorbed_volume", "max_displacement"):
         a = _at(f2, times, getattr(f2, name))
@@ -57,13 +57,13 @@ def test_constrained_column_fe_equals_fv2d():
 
 def test_final_uniform_state_is_quantized_in_both():
     """Small droplets, long period: both models relax to J_n, uniform to 1%."""
-    case = load_case("seed-disc", overrides=[
+    case = read_case("seed-disc", overrides=[
         "sample.radius=2 mm", "sample.thickness=0.5 mm", "train.footprint_radius=1 mm",
         "train.droplet_volume=0.05 uL", 'train.contact="puddle"', "train.period=1500 s", "train.count=3",
         "run.duration=12000 s", 'run.output_times=["1000 s"]'])
     J0 = case.material.reference_swelling
     Jn = float(quantized_swelling(case, 3))
-    for result in (fullfe.simulate(case), fv2d.simulate(case)):
+    for result in (fullfe.solve(case), fv2d.solve(case)):
         assert result.mass_balance_error < 1e-9, (result.model, result.mass_balance_error)
         assert result.final_mean_J == pytest.approx(Jn, rel=1e-6), result.model
         assert result.final_max_J - result.final_min_J < 0.01 * (Jn - J0), result.model
@@ -77,9 +77,9 @@ def test_final_uniform_state_is_quantized_in_both():
 @pytest.mark.parametrize("name", ["seed-cylinder", "seed-disc", "case-ii", "case-iii", "case-iv", "case-v", "case-vi"])
 def test_case_preset_targets(name, material):
     """fv2d against fe (resolution 0.5, as the generated table), continuous contact."""
-    case = load_case(name, [f'material.preset="{material}"'])
-    fe = fullfe.simulate(load_case(name, [f'material.preset="{material}"', "numerics.resolution=0.5"]))
-    f2 = fv2d.simulate(case)
+    case = read_case(name, [f'material.preset="{material}"'])
+    fe = fullfe.solve(read_case(name, [f'material.preset="{material}"', "numerics.resolution=0.5"]))
+    f2 = fv2d.solve(case)
     times = np.array(sorted(set(case.run.output_times) | {case.run.duration}))
     absorbed = np.abs(_at(f2, times, f2.absorbed_volume) / _at(fe, times, fe.absorbed_volume) - 1)
     umax = np.abs(_at(f2, times, f2.max_displacement) / _at(fe, times, fe.max_displacement) - 1)
