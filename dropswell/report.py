@@ -317,7 +317,7 @@ def level0_table(options: ReportOptions, runs: Runs) -> list[dict]:
             rows.append({
                 "experiment": experiment, "material": material,
                 # the model forms in force (docs/theory.md): mobility law (beta) and surface permeance k_s
-                "mobility": (f"exp({case.material.mobility_beta:g} phi)" if case.material.mobility_beta else "hong"),
+                "mobility": (f"exp({case.material.mobility_exponent:g} phi)" if case.material.mobility_exponent else "hong"),
                 "k_s_m_per_s": f"{case.material.surface_permeance:g}",  # "inf": drained (a string: JSON-safe)
                 "absorption_s": level0["timescales"]["absorption_s"],
                 "absorption_scaling_s": level0["timescales"]["absorption_scaling_s"],

@@ -166,7 +166,7 @@ class Discretisation:
         self.J0 = material.reference_swelling
         self.l0 = material.reference_stretch
         self.g = material.elastic_number  # Omega G / RT
-        self.beta = material.mobility_beta  # exponential mobility law (0: Hong)
+        self.beta = material.mobility_exponent  # exponential mobility law (0: Hong)
 
     # ------------------------------------------------------------------ scatter
     def _build_scatter(self) -> None:

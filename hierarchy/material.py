@@ -47,7 +47,7 @@ class Material:
     reference_swelling: float  # J0 of the stress-free pre-swollen state
     surface_tension: float = 0.0179  # solvent, N/m (spreading-time estimate only)
     mobility_law: str = "hong"  # "hong" | "exponential"
-    mobility_exponent: float = 0.0  # beta of the exponential law (dimensionless, >= 0)
+    mobility_exponent: float = 0.0  # beta of the exponential law (dimensionless, >= 0; 0 under the Hong law)
     surface_permeance: float = math.inf  # k_s of the wetted surface, m/s (inf = drained, mu = 0)
     name: str = "custom"
     description: str = field(default="", compare=False)
@@ -86,11 +86,6 @@ class Material:
             raise InputError("material.surface_permeance", self.surface_permeance, "a positive value in m/s, or inf (drained)")
 
     # ---- derived constants -------------------------------------------------
-    @property
-    def mobility_beta(self) -> float:
-        """The exponent ``beta`` in force (0 for the Hong law)."""
-        return self.mobility_exponent if self.mobility_law == "exponential" else 0.0
-
     @property
     def drained_surface(self) -> bool:
         """True when the wetted surface is held at ``mu = mu_ext`` (``k_s = inf``)."""
@@ -152,7 +147,7 @@ class Material:
 
     def mobility_factor(self, J):
         """``exp(beta phi)``: the factor on the Hong mobility (1 for the Hong law)."""
-        return law.mobility_factor(J, self.mobility_beta)
+        return law.mobility_factor(J, self.mobility_exponent)
 
     def with_changes(self, **changes) -> "Material":
         values = asdict(self)

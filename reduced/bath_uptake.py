@@ -203,7 +203,7 @@ def _solve(material: Material, geometry: str, size: float, t_end: float, *, cell
     if geometry == "long-cylinder":
         J[-1] = l0
     # the model forms in the compiled layout: beta, and k_s / RT per dry area (the unknowns are dry-frame)
-    consts = model_constants(material.constants(), material.mobility_beta,
+    consts = model_constants(material.constants(), material.mobility_exponent,
                              permeance_coefficient(1.0, material.surface_permeance, material.RT))
     start = time.perf_counter()
     solver = kernels.SolverControl(MAX_NEWTON, NEWTON_TOLERANCE, MAX_HALVINGS, int(order))

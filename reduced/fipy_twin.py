@@ -120,7 +120,7 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
     import fipy  # noqa: PLC0415 (heavy; only this twin needs it)
 
     chi, G, RT, omega, l0, D = (float(problem.constants[k]) for k in (C_CHI, C_G, C_RT, C_OMEGA, C_L0, C_D))
-    beta = float(problem.mobility_beta)
+    beta = float(problem.mobility_exponent)
     K = permeance_coefficient(float(problem.J0), float(problem.surface_permeance), RT)
     J0, J_s = float(problem.J0), float(problem.J_wet)
     options = problem.kernel_constants()  # the gas's terms as fv1d's kernels read them

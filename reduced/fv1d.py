@@ -145,7 +145,7 @@ class ColumnProblem:
     max_steps: int = MAX_STEPS
     initial: np.ndarray | None = None  # J per cell at t = 0 (default J0)
     top_cell: float | None = None  # largest top cell at resolution 1 (m), see graded_mesh
-    mobility_beta: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
+    mobility_exponent: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
     surface_permeance: float = math.inf  # k_s of the wetted top, m/s (inf: drained, J(0) = J_wet)
     period: float = 0.0  # the train's period (s): the event tolerance of schedule(); 0: t_end
     # the gas (hierarchy.case.Environment): activity a, transfer coefficient k_v (m/s; 0: none), the run's start
@@ -165,7 +165,7 @@ class ColumnProblem:
         c = np.asarray(self.constants, dtype=np.float64)
         k_v, a = float(self.vapour_transfer_coefficient), float(self.vapour_activity)
         evaporation = Environment(a, k_v).evaporation_rate if self.mode != "bath" else 0.0
-        return model_constants(c, float(self.mobility_beta),
+        return model_constants(c, float(self.mobility_exponent),
                                permeance_coefficient(float(self.J0), float(self.surface_permeance), float(c[C_RT])),
                                float(self.J0) * k_v, a, evaporation)
 
@@ -299,7 +299,7 @@ def check_diffusivity(problem: ColumnProblem) -> None:
     lo, hi = min(values), max(values)
     J = np.linspace(lo, hi, 4001)
     deff = law.lateral_effective_diffusivity(J, *[float(x) for x in problem.constants[:N_MATERIAL_CONSTANTS]])
-    deff = deff * law.mobility_factor(J, float(problem.mobility_beta))
+    deff = deff * law.mobility_factor(J, float(problem.mobility_exponent))
     bad = np.nonzero(~(deff > 0))[0]
     if bad.size:
         raise InputError(
@@ -374,7 +374,7 @@ def problem_from_case(case: Case) -> ColumnProblem:
         tolerance=float(numerics.time_tolerance or DEFAULT_TOLERANCE),
         ramp_time=float(numerics.wet_ramp_time or 0.0),
         max_step=float(numerics.max_time_step or math.inf),
-        mobility_beta=m.mobility_beta, surface_permeance=m.surface_permeance,
+        mobility_exponent=m.mobility_exponent, surface_permeance=m.surface_permeance,
         vapour_activity=case.environment.vapour_activity,
         vapour_transfer_coefficient=case.environment.vapour_transfer_coefficient, t_start=schedule.t_start,
     )

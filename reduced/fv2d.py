@@ -143,7 +143,7 @@ class AxisymmetricProblem:
     implicit_closure: bool = True  # closure re-evaluated in every Newton iterate (False: lagged by one step)
     top_cell: float | None = None  # largest top cell at resolution 1 (m)
     axial_widths: np.ndarray | None = None  # explicit axial cell heights, top first (overrides the above)
-    mobility_beta: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
+    mobility_exponent: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
     surface_permeance: float = math.inf  # k_s of the wetted surface, m/s (inf: drained)
     # the stage solve (reduced.fv2d_kernels.newton_stage): closure tolerance inside an iterate relative to the last
     # correction, factor reuse rate, the first stage's predictor (docs/parts/fv2d.md section 6)
@@ -176,7 +176,7 @@ class AxisymmetricProblem:
         coefficient = permeance_coefficient(float(self.J0), float(self.surface_permeance), float(c[C_RT]))
         k_v, a = float(self.vapour_transfer_coefficient), float(self.vapour_activity)
         evaporation = Environment(a, k_v).evaporation_rate if self.mode != "bath" else 0.0
-        constants = model_constants(c, float(self.mobility_beta), coefficient, float(self.J0) * k_v, a, evaporation)
+        constants = model_constants(c, float(self.mobility_exponent), coefficient, float(self.J0) * k_v, a, evaporation)
         if math.isinf(coefficient):
             return constants
         side_wet = grid.boundary_direction != kernels.AXIAL
@@ -594,7 +594,7 @@ def problem_from_case(case: Case) -> AxisymmetricProblem:
         tolerance=float(numerics.time_tolerance or DEFAULT_TOLERANCE),
         ramp_time=float(numerics.wet_ramp_time or 0.0),
         max_step=float(numerics.max_time_step or math.inf), top_cell=top_cell,
-        mobility_beta=m.mobility_beta, surface_permeance=m.surface_permeance,
+        mobility_exponent=m.mobility_exponent, surface_permeance=m.surface_permeance,
         vapour_activity=case.environment.vapour_activity,
         vapour_transfer_coefficient=case.environment.vapour_transfer_coefficient, t_start=schedule.t_start,
         wetted_area=train.wetted_area, puddle_thickness=train.spreading_thickness,

@@ -24,7 +24,7 @@ def column_problem(material, **kw) -> fv1d.ColumnProblem:
     """The 1 mm column of ``material`` (its model forms too), wetted at the lateral equilibrium."""
     return fv1d.ColumnProblem(constants=material.constants(), J0=material.reference_swelling,
                               J_wet=equilibrium_swelling(material, "lateral"), thickness=1e-3,
-                              mobility_beta=material.mobility_beta, surface_permeance=material.surface_permeance,
+                              mobility_exponent=material.mobility_exponent, surface_permeance=material.surface_permeance,
                               **kw)
 
 

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.classify import timescales
 from hierarchy.equilibrium import equilibrium_swelling
 from hierarchy.sorption import sorptivity
@@ -23,14 +23,14 @@ PUDDLE_ONE = ['train.contact="puddle"', "train.count=1", 'run.duration="60 s"', 
 
 @pytest.fixture(scope="module")
 def material():
-    return load_case("seed-disc").material
+    return read_case("seed-disc").material
 
 
 def column(material, **kw):
     kw.setdefault("mode", "bath")
     return fv1d.ColumnProblem(
         constants=material.constants(), J0=material.reference_swelling,
-        J_wet=equilibrium_swelling(material, "lateral"), mobility_beta=material.mobility_beta,
+        J_wet=equilibrium_swelling(material, "lateral"), mobility_exponent=material.mobility_exponent,
         surface_permeance=material.surface_permeance, **kw)
 
 
@@ -45,8 +45,8 @@ def test_level0_hong_law_is_the_beta_zero_limit(material):
     """exp(0) = 1 exactly: the similarity solution, hence S and t_a, are the same
     numbers (bit for bit) for the exponential law at beta = 0; a drained surface
     adds exactly 0 s of surface-limited time."""
-    case = load_case("seed-disc")
-    same = load_case("seed-disc", ['material.mobility_law="exponential"', "material.mobility_exponent=0"])
+    case = read_case("seed-disc")
+    same = read_case("seed-disc", ['material.mobility_law="exponential"', "material.mobility_exponent=0"])
     assert timescales(same).absorption_s == timescales(case).absorption_s
     assert timescales(case).absorption_surface_s == 0.0
     # the limit is continuous: beta = 1e-6 moves S by O(beta) (measured 4e-7)
@@ -115,10 +115,10 @@ def test_mass_balance_with_finite_permeance_and_beta():
     """Puddle run (4 droplets) with k_s = 2e-7 m/s and beta = 3: absorbed +
     puddle = dispensed and absorbed = time integral of the Robin inflow, both
     to 1e-9 (the stage quadrature of the inflow is the scheme's own)."""
-    case = load_case("seed-disc", ['train.contact="puddle"', "train.count=4", 'run.duration="90 s"',
+    case = read_case("seed-disc", ['train.contact="puddle"', "train.count=4", 'run.duration="90 s"',
                                    "run.output_times=[]", "material.surface_permeance=2e-7",
                                    'material.mobility_law="exponential"', "material.mobility_exponent=3"])
-    result = fv1d.simulate(case)
+    result = fv1d.solve(case)
     assert result.mass_balance_error < 1e-9, result.mass_balance_error
     inflow = result.diagnostics["inflow_volume_m3"]
     assert abs(result.absorbed_volume[-1] - inflow) < 1e-9 * inflow
@@ -130,13 +130,13 @@ def test_permeance_slows_the_first_droplet_as_level0_says():
     85.7 s (level 1), +11%; over k_s = 2e-7 .. 2e-5 the blend is within -8% ..
     +13% of level 1 (docs/theory.md). Asserted: within 20%, and both far above
     the drained 9.85 s."""
-    case = load_case("seed-disc", PUDDLE_ONE[:2] + ['run.duration="200 s"', "run.output_times=[]",
+    case = read_case("seed-disc", PUDDLE_ONE[:2] + ['run.duration="200 s"', "run.output_times=[]",
                                                     "material.surface_permeance=2e-6"])
     t_level0 = timescales(case).absorption_s
-    emptied = fv1d.simulate(case).diagnostics["puddle_emptied_times_s"]
+    emptied = fv1d.solve(case).diagnostics["puddle_emptied_times_s"]
     assert len(emptied) == 1
     assert abs(emptied[0] / t_level0 - 1.0) < 0.2
-    assert emptied[0] > 5 * timescales(load_case("seed-disc")).absorption_s
+    assert emptied[0] > 5 * timescales(read_case("seed-disc")).absorption_s
 
 
 # ---------------------------------------------------------------------------
@@ -149,9 +149,9 @@ def test_level3_default_ramp_changes_first_droplet_time_by_less_than_half_a_perc
     here, delays the first droplet's absorption by about half the ramp; halving
     it changes the time by 0.38% (seed-disc 0.385%, seed-cylinder 0.383%,
     measured), below the 0.5% asked."""
-    case = load_case(preset, PUDDLE_ONE)
+    case = read_case(preset, PUDDLE_ONE)
     ramp = 2e-3 * case.train.droplet_radius ** 2 / case.material.diffusivity
-    times = [fv1d.simulate(load_case(preset, PUDDLE_ONE + [f"numerics.wet_ramp_time={f * ramp}"]))
+    times = [fv1d.solve(read_case(preset, PUDDLE_ONE + [f"numerics.wet_ramp_time={f * ramp}"]))
              .diagnostics["puddle_emptied_times_s"][0] for f in (1.0, 0.5)]
     assert abs(times[0] / times[1] - 1.0) < 5e-3
 
