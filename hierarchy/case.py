@@ -546,7 +546,8 @@ ENVIRONMENT_FIELDS = {
     "vapour_transfer_coefficient": "velocity",
     "exposure_before_train": "time",
 }
-_KNOWN_KEYS = {
+# each section's keys a case file may set (anything else is refused, naming these)
+KNOWN_KEYS = {
     "material": set(MATERIAL_FIELDS) | set(_MATERIAL_TEXT) | {"preset"},
     "sample": set(_SAMPLE_FIELDS) | set(_SAMPLE_CHOICES) | {"preset"},
     "train": set(_TRAIN_FIELDS) | set(_TRAIN_CHOICES) | {"count", "preset"},
@@ -655,10 +656,10 @@ def _means_infinity(value) -> bool:
 
 def build_material(raw: dict) -> Material:
     table = _expand_material(raw)
-    unknown = set(table) - _KNOWN_KEYS["material"]
+    unknown = set(table) - KNOWN_KEYS["material"]
     if unknown:
         key = sorted(unknown)[0]
-        raise InputError(f"material.{key}", table[key], "a known key: " + ", ".join(sorted(_KNOWN_KEYS["material"])))
+        raise InputError(f"material.{key}", table[key], "a known key: " + ", ".join(sorted(KNOWN_KEYS["material"])))
     values = {}
     for key, dimension in MATERIAL_FIELDS.items():
         if key == "surface_permeance" and _means_infinity(table.get(key)):
@@ -702,10 +703,10 @@ def build_material(raw: dict) -> Material:
 
 
 def _check_unknown(section, table):
-    unknown = set(table) - _KNOWN_KEYS[section]
+    unknown = set(table) - KNOWN_KEYS[section]
     if unknown:
         key = sorted(unknown)[0]
-        raise InputError(f"{section}.{key}", table[key], "a known key: " + ", ".join(sorted(_KNOWN_KEYS[section])))
+        raise InputError(f"{section}.{key}", table[key], "a known key: " + ", ".join(sorted(KNOWN_KEYS[section])))
 
 
 def _case_preset(field_name: str, name) -> dict:

@@ -352,7 +352,7 @@ def solve(case: Case, options: RunOptions | None = None, growth: float = DEFAULT
     problem = fv1d.problem_from_case(case)
     fv1d.check_diffusivity(problem)
     solution = solve_column(problem, growth, face_coefficient)
-    result = fv1d._result(case, solution, compile_time=0.0, completed=True)
+    result = fv1d.run_result(case, solution, compile_time=0.0, completed=True)
     result.model = MODEL
     result.model_note = "fipy twin of " + result.model_note
     result.diagnostics["time_scheme"] = f"backward Euler, steps growing by {growth} from each boundary change"

@@ -453,7 +453,9 @@ def _surface_profile(case: Case, u: float) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([top_r, side_r[1:]]), np.concatenate([top_z, side_z[1:]])
 
 
-def _result(case: Case, solution: ColumnSolution, compile_time: float, completed: bool) -> RunResult:
+def run_result(case: Case, solution: ColumnSolution, compile_time: float, completed: bool) -> RunResult:
+    """The :class:`RunResult` of a column solution of ``case`` (complete, or the partial state of a failed run);
+    the FiPy twin builds its result here too, so that both models report alike."""
     problem = solution.problem
     schedule = train_schedule(case)
     area = column_area(case)
@@ -551,10 +553,10 @@ def solve(case: Case, options: RunOptions | None = None) -> RunResult:
         problem.max_steps *= 4
         retry = _solve(problem)
         if retry.status != kernels.OK:
-            partial = _result(case, retry, compile_time, completed=False)
+            partial = run_result(case, retry, compile_time, completed=False)
             raise SolverError(_failure_message(retry), time_reached=float(retry.state[kernels.ST_T]), state=partial)
         solution = retry
-    result = _result(case, solution, compile_time, completed=True)
+    result = run_result(case, solution, compile_time, completed=True)
     if options.save_checkpoint is not None:
         options.save_checkpoint(result)
     final = {"center_displacement_m": float(result.center_displacement[-1]),

@@ -657,7 +657,8 @@ def _timeseries_rows(solution: Solution) -> np.ndarray:
     return idx[last]
 
 
-def _result(case: Case, solution: Solution, compile_time: float, completed: bool) -> RunResult:
+def run_result(case: Case, solution: Solution, compile_time: float, completed: bool) -> RunResult:
+    """The :class:`RunResult` of a level-2 solution of ``case`` (complete, or the partial state of a failed run)."""
     problem, grid = solution.problem, solution.grid
     hist = solution.history
     rows = _timeseries_rows(solution)
@@ -771,11 +772,11 @@ def solve(case: Case, options: RunOptions | None = None) -> RunResult:
     try:
         solution = run_problem(problem, options, run)
     except StopRequested:
-        result = _result(case, run.solution(), compile_time, completed=False)
+        result = run_result(case, run.solution(), compile_time, completed=False)
         result.diagnostics["stopped_by_callback_s"] = float(run.state[kernels.ST_T])
         return result
     except SolverError as error:
         if isinstance(error.state, Solution):
-            error.state = _result(case, error.state, compile_time, completed=False)
+            error.state = run_result(case, error.state, compile_time, completed=False)
         raise
-    return _result(case, solution, compile_time, completed=True)
+    return run_result(case, solution, compile_time, completed=True)

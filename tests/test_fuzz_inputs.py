@@ -31,7 +31,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dropswell.cli import main
-from hierarchy.case import _KNOWN_KEYS, TOP_LEVEL_KEYS
+from hierarchy.case import KNOWN_KEYS, TOP_LEVEL_KEYS
 
 FAST = settings(max_examples=1, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                        HealthCheck.too_slow])
@@ -102,7 +102,7 @@ TEMPLATES = {
                       "run": {"preset": "seed-cylinder"}},
 }
 SECTIONS = ("material", "sample", "train", "run", "numerics")
-KEY_WORDS = sorted({k for keys in _KNOWN_KEYS.values() for k in keys} | set(TOP_LEVEL_KEYS))
+KEY_WORDS = sorted({k for keys in KNOWN_KEYS.values() for k in keys} | set(TOP_LEVEL_KEYS))
 UNITS = ["mm", "m", "um", "uL", "mL", "s", "min", "h", "kPa", "Pa", "K", "degC", "m^2/s", "g/mol", "J/mol",
          "m/s", "furlong", "", "mm^3", "1/s"]
 
@@ -132,19 +132,19 @@ def mutated_cases(draw):
         section = draw(st.sampled_from(SECTIONS))
         table = raw.setdefault(section, {})
         if kind == "set":
-            table[draw(st.sampled_from(sorted(_KNOWN_KEYS[section])))] = draw(values)
+            table[draw(st.sampled_from(sorted(KNOWN_KEYS[section])))] = draw(values)
         elif kind == "delete" and table:
             table.pop(draw(st.sampled_from(sorted(table))))
         elif kind == "unknown":
             key = draw(unknown_keys)
-            if key not in _KNOWN_KEYS[section]:
+            if key not in KNOWN_KEYS[section]:
                 table[key] = draw(values)
         elif kind in ("unknown-section", "unknown-top"):
             key = draw(unknown_keys)
             if key not in TOP_LEVEL_KEYS:
                 raw[key] = {"count": 3} if kind == "unknown-section" else draw(leaves)
     unknown = [k for k in raw if k not in TOP_LEVEL_KEYS]  # what is left after all the mutations
-    unknown += [f"{s}.{k}" for s in SECTIONS if isinstance(raw.get(s), dict) for k in raw[s] if k not in _KNOWN_KEYS[s]]
+    unknown += [f"{s}.{k}" for s in SECTIONS if isinstance(raw.get(s), dict) for k in raw[s] if k not in KNOWN_KEYS[s]]
     return raw, (unknown[0] if unknown else None)
 
 
@@ -198,7 +198,7 @@ def _check_overrides(keys, vals, capsys):
     assert_clean_exit(code, err)
     for key in keys:
         section, _, name = key.partition(".")
-        if section in _KNOWN_KEYS and name and "." not in name and name not in _KNOWN_KEYS[section]:
+        if section in KNOWN_KEYS and name and "." not in name and name not in KNOWN_KEYS[section]:
             assert code == 2, (keys, err)
 
 

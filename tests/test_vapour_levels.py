@@ -493,7 +493,7 @@ def test_spreading_puddle_wets_what_its_volume_covers_and_keeps_the_balance():
     crossed = rows(solution.history, solution.flags, k2.FLAG_LEVEL)[:, k2.COL_Q]
     assert crossed.size >= 5
     assert all(np.min(np.abs(levels - v)) <= 1e-10 * case.train.droplet_volume for v in crossed)
-    result = fv2d._result(case, solution, 0.0, True)
+    result = fv2d.run_result(case, solution, 0.0, True)
     assert result.mass_balance_error < 1e-9, result.mass_balance_error
     assert result.diagnostics["level_crossings"] == crossed.size
 
