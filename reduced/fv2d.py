@@ -139,18 +139,10 @@ class AxisymmetricProblem:
     fixed_step: float = 0.0
     max_steps: int = MAX_STEPS
     J_scale: float | None = None  # error-tolerance unit (default: lateral J_s - J0)
-    closure: str = "elastic"  # "elastic" (the level-2 closure) | "constrained" (a_r = a_theta = l0 everywhere)
-    implicit_closure: bool = True  # closure re-evaluated in every Newton iterate (False: lagged by one step)
     top_cell: float | None = None  # largest top cell at resolution 1 (m)
     axial_widths: np.ndarray | None = None  # explicit axial cell heights, top first (overrides the above)
     mobility_exponent: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
     surface_permeance: float = math.inf  # k_s of the wetted surface, m/s (inf: drained)
-    # the stage solve (reduced.fv2d_kernels.newton_stage): closure tolerance inside an iterate relative to the last
-    # correction, factor reuse rate, the first stage's predictor (docs/parts/fv2d.md section 6)
-    inner_tolerance: float = kernels.INNER_TOLERANCE
-    jacobian_reuse_rate: float = kernels.JACOBIAN_REUSE_RATE
-    stage_predictor: int = kernels.STAGE_PREDICTOR
-    estimated_stop: bool = bool(kernels.ESTIMATED_STOP)
     # the gas (hierarchy.case.Environment) and the wetted area (docs/theory.md): activity, transfer
     # coefficient k_v (m/s; 0: none), the run's start (-exposure_before_train), "footprint" | "spreading"
     # with the puddle's thickness h, the overflow capacity (m^3; inf: none)
@@ -224,10 +216,6 @@ class AxisymmetricProblem:
                     levels=np.asarray(levels)[order], switches=np.asarray(switches)[order])
 
     def closure_code(self) -> int:
-        if self.closure == "constrained":
-            return kernels.CONSTRAINED
-        if self.closure != "elastic":
-            raise InputError("closure", self.closure, "elastic | constrained")
         return kernels.SIDE_FREE if self.side == "free" else kernels.SIDE_ROLLER
 
     def wet_parts(self) -> str:
@@ -342,15 +330,13 @@ class _Run:
                                       int(p.max_steps), float(GROWTH_MAX))
         surface = kernels.WetSurface(self.Jwet, self.Jstart, np.empty(nb))
         records = kernels.Records(self.hist, self.counters, self.state)
-        newton = kernels.NewtonControl(float(p.inner_tolerance), float(p.jacobian_reuse_rate), int(p.stage_predictor),
-                                       bool(p.estimated_stop))
         e = self.exchange
         exchange = kernels.Exchange(bool(p.exposed), p.wetted_area == "spreading", e["contact"], e["area"], e["q_lo"],
                                     e["q_hi"], e["row"], float(p.overflow_capacity), e["levels"], e["switches"],
                                     e["fraction"], e["stretch"], e["vapour_state"], e["wet_flux"], self.Jwet,
                                     e["puddle"])
         return (self.J, float(t_stop), self.constants, g.geometry(), faces, boundary, closure, train, control,
-                surface, records, bool(p.implicit_closure), newton, exchange)
+                surface, records, exchange)
 
     def advance(self, t_stop: float) -> int:
         arguments = self.kernel_arguments(t_stop)
@@ -714,7 +700,7 @@ def run_result(case: Case, solution: Solution, compile_time: float, completed: b
         "first_step_s": float(FIRST_STEP_FRACTION * min(grid.dz[0], np.min(np.diff(grid.rf))) ** 2
                               / problem.constants[C_D]) if problem.first_step is None else problem.first_step,
         "regime": regime_details,
-        "closure": problem.closure,
+        "closure": "elastic",  # the level-2 closure (the only one)
         "final_wet_surface_J": [float(solution.Jwet.min()), float(solution.Jwet.max())] if solution.Jwet.size else [],
         "final_side_hoop_strain_top": float(math.exp(kin.wall_hoop[0]) - 1.0),
         "linear_solver": "banded LU without pivoting inside numba, factors reused across Newton iterates",

@@ -76,9 +76,9 @@ invalidate_stale_cache(__file__, trbdf2.__file__, crease.__file__)
 closure_ratio = numba.njit(cache=True)(crease.closure_ratio)
 CREASE_RATIO = crease.CREASE_RATIO
 
-# closure variants (argument ``side_code`` of update_closure, ``side_free`` of run_segment): the kernel
-# only tells CONSTRAINED apart; a free or roller side enters through the influence matrix W
-SIDE_ROLLER, SIDE_FREE, CONSTRAINED = 0, 1, 2
+# the side wall (``ClosureModel.side_code``): the closure's kernel does not branch on it, a free or roller side
+# enters through the influence matrix W
+SIDE_ROLLER, SIDE_FREE = 0, 1
 # history columns (volumes in m^3: the uptake from the vapour, the evaporated volume); COL_CREASE*: the
 # largest crease ratio of the top (hierarchy.crease) and the reference radii of the innermost and outermost
 # creased top cells (NaN: none)
@@ -124,10 +124,6 @@ NEWTON_ANDERSON_DEPTH = 2
 # the stages' start: extrapolated through the last three accepted states and the first stage (2), the first
 # stage from the secant of the last accepted step (1), from J_n (0) (docs/parts/fv2d.md section 6.4)
 STAGE_PREDICTOR = 2
-# stop a stage's iteration when the error left after the update, estimated from the contraction of the
-# corrections (rho/(1 - rho) |dx|, rho = |dx_k|/|dx_k-1|; Hairer & Wanner IV.8), is at most NEWTON_TOL (1),
-# or only when the correction itself is (0)
-ESTIMATED_STOP = 1
 
 
 # ---------------------------------------------------------------------------
@@ -144,7 +140,7 @@ BoundaryFaces.__doc__ = """Boundary faces that can be wet: their cell, ``l0^2 ar
 ClosureModel = namedtuple("ClosureModel", "kmap rf W layer_sums side_code J0 l0")
 ClosureModel.__doc__ = """What the closure is computed from: the grid map and radial faces, the influence matrix
 ``W`` (reduced.fv2d_elastic; float32 in a run, see :func:`closure_model`), the sums of its rows over each layer
-``layer_sums[j] = sum_i W[kmap[i, j]]`` in float64, SIDE_FREE | SIDE_ROLLER | CONSTRAINED, the reference swelling
+``layer_sums[j] = sum_i W[kmap[i, j]]`` in float64, SIDE_FREE | SIDE_ROLLER, the reference swelling
 and stretch."""
 ClosureState = namedtuple("ClosureState", "eps u_out a_r a_theta area wall_hoop delta ratio")
 ClosureState.__doc__ = """The closure of a swelling field (arrays updated in place by :func:`update_closure`): free
@@ -163,10 +159,6 @@ volume (m^3), end of continuous contact, end of the run, wet ramp time (s)."""
 StepControl = namedtuple("StepControl", "tol_abs dt_first dt_max fixed_dt max_steps growth_max")
 StepControl.__doc__ = """Error control of reduced.trbdf2: absolute tolerance in J, first / largest / fixed step,
 step budget, largest growth factor."""
-NewtonControl = namedtuple("NewtonControl", "inner_tolerance reuse_rate predictor estimated_stop")
-NewtonControl.__doc__ = """The stage solve (:func:`newton_stage`): the closure's tolerance inside an iterate as a
-fraction of the last correction (INNER_TOLERANCE), the factor reuse rate (JACOBIAN_REUSE_RATE), the stage
-predictor (STAGE_PREDICTOR), the stopping rule (ESTIMATED_STOP)."""
 Predictor = namedtuple("Predictor", "J_last rate rate_prev delta_last delta_rate clock")
 Predictor.__doc__ = """The last accepted steps, for the stage predictors (:func:`_predict`, :func:`_predict_end`,
 :func:`_predict_closure`): ``J`` then, the secant ``(J - J_last)/(t - t_last)`` and the one before, the closure's
@@ -179,12 +171,12 @@ Workspace.__doc__ = """Integrator work arrays: banded Jacobian / factors, Newton
 net inflow, the TR-BDF2 stage arrays, the top displacement of every column, ``factor_key = [k, t]``: the stage
 coefficient and the step of the factors in ``AB`` (k = 0: none)."""
 StageContext = namedtuple("StageContext", "volume c faces boundary face_closure wet wet_since surface ramp AB bw rhs dx "
-                                          "R counters closure implicit newton predictor Jg factor_key t dt exchange")
+                                          "R counters closure predictor Jg factor_key t dt exchange")
 StageContext.__doc__ = """What a TR-BDF2 stage needs (the ``args`` of :func:`reduced.trbdf2.step`)."""
 ClosureContext = namedtuple("ClosureContext", "model state faces boundary face_closure Jwet")
 ClosureContext.__doc__ = """Everything :func:`refresh_closure` updates from an iterate."""
 Segment = namedtuple("Segment", "J geometry c closure faces boundary face_closure surface wet_since ramp work records "
-                                "implicit newton predictor exchange totals probe")
+                                "predictor exchange totals probe")
 CreaseProbe = namedtuple("CreaseProbe", "kmap rc top_face c boundary a_r a_theta Jwet Jstart ramp active "
                                         "fraction")
 CreaseProbe.__doc__ = """What the crease criterion reads at a row (:func:`surface_crease`): the grid map, the radial
@@ -388,25 +380,13 @@ def update_closure(J, model, st, tol=CLOSURE_TOL):
     Newton a looser one while ``J`` is still far from converged). Every iterate
     is one influence sum of the whole ``eps*``; ``st.ratio`` holds the ratios
     ``c``. The free state (``P = 0``) and
-    the constrained column are unchanged. ``CONSTRAINED`` gives
-    ``a_r = a_theta = l0`` everywhere. Returns the number of iterations.
+    the constrained column are unchanged. Returns the number of iterations.
     """
     kmap, rf, W, layer_sums, side_code, J0, l0 = model
     eps, u_out, a_r, a_t, A, wall_hoop = st.eps, st.u_out, st.a_r, st.a_theta, st.area, st.wall_hoop
     delta, ratio = st.delta, st.ratio
     nr, nz = kmap.shape
     n = J.size
-    if side_code == CONSTRAINED:
-        for k in range(n):
-            eps[k] = 0.0
-            u_out[k] = 0.0
-            delta[k] = 0.0
-            a_r[k] = l0
-            a_t[k] = l0
-            A[k] = l0 * l0
-        for j in range(nz):
-            wall_hoop[j] = 0.0
-        return 0
     for k in range(n):
         e = math.log(J[k] / J0) / 3.0
         eps[k] = e
@@ -982,8 +962,8 @@ def anderson_weights(f, dF, stored):
 
 
 @numba.njit(cache=True)
-def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, dx, R, counters, cl, implicit,
-                 s_ramp, Jstart, control, factor_key, t_step, ex):
+def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, dx, R, counters, cl, s_ramp,
+                 Jstart, factor_key, t_step, ex):
     """Solve ``V J - k R(J) = B`` in place, damped by
     :func:`reduced.trbdf2.newton_update`. Returns ``(converged, rates)``, the
     boundary rates of reduced.trbdf2.NO_RATES (:func:`stage_inflow`).
@@ -992,7 +972,7 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
     and the top faces' wet fractions from it (:func:`spread_stage`), then freezes
     them for its linear solve, as it does the closure.
 
-    With ``implicit`` the closure (and the wet surface values) is re-evaluated
+    The closure (and the wet surface values) is re-evaluated
     from every iterate and frozen for its linear solve (Picard in the closure,
     Newton in ``J``): the step then sees the closure at its own end, which
     removes the step-to-step jumps of a lagged closure.
@@ -1005,7 +985,6 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
     ``J`` meets the same ``NEWTON_TOL``. The second stage of a step starts with
     the first's factors (``factor_key``: TR-BDF2's two stages have the same
     ``k``, section 6.4)."""
-    inner_tolerance, reuse_rate = control.inner_tolerance, control.reuse_rate
     counters[CNT_STAGES] += 1
     last_correction = 1.0
     # TR-BDF2 with gamma = 2 - sqrt 2 has the same coefficient k in both stages (gamma/2 = (1 - gamma)/(2 - gamma)):
@@ -1022,14 +1001,13 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
     stored = 0
     newest = 0
     for it in range(NEWTON_MAX_ITER):
-        if implicit:
-            # inexact inner solve: the closure's fixed point to INNER_TOLERANCE of the last Newton correction
-            # (never looser than 1e-6), so the closure is converged to CLOSURE_TOL by the time J is
-            if it == 0:
-                tol = FIRST_CLOSURE_TOLERANCE
-            else:
-                tol = min(1e-6, max(CLOSURE_TOL, inner_tolerance * last_correction))
-            refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol, ex)
+        # inexact inner solve: the closure's fixed point to INNER_TOLERANCE of the last Newton correction
+        # (never looser than 1e-6), so the closure is converged to CLOSURE_TOL by the time J is
+        if it == 0:
+            tol = FIRST_CLOSURE_TOLERANCE
+        else:
+            tol = min(1e-6, max(CLOSURE_TOL, INNER_TOLERANCE * last_correction))
+        refresh_closure(J, c, cl, wet, s_ramp, Jstart, Jb, counters, tol, ex)
         if ex.active and ex.spreading and wet:
             spread_stage(J, c, boundary, fc, Jb, ex, kstage, cl.model.J0)
         fresh = not factored
@@ -1053,12 +1031,14 @@ def newton_stage(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, bw, rhs, 
         for i in range(n):
             correction = max(correction, abs(dx[i]))
         contraction = correction / last_correction if it > 0 else 1.0
-        if it > 0 and correction > reuse_rate * last_correction:
+        if it > 0 and correction > JACOBIAN_REUSE_RATE * last_correction:
             factored = False  # slow (or growing): a fresh Jacobian at the next iterate
         last_correction = correction
-        # the iterate after this update is within NEWTON_TOL of the solution (linear convergence)
+        # the iterate after this update is within NEWTON_TOL of the solution (linear convergence): the error
+        # left, estimated from the contraction of the corrections (rho/(1 - rho) |dx|, rho = |dx_k|/|dx_k-1|;
+        # Hairer & Wanner IV.8), or the correction itself
         close_enough = correction <= NEWTON_TOL or (
-            control.estimated_stop and contraction < 0.5 and correction * contraction / (1.0 - contraction) <= NEWTON_TOL)
+            contraction < 0.5 and correction * contraction / (1.0 - contraction) <= NEWTON_TOL)
         if m > 0 and not close_enough:
             if fresh or it == 0:
                 stored = 0
@@ -1214,13 +1194,13 @@ def _stage_puddle(ex, direction, wet, k, first):
 
 @numba.njit(cache=True, inline="always")
 def _stage_solve(args, J, B, k, t_stage):
-    order = args.newton.predictor
+    order = STAGE_PREDICTOR
     first = t_stage < args.t + 0.9 * args.dt
     if order and first:
         _predict(J, args.predictor, t_stage, order, args.counters)  # the first stage (t + gamma dt)
     elif order >= 2:
         _predict_end(J, args.Jg, args.predictor, args.t, args.dt, t_stage)  # the second (t + dt)
-    if order >= 2 and args.implicit:
+    if order >= 2:
         _predict_closure(args.closure.state.delta, args.predictor, args.t, args.dt, t_stage, first)
     surface = args.surface
     boundary_values(t_stage, args.wet_since, surface.Jstart, surface.Jwet, args.ramp, surface.Jb)
@@ -1229,8 +1209,8 @@ def _stage_solve(args, J, B, k, t_stage):
         _stage_puddle(ex, args.boundary.direction, args.wet, k, first)
     ok, rates = newton_stage(J, B, k, args.volume, args.c, args.faces, args.boundary, args.face_closure, args.wet,
                              surface.Jb, args.AB, args.bw, args.rhs, args.dx, args.R, args.counters, args.closure,
-                             args.implicit, ramp_fraction(t_stage, args.wet_since, args.ramp), surface.Jstart,
-                             args.newton, args.factor_key, args.t, ex)
+                             ramp_fraction(t_stage, args.wet_since, args.ramp), surface.Jstart, args.factor_key,
+                             args.t, ex)
     if ex.active and first:
         ex.puddle[P_DG] = rates[0] / args.closure.model.J0 + rates[2]
     return ok, rates
@@ -1245,8 +1225,8 @@ def trbdf2_step(Jn, t, dt, wet, args, work, Jout):
     geometry, records = args.geometry, args.records
     stage = StageContext(geometry.volume, args.c, args.faces, args.boundary, args.face_closure, wet, args.wet_since,
                          args.surface, args.ramp, work.AB, geometry.bandwidth, work.rhs, work.dx, work.R,
-                         records.counters, args.closure, args.implicit, args.newton, args.predictor, work.Jg, work.factor_key,
-                         t, dt, args.exchange)
+                         records.counters, args.closure, args.predictor, work.Jg, work.factor_key, t, dt,
+                         args.exchange)
     return trbdf2.step(_stage_rate, _stage_solve, stage, Jn, t, dt, geometry.volume, work.Jg, Jout, work.est,
                        work.B, work.fn, work.R)
 
@@ -1375,16 +1355,14 @@ def _attempt(args, wet, t, dt, q):
 @numba.njit(cache=True, inline="always")
 def _trial(args, wet, t, s, q):
     """A step of the puddle's emptying or crossing: from the closure of ``J`` again."""
-    if args.implicit:  # the last trial moved the closure
-        _refresh_state(args)
+    _refresh_state(args)  # the last trial moved the closure
     _step_puddle(args.exchange, wet, q)
     return trbdf2_step(args.J, t, s, wet, args, args.work, args.work.Jtry)
 
 
 @numba.njit(cache=True, inline="always")
 def _failed(args):
-    if args.implicit:
-        _refresh_state(args)
+    _refresh_state(args)
     if args.records.counters[CNT_BADMOBILITY] > 0:
         return FAIL_MOBILITY
     return OK
@@ -1392,8 +1370,7 @@ def _failed(args):
 
 @numba.njit(cache=True, inline="always")
 def _rejected(args):
-    if args.implicit:
-        _refresh_state(args)
+    _refresh_state(args)
 
 
 @numba.njit(cache=True, inline="always")
@@ -1417,8 +1394,7 @@ def _wetting(t, J, cells, Jstart, dt, fixed_dt, dt_first, clock):
 
 @numba.njit(cache=True, nogil=True)  # nogil: the progress heartbeat (dropswell.progress) speaks during a segment
 def run_segment(
-J, t_stop, c, geometry, faces, boundary, closure, train, control, surface, records, implicit, newton,
-                exchange):
+J, t_stop, c, geometry, faces, boundary, closure, train, control, surface, records, exchange):
     """March from ``state[ST_T]`` to ``t_stop``; ``J``, the closure state, the wet
     surface values and ``records`` are updated in place, so consecutive calls
     continue the same run (the runner stops at output times, and where ``state[ST_PAUSE]``
@@ -1428,7 +1404,7 @@ J, t_stop, c, geometry, faces, boundary, closure, train, control, surface, recor
     :data:`Geometry`, ``faces`` :data:`Faces`, ``boundary`` :data:`BoundaryFaces`,
     ``closure`` a :data:`ClosureContext` (model, state, face values, ``Jwet``),
     ``train`` :data:`Train`, ``control`` :data:`StepControl`, ``surface``
-    :data:`WetSurface`, ``records`` :data:`Records`, ``newton`` :data:`NewtonControl`,
+    :data:`WetSurface`, ``records`` :data:`Records`,
     ``exchange`` :data:`Exchange`. Returns the status code.
     """
     hist, counters, state = records
@@ -1517,7 +1493,7 @@ J, t_stop, c, geometry, faces, boundary, closure, train, control, surface, recor
         if contact_pending and 0.0 < t_next:
             t_next = 0.0
         args = Segment(J, geometry, c, closure, faces, boundary, closure.face_closure, surface, wet_since, ramp, work,
-                       records, implicit, newton, predictor, exchange, totals, probe)
+                       records, predictor, exchange, totals, probe)
         status, t, dt, q, wet, inflow, last_err = trbdf2.advance(
             _attempt, _trial, _failed, _rejected, _record_step, args, J, J1, Jtry, est, counters, t, t_next, dt, q,
             wet, inflow, totals, last_err, mode, qtol, exchange.levels, exchange.switches, J0, tol_abs, dt_first,

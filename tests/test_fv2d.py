@@ -278,28 +278,16 @@ def test_constrained_column_reproduces_level1_step_for_step(contact):
     assert s2.history[-1, kernels.COL_UMAX] == pytest.approx(s1.history[-1, 1], rel=1e-8)
 
 
-def test_stage_predictor_and_estimated_stop_change_only_the_iteration(material):
-    """The stage predictors (order 1: the first stage from the secant of the last
-    step; order 2, the default: both stages from quadratics, docs/parts/fv2d.md
-    section 6.4) and the stop on the estimated error
-    (reduced.fv2d_kernels.newton_stage) change how a stage is iterated, not what
-    it converges to: the same steps, the field within 1e-8 of the plain iteration
-    (each run's stage solves leave ~NEWTON_TOL = 1e-10 per stage, 114 stages here;
-    measured 7.9e-10 and 7.0e-10), and fewer Newton iterates (measured 355 with
-    order 2, 361 with order 1, against 519 here; 20-32 % fewer on the presets,
-    section 6.2, a further 6 % with order 2, section 6.4)."""
+def test_stage_predictor_and_factor_reuse(material):
+    """The stages start from the predictors (docs/parts/fv2d.md section 6.4) and reuse the
+    factors of the first iterate (reduced.fv2d_kernels.newton_stage): predicted stages are
+    counted, and the Newton iterates of the 114 stages here stay below 4 per stage
+    (measured 355 = 3.1 per stage; 519 with neither the predictors nor the estimated stop)."""
     kw = dict(mode="puddle", arrivals=np.array([0.0, 4.0, 8.0]), droplet_volume=2e-10, t_end=20.0,
               output_times=np.array([10.0]))
-    plain = fv2d.run_problem(small_problem(material, stage_predictor=False, estimated_stop=False, **kw))
-    secant = fv2d.run_problem(small_problem(material, stage_predictor=1, **kw))
     fast = fv2d.run_problem(small_problem(material, **kw))
-    assert fast.counters[kernels.CNT_STEPS] == plain.counters[kernels.CNT_STEPS] == secant.counters[kernels.CNT_STEPS]
     assert fast.counters[kernels.CNT_PREDICTED] > 0
-    assert plain.counters[kernels.CNT_PREDICTED] == 0
-    assert np.abs(fast.J - plain.J).max() < 1e-8
-    assert np.abs(fast.J - secant.J).max() < 1e-8
-    assert fast.counters[kernels.CNT_NEWTON] < 0.9 * plain.counters[kernels.CNT_NEWTON]
-    assert fast.counters[kernels.CNT_NEWTON] <= secant.counters[kernels.CNT_NEWTON]
+    assert fast.counters[kernels.CNT_NEWTON] < 4 * fast.counters[kernels.CNT_STAGES]
     # the second stage of a step starts with the first stage's factors (the same k; measured 57
     # factorisations in 114 stages: one per step attempt)
     assert fast.counters[kernels.CNT_FACTOR] < 0.6 * fast.counters[kernels.CNT_STAGES]

@@ -342,17 +342,15 @@ def test_twin_evaporation_and_exposure_keep_its_balance(material):
 # ---------------------------------------------------------------------------
 # level 2
 # ---------------------------------------------------------------------------
-@pytest.mark.parametrize("a", [0.0, 0.3, 0.8, 1.0])
+@pytest.mark.parametrize("a", [0.0, 0.3, 0.8])
 def test_fv2d_dry_constrained_layer_reaches_the_vapour_equilibrium(material, a):
     """The level-2 constrained column (roller side, the whole top exposed, never wet) in a
     gas of activity a ends uniform at J(mu = RT ln a), as level 1 (measured 6.9e-12 (a = 0,
-    the Newton floor), 7e-16, 1.6e-14, 2.6e-10). a = 1 with the closure held at a = l0: the
-    elastic closure's fixed point does not converge on a roller column swollen uniformly
-    beyond J ~ 1.5 (a limitation of the closure, not of the vapour term; in the report)."""
-    closure = "constrained" if a == 1.0 else "elastic"
+    the Newton floor), 7e-16, 1.6e-14). Not a = 1: the elastic closure's fixed point does
+    not converge on a roller column swollen uniformly beyond J ~ 1.5 (a limitation of the
+    closure, not of the vapour term, docs/parts/fv2d.md; level 1 runs a = 1)."""
     t_end = 1e5
-    problem = dry_sample(material, t_end=t_end, output_times=np.array([t_end]), vapour_activity=a, tolerance=1e-6,
-                         closure=closure)
+    problem = dry_sample(material, t_end=t_end, output_times=np.array([t_end]), vapour_activity=a, tolerance=1e-6)
     solution = fv2d.run_problem(problem)
     assert np.abs(solution.J - vapour_equilibrium(material, a)).max() < 1e-8
     # everything taken up came through the top (less, dried to the floor, the flux there: level 1's test)
