@@ -31,8 +31,8 @@ sheet's ``lam``, the sphere's hoop stretch at the face). For the sheets
 ``mu = mu_lat`` exactly, so the flux is the exact Kirchhoff difference
 ``-(Phi_b - Phi_a)/dX``; for the sphere the non-local part ``-Omega sigma_rr``
 rides on the same mobility. The exponential mobility law multiplies ``M_face``
-by the mean of ``exp(beta phi)`` of the two sides (``consts[C_BETA] = beta``); a
-finite surface permeance (``consts[C_PERMEANCE] = k_s / RT``) makes the wetted surface a
+by the mean of ``exp(beta phi)`` of the two sides (``consts.mobility_exponent = beta``); a
+finite surface permeance (``consts.permeance = k_s / RT``) makes the wetted surface a
 Robin face (:func:`robin_surface_potential`). Drained, the wetted surface is a Dirichlet value
 ``mu = mu_b`` at ``X = Xs``, with the surface ``J_s`` from
 ``mu_lat(J_s; l_s) = mu_b`` (for the sphere: the surface is traction free,
@@ -52,7 +52,7 @@ import numpy as np
 
 from .compiled_law import COMPILED as _LAW  # hierarchy.constitutive compiled by numba
 from .compiled_law import (
-    C_BETA, C_CHI, C_D, C_G, C_L0, C_OMEGA, C_PERMEANCE, C_RT, illinois_bracket, invalidate_stale_cache,
+    illinois_bracket, invalidate_stale_cache,
 )
 
 invalidate_stale_cache(__file__)  # kernels inline the law: drop them when it changes
@@ -181,11 +181,10 @@ def residual(geometry, J, Jold, dt, xf, xc, consts, mu_b, Js_guess, R, aux, alph
     Storage term ``v (alpha J - Jold) / dt``: backward Euler with ``alpha = 1``
     and ``Jold = J^n``; variable-step BDF2 with ``alpha = (1+2w)/(1+w)`` and
     ``Jold = (1+w) J^n - w^2/(1+w) J^(n-1)``, ``w = dt_n / dt_(n-1)``."""
-    chi, G, RT, omega, l0, D = (consts[C_CHI], consts[C_G], consts[C_RT], consts[C_OMEGA], consts[C_L0],
-                                consts[C_D])
-    # model forms (reduced.compiled_law layout): beta, and k_s / RT of the wetted surface (inf: drained)
-    beta = consts[C_BETA] if consts.size > C_BETA else 0.0
-    kRT = consts[C_PERMEANCE] if consts.size > C_PERMEANCE else np.inf
+    chi, G, RT, omega, l0, D = consts.chi, consts.G, consts.RT, consts.omega, consts.l0, consts.D
+    # model forms (reduced.compiled_law.KernelConstants): the mobility exponent, and k_s / RT of the wetted
+    # surface (inf: drained)
+    beta, kRT = consts.mobility_exponent, consts.permeance
     n = xc.size  # cells; a long cylinder has one more unknown, its axial stretch J[n]
     Xs = xf[n]
     mu = np.empty(n)

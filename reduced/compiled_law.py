@@ -21,6 +21,7 @@ import hashlib
 import os
 import types
 from pathlib import Path
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -82,30 +83,51 @@ vapour_flux_dmu = COMPILED["vapour_flux_dmu"]
 J_FLOOR = 1.0 + 1e-12  # the dry state J = 1 is a log singularity of mu: every compiled J stays above
 
 # ---------------------------------------------------------------------------
-# the model options in the compiled kernels' constants array
+# the kernels' constants, by name
 # ---------------------------------------------------------------------------
-# ``Material.constants()`` is ``[chi, G, RT, Omega, l0, D]``; the compiled models
-# append the model-form options (docs/theory.md, "Mobility laws" and
-# "Surface permeance"): ``c[C_BETA] = beta`` of the exponential mobility law (0:
-# the Hong law) and ``c[C_PERMEANCE] = J0 k_s / RT`` (the wetted surface's inflow
-# per reference area and unit potential drop, see :func:`robin_surface`;
-# ``inf``: drained), and the gas around the sample (docs/theory.md, "Ambient
-# vapour and evaporation"): ``c[C_VAPOUR] = J0 k_v`` (a dry surface's inflow per
-# reference area and unit activity difference, in the kernels' ``h dJ/dt``
-# units; 0: dry surfaces insulated, the old arithmetic), ``c[C_ACTIVITY] = a``,
-# ``c[C_EVAPORATION] = k_v (1 - a)`` (a puddle's loss per current wetted area,
-# m/s). Level 2 appends one coefficient per boundary face after ``N_CONSTANTS``.
-N_MATERIAL_CONSTANTS = len(CONSTANT_NAMES)  # C_CHI .. C_D
-C_BETA, C_PERMEANCE, C_VAPOUR, C_ACTIVITY, C_EVAPORATION = range(N_MATERIAL_CONSTANTS, N_MATERIAL_CONSTANTS + 5)
-N_CONSTANTS = N_MATERIAL_CONSTANTS + 5
+class KernelConstants(NamedTuple):
+    """What every compiled model reads of the material, the model forms and the gas, by name
+    (numba types a named tuple, so ``c.mobility_exponent`` in a kernel is the case's
+    ``material.mobility_exponent``): the material's six (``Material.constants()``,
+    :data:`hierarchy.material.CONSTANT_NAMES`); the exponent of the exponential mobility law
+    (docs/theory.md, "Mobility laws"; 0: the Hong law); ``permeance = J0 k_s / RT``, the wetted
+    surface's inflow per reference area and unit potential drop (``inf``: drained, see
+    :func:`robin_surface`); the gas around the sample (docs/theory.md, "Ambient vapour and
+    evaporation"): ``vapour = J0 k_v``, a dry surface's inflow per reference area and unit
+    activity difference in the kernels' ``h dJ/dt`` units (0: dry surfaces insulated),
+    ``activity = a``, ``evaporation = k_v (1 - a)``, a puddle's loss per current wetted area
+    (m/s); and at level 2, with a finite permeance, each boundary face's ``J0 k_s area / RT``
+    (``face_permeance``, empty otherwise)."""
+
+    chi: float
+    G: float
+    RT: float
+    omega: float
+    l0: float
+    D: float
+    mobility_exponent: float
+    permeance: float
+    vapour: float
+    activity: float
+    evaporation: float
+    face_permeance: np.ndarray
 
 
-def model_constants(material_constants, beta: float, permeance_coefficient: float, vapour_coefficient: float = 0.0,
-                    activity: float = 0.0, evaporation_rate: float = 0.0) -> np.ndarray:
-    """``[chi, G, RT, Omega, l0, D, beta, J0 k_s / RT, J0 k_v, a, k_v (1 - a)]``, float64 (see ``C_BETA``)."""
-    options = [beta, permeance_coefficient, vapour_coefficient, activity, evaporation_rate]
-    return np.concatenate([np.asarray(material_constants, dtype=np.float64)[:N_MATERIAL_CONSTANTS],
-                           np.array(options, dtype=np.float64)])
+N_MATERIAL_CONSTANTS = len(CONSTANT_NAMES)  # chi .. D
+
+
+def model_constants(material_constants, mobility_exponent: float, permeance: float, vapour: float = 0.0,
+                    activity: float = 0.0, evaporation: float = 0.0,
+                    face_permeance: np.ndarray | None = None) -> KernelConstants:
+    """The :class:`KernelConstants` of ``Material.constants()`` (``[chi, G, RT, Omega, l0, D]``) and the
+    model forms and gas (float64 each)."""
+    material = np.asarray(material_constants, dtype=np.float64)
+    if material.shape != (N_MATERIAL_CONSTANTS,):
+        raise ValueError(f"material_constants: {material.shape} entries, expected the {N_MATERIAL_CONSTANTS} of "
+                         "Material.constants()")
+    faces = np.zeros(0) if face_permeance is None else np.ascontiguousarray(face_permeance, dtype=np.float64)
+    return KernelConstants(*(float(x) for x in material), float(mobility_exponent), float(permeance), float(vapour),
+                           float(activity), float(evaporation), faces)
 
 
 def permeance_coefficient(J0: float, surface_permeance: float, RT: float) -> float:

@@ -95,7 +95,7 @@ from hierarchy.results import RunOptions, RunResult
 
 from . import fv1d
 from .compiled_law import (
-    AXIAL, C_CHI, C_D, C_G, C_L0, C_OMEGA, C_RT, C_VAPOUR, C_ACTIVITY, C_EVAPORATION, permeance_coefficient,
+    AXIAL, C_CHI, C_D, C_G, C_L0, C_OMEGA, C_RT, permeance_coefficient,
     robin_surface, vapour_surface,
 )
 from . import fv1d_kernels as layout  # history column layout shared with fv1d (output plumbing only)
@@ -124,7 +124,7 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
     K = permeance_coefficient(float(problem.J0), float(problem.surface_permeance), RT)
     J0, J_s = float(problem.J0), float(problem.J_wet)
     options = problem.kernel_constants()  # the gas's terms as fv1d's kernels read them
-    K_v, activity, evaporation = (float(options[k]) for k in (C_VAPOUR, C_ACTIVITY, C_EVAPORATION))
+    K_v, activity, evaporation = options.vapour, options.activity, options.evaporation
     grid = fv1d.problem_mesh(problem)
     mesh = fipy.Grid1D(dx=grid.widths)
     J = fipy.CellVariable(mesh=mesh, value=J0 if problem.initial is None else problem.initial, hasOld=True)

@@ -50,7 +50,9 @@ from hierarchy.schedule import TrainSchedule, train_schedule
 from hierarchy.shape import classify_shape
 
 from . import fv1d_kernels as kernels
-from .compiled_law import C_CHI, C_D, C_G, C_RT, N_MATERIAL_CONSTANTS, model_constants, permeance_coefficient
+from .compiled_law import (
+    C_CHI, C_D, C_G, C_RT, N_MATERIAL_CONSTANTS, KernelConstants, model_constants, permeance_coefficient,
+)
 from .trbdf2 import failure_message
 
 MODEL = "fv1d"
@@ -158,8 +160,8 @@ class ColumnProblem:
         """``D`` of the material (m^2/s)."""
         return float(self.constants[C_D])
 
-    def kernel_constants(self) -> np.ndarray:
-        """The kernels' constants: the material's six, beta, ``J0 k_s / RT``, ``J0 k_v``,
+    def kernel_constants(self) -> KernelConstants:
+        """The kernels' constants by name: the material's six, ``mobility_exponent``, ``J0 k_s / RT``, ``J0 k_v``,
         ``a`` and the evaporation rate ``k_v (1 - a)`` (none in a bath: no puddle, no dry
         top; :func:`reduced.compiled_law.model_constants`)."""
         c = np.asarray(self.constants, dtype=np.float64)
@@ -271,7 +273,7 @@ def _solve(problem: ColumnProblem) -> ColumnSolution:
     control = kernels.StepControl(float(problem.ramp_time), tol_abs, float(first), float(problem.max_step), fixed,
                                   int(problem.max_steps), float(GROWTH_MAX))
     status = kernels.run_column(
-        J, mesh.widths, mesh.distances, np.ascontiguousarray(problem.kernel_constants()),
+        J, mesh.widths, mesh.distances, problem.kernel_constants(),
         float(problem.J0), float(problem.J_wet), events, control,
         kernels.RunBuffers(history, profiles, counters, state),
     )

@@ -39,7 +39,7 @@ from hierarchy.schedule import train_schedule
 
 from . import fv1d, trbdf2
 from . import fv1d_kernels as kernels
-from .compiled_law import C_L0, invalidate_stale_cache
+from .compiled_law import invalidate_stale_cache
 
 # the batch kernel inlines the column kernel, the shared stepping and the crease criterion: drop its
 # cache when one of them changes (numba keys it on this file only)
@@ -246,7 +246,7 @@ def _run_points(cell_start, widths, distances, arr_start, arrivals, out_start, o
         results[p, R_JMAX] = jmax
         results[p, R_JMEAN] = s / np.sum(h)
         regime[p], results[p, R_SPREAD] = regime_from_history(hist, rows, arr, train_end, quantum, uniform_fraction)
-        results[p, R_CREASE_ONSET], results[p, R_CREASE_MARGIN] = crease_from_history(hist, rows, c[C_L0])
+        results[p, R_CREASE_ONSET], results[p, R_CREASE_MARGIN] = crease_from_history(hist, rows, c.l0)
 
 
 _COMPILED = False
@@ -320,7 +320,7 @@ def _run_compiled(problems: list[fv1d.ColumnProblem], train_ends, base: Case,
     _points_kernel()(cell_start, widths, distances, arr_start,
                 np.concatenate(arr_list) if arr_list else np.zeros(0), out_start,
                 np.concatenate(out_list) if out_list else np.zeros(0), scalars,
-                np.ascontiguousarray(first.kernel_constants(), dtype=np.float64), float(first.J0), float(first.J_wet),
+                first.kernel_constants(), float(first.J0), float(first.J_wet),
                 tol_abs, float(fv1d.GROWTH_MAX), float(UNIFORM_FRACTION), int(scratch_rows),
                 results, regime, steps, status)
     return results, regime, steps, status

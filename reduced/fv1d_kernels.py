@@ -46,8 +46,7 @@ import numpy as np
 
 from . import trbdf2
 from .compiled_law import (
-    AXIAL, C_ACTIVITY, C_BETA, C_CHI, C_D, C_EVAPORATION, C_G, C_L0, C_OMEGA, C_PERMEANCE, C_RT, C_VAPOUR,
-    face_mobility, invalidate_stale_cache, lateral_effective_diffusivity, lateral_kirchhoff_potential,
+    AXIAL, face_mobility, invalidate_stale_cache, lateral_effective_diffusivity, lateral_kirchhoff_potential,
     mobility_factor, robin_surface, vapour_surface,
 )
 from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
@@ -98,32 +97,11 @@ the uptake from the vapour, the evaporated volume)."""
 
 
 @numba.njit(cache=True)
-def model_options(c):
-    """``(beta, K)`` from the constants array: the exponent of the exponential
-    mobility law and the surface's permeance coefficient ``J0 k_s / RT``
-    (``inf``: drained); a six-entry array (material constants only) is the
-    Hong law with a drained surface."""
-    if c.size <= C_PERMEANCE:
-        return 0.0, np.inf
-    return c[C_BETA], c[C_PERMEANCE]
-
-
-@numba.njit(cache=True)
-def vapour_options(c):
-    """``(J0 k_v, a, k_v (1 - a))`` from the constants array (reduced.compiled_law):
-    the dry top's uptake coefficient, the gas's activity, the evaporation rate; zeros
-    for a shorter array (no ambient vapour)."""
-    if c.size <= C_EVAPORATION:
-        return 0.0, 0.0, 0.0
-    return c[C_VAPOUR], c[C_ACTIVITY], c[C_EVAPORATION]
-
-
-@numba.njit(cache=True)
 def evaluate(J, c, phi, deff, fm, dfm):
     """Kirchhoff potential and its derivative D_eff per cell (Hong law), and the
     mobility factor ``exp(beta phi)`` with its derivative (1 and 0 for beta = 0)."""
-    chi, G, RT, omega, l0, D = c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_L0], c[C_D]
-    beta = model_options(c)[0]
+    chi, G, RT, omega, l0, D = c.chi, c.G, c.RT, c.omega, c.l0, c.D
+    beta = c.mobility_exponent
     for i in range(J.size):
         phi[i] = lateral_kirchhoff_potential(J[i], chi, G, RT, omega, l0, D)
         deff[i] = lateral_effective_diffusivity(J[i], chi, G, RT, omega, l0, D)
@@ -148,14 +126,14 @@ def top_inflow(J, phi, deff, fm, dfm, c, h0, wet, Jb, phi_b, surface):
     Dry: 0, or with ambient vapour the dry top of
     :func:`reduced.compiled_law.vapour_surface` (``Jb`` is then the lateral
     equilibrium at ``mu = 0``, the end of its bracket; ``surface[1]`` its last state)."""
-    beta, K = model_options(c)
-    l0sq = c[C_L0] * c[C_L0]
+    beta, K = c.mobility_exponent, c.permeance
+    l0sq = c.l0 * c.l0
     if not wet:
-        Kv, activity, _ = vapour_options(c)
+        Kv, activity = c.vapour, c.activity
         if Kv == 0.0:
             return 0.0, 0.0
-        Js, top, dtop = vapour_surface(J[0], Jb, l0sq / (0.5 * h0), Kv, activity, AXIAL, c[C_L0], c[C_CHI], c[C_G],
-                                       c[C_RT], c[C_OMEGA], c[C_L0], c[C_D], beta, surface[1])
+        Js, top, dtop = vapour_surface(J[0], Jb, l0sq / (0.5 * h0), Kv, activity, AXIAL, c.l0, c.chi, c.G,
+                                       c.RT, c.omega, c.l0, c.D, beta, surface[1])
         surface[1] = Js
         return top, dtop
     if K == np.inf:
@@ -163,8 +141,8 @@ def top_inflow(J, phi, deff, fm, dfm, c, h0, wet, Jb, phi_b, surface):
         top = l0sq * w * (phi_b - phi[0]) / (0.5 * h0)
         dtop = l0sq * (dwc * (phi_b - phi[0]) - w * deff[0]) / (0.5 * h0)
         return top, dtop
-    Js, top, dtop = robin_surface(J[0], Jb, l0sq / (0.5 * h0), K, c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_L0],
-                                  c[C_D], beta, surface[0])
+    Js, top, dtop = robin_surface(J[0], Jb, l0sq / (0.5 * h0), K, c.chi, c.G, c.RT, c.omega, c.l0,
+                                  c.D, beta, surface[0])
     surface[0] = Js
     return top, dtop
 
@@ -210,7 +188,7 @@ def newton_stage(J, B, k, h, dist, c, wet, Jb, phi_b, w, counters):
     n = J.size
     phi, deff, R, fm, dfm, surface = w[W_PHI], w[W_DEFF], w[W_RATE], w[W_FM], w[W_DFM], w[W_SURFACE]
     lo, di, up, rhs, dx, tmp = w[W_LOWER], w[W_DIAG], w[W_UPPER], w[W_RHS], w[W_DX], w[W_TMP]
-    l0sq = c[C_L0] * c[C_L0]
+    l0sq = c.l0 * c.l0
     h0 = h[0]
     for it in range(NEWTON_MAX_ITER):
         evaluate(J, c, phi, deff, fm, dfm)
@@ -267,7 +245,7 @@ def _surface_state(t, c, wet, wet_since, J_start, J_wet, ramp):
     if not wet:
         return J_wet, 0.0
     Jb = boundary_value(t, wet_since, J_start, J_wet, ramp)
-    return Jb, lateral_kirchhoff_potential(Jb, c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_L0], c[C_D])
+    return Jb, lateral_kirchhoff_potential(Jb, c.chi, c.G, c.RT, c.omega, c.l0, c.D)
 
 
 @numba.njit(cache=True)
@@ -276,7 +254,7 @@ def _rates(top, wet, c):
     inflow and the evaporation ``k_v (1 - a)`` while wet (0 for a bath: the Python side sets it),
     the uptake from the vapour while dry."""
     if wet:
-        return top, 0.0, vapour_options(c)[2]
+        return top, 0.0, c.evaporation
     return 0.0, top, 0.0
 
 
@@ -286,7 +264,7 @@ def _stage_rate(args, J, t, R):
     evaluate(J, c, w[W_PHI], w[W_DEFF], w[W_FM], w[W_DFM])
     Jb, phi_b = _surface_state(t, c, wet, wet_since, J_start, J_wet, ramp)
     top, _ = top_inflow(J, w[W_PHI], w[W_DEFF], w[W_FM], w[W_DFM], c, h[0], wet, Jb, phi_b, w[W_SURFACE])
-    return _rates(residual(w[W_PHI], w[W_FM], dist, c[C_L0] * c[C_L0], top, R), wet, c)
+    return _rates(residual(w[W_PHI], w[W_FM], dist, c.l0 * c.l0, top, R), wet, c)
 
 
 @numba.njit(cache=True, inline="always")
@@ -319,11 +297,11 @@ def surface_value(t, J, h0, c, wet, wet_since, J_start, J_wet, ramp, guess):
     if not wet:
         return J[0]
     Jb = boundary_value(t, wet_since, J_start, J_wet, ramp)
-    beta, K = model_options(c)
+    beta, K = c.mobility_exponent, c.permeance
     if K == np.inf:
         return Jb
-    Js, _, _ = robin_surface(J[0], Jb, c[C_L0] * c[C_L0] / (0.5 * h0), K, c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA],
-                             c[C_L0], c[C_D], beta, guess)
+    Js, _, _ = robin_surface(J[0], Jb, c.l0 * c.l0 / (0.5 * h0), K, c.chi, c.G, c.RT, c.omega,
+                             c.l0, c.D, beta, guess)
     return Js
 
 

@@ -62,7 +62,9 @@ from hierarchy.results import Field2D, RunOptions, RunResult, StopRequested
 from hierarchy.schedule import train_schedule
 from hierarchy.shape import classify_shape
 
-from .compiled_law import AXIAL, C_D, C_G, C_CHI, C_L0, C_OMEGA, C_RT, model_constants, permeance_coefficient
+from .compiled_law import (
+    AXIAL, C_CHI, C_D, C_G, C_L0, C_OMEGA, C_RT, KernelConstants, model_constants, permeance_coefficient,
+)
 from . import fv2d_kernels as kernels
 from .fv1d import droplet_top_cell
 from .fv2d_grid import Grid, build_grid
@@ -160,8 +162,8 @@ class AxisymmetricProblem:
         return (self.vapour_transfer_coefficient > 0 or self.wetted_area == "spreading"
                 or math.isfinite(self.overflow_capacity))
 
-    def kernel_constants(self, grid: Grid) -> np.ndarray:
-        """The kernels' constants (reduced.compiled_law.model_constants: with the gas's
+    def kernel_constants(self, grid: Grid) -> KernelConstants:
+        """The kernels' constants by name (reduced.compiled_law.model_constants: with the gas's
         ``J0 k_v``, ``a`` and the evaporation rate, none in a bath) and, with a finite
         permeance, each boundary face's ``J0 k_s area / RT`` (reference area)."""
         c = np.asarray(self.constants, dtype=np.float64)
@@ -178,7 +180,8 @@ class AxisymmetricProblem:
             raise InputError("material.surface_permeance", self.surface_permeance,
                              "inf (drained) when the side wall is wet at level 2 (a bath with a free side, or "
                              "overflow: the Robin face is written for the top; use fv1d, or side = roller)")
-        return np.concatenate([constants, coefficient * grid.boundary_area])
+        return constants._replace(face_permeance=np.ascontiguousarray(coefficient * grid.boundary_area,
+                                                                      dtype=np.float64))
 
     def exchange_faces(self, grid: Grid) -> dict:
         """The arrays of :data:`reduced.fv2d_kernels.Exchange` that describe the faces (the
@@ -275,7 +278,7 @@ class _Run:
     def __init__(self, problem: AxisymmetricProblem):
         self.problem = problem
         self.grid = make_grid(problem)
-        self.constants = np.ascontiguousarray(problem.kernel_constants(self.grid))
+        self.constants = problem.kernel_constants(self.grid)
         n = self.grid.cells
         self.J = np.full(n, float(problem.J0))
         self.closure = kernels.closure_state(n, self.grid.shape[1])
@@ -357,7 +360,7 @@ class _Run:
 def _lateral_wet_value(problem: AxisymmetricProblem) -> float:
     """Surface value of the constrained closure (``A = l0^2``): the lateral ``J_s``."""
     l0 = float(problem.constants[C_L0])
-    return float(kernels.wet_value(l0, np.ascontiguousarray(problem.constants, dtype=np.float64), 3.0))
+    return float(kernels.wet_value(l0, model_constants(problem.constants, 0.0, math.inf), 3.0))
 
 
 def run_problem(problem: AxisymmetricProblem, options: RunOptions | None = None, run: _Run | None = None) -> Solution:

@@ -60,8 +60,7 @@ from .fv2d_law import (
 from hierarchy import crease
 from . import trbdf2
 from .compiled_law import (  # noqa: F401 (AXIAL re-exported: the faces' directions)
-    AXIAL, RADIAL, C_ACTIVITY, C_BETA, C_CHI, C_D, C_EVAPORATION, C_G, C_L0, C_OMEGA, C_PERMEANCE, C_RT, C_VAPOUR, N_CONSTANTS,
-    face_mobility, invalidate_stale_cache, robin_surface, vapour_surface,
+    AXIAL, RADIAL, face_mobility, invalidate_stale_cache, robin_surface, vapour_surface,
 )
 from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
     BATH, CNT_EMPTIED, CNT_LINESEARCH, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_REJECTED, CNT_ROOT, CNT_ROWS, CNT_STEPS,
@@ -508,7 +507,7 @@ def face_closure(a_r, A, faces, boundary, fc):
 def wet_value(a, c, guess):
     """``J`` with ``mu(J; a) = 0`` (the closure's surface equilibrium), by
     safeguarded Newton; ``mu`` increases with ``J`` on the swelling branch."""
-    chi, G, RT, omega = c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA]
+    chi, G, RT, omega = c.chi, c.G, c.RT, c.omega
     lo = J_FLOOR
     hi = 1e8
     J = guess
@@ -550,7 +549,7 @@ def face_kirchhoff(J, direction, a_r, a, c):
     """The Kirchhoff potential ``Phi`` of a cell value on a face of ``direction``. The residual
     needs it alone (the compiler does not drop an unused mobility: the residual took 1.5x as long
     with one, docs/parts/fv2d.md section 6.4)."""
-    chi, G, RT, omega, D = c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_D]
+    chi, G, RT, omega, D = c.chi, c.G, c.RT, c.omega, c.D
     if direction == RADIAL:
         return radial_potential(J, chi, G, RT, omega, a_r, a, D)
     return axial_potential(J, chi, G, RT, omega, a, D)
@@ -559,22 +558,12 @@ def face_kirchhoff(J, direction, a_r, a, c):
 @numba.njit(cache=True)
 def face_potential(J, direction, a_r, a, c):
     """``(Phi, dPhi/dJ)``: :func:`face_kirchhoff` and the mobility, for the Jacobian."""
-    chi, G, RT, omega, D = c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], c[C_D]
+    chi, G, RT, omega, D = c.chi, c.G, c.RT, c.omega, c.D
     if direction == RADIAL:
         mobility = radial_mobility(J, chi, G, RT, omega, a_r, a, D)
     else:
         mobility = axial_mobility(J, chi, G, RT, omega, a, D)
     return face_kirchhoff(J, direction, a_r, a, c), mobility
-
-
-@numba.njit(cache=True)
-def model_options(c):
-    """``(beta, drained)`` from the constants array (reduced.compiled_law: ``c[C_BETA]``
-    beta, ``c[C_PERMEANCE]`` finite for a surface permeance, ``c[N_CONSTANTS + b]`` the face's
-    ``J0 k_s area / RT``); six entries: the Hong law, drained."""
-    if c.size <= C_PERMEANCE:
-        return 0.0, True
-    return c[C_BETA], c[C_PERMEANCE] == np.inf
 
 
 @numba.njit(cache=True)
@@ -585,7 +574,7 @@ def boundary_flux(Jk, Jb, b, boundary, fc, c):
     :func:`reduced.compiled_law.robin_surface`, current wetted area = reference
     area times ``(a / l0)^2`` (``a^2`` the face's area stretch; 1 for the
     constrained column)."""
-    beta, drained = model_options(c)
+    beta, drained = c.mobility_exponent, c.permeance == np.inf
     direction = boundary.direction[b]
     a_r, a = fc.boundary_a_r[b], fc.boundary_a[b]
     phb, mb = face_potential(Jb, direction, a_r, a, c)
@@ -593,10 +582,10 @@ def boundary_flux(Jk, Jb, b, boundary, fc, c):
     if drained:
         w, dwk, _ = face_mobility(Jk, Jb, beta)
         return w * (phb - phk), dwk * (phb - phk) - w * mk, mk, mb
-    scale = a / c[C_L0]
-    K = c[N_CONSTANTS + b] * scale * scale
+    scale = a / c.l0
+    K = c.face_permeance[b] * scale * scale
     T = boundary.transmissibility[b]
-    _, F, dF = robin_surface(Jk, Jb, T, K, c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], a, c[C_D], beta, 0.0)
+    _, F, dF = robin_surface(Jk, Jb, T, K, c.chi, c.G, c.RT, c.omega, a, c.D, beta, 0.0)
     return F / T, dF / T, mk, mb
 
 
@@ -605,7 +594,7 @@ def net_inflow(J, c, faces, boundary, fc, wet, Jb, R):
     """``R_k`` (net inflow into each cell, J m^3/s) and the boundary inflow total."""
     for k in range(J.size):
         R[k] = 0.0
-    beta = model_options(c)[0]
+    beta = c.mobility_exponent
     inner, outer, ftr, fdir = faces
     fa_r, fa = fc.a_r, fc.a
     for m in range(inner.size):
@@ -639,7 +628,7 @@ def assemble(J, B, kstage, V, c, faces, boundary, fc, wet, Jb, AB, rhs, bw):
         AB[k, bw] = V[k]
         rhs[k] = -(V[k] * J[k] - B[k])
     smallest = np.inf
-    beta = model_options(c)[0]
+    beta = c.mobility_exponent
     inner, outer, ftr, fdir = faces
     fa_r, fa = fc.a_r, fc.a
     for m in range(inner.size):
@@ -724,10 +713,10 @@ def exchange_stretch(J, st, boundary, l0, ex):
 def face_vapour(Jk, b, boundary, fc, c, ex):
     """The dry face ``b`` in vapour: ``(F, dF/dJk)``, its whole area's uptake
     (reduced.compiled_law.vapour_surface with ``K = J0 k_v`` times its current area)."""
-    K = c[C_VAPOUR] * ex.area[b] * ex.stretch[b]
-    Js, F, dF = vapour_surface(Jk, ex.jwet[b], boundary.transmissibility[b], K, c[C_ACTIVITY], boundary.direction[b],
-                               fc.boundary_a_r[b], c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], fc.boundary_a[b], c[C_D],
-                               model_options(c)[0], ex.vapour_state[b])
+    K = c.vapour * ex.area[b] * ex.stretch[b]
+    Js, F, dF = vapour_surface(Jk, ex.jwet[b], boundary.transmissibility[b], K, c.activity, boundary.direction[b],
+                               fc.boundary_a_r[b], c.chi, c.G, c.RT, c.omega, fc.boundary_a[b], c.D,
+                               c.mobility_exponent, ex.vapour_state[b])
     ex.vapour_state[b] = Js
     return F, dF
 
@@ -740,8 +729,8 @@ def exchange_inflow(J, c, boundary, fc, Jb, R, ex):
     (reduced.trbdf2.NO_RATES): the wet inflow, the vapour inflow (J m^3/s) and the
     evaporation ``k_v (1 - a)`` times the current wetted area (m^3/s of liquid)."""
     cells, btr = boundary.cell, boundary.transmissibility
-    vapour = c[C_VAPOUR] > 0.0
-    evaporation = c[C_EVAPORATION]
+    vapour = c.vapour > 0.0
+    evaporation = c.evaporation
     wet_in, vapour_in, evaporated = 0.0, 0.0, 0.0
     for b in range(cells.size):
         k = cells[b]
@@ -765,7 +754,7 @@ def exchange_assemble(J, kstage, c, boundary, fc, Jb, AB, rhs, bw, ex):
     """The boundary's part of :func:`assemble` on the exchange faces (:func:`exchange_inflow`;
     the wet fractions frozen). Returns the smallest mobility of the wet faces."""
     cells, btr = boundary.cell, boundary.transmissibility
-    vapour = c[C_VAPOUR] > 0.0
+    vapour = c.vapour > 0.0
     smallest = np.inf
     for b in range(cells.size):
         k = cells[b]
@@ -815,7 +804,7 @@ def spread_stage(J, c, boundary, fc, Jb, ex, kstage, J0):
     Called in every Newton iterate of a stage (Picard in ``q``: the fractions are frozen for
     the linear solve, as the closure is)."""
     cells, btr, direction = boundary.cell, boundary.transmissibility, boundary.direction
-    evaporation = c[C_EVAPORATION]
+    evaporation = c.evaporation
     held = 0.0  # the drain of the faces wet whatever q: the footprint, the overflowing side
     for b in range(cells.size):
         k = cells[b]
@@ -1253,7 +1242,7 @@ def surface_crease(J, probe, wet, t, wet_since):
     drained value, or the Robin surface state) and the reference radii of the innermost
     and outermost cells at or above the threshold (NaN when none)."""
     kmap, rc, top_face, c, boundary, a_r, a_t, Jwet, Jstart, ramp, active, fraction = probe
-    beta, drained = model_options(c)
+    beta, drained = c.mobility_exponent, c.permeance == np.inf
     s = ramp_fraction(t, wet_since, ramp)
     best, r_in, r_out = 0.0, math.nan, math.nan
     for i in range(kmap.shape[0]):
@@ -1266,9 +1255,9 @@ def surface_crease(J, probe, wet, t, wet_since):
                 Jk = Jb
             else:
                 a = math.sqrt(a_r[k] * a_t[k])
-                scale = a / c[C_L0]
-                Jk, _, _ = robin_surface(J[k], Jb, boundary.transmissibility[b], c[N_CONSTANTS + b] * scale * scale,
-                                         c[C_CHI], c[C_G], c[C_RT], c[C_OMEGA], a, c[C_D], beta, 0.0)
+                scale = a / c.l0
+                Jk, _, _ = robin_surface(J[k], Jb, boundary.transmissibility[b], c.face_permeance[b] * scale * scale,
+                                         c.chi, c.G, c.RT, c.omega, a, c.D, beta, 0.0)
         ratio = closure_ratio(Jk, a_r[k], a_t[k])
         best = max(best, ratio)
         if ratio >= CREASE_RATIO:

@@ -19,6 +19,7 @@ from hierarchy.errors import InputError
 from hierarchy.sorption import sorptivity
 from reduced import bath_uptake as bu
 from reduced import bath_uptake_kernels as kernels
+from reduced.compiled_law import model_constants
 
 UNIT = dict(diffusivity=1.0)  # D = 1 m^2/s, size 1 m: time = t D / L^2 (exact scale invariance)
 
@@ -200,7 +201,7 @@ def test_compiled_residual_matches_its_python_original(geometry, published):
     unknowns = n + 1 if geometry == kernels.CYLINDER else n
     J = 1.003 + 2.0 * rng.random(unknowns)
     Jold = J - 0.01 * rng.random(unknowns)
-    consts = published.constants()
+    consts = model_constants(published.constants(), 0.0, np.inf)  # the Hong law, drained
     out = []
     for fn in (kernels.residual, kernels.residual.py_func):
         R, aux = np.empty(unknowns), np.empty(4)

@@ -19,6 +19,7 @@ from hierarchy.equilibrium import equilibrium_swelling
 from hierarchy.errors import InputError, SolverError
 from hierarchy.sorption import sorptivity
 from reduced import fv1d, fv1d_kernels as kernels, fv1d_reference as reference
+from reduced.compiled_law import model_constants
 
 PUDDLE = ['train.contact="puddle"']
 
@@ -56,7 +57,7 @@ def column_balance(solution):
 def test_compiled_step_matches_numpy_reference(material, J_wet):
     mesh = fv1d.graded_mesh(1e-3, 0.5)
     n = mesh.widths.size
-    c = material.constants()
+    c = model_constants(material.constants(), 0.0, math.inf)  # the Hong law, drained (read by name and index)
     J0 = material.reference_swelling
     J = J0 + 0.5 * (1.0 + np.cos(np.pi * mesh.centres / 1e-3)) ** 2  # smooth, J in (J0, J0 + 2)
     dt = 0.37

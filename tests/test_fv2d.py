@@ -21,7 +21,7 @@ from hierarchy.classify import quantized_swelling
 from hierarchy.errors import InputError, SolverError
 from hierarchy.sorption import sorptivity
 from reduced import fv2d, fv2d_kernels as kernels, fv2d_reference as reference
-from reduced.compiled_law import C_D
+from reduced.compiled_law import C_D, model_constants
 from reduced.fv2d_grid import build_grid
 from reduced.fv2d_law import radial_kirchhoff_potential, radial_mobility
 
@@ -176,7 +176,7 @@ def test_thin_skin_on_a_wide_thick_sample_is_nearly_constrained_and_relaxes_at_a
 # ---------------------------------------------------------------------------
 def test_compiled_operator_matches_numpy_reference_and_finite_differences(material):
     J0, l0 = material.reference_swelling, material.reference_stretch
-    c = np.ascontiguousarray(material.constants())
+    c = model_constants(material.constants(), 0.0, math.inf)  # the Hong law, drained (read by name and index)
     grid = build_grid(3e-3, 1e-3, 1.5e-3, l0, "top+side", base_axial=4, base_inner=3, base_outer=3)
     n = grid.cells
     rng = np.random.default_rng(7)
