@@ -117,102 +117,146 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
     converges to the same solution but needs much finer meshes at a wet surface,
     where ``D_eff(J_s)`` is 365 times smaller than in the dry layer).
     """
-    import fipy  # noqa: PLC0415 (heavy; only this twin needs it)
+    column = TwinColumn(problem, face_coefficient)
+    start = time.perf_counter()
+    t = column.schedule.t_start
+    column.record(t, layout.FLAG_START)
+    if column.schedule.wet_from_start() and t >= 0:
+        column.set_wet(True)
+    column.events_at(t)
+    events = column.schedule.event_times()
+    if t < 0:
+        events = np.unique(np.append(events, 0.0))  # the first droplet, or the contact's start
+    for t_next in events:
+        if not (t < t_next <= column.schedule.t_end):  # an event at t = 0 (taken above)
+            continue
+        t = column.march(t, t_next, growth)
+        column.events_at(t)
+    column.record(t, layout.FLAG_END)
+    return column.solution(t, time.perf_counter() - start)
 
-    chi, G, RT, omega, l0, D = (float(problem.constants[k]) for k in (C_CHI, C_G, C_RT, C_OMEGA, C_L0, C_D))
-    beta = float(problem.mobility_exponent)
-    K = permeance_coefficient(float(problem.J0), float(problem.surface_permeance), RT)
-    J0, J_s = float(problem.J0), float(problem.J_wet)
-    options = problem.kernel_constants()  # the gas's terms as fv1d's kernels read them
-    K_v, activity, evaporation = options.vapour, options.activity, options.evaporation
-    grid = fv1d.problem_mesh(problem)
-    mesh = fipy.Grid1D(dx=grid.widths)
-    J = fipy.CellVariable(mesh=mesh, value=J0 if problem.initial is None else problem.initial, hasOld=True)
-    coeff = fipy.FaceVariable(mesh=mesh, value=0.0)
-    equation = fipy.TransientTerm(var=J) == fipy.DiffusionTerm(coeff=coeff, var=J)
-    robin = not math.isinf(K)
-    vapour = K_v > 0.0
-    if robin or vapour:
-        # the Robin face (wet) or the top in vapour (dry) as a boundary source in the top cell,
-        # linearised about the current sweep: F(J_0) ~ F* + dF/dJ_0 (J_0 - J_0*) (per cell width h_0)
-        robin_implicit = fipy.CellVariable(mesh=mesh, value=0.0)
-        robin_explicit = fipy.CellVariable(mesh=mesh, value=0.0)
-        equation = (fipy.TransientTerm(var=J) == fipy.DiffusionTerm(coeff=coeff, var=J)
-                    + fipy.ImplicitSourceTerm(coeff=robin_implicit, var=J) + robin_explicit)
-    # the wet top is a constraint on the faces where ``wet_faces`` is true; toggling
-    # the mask (not constrain/release: FiPy 4.0 keeps applying a released
-    # constraint in an already-built DiffusionTerm) switches it on and off
-    wet_faces = fipy.FaceVariable(mesh=mesh, value=False)
-    J.constrain(J_s, where=wet_faces)  # drained only (a Robin top is a source, below)
-    # direct solve, refined to round-off: FiPy's default stopping test (relative to
-    # the initial residual) would leak ~1e-10 of the content per step
-    solver = fipy.LinearLUSolver(tolerance=1e-12, iterations=10)
 
-    cell_ids = mesh.faceCellIDs  # (2, faces) masked: the cells on either side of each face
-    left = np.asarray(cell_ids[0].filled(0))
-    right_missing = np.ma.getmaskarray(cell_ids[1])
-    right = np.asarray(cell_ids[1].filled(0))
+class TwinColumn:
+    """The FiPy column of one problem: its equation (diffusion with the face coefficient of
+    ``face_coefficient``, the wet top a constraint or, Robin or in vapour, a source in the
+    top cell), the puddle and the records of a run (:func:`solve_column` marches it)."""
 
-    surface_state = [J_s, J0]  # the last Robin and vapour surface states (each Newton's start)
+    def __init__(self, problem: fv1d.ColumnProblem, face_coefficient: str):
+        import fipy  # noqa: PLC0415 (heavy; only this twin needs it)
 
-    def refresh_surface():
-        if not (robin or vapour):
+        self.problem, self.face_coefficient = problem, face_coefficient
+        self.law = tuple(float(problem.constants[k]) for k in (C_CHI, C_G, C_RT, C_OMEGA, C_L0, C_D))
+        RT = self.law[2]
+        self.beta = float(problem.mobility_exponent)
+        self.K = permeance_coefficient(float(problem.J0), float(problem.surface_permeance), RT)
+        self.J0, self.J_s = float(problem.J0), float(problem.J_wet)
+        options = problem.kernel_constants()  # the gas's terms as fv1d's kernels read them
+        self.K_v, self.activity, self.evaporation = options.vapour, options.activity, options.evaporation
+        self.grid = grid = fv1d.problem_mesh(problem)
+        self.mesh = mesh = fipy.Grid1D(dx=grid.widths)
+        self.J = J = fipy.CellVariable(mesh=mesh, value=self.J0 if problem.initial is None else problem.initial,
+                                       hasOld=True)
+        self.coeff = fipy.FaceVariable(mesh=mesh, value=0.0)
+        self.equation = fipy.TransientTerm(var=J) == fipy.DiffusionTerm(coeff=self.coeff, var=J)
+        self.robin = not math.isinf(self.K)
+        self.vapour = self.K_v > 0.0
+        if self.robin or self.vapour:
+            # the Robin face (wet) or the top in vapour (dry) as a boundary source in the top cell,
+            # linearised about the current sweep: F(J_0) ~ F* + dF/dJ_0 (J_0 - J_0*) (per cell width h_0)
+            self.robin_implicit = fipy.CellVariable(mesh=mesh, value=0.0)
+            self.robin_explicit = fipy.CellVariable(mesh=mesh, value=0.0)
+            self.equation = (fipy.TransientTerm(var=J) == fipy.DiffusionTerm(coeff=self.coeff, var=J)
+                             + fipy.ImplicitSourceTerm(coeff=self.robin_implicit, var=J) + self.robin_explicit)
+        # the wet top is a constraint on the faces where ``wet_faces`` is true; toggling
+        # the mask (not constrain/release: FiPy 4.0 keeps applying a released
+        # constraint in an already-built DiffusionTerm) switches it on and off
+        self.wet_faces = fipy.FaceVariable(mesh=mesh, value=False)
+        J.constrain(self.J_s, where=self.wet_faces)  # drained only (a Robin top is a source, below)
+        # direct solve, refined to round-off: FiPy's default stopping test (relative to
+        # the initial residual) would leak ~1e-10 of the content per step
+        self.solver = fipy.LinearLUSolver(tolerance=1e-12, iterations=10)
+        cell_ids = mesh.faceCellIDs  # (2, faces) masked: the cells on either side of each face
+        self.left = np.asarray(cell_ids[0].filled(0))
+        self.right_missing = np.ma.getmaskarray(cell_ids[1])
+        self.right = np.asarray(cell_ids[1].filled(0))
+        self.surface_state = [self.J_s, self.J0]  # the last Robin and vapour surface states (each Newton's start)
+
+        self.dt_first = problem.first_step or FIRST_STEP_FRACTION * grid.widths[0] ** 2 / self.law[5]
+        self.schedule = problem.schedule()  # arrivals, end of continuous contact, output times (as fv1d's kernel)
+        self.q_height = float(problem.droplet_height)
+        self.q_tol = 1e-9 * max(self.q_height, 1e-300)
+        self.rows, self.profiles = [], []
+        self.q, self.inflow, self.wet = 0.0, 0.0, False
+        self.uptake, self.evaporated = 0.0, 0.0  # per area: net from the vapour through the dry top, lost by the puddle
+        self.landed = self.reported = 0  # droplets landed, output times reported
+        self.sweeps = 0
+        self.steps = 0
+        self.dt = self.dt_first
+
+    def refresh_surface(self):
+        if not (self.robin or self.vapour):
             return
-        implicit = np.zeros(grid.widths.size)
-        explicit = np.zeros(grid.widths.size)
-        top = float(J.value[0])
-        transmissibility = l0 ** 2 / (0.5 * grid.widths[0])
+        chi, G, RT, omega, l0, D = self.law
+        widths = self.grid.widths
+        implicit = np.zeros(widths.size)
+        explicit = np.zeros(widths.size)
+        top = float(self.J.value[0])
+        transmissibility = l0 ** 2 / (0.5 * widths[0])
         F = None
-        if wet and robin:
-            surface_state[0], F, dF = robin_surface(top, J_s, transmissibility, K, chi, G, RT, omega, l0, D, beta,
-                                                    surface_state[0])
-        elif not wet and vapour:
-            surface_state[1], F, dF = vapour_surface(top, J_s, transmissibility, K_v, activity, AXIAL, l0, chi, G, RT,
-                                                     omega, l0, D, beta, surface_state[1])
+        if self.wet and self.robin:
+            self.surface_state[0], F, dF = robin_surface(top, self.J_s, transmissibility, self.K, chi, G, RT, omega, l0,
+                                                         D, self.beta, self.surface_state[0])
+        elif not self.wet and self.vapour:
+            self.surface_state[1], F, dF = vapour_surface(top, self.J_s, transmissibility, self.K_v, self.activity,
+                                                          AXIAL, l0, chi, G, RT, omega, l0, D, self.beta,
+                                                          self.surface_state[1])
         if F is not None:
-            implicit[0] = dF / grid.widths[0]
-            explicit[0] = (F - dF * top) / grid.widths[0]
-        robin_implicit.setValue(implicit)
-        robin_explicit.setValue(explicit)
+            implicit[0] = dF / widths[0]
+            explicit[0] = (F - dF * top) / widths[0]
+        self.robin_implicit.setValue(implicit)
+        self.robin_explicit.setValue(explicit)
 
-    def mobility_factor_on_faces():
+    def _face_sides(self):
+        values = np.asarray(self.J.value)
+        return values[self.left], np.where(self.right_missing, np.asarray(self.J.faceValue), values[self.right])
+
+    def mobility_factor_on_faces(self):
         """Mean of exp(beta phi) of the two sides of each face (as fv1d; 1 for beta = 0)."""
-        values = np.asarray(J.value)
-        J_a = values[left]
-        J_b = np.where(right_missing, np.asarray(J.faceValue), values[right])
-        return 0.5 * (law.mobility_factor(J_a, beta) + law.mobility_factor(J_b, beta))
+        J_a, J_b = self._face_sides()
+        return 0.5 * (law.mobility_factor(J_a, self.beta) + law.mobility_factor(J_b, self.beta))
 
-    def refresh_coefficient():
-        refresh_surface()
-        if face_coefficient == "interpolated":
-            J_face = np.asarray(J.faceValue)
-            coeff.setValue(l0 ** 2 * law.lateral_effective_diffusivity(J_face, chi, G, RT, omega, l0, D)
-                           * law.mobility_factor(J_face, beta))
+    def refresh_coefficient(self):
+        self.refresh_surface()
+        chi, G, RT, omega, l0, D = self.law
+        if self.face_coefficient == "interpolated":
+            J_face = np.asarray(self.J.faceValue)
+            self.coeff.setValue(l0 ** 2 * law.lateral_effective_diffusivity(J_face, chi, G, RT, omega, l0, D)
+                                * law.mobility_factor(J_face, self.beta))
             return
         # "secant": D_f = (Phi(J_b) - Phi(J_a)) / (J_b - J_a) between the two sides of the
         # face (the constrained value on a wet boundary face), so that FiPy's flux
         # D_f (J_b - J_a) / d is exactly the Kirchhoff flux (Phi_b - Phi_a) / d
-        values = np.asarray(J.value)
-        J_a = values[left]
-        J_b = np.where(right_missing, np.asarray(J.faceValue), values[right])
+        J_a, J_b = self._face_sides()
         phi_a = law.lateral_kirchhoff_potential(J_a, chi, G, RT, omega, l0, D)
         phi_b = law.lateral_kirchhoff_potential(J_b, chi, G, RT, omega, l0, D)
         close = np.abs(J_b - J_a) < 1e-9
         safe = np.where(close, 1.0, J_b - J_a)
         tangent = law.lateral_effective_diffusivity(0.5 * (J_a + J_b), chi, G, RT, omega, l0, D)
-        coeff.setValue(l0 ** 2 * np.where(close, tangent, (phi_b - phi_a) / safe) * mobility_factor_on_faces())
+        self.coeff.setValue(l0 ** 2 * np.where(close, tangent, (phi_b - phi_a) / safe)
+                            * self.mobility_factor_on_faces())
 
-    def content():  # absorbed volume per reference area = top displacement
-        return float(np.sum(grid.widths * (np.asarray(J.value) - J0)) / J0)
+    def content(self):  # absorbed volume per reference area = top displacement
+        return float(np.sum(self.grid.widths * (np.asarray(self.J.value) - self.J0)) / self.J0)
 
-    def take_step(dt):
+    def take_step(self, dt):
         """One backward-Euler step with Picard sweeps, from J.old; returns success."""
+        J = self.J
         J.setValue(J.old.value)
         for _ in range(MAX_SWEEPS):
             before = np.array(J.value)
-            refresh_coefficient()
-            equation.solve(var=J, dt=dt, solver=solver)
-            sweeps[0] += 1
+            self.refresh_coefficient()
+            self.equation.solve(var=J, dt=dt, solver=self.solver)
+            self.sweeps += 1
             change = np.max(np.abs(np.asarray(J.value) - before))
             if not np.all(np.asarray(J.value) > 1.0):
                 return False
@@ -220,127 +264,108 @@ def solve_column(problem: fv1d.ColumnProblem, growth: float = DEFAULT_GROWTH,
                 return True
         return False
 
-    dt_first = problem.first_step or FIRST_STEP_FRACTION * grid.widths[0] ** 2 / D
-    schedule = problem.schedule()  # arrivals, end of continuous contact, output times (as fv1d's kernel)
-    outputs = schedule.output_times
-    q_height = float(problem.droplet_height)
-    q_tol = 1e-9 * max(q_height, 1e-300)
-    mode = problem.mode
-    rows, profiles = [], []
-    q, inflow, wet = 0.0, 0.0, False
-    uptake, evaporated = 0.0, 0.0  # per area: net from the vapour through the dry top, lost by the puddle
+    def record(self, t, flag):
+        values = np.asarray(self.J.value)
+        self.rows.append([t, self.content(), self.q, 1.0 if self.wet else 0.0, self.inflow, values.min(), values.max(),
+                          flag, self.uptake, self.evaporated])
 
-    def record(t, flag):
-        values = np.asarray(J.value)
-        rows.append([t, content(), q, 1.0 if wet else 0.0, inflow, values.min(), values.max(), flag, uptake,
-                     evaporated])
+    def set_wet(self, state):
+        self.wet_faces.setValue(np.asarray(self.mesh.facesLeft) if (state and not self.robin) else False)
+        self.wet = state
 
-    def set_wet(state):
-        nonlocal wet
-        wet_faces.setValue(np.asarray(mesh.facesLeft) if (state and not robin) else False)
-        wet = state
-
-    landed = reported = 0  # droplets landed, output times reported
-
-    def events_at(t):
+    def events_at(self, t):
         """The schedule's events at ``t``: the start of contact after an exposure, arrivals,
         the end of continuous contact, output times."""
-        nonlocal landed, reported, q, dt
-        if schedule.wet_from_start() and not wet and t >= 0 > schedule.t_start and schedule.contact_end > t:
-            set_wet(True)
-            dt = dt_first
-            record(t, layout.FLAG_CONTACT_START)
-        for _ in range(landed, schedule.arrivals_until(t)):
-            if mode == "puddle":
+        schedule, outputs = self.schedule, self.schedule.output_times
+        if schedule.wet_from_start() and not self.wet and t >= 0 > schedule.t_start and schedule.contact_end > t:
+            self.set_wet(True)
+            self.dt = self.dt_first
+            self.record(t, layout.FLAG_CONTACT_START)
+        for _ in range(self.landed, schedule.arrivals_until(t)):
+            if self.problem.mode == "puddle":
                 if t > schedule.t_start:
-                    record(t, layout.FLAG_BEFORE_ARRIVAL)
-                q += q_height
-                if not wet:
-                    set_wet(True)
-                    dt = dt_first
-            record(t, layout.FLAG_ARRIVAL)
-            landed += 1
-        if wet and schedule.contact_end <= t:
-            set_wet(False)
-            dt = dt_first
-            record(t, layout.FLAG_CONTACT_END)
-        while reported < outputs.size and outputs[reported] <= t:
-            profiles.append(np.array(J.value))
-            record(t, layout.FLAG_OUTPUT)
-            reported += 1
+                    self.record(t, layout.FLAG_BEFORE_ARRIVAL)
+                self.q += self.q_height
+                if not self.wet:
+                    self.set_wet(True)
+                    self.dt = self.dt_first
+            self.record(t, layout.FLAG_ARRIVAL)
+            self.landed += 1
+        if self.wet and schedule.contact_end <= t:
+            self.set_wet(False)
+            self.dt = self.dt_first
+            self.record(t, layout.FLAG_CONTACT_END)
+        while self.reported < outputs.size and outputs[self.reported] <= t:
+            self.profiles.append(np.array(self.J.value))
+            self.record(t, layout.FLAG_OUTPUT)
+            self.reported += 1
 
-    start = time.perf_counter()
-    sweeps = [0]
-    steps = 0
-    t = schedule.t_start
-    dt = dt_first
-    record(t, layout.FLAG_START)
-    if schedule.wet_from_start() and t >= 0:
-        set_wet(True)
-    events_at(t)
-    events = schedule.event_times()
-    if t < 0:
-        events = np.unique(np.append(events, 0.0))  # the first droplet, or the contact's start
-    for t_next in events:
-        if not (t < t_next <= schedule.t_end):  # an event at t = 0 (taken above)
-            continue
+    def _empty_within(self, t, step, before):
+        """Bisect the step size so that the puddle empties at the end of the step: ``(step, gained, lost)``."""
+        lo, hi = 0.0, step
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            self.take_step(mid)
+            gained = self.content() - before
+            lost = self.evaporation * mid
+            if abs(self.q - (gained + lost)) <= self.q_tol or hi - lo <= 1e-12 * abs(t + mid):
+                break
+            lo, hi = (mid, hi) if self.q - (gained + lost) > 0 else (lo, mid)
+        return mid, gained, lost
+
+    def march(self, t, t_next, growth):
+        """Steps from ``t`` to the next event ``t_next`` (or to the puddle's emptying before it)."""
+        J, mode = self.J, self.problem.mode
         while t < t_next:
-            step = min(dt, problem.max_step, t_next - t)
+            step = min(self.dt, self.problem.max_step, t_next - t)
             landing = t + 1.05 * step >= t_next
             if landing:
                 step = t_next - t
             J.updateOld()
-            before = content()
-            if not take_step(step):
+            before = self.content()
+            if not self.take_step(step):
                 J.setValue(J.old.value)
-                dt = 0.25 * step
-                if dt < 1e-14 * max(t, 1e-3):
+                self.dt = 0.25 * step
+                if self.dt < 1e-14 * max(t, 1e-3):
                     raise SolverError(f"fipy twin: sweeps did not converge at t = {t:.6g} s", time_reached=t)
                 continue
-            gained = content() - before
+            gained = self.content() - before
             emptied = False
-            lost = evaporation * step if wet else 0.0
-            if mode == "puddle" and wet and q - (gained + lost) <= q_tol:
-                # bisect the step size so that the puddle empties at the end of the step
-                lo, hi = 0.0, step
-                for _ in range(200):
-                    mid = 0.5 * (lo + hi)
-                    take_step(mid)
-                    gained = content() - before
-                    lost = evaporation * mid
-                    if abs(q - (gained + lost)) <= q_tol or hi - lo <= 1e-12 * abs(t + mid):
-                        break
-                    lo, hi = (mid, hi) if q - (gained + lost) > 0 else (lo, mid)
-                step, landing, emptied = mid, False, True
-            if wet:
-                inflow += gained
-                evaporated += lost
+            lost = self.evaporation * step if self.wet else 0.0
+            if mode == "puddle" and self.wet and self.q - (gained + lost) <= self.q_tol:
+                step, gained, lost = self._empty_within(t, step, before)
+                landing, emptied = False, True
+            if self.wet:
+                self.inflow += gained
+                self.evaporated += lost
                 if mode == "puddle":
-                    q -= gained + lost
-            elif vapour:
-                uptake += gained
+                    self.q -= gained + lost
+            elif self.vapour:
+                self.uptake += gained
             t = t_next if landing else t + step
-            steps += 1
+            self.steps += 1
             if emptied:
-                set_wet(False)
-                dt = dt_first
-                record(t, layout.FLAG_EMPTIED)
+                self.set_wet(False)
+                self.dt = self.dt_first
+                self.record(t, layout.FLAG_EMPTIED)
             else:
-                record(t, layout.FLAG_STEP)
-                dt = max(dt, step * growth) if landing else step * growth
-        events_at(t)
-    record(t, layout.FLAG_END)
-    wall = time.perf_counter() - start
-    counters = np.zeros(layout.N_COUNTERS, dtype=np.int64)
-    counters[layout.CNT_STEPS] = steps
-    counters[layout.CNT_ROWS] = len(rows)
-    counters[layout.CNT_NEWTON] = sweeps[0]  # Picard sweeps, in the Newton slot
-    return fv1d.ColumnSolution(
-        problem=problem, mesh=grid, J=np.array(J.value), history=np.array(rows),
-        profiles=np.array(profiles) if profiles else np.zeros((0, grid.widths.size)),
-        counters=counters, state=np.array([t, q, inflow, dt, 0.0, uptake, evaporated]),  # layout.ST_T .. ST_EVAPORATED
-        status=layout.OK, wall_time_s=wall,
-    )
+                self.record(t, layout.FLAG_STEP)
+                self.dt = max(self.dt, step * growth) if landing else step * growth
+        return t
+
+    def solution(self, t, wall) -> fv1d.ColumnSolution:
+        grid = self.grid
+        counters = np.zeros(layout.N_COUNTERS, dtype=np.int64)
+        counters[layout.CNT_STEPS] = self.steps
+        counters[layout.CNT_ROWS] = len(self.rows)
+        counters[layout.CNT_NEWTON] = self.sweeps  # Picard sweeps, in the Newton slot
+        return fv1d.ColumnSolution(
+            problem=self.problem, mesh=grid, J=np.array(self.J.value), history=np.array(self.rows),
+            profiles=np.array(self.profiles) if self.profiles else np.zeros((0, grid.widths.size)),
+            counters=counters,
+            state=np.array([t, self.q, self.inflow, self.dt, 0.0, self.uptake, self.evaporated]),  # ST_T .. ST_EVAPORATED
+            status=layout.OK, wall_time_s=wall,
+        )
 
 
 def solve(case: Case, options: RunOptions | None = None, growth: float = DEFAULT_GROWTH,
