@@ -745,7 +745,7 @@ def build_case(raw: dict, name: str = "custom") -> Case:
     description = raw.get("description", whole.get("description", ""))
     if not isinstance(description, str):
         raise InputError("description", description, "a string")
-    own, base = {}, {}
+    own = {}
     for section in TABLES:
         table = raw.get(section, {})
         if not isinstance(table, dict):
@@ -756,37 +756,55 @@ def build_case(raw: dict, name: str = "custom") -> Case:
         material = build_material({**whole["material"], **own["material"]})
     else:
         material = build_material(own["material"] if "material" in raw else {"preset": "pdms33-hexane"})
-    tables = {}
+    base, tables = _merged_tables(own, whole)
+    sample = _build_sample(tables["sample"])
+    train = _build_train(tables["train"], own["train"], sample)
+    run = _build_run(tables["run"], own["run"], base["train"], train)
+    numerics = Numerics(**{key: _positive(f"numerics.{key}", tables["numerics"][key], dim)
+                           for key, dim in _NUMERICS_FIELDS.items() if key in tables["numerics"]})
+    return Case(material, sample, train, run, numerics, name=name, description=description,
+                environment=_build_environment(tables["environment"]))
+
+
+def _merged_tables(own: dict, whole: dict) -> tuple[dict, dict]:
+    """``(base, tables)`` of every table but the material: the preset's table (the table's own
+    ``preset``, else the case preset's) and that table updated with the user's keys."""
+    base, tables = {}, {}
     for section in TABLES[1:]:
         table_preset = own[section].pop("preset", None)
         base[section] = (_case_preset(f"{section}.preset", table_preset).get(section, {})
                          if table_preset is not None else dict(whole.get(section, {})))
         tables[section] = {**base[section], **own[section]}
         _check_unknown(section, tables[section])
+    return base, tables
 
-    sample_t = tables["sample"]
+
+def _build_sample(sample_t: dict) -> Sample:
     for key in _SAMPLE_FIELDS:
         if key not in sample_t:
             raise InputError(f"sample.{key}", "(missing)", "a length such as '5 mm'")
-    sample = Sample(
+    return Sample(
         radius=_positive("sample.radius", sample_t["radius"], "length"),
         thickness=_positive("sample.thickness", sample_t["thickness"], "length"),
         bottom=_choice("sample.bottom", sample_t.get("bottom", "roller"), BOTTOMS),
         side=_choice("sample.side", sample_t.get("side", "free"), SIDES),
     )
 
-    train_t = tables["train"]
+
+def _build_train(train_t: dict, own_train: dict, sample: Sample) -> Train:
+    """The train; a footprint the user gave must fit on the sample, the default (5 mm) or a
+    preset's is capped at the sample radius."""
     for key in ("period", "count"):
         if key not in train_t:
             raise InputError(f"train.{key}", "(missing)", "a value")
     count = _count(train_t["count"])
     footprint = _positive("train.footprint_radius", train_t.get("footprint_radius", 5e-3), "length")
-    if "footprint_radius" in own["train"]:
+    if "footprint_radius" in own_train:
         if footprint > sample.radius * (1.0 + 1e-12):
             raise InputError("train.footprint_radius", train_t["footprint_radius"],
                              f"at most the sample radius ({sample.radius * 1e3:g} mm)")
     # the default (5 mm) or a preset's footprint: min(footprint, radius), as documented
-    train = Train(
+    return Train(
         droplet_volume=_positive("train.droplet_volume", train_t.get("droplet_volume", 1e-8), "volume"),
         period=_positive("train.period", train_t["period"], "time"),
         count=count,
@@ -798,41 +816,36 @@ def build_case(raw: dict, name: str = "custom") -> Case:
         overflow=_choice("train.overflow", train_t.get("overflow", "none"), OVERFLOWS),
     )
 
-    run_t = tables["run"]
+
+def _build_run(run_t: dict, own_run: dict, base_train: dict, train: Train) -> Run:
+    """The run, with the duration rule of the module docstring (a changed train keeps the
+    preset's post-train time; output times beyond the new duration are dropped and listed)."""
     times_raw = run_t.get("output_times", [])
     dropped = ()
     if "duration" not in run_t:
         duration = 2.0 * train.end_time
     else:
         duration = _positive("run.duration", run_t["duration"], "time")
-        base_end = _train_end(base["train"]) if "duration" not in own["run"] else None
+        base_end = _train_end(base_train) if "duration" not in own_run else None
         if base_end is not None and abs(train.end_time - base_end) > 1e-12 * base_end:
             # the duration rule: the changed train in full, then the preset's post-train time
             duration = train.end_time + max(0.0, duration - base_end)
             check_hard_limit("run.duration", duration)
-            if "output_times" not in own["run"] and isinstance(times_raw, list):
+            if "output_times" not in own_run and isinstance(times_raw, list):
                 kept = [t for t in times_raw if parse_quantity(t, "time", "run.output_times") <= duration * (1.0 + 1e-12)]
                 dropped = tuple(sorted(parse_quantity(t, "time", "run.output_times") for t in times_raw if t not in kept))
                 times_raw = kept
-    run = Run(duration=duration, output_times=tuple(_times(times_raw, duration)), dropped_output_times=dropped)
+    return Run(duration=duration, output_times=tuple(_times(times_raw, duration)), dropped_output_times=dropped)
 
-    numerics_t = tables["numerics"]
-    numerics_values = {
-        key: _positive(f"numerics.{key}", numerics_t[key], dim)
-        for key, dim in _NUMERICS_FIELDS.items() if key in numerics_t
-    }
-    numerics = Numerics(**numerics_values)
 
-    environment_t = tables["environment"]
+def _build_environment(environment_t: dict) -> Environment:
     environment_values = {}
     for key, dimension in ENVIRONMENT_FIELDS.items():
         if key in environment_t:
             value = parse_quantity(environment_t[key], dimension, f"environment.{key}")
             check_hard_limit(f"environment.{key}", value, _echo(environment_t[key], value, dimension))
             environment_values[key] = value
-    environment = Environment(**environment_values)
-    return Case(material, sample, train, run, numerics, name=name, description=description,
-                environment=environment)
+    return Environment(**environment_values)
 
 
 _FIELD_TYPES.update({
