@@ -648,8 +648,7 @@ def _timeseries_rows(solution: Solution) -> np.ndarray:
 
 def run_result(case: Case, solution: Solution, compile_time: float, completed: bool) -> RunResult:
     """The :class:`RunResult` of a level-2 solution of ``case`` (complete, or the partial state of a failed run)."""
-    problem, grid = solution.problem, solution.grid
-    hist = solution.history
+    problem, grid, hist = solution.problem, solution.grid, solution.history
     rows = _timeseries_rows(solution)
     times = hist[rows, kernels.COL_T]
     absorbed = hist[rows, kernels.COL_V]
