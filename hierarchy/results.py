@@ -6,7 +6,7 @@ Models (``reduced.fv1d``, ``reduced.fv2d``, ``fullfe``) expose
 
 and raise :class:`~hierarchy.errors.SolverError` (with ``state`` set to a
 partial :class:`RunResult` holding the last good state) when they give up.
-The orchestration layer (``dropswell.runner``) turns a ``RunResult`` into the
+The orchestration layer (``dropswell.run.runner``) turns a ``RunResult`` into the
 files of docs/interface.md; models never write files themselves, except
 through the checkpoint callables handed to them in :class:`RunOptions`.
 """

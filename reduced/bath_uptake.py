@@ -62,7 +62,7 @@ axial force vanish, ``int sigma_zz r dr = 0`` with
 ``sigma_zz = G (lam_z^2 - lam_r^2)/J + sigma_rr`` (an extra unknown of the Newton
 system); ``mu = mu_lat(J; sqrt(lam_t lam_z)) - Omega sigma_rr``. Flux as the sphere
 with face area ``X``. It is one factor of the finite-cylinder surrogate of
-``dropswell.uptake_fit``.
+``dropswell.calibration.uptake_fit``.
 
 Verification (tests/test_bath_uptake.py): the closed-form free ``J_eq`` at
 long times, the linear small-step limit against Crank's series (sheet and
@@ -203,7 +203,7 @@ def _solve(material: Material, geometry: str, size: float, t_end: float, *, cell
     if geometry == "long-cylinder":
         J[-1] = l0
     # the model forms in the compiled layout: beta, and k_s / RT per dry area (the unknowns are dry-frame)
-    consts = model_constants(material.constants(), material.mobility_beta,
+    consts = model_constants(material.constants(), material.mobility_exponent,
                              permeance_coefficient(1.0, material.surface_permeance, material.RT))
     start = time.perf_counter()
     solver = kernels.SolverControl(MAX_NEWTON, NEWTON_TOLERANCE, MAX_HALVINGS, int(order))

@@ -50,7 +50,9 @@ from hierarchy.schedule import TrainSchedule, train_schedule
 from hierarchy.shape import classify_shape
 
 from . import fv1d_kernels as kernels
-from .compiled_law import C_CHI, C_D, C_G, C_RT, N_MATERIAL_CONSTANTS, model_constants, permeance_coefficient
+from .compiled_law import (
+    C_CHI, C_D, C_G, C_RT, N_MATERIAL_CONSTANTS, KernelConstants, model_constants, permeance_coefficient,
+)
 from .trbdf2 import failure_message
 
 MODEL = "fv1d"
@@ -145,7 +147,7 @@ class ColumnProblem:
     max_steps: int = MAX_STEPS
     initial: np.ndarray | None = None  # J per cell at t = 0 (default J0)
     top_cell: float | None = None  # largest top cell at resolution 1 (m), see graded_mesh
-    mobility_beta: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
+    mobility_exponent: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
     surface_permeance: float = math.inf  # k_s of the wetted top, m/s (inf: drained, J(0) = J_wet)
     period: float = 0.0  # the train's period (s): the event tolerance of schedule(); 0: t_end
     # the gas (hierarchy.case.Environment): activity a, transfer coefficient k_v (m/s; 0: none), the run's start
@@ -158,14 +160,14 @@ class ColumnProblem:
         """``D`` of the material (m^2/s)."""
         return float(self.constants[C_D])
 
-    def kernel_constants(self) -> np.ndarray:
-        """The kernels' constants: the material's six, beta, ``J0 k_s / RT``, ``J0 k_v``,
+    def kernel_constants(self) -> KernelConstants:
+        """The kernels' constants by name: the material's six, ``mobility_exponent``, ``J0 k_s / RT``, ``J0 k_v``,
         ``a`` and the evaporation rate ``k_v (1 - a)`` (none in a bath: no puddle, no dry
         top; :func:`reduced.compiled_law.model_constants`)."""
         c = np.asarray(self.constants, dtype=np.float64)
         k_v, a = float(self.vapour_transfer_coefficient), float(self.vapour_activity)
         evaporation = Environment(a, k_v).evaporation_rate if self.mode != "bath" else 0.0
-        return model_constants(c, float(self.mobility_beta),
+        return model_constants(c, float(self.mobility_exponent),
                                permeance_coefficient(float(self.J0), float(self.surface_permeance), float(c[C_RT])),
                                float(self.J0) * k_v, a, evaporation)
 
@@ -271,7 +273,7 @@ def _solve(problem: ColumnProblem) -> ColumnSolution:
     control = kernels.StepControl(float(problem.ramp_time), tol_abs, float(first), float(problem.max_step), fixed,
                                   int(problem.max_steps), float(GROWTH_MAX))
     status = kernels.run_column(
-        J, mesh.widths, mesh.distances, np.ascontiguousarray(problem.kernel_constants()),
+        J, mesh.widths, mesh.distances, problem.kernel_constants(),
         float(problem.J0), float(problem.J_wet), events, control,
         kernels.RunBuffers(history, profiles, counters, state),
     )
@@ -299,7 +301,7 @@ def check_diffusivity(problem: ColumnProblem) -> None:
     lo, hi = min(values), max(values)
     J = np.linspace(lo, hi, 4001)
     deff = law.lateral_effective_diffusivity(J, *[float(x) for x in problem.constants[:N_MATERIAL_CONSTANTS]])
-    deff = deff * law.mobility_factor(J, float(problem.mobility_beta))
+    deff = deff * law.mobility_factor(J, float(problem.mobility_exponent))
     bad = np.nonzero(~(deff > 0))[0]
     if bad.size:
         raise InputError(
@@ -374,7 +376,7 @@ def problem_from_case(case: Case) -> ColumnProblem:
         tolerance=float(numerics.time_tolerance or DEFAULT_TOLERANCE),
         ramp_time=float(numerics.wet_ramp_time or 0.0),
         max_step=float(numerics.max_time_step or math.inf),
-        mobility_beta=m.mobility_beta, surface_permeance=m.surface_permeance,
+        mobility_exponent=m.mobility_exponent, surface_permeance=m.surface_permeance,
         vapour_activity=case.environment.vapour_activity,
         vapour_transfer_coefficient=case.environment.vapour_transfer_coefficient, t_start=schedule.t_start,
     )
@@ -453,7 +455,9 @@ def _surface_profile(case: Case, u: float) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([top_r, side_r[1:]]), np.concatenate([top_z, side_z[1:]])
 
 
-def _result(case: Case, solution: ColumnSolution, compile_time: float, completed: bool) -> RunResult:
+def run_result(case: Case, solution: ColumnSolution, compile_time: float, completed: bool) -> RunResult:
+    """The :class:`RunResult` of a column solution of ``case`` (complete, or the partial state of a failed run);
+    the FiPy twin builds its result here too, so that both models report alike."""
     problem = solution.problem
     schedule = train_schedule(case)
     area = column_area(case)
@@ -526,7 +530,7 @@ def _result(case: Case, solution: ColumnSolution, compile_time: float, completed
     )
 
 
-def simulate(case: Case, options: RunOptions | None = None) -> RunResult:
+def solve(case: Case, options: RunOptions | None = None) -> RunResult:
     """Run the column model for ``case`` (see the module docstring).
 
     Retries once with a ten times tighter tolerance and a hundred times smaller
@@ -551,10 +555,10 @@ def simulate(case: Case, options: RunOptions | None = None) -> RunResult:
         problem.max_steps *= 4
         retry = _solve(problem)
         if retry.status != kernels.OK:
-            partial = _result(case, retry, compile_time, completed=False)
+            partial = run_result(case, retry, compile_time, completed=False)
             raise SolverError(_failure_message(retry), time_reached=float(retry.state[kernels.ST_T]), state=partial)
         solution = retry
-    result = _result(case, solution, compile_time, completed=True)
+    result = run_result(case, solution, compile_time, completed=True)
     if options.save_checkpoint is not None:
         options.save_checkpoint(result)
     final = {"center_displacement_m": float(result.center_displacement[-1]),

@@ -62,7 +62,9 @@ from hierarchy.results import Field2D, RunOptions, RunResult, StopRequested
 from hierarchy.schedule import train_schedule
 from hierarchy.shape import classify_shape
 
-from .compiled_law import AXIAL, C_D, C_G, C_CHI, C_L0, C_OMEGA, C_RT, model_constants, permeance_coefficient
+from .compiled_law import (
+    AXIAL, C_CHI, C_D, C_G, C_L0, C_OMEGA, C_RT, KernelConstants, model_constants, permeance_coefficient,
+)
 from . import fv2d_kernels as kernels
 from .fv1d import droplet_top_cell
 from .fv2d_grid import Grid, build_grid
@@ -92,7 +94,7 @@ MAX_HISTORY_ROWS = 4000  # time-series rows kept in the RunResult (events always
 RUN_LAYOUT = 6  # 5: the state array holds ST_CONTACT_PENDING and ST_PAUSE; 6: the history's crease columns
 MODES = {"puddle": kernels.PUDDLE, "continuous": kernels.CONTINUOUS, "bath": kernels.BATH}
 
-# one-paragraph validity statement (printed on the regime map by dropswell.regime_map)
+# one-paragraph validity statement (printed on the regime map by dropswell.maps.regime_map)
 VALIDITY = (
     "Level 2 (fv2d, kinematic closure from the linear incompressible response of the sample to the swelling "
     "eigenstrain, with a neo-Hookean equivalent-eigenstrain correction for swollen cells): exact for the "
@@ -139,18 +141,10 @@ class AxisymmetricProblem:
     fixed_step: float = 0.0
     max_steps: int = MAX_STEPS
     J_scale: float | None = None  # error-tolerance unit (default: lateral J_s - J0)
-    closure: str = "elastic"  # "elastic" (the level-2 closure) | "constrained" (a_r = a_theta = l0 everywhere)
-    implicit_closure: bool = True  # closure re-evaluated in every Newton iterate (False: lagged by one step)
     top_cell: float | None = None  # largest top cell at resolution 1 (m)
     axial_widths: np.ndarray | None = None  # explicit axial cell heights, top first (overrides the above)
-    mobility_beta: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
+    mobility_exponent: float = 0.0  # beta of the exponential mobility law (0: Hong law), docs/theory.md
     surface_permeance: float = math.inf  # k_s of the wetted surface, m/s (inf: drained)
-    # the stage solve (reduced.fv2d_kernels.newton_stage): closure tolerance inside an iterate relative to the last
-    # correction, factor reuse rate, the first stage's predictor (docs/parts/fv2d.md section 6)
-    inner_tolerance: float = kernels.INNER_TOLERANCE
-    jacobian_reuse_rate: float = kernels.JACOBIAN_REUSE_RATE
-    stage_predictor: int = kernels.STAGE_PREDICTOR
-    estimated_stop: bool = bool(kernels.ESTIMATED_STOP)
     # the gas (hierarchy.case.Environment) and the wetted area (docs/theory.md): activity, transfer
     # coefficient k_v (m/s; 0: none), the run's start (-exposure_before_train), "footprint" | "spreading"
     # with the puddle's thickness h, the overflow capacity (m^3; inf: none)
@@ -168,15 +162,15 @@ class AxisymmetricProblem:
         return (self.vapour_transfer_coefficient > 0 or self.wetted_area == "spreading"
                 or math.isfinite(self.overflow_capacity))
 
-    def kernel_constants(self, grid: Grid) -> np.ndarray:
-        """The kernels' constants (reduced.compiled_law.model_constants: with the gas's
+    def kernel_constants(self, grid: Grid) -> KernelConstants:
+        """The kernels' constants by name (reduced.compiled_law.model_constants: with the gas's
         ``J0 k_v``, ``a`` and the evaporation rate, none in a bath) and, with a finite
         permeance, each boundary face's ``J0 k_s area / RT`` (reference area)."""
         c = np.asarray(self.constants, dtype=np.float64)
         coefficient = permeance_coefficient(float(self.J0), float(self.surface_permeance), float(c[C_RT]))
         k_v, a = float(self.vapour_transfer_coefficient), float(self.vapour_activity)
         evaporation = Environment(a, k_v).evaporation_rate if self.mode != "bath" else 0.0
-        constants = model_constants(c, float(self.mobility_beta), coefficient, float(self.J0) * k_v, a, evaporation)
+        constants = model_constants(c, float(self.mobility_exponent), coefficient, float(self.J0) * k_v, a, evaporation)
         if math.isinf(coefficient):
             return constants
         side_wet = grid.boundary_direction != kernels.AXIAL
@@ -186,7 +180,8 @@ class AxisymmetricProblem:
             raise InputError("material.surface_permeance", self.surface_permeance,
                              "inf (drained) when the side wall is wet at level 2 (a bath with a free side, or "
                              "overflow: the Robin face is written for the top; use fv1d, or side = roller)")
-        return np.concatenate([constants, coefficient * grid.boundary_area])
+        return constants._replace(face_permeance=np.ascontiguousarray(coefficient * grid.boundary_area,
+                                                                      dtype=np.float64))
 
     def exchange_faces(self, grid: Grid) -> dict:
         """The arrays of :data:`reduced.fv2d_kernels.Exchange` that describe the faces (the
@@ -224,10 +219,6 @@ class AxisymmetricProblem:
                     levels=np.asarray(levels)[order], switches=np.asarray(switches)[order])
 
     def closure_code(self) -> int:
-        if self.closure == "constrained":
-            return kernels.CONSTRAINED
-        if self.closure != "elastic":
-            raise InputError("closure", self.closure, "elastic | constrained")
         return kernels.SIDE_FREE if self.side == "free" else kernels.SIDE_ROLLER
 
     def wet_parts(self) -> str:
@@ -287,7 +278,7 @@ class _Run:
     def __init__(self, problem: AxisymmetricProblem):
         self.problem = problem
         self.grid = make_grid(problem)
-        self.constants = np.ascontiguousarray(problem.kernel_constants(self.grid))
+        self.constants = problem.kernel_constants(self.grid)
         n = self.grid.cells
         self.J = np.full(n, float(problem.J0))
         self.closure = kernels.closure_state(n, self.grid.shape[1])
@@ -342,15 +333,13 @@ class _Run:
                                       int(p.max_steps), float(GROWTH_MAX))
         surface = kernels.WetSurface(self.Jwet, self.Jstart, np.empty(nb))
         records = kernels.Records(self.hist, self.counters, self.state)
-        newton = kernels.NewtonControl(float(p.inner_tolerance), float(p.jacobian_reuse_rate), int(p.stage_predictor),
-                                       bool(p.estimated_stop))
         e = self.exchange
         exchange = kernels.Exchange(bool(p.exposed), p.wetted_area == "spreading", e["contact"], e["area"], e["q_lo"],
                                     e["q_hi"], e["row"], float(p.overflow_capacity), e["levels"], e["switches"],
                                     e["fraction"], e["stretch"], e["vapour_state"], e["wet_flux"], self.Jwet,
                                     e["puddle"])
         return (self.J, float(t_stop), self.constants, g.geometry(), faces, boundary, closure, train, control,
-                surface, records, bool(p.implicit_closure), newton, exchange)
+                surface, records, exchange)
 
     def advance(self, t_stop: float) -> int:
         arguments = self.kernel_arguments(t_stop)
@@ -371,7 +360,7 @@ class _Run:
 def _lateral_wet_value(problem: AxisymmetricProblem) -> float:
     """Surface value of the constrained closure (``A = l0^2``): the lateral ``J_s``."""
     l0 = float(problem.constants[C_L0])
-    return float(kernels.wet_value(l0, np.ascontiguousarray(problem.constants, dtype=np.float64), 3.0))
+    return float(kernels.wet_value(l0, model_constants(problem.constants, 0.0, math.inf), 3.0))
 
 
 def run_problem(problem: AxisymmetricProblem, options: RunOptions | None = None, run: _Run | None = None) -> Solution:
@@ -594,7 +583,7 @@ def problem_from_case(case: Case) -> AxisymmetricProblem:
         tolerance=float(numerics.time_tolerance or DEFAULT_TOLERANCE),
         ramp_time=float(numerics.wet_ramp_time or 0.0),
         max_step=float(numerics.max_time_step or math.inf), top_cell=top_cell,
-        mobility_beta=m.mobility_beta, surface_permeance=m.surface_permeance,
+        mobility_exponent=m.mobility_exponent, surface_permeance=m.surface_permeance,
         vapour_activity=case.environment.vapour_activity,
         vapour_transfer_coefficient=case.environment.vapour_transfer_coefficient, t_start=schedule.t_start,
         wetted_area=train.wetted_area, puddle_thickness=train.spreading_thickness,
@@ -657,9 +646,9 @@ def _timeseries_rows(solution: Solution) -> np.ndarray:
     return idx[last]
 
 
-def _result(case: Case, solution: Solution, compile_time: float, completed: bool) -> RunResult:
-    problem, grid = solution.problem, solution.grid
-    hist = solution.history
+def run_result(case: Case, solution: Solution, compile_time: float, completed: bool) -> RunResult:
+    """The :class:`RunResult` of a level-2 solution of ``case`` (complete, or the partial state of a failed run)."""
+    problem, grid, hist = solution.problem, solution.grid, solution.history
     rows = _timeseries_rows(solution)
     times = hist[rows, kernels.COL_T]
     absorbed = hist[rows, kernels.COL_V]
@@ -713,7 +702,7 @@ def _result(case: Case, solution: Solution, compile_time: float, completed: bool
         "first_step_s": float(FIRST_STEP_FRACTION * min(grid.dz[0], np.min(np.diff(grid.rf))) ** 2
                               / problem.constants[C_D]) if problem.first_step is None else problem.first_step,
         "regime": regime_details,
-        "closure": problem.closure,
+        "closure": "elastic",  # the level-2 closure (the only one)
         "final_wet_surface_J": [float(solution.Jwet.min()), float(solution.Jwet.max())] if solution.Jwet.size else [],
         "final_side_hoop_strain_top": float(math.exp(kin.wall_hoop[0]) - 1.0),
         "linear_solver": "banded LU without pivoting inside numba, factors reused across Newton iterates",
@@ -753,7 +742,7 @@ def _exchange_diagnostics(solution: Solution) -> dict:
     }
 
 
-def simulate(case: Case, options: RunOptions | None = None) -> RunResult:
+def solve(case: Case, options: RunOptions | None = None) -> RunResult:
     """Run the level-2 model on a case (see the module docstring)."""
     options = options if options is not None else RunOptions()
     case.require_modelled(MODEL, environment=True, exposure=True, spreading=True, overflow=True)
@@ -771,11 +760,11 @@ def simulate(case: Case, options: RunOptions | None = None) -> RunResult:
     try:
         solution = run_problem(problem, options, run)
     except StopRequested:
-        result = _result(case, run.solution(), compile_time, completed=False)
+        result = run_result(case, run.solution(), compile_time, completed=False)
         result.diagnostics["stopped_by_callback_s"] = float(run.state[kernels.ST_T])
         return result
     except SolverError as error:
         if isinstance(error.state, Solution):
-            error.state = _result(case, error.state, compile_time, completed=False)
+            error.state = run_result(case, error.state, compile_time, completed=False)
         raise
-    return _result(case, solution, compile_time, completed=True)
+    return run_result(case, solution, compile_time, completed=True)

@@ -13,24 +13,25 @@ import math
 import numpy as np
 import pytest
 
-from hierarchy.case import load_case
+from hierarchy.case import read_case
 from hierarchy.equilibrium import equilibrium_swelling
 from hierarchy.errors import InputError
 from hierarchy.sorption import sorptivity
 from reduced import bath_uptake as bu
 from reduced import bath_uptake_kernels as kernels
+from reduced.compiled_law import model_constants
 
 UNIT = dict(diffusivity=1.0)  # D = 1 m^2/s, size 1 m: time = t D / L^2 (exact scale invariance)
 
 
 @pytest.fixture(scope="module")
 def published():
-    return load_case("seed-disc").material.with_changes(**UNIT)
+    return read_case("seed-disc").material.with_changes(**UNIT)
 
 
 @pytest.fixture(scope="module")
 def calibrated():
-    return load_case("seed-disc", ['material.preset="pdms33-hexane-calibrated"']).material.with_changes(**UNIT)
+    return read_case("seed-disc", ['material.preset="pdms33-hexane-calibrated"']).material.with_changes(**UNIT)
 
 
 def crank_sheet(tau, terms=200):
@@ -200,7 +201,7 @@ def test_compiled_residual_matches_its_python_original(geometry, published):
     unknowns = n + 1 if geometry == kernels.CYLINDER else n
     J = 1.003 + 2.0 * rng.random(unknowns)
     Jold = J - 0.01 * rng.random(unknowns)
-    consts = published.constants()
+    consts = model_constants(published.constants(), 0.0, np.inf)  # the Hong law, drained
     out = []
     for fn in (kernels.residual, kernels.residual.py_func):
         R, aux = np.empty(unknowns), np.empty(4)
@@ -223,9 +224,9 @@ def test_bonded_film_matches_fv1d_bath(forms, rel):
     0.02-0.07 %) for the seed disc in a bath."""
     from reduced import fv1d
 
-    case = load_case("seed-disc", ['train.contact="bath"', 'run.duration="30 min"',
+    case = read_case("seed-disc", ['train.contact="bath"', 'run.duration="30 min"',
                                    'run.output_times=["10 s", "1 min", "5 min", "30 min"]', *forms])
-    reference = fv1d.simulate(case)
+    reference = fv1d.solve(case)
     area = math.pi * case.sample.radius ** 2
     mine = bu.simulate_uptake(case.material, "bonded-film", case.sample.thickness, case.run.duration, area=area,
                               output_times=case.run.output_times)
