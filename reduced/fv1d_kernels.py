@@ -413,7 +413,7 @@ J, h, dist, c, J0, J_wet, events, control, buffers):
     ``J`` at ``output_times[k]``). Returns the status code.
     """
     mode, arrivals, droplet_height, contact_end, output_times, t_end, t_start = events
-    ramp, tol_abs, dt_first, dt_max, fixed_dt, max_steps, growth_max = control
+    ramp, dt_first, fixed_dt = control.ramp, control.dt_first, control.fixed_dt
     hist, profiles, counters, state = buffers
     n = J.size
     w = np.zeros((N_WORK, n))
@@ -423,6 +423,8 @@ J, h, dist, c, J0, J_wet, events, control, buffers):
     levels = np.zeros(1)
     switches = np.ones(1)
     exchange = np.zeros(2)  # uptake from the vapour, evaporated volume (per reference area)
+    arrays = trbdf2.StepArrays(J, J1, Jtry, est, counters, exchange)
+    puddle = trbdf2.Puddle(mode, qtol, levels, switches, J0)
     t = t_start
     q = 0.0  # puddle per area (puddle mode only)
     inflow = 0.0  # time integral of F_top / J0: volume per reference area
@@ -488,10 +490,9 @@ J, h, dist, c, J0, J_wet, events, control, buffers):
         # ---- steps up to the next event ------------------------------------
         args = (J, h, dist, c, wet_since, J_start, J_wet, ramp, J0, Jg, J1, Jtry, est, w, B, fn, hist, counters,
                 exchange)
-        status, t, dt, q, wet, inflow, last_err = trbdf2.advance(
-            _attempt, _trial, _failed, _rejected, _record_step, args, J, J1, Jtry, est, counters, t, t_next, dt, q,
-            wet, inflow, exchange, last_err, mode, qtol, levels, switches, J0, tol_abs, dt_first, dt_max, fixed_dt,
-            max_steps, growth_max)
+        status, march = trbdf2.advance(_attempt, _trial, _failed, _rejected, _record_step, args, arrays,
+                                       trbdf2.March(t, dt, q, wet, inflow, last_err), t_next, puddle, control)
+        t, dt, q, wet, inflow, last_err = march
         if status == FAIL_ROWS:
             return FAIL_ROWS
         if status != OK:

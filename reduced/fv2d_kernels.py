@@ -1398,7 +1398,7 @@ J, t_stop, c, geometry, faces, boundary, closure, train, control, surface, recor
     """
     hist, counters, state = records
     mode, arrivals, droplet_volume, contact_end, t_end, ramp = train
-    tol_abs, dt_first, dt_max, fixed_dt, max_steps, growth_max = control
+    dt_first, fixed_dt = control.dt_first, control.fixed_dt
     V = geometry.volume
     J0 = closure.model.J0
     cells = boundary.cell
@@ -1423,6 +1423,8 @@ J, t_stop, c, geometry, faces, boundary, closure, train, control, surface, recor
     q = state[ST_Q]
     inflow = state[ST_INFLOW]
     totals = np.array([state[ST_UPTAKE], state[ST_EVAPORATED]])  # uptake from the vapour, evaporated (m^3)
+    arrays = trbdf2.StepArrays(J, J1, Jtry, est, counters, totals)
+    puddle = trbdf2.Puddle(mode, qtol, exchange.levels, exchange.switches, J0)
     dt = state[ST_DT]
     last_err = state[ST_ERR]
     wet = state[ST_WET] > 0.5
@@ -1483,10 +1485,9 @@ J, t_stop, c, geometry, faces, boundary, closure, train, control, surface, recor
             t_next = 0.0
         args = Segment(J, geometry, c, closure, faces, boundary, closure.face_closure, surface, wet_since, ramp, work,
                        records, predictor, exchange, totals, probe)
-        status, t, dt, q, wet, inflow, last_err = trbdf2.advance(
-            _attempt, _trial, _failed, _rejected, _record_step, args, J, J1, Jtry, est, counters, t, t_next, dt, q,
-            wet, inflow, totals, last_err, mode, qtol, exchange.levels, exchange.switches, J0, tol_abs, dt_first,
-            dt_max, fixed_dt, max_steps, growth_max)
+        status, march = trbdf2.advance(_attempt, _trial, _failed, _rejected, _record_step, args, arrays,
+                                       trbdf2.March(t, dt, q, wet, inflow, last_err), t_next, puddle, control)
+        t, dt, q, wet, inflow, last_err = march
         if status != OK:
             break
     if status == OK and t >= t_stop:

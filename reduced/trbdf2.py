@@ -34,6 +34,7 @@ file changes.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -76,6 +77,43 @@ NO_EVENT, EMPTIED, CROSSED, SWITCHED = 0, 1, 2, 3
 # wet faces, the net inflow from the vapour through the dry ones (both in the model's ``V dJ/dt``
 # units), the puddle's evaporation (liquid volume per time, in the units of the puddle ``q``)
 NO_RATES = (0.0, 0.0, 0.0)
+
+
+class StepArrays(NamedTuple):
+    """The arrays :func:`advance` updates in place: the state ``J``, the end of a step ``J1``,
+    the puddle's trial steps ``Jtry`` (:func:`locate_level`), the local error estimate
+    ``est``, the counters (``CNT_*``) and ``exchange``: the net uptake from the vapour and
+    the evaporated volume so far (:func:`accept`)."""
+    J: np.ndarray
+    J1: np.ndarray
+    Jtry: np.ndarray
+    est: np.ndarray
+    counters: np.ndarray
+    exchange: np.ndarray
+
+
+class Puddle(NamedTuple):
+    """What the steps read of the contact and the puddle: the contact ``mode`` (PUDDLE,
+    CONTINUOUS, BATH), the puddle's tolerance ``qtol`` (its units), its ``levels`` and
+    ``switches`` (:func:`crossed_level`) and the reference ``J0`` (a wet inflow over ``J0``
+    is a liquid volume)."""
+    mode: int
+    qtol: float
+    levels: np.ndarray
+    switches: np.ndarray
+    J0: float
+
+
+class March(NamedTuple):
+    """The run's scalars between the steps (:func:`advance`): the time ``t``, the next step
+    ``dt``, the puddle ``q``, whether the boundary is ``wet``, the ``inflow`` integral and the
+    last accepted error ``last_err``."""
+    t: float
+    dt: float
+    q: float
+    wet: bool
+    inflow: float
+    last_err: float
 
 
 # ---------------------------------------------------------------------------
@@ -260,14 +298,15 @@ def next_step(dt, dt_try, err, landing, emptied, fixed_dt, dt_first, growth_max)
 # the steps between two events
 # ---------------------------------------------------------------------------
 @numba.njit(cache=True, inline="always")
-def advance(attempt, trial, failed, rejected, record, args, J, J1, Jtry, est, counters, t, t_next, dt, q, wet,
-            inflow, exchange, last_err, mode, qtol, levels, switches, J0, tol_abs, dt_first, dt_max, fixed_dt,
-            max_steps, growth_max):
-    """March ``J`` (in place) from ``t`` to the next event at ``t_next``: error
-    controlled TR-BDF2 steps (constant ones with ``fixed_dt > 0``), the last one
+def advance(attempt, trial, failed, rejected, record, args, arrays, march, t_next, puddle, control):
+    """March ``arrays.J`` (in place) from ``march.t`` to the next event at ``t_next``: error
+    controlled TR-BDF2 steps (constant ones with ``control.fixed_dt > 0``), the last one
     landing on ``t_next``; a step in which the puddle empties, or crosses one of
     its ``levels`` (:func:`puddle_level`), ends there.
 
+    ``arrays`` a :class:`StepArrays`, ``march`` a :class:`March` (the state at the start),
+    ``puddle`` a :class:`Puddle`, ``control`` the model's step control (any named tuple with
+    ``tol_abs, dt_first, dt_max, fixed_dt, max_steps, growth_max``).
     The model's callbacks, each with its tuple ``args``:
     ``attempt(args, wet, t, dt, q)``: the step into ``J1`` (and ``est``) from the
     puddle ``q``, returning ``(converged, F_n, F_g, F_1)`` (the boundary rates,
@@ -275,17 +314,20 @@ def advance(attempt, trial, failed, rejected, record, args, J, J1, Jtry, est, co
     :func:`locate_level`); ``failed(args)``: after a failed Newton, returns the
     status (``OK``: retry at a quarter of the step); ``rejected(args)``: after a
     step rejected by the error control; ``record(args, t, q, wet, inflow, flag)``:
-    after every accepted step (False: history full). ``exchange``: the vapour
-    uptake and the evaporated volume so far (:func:`accept`), updated in place.
+    after every accepted step (False: history full). ``arrays.exchange`` is updated in place
+    (:func:`accept`).
 
-    Returns ``(status, t, dt, q, wet, inflow, last accepted error)``.
+    Returns ``(status, March at the end)``.
     """
+    t, dt, q, wet, inflow, last_err = march
+    counters, est = arrays.counters, arrays.est
+    fixed_dt = control.fixed_dt
     status = OK
     while t < t_next:
-        if counters[CNT_STEPS] + counters[CNT_REJECTED] >= max_steps:
+        if counters[CNT_STEPS] + counters[CNT_REJECTED] >= control.max_steps:
             status = FAIL_STEPS
             break
-        dt_try, landing = trial_step(t, dt, dt_max, t_next)
+        dt_try, landing = trial_step(t, dt, control.dt_max, t_next)
         ok, Fn, Fg, F1 = attempt(args, wet, t, dt_try, q)
         if not ok:
             status = failed(args)
@@ -299,27 +341,24 @@ def advance(attempt, trial, failed, rejected, record, args, J, J1, Jtry, est, co
             continue
         # a step across a level where the boundary fluxes bend or switch ends there before its
         # error is judged (the error of a step across the bend would only shrink it towards it)
-        found, event, dt_try, landing, q1, Fn, Fg, F1 = puddle_level(
-            trial, args, mode, wet, t, dt_try, landing, q, qtol, levels, switches, 1, J0, Fn, Fg, F1, Jtry, J1,
-            counters)
+        found, event, dt_try, landing, q1, rates = puddle_level(
+            trial, args, puddle, arrays, wet, t, dt_try, landing, q, 1, (Fn, Fg, F1))
         err = 0.0
         if found and fixed_dt <= 0.0:
-            err = error_norm(est, tol_abs)
+            err = error_norm(est, control.tol_abs)
             if err > 1.0:
                 counters[CNT_REJECTED] += 1
                 dt = rejected_step(dt_try, err)
                 rejected(args)
                 continue
         if found and event == NO_EVENT:  # the emptying, after the error control
-            found, event, dt_try, landing, q1, Fn, Fg, F1 = puddle_level(
-                trial, args, mode, wet, t, dt_try, landing, q, qtol, levels, switches, 0, J0, Fn, Fg, F1, Jtry, J1,
-                counters)
+            found, event, dt_try, landing, q1, rates = puddle_level(
+                trial, args, puddle, arrays, wet, t, dt_try, landing, q, 0, rates)
         if not found:
             status = FAIL_NEWTON
             break
 
-        t, wet, inflow, flag = accept(J, J1, t, t_next, dt_try, landing, wet, event, inflow, exchange, Fn, Fg, F1,
-                                      J0, counters)
+        t, wet, inflow, flag = accept(arrays, t, t_next, dt_try, landing, wet, event, inflow, rates, puddle.J0)
         q = q1
         last_err = err
         if not record(args, t, q, wet, inflow, flag):
@@ -327,17 +366,18 @@ def advance(attempt, trial, failed, rejected, record, args, J, J1, Jtry, est, co
             break
         # a crossing that only bends the fluxes does not restart the steps; one that switches them does
         dt = next_step(dt, dt_try, err, landing or event == CROSSED, event == EMPTIED or event == SWITCHED, fixed_dt,
-                       dt_first, growth_max)
-    return status, t, dt, q, wet, inflow, last_err
+                       control.dt_first, control.growth_max)
+    return status, March(t, dt, q, wet, inflow, last_err)
 
 
 # ---------------------------------------------------------------------------
 # the puddle
 # ---------------------------------------------------------------------------
 @numba.njit(cache=True)
-def puddle_drain(dt, Fn, Fg, F1, J0):
-    """What leaves the puddle over a step of ``dt`` with stage rates ``F_n, F_g, F_1``
-    (:data:`NO_RATES`): the wet inflow (over ``J0``: a liquid volume) and the evaporation."""
+def puddle_drain(dt, rates, J0):
+    """What leaves the puddle over a step of ``dt`` with stage rates ``rates = (F_n, F_g, F_1)``
+    (each :data:`NO_RATES`): the wet inflow (over ``J0``: a liquid volume) and the evaporation."""
+    Fn, Fg, F1 = rates
     return stage_combine(0.0, dt, Fn[0], Fg[0], F1[0]) / J0 + stage_combine(0.0, dt, Fn[2], Fg[2], F1[2])
 
 
@@ -365,37 +405,39 @@ def crossed_level(levels, switches, lowest, q, q1, qtol):
 
 
 @numba.njit(cache=True, inline="always")
-def puddle_level(trial, args, mode, wet, t, dt_try, landing, q, qtol, levels, switches, lowest, J0, Fn, Fg, F1, Jtry,
-                 J1, counters):
+def puddle_level(trial, args, puddle, arrays, wet, t, dt_try, landing, q, lowest, rates):
     """The puddle (volume ``q`` before the step, per area at level 1) at the end of a step
-    of ``dt_try`` with boundary rates ``F_n, F_g, F_1``: ``dq/dt = -F_wet / J0 - E``.
+    of ``dt_try`` with boundary rates ``rates = (F_n, F_g, F_1)``: ``dq/dt = -F_wet / J0 - E``.
 
-    A step that takes the puddle across one of its ``levels`` from ``lowest`` on (:func:`crossed_level`)
-    beyond ``qtol`` is shortened to end there (:func:`locate_level`, ``trial`` and
-    ``args`` as there): then ``J1`` holds the state at that instant and
-    ``landing`` is off. Returns ``(found, event, dt_try, landing, q1, F_n, F_g,
-    F_1)``; ``found`` False: the crossing could not be located.
+    A step that takes the puddle across one of its ``puddle.levels`` from ``lowest`` on
+    (:func:`crossed_level`) beyond ``puddle.qtol`` is shortened to end there
+    (:func:`locate_level`, ``trial`` and ``args`` as there): then ``arrays.J1`` holds the
+    state at that instant and ``landing`` is off. Returns ``(found, event, dt_try, landing,
+    q1, rates)``; ``found`` False: the crossing could not be located.
     """
-    if not (mode == PUDDLE and wet) or lowest >= levels.size:
-        return True, NO_EVENT, dt_try, landing, q, Fn, Fg, F1
-    q1 = q - puddle_drain(dt_try, Fn, Fg, F1, J0)
-    k, event = crossed_level(levels, switches, lowest, q, q1, qtol)
+    levels, qtol = puddle.levels, puddle.qtol
+    if not (puddle.mode == PUDDLE and wet) or lowest >= levels.size:
+        return True, NO_EVENT, dt_try, landing, q, rates
+    q1 = q - puddle_drain(dt_try, rates, puddle.J0)
+    k, event = crossed_level(levels, puddle.switches, lowest, q, q1, qtol)
 
     if k < 0:
-        return True, NO_EVENT, dt_try, landing, q1, Fn, Fg, F1
+        return True, NO_EVENT, dt_try, landing, q1, rates
     level = levels[k]
     if abs(q1 - level) <= qtol:
-        return True, event, dt_try, landing, q1, Fn, Fg, F1
-    found, s, qs, Fn, Fg, F1 = locate_level(trial, args, wet, t, dt_try, q, q1, level, qtol, J0, Jtry, J1, counters)
-    return found, event, s, False, qs, Fn, Fg, F1
+        return True, event, dt_try, landing, q1, rates
+    found, s, qs, rates = locate_level(trial, args, puddle, arrays, wet, t, dt_try, q, q1, level)
+    return found, event, s, False, qs, rates
 
 
 @numba.njit(cache=True)
-def accept(J, J1, t, t_next, dt_try, landing, wet, event, inflow, exchange, Fn, Fg, F1, J0, counters):
-    """Take the step: ``J`` becomes ``J1``, the inflow integral (volume per
-    reference area at level 1) is advanced, and so are ``exchange[0]``, the net
-    uptake from the vapour, and ``exchange[1]``, the evaporated volume (0 without
-    ambient vapour). Returns ``(t, wet, inflow, history flag)``."""
+def accept(arrays, t, t_next, dt_try, landing, wet, event, inflow, rates, J0):
+    """Take the step with stage rates ``rates = (F_n, F_g, F_1)``: ``arrays.J`` becomes
+    ``arrays.J1``, the inflow integral (volume per reference area at level 1) is advanced,
+    and so are ``exchange[0]``, the net uptake from the vapour, and ``exchange[1]``, the
+    evaporated volume (0 without ambient vapour). Returns ``(t, wet, inflow, history flag)``."""
+    J, J1, exchange, counters = arrays.J, arrays.J1, arrays.exchange, arrays.counters
+    Fn, Fg, F1 = rates
     if wet:
         inflow = stage_combine(inflow, dt_try, Fn[0] / J0, Fg[0] / J0, F1[0] / J0)
     exchange[0] = stage_combine(exchange[0], dt_try, Fn[1] / J0, Fg[1] / J0, F1[1] / J0)
@@ -419,15 +461,17 @@ def accept(J, J1, t, t_next, dt_try, landing, wet, event, inflow, exchange, Fn, 
 
 
 @numba.njit(cache=True, inline="always")
-def locate_level(trial, args, wet, t, dt_try, q, q1, level, qtol, J0, Jtry, J1, counters):
+def locate_level(trial, args, puddle, arrays, wet, t, dt_try, q, q1, level):
     """The instant the puddle reaches ``level`` within a step that overshot it
-    (``q`` before, ``q1`` after the step, beyond ``qtol``): Illinois false position
+    (``q`` before, ``q1`` after the step, beyond ``puddle.qtol``): Illinois false position
     on ``q(t + s) - level`` over ``s`` in ``(0, dt_try)``.
 
     ``trial(args, wet, t, s, q)`` is the TR-BDF2 step of length ``s`` from ``t`` into
-    ``Jtry``, returning ``(converged, F_n, F_g, F_1)``. On success ``J1`` holds
-    the state at the crossing. Returns ``(found, s, q(t + s), F_n, F_g, F_1)``.
+    ``arrays.Jtry``, returning ``(converged, F_n, F_g, F_1)``. On success ``arrays.J1`` holds
+    the state at the crossing. Returns ``(found, s, q(t + s), (F_n, F_g, F_1))``.
     """
+    J1, Jtry, counters = arrays.J1, arrays.Jtry, arrays.counters
+    qtol, J0 = puddle.qtol, puddle.J0
     n = J1.size
     sign = 1.0 if q1 < q else -1.0  # the early end of the bracket is the positive one
     s_lo, q_lo = 0.0, sign * (q - level)
@@ -443,13 +487,13 @@ def locate_level(trial, args, wet, t, dt_try, q, q1, level, qtol, J0, Jtry, J1, 
         if not ok:
             s_hi = s  # treat as overshoot; shrink
             continue
-        qs = q - puddle_drain(s, Fn, Fg, F1, J0)
+        qs = q - puddle_drain(s, (Fn, Fg, F1), J0)
         if abs(qs - level) <= qtol or (s_hi - s_lo) <= 1e-12 * abs(t + s):
             for i in range(n):
                 J1[i] = Jtry[i]
-            return True, s, qs, Fn, Fg, F1
+            return True, s, qs, (Fn, Fg, F1)
         s_lo, q_lo, s_hi, q_hi, side = illinois_bracket(s, sign * (qs - level), s_lo, q_lo, s_hi, q_hi, side)
-    return False, dt_try, q1, Fn, Fg, F1
+    return False, dt_try, q1, (Fn, Fg, F1)
 
 
 # ---------------------------------------------------------------------------
