@@ -113,6 +113,16 @@ class KernelConstants(NamedTuple):
     face_permeance: np.ndarray
 
 
+class SurfaceFace(NamedTuple):
+    """A boundary face as its surface state (:func:`surface_state`) sees it: the half-cell
+    transmissibility ``T`` between the cell and the surface, the direction of its normal
+    (``AXIAL``, ``RADIAL``), and the radial stretch ``a_r`` and the lateral stretch ``a`` on it."""
+    T: float
+    direction: int
+    a_r: float
+    a: float
+
+
 N_MATERIAL_CONSTANTS = len(CONSTANT_NAMES)  # chi .. D
 
 
@@ -204,19 +214,22 @@ def surface_exchange(mu, law, K, target, RT):
 
 
 @numba.njit(cache=True)
-def surface_state(Jc, lo, hi, T, law, K, target, direction, a_r, chi, G, RT, omega, a, D, beta, guess):
-    """Surface state of a boundary face whose inflow is limited by the surface
-    (docs/theory.md, "Surface permeance" and "Ambient vapour and evaporation"):
+def surface_state(Jc, lo, hi, face, law, K, target, c, guess):
+    """Surface state of a boundary ``face`` (a :class:`SurfaceFace`) whose inflow is limited by
+    the surface (docs/theory.md, "Surface permeance" and "Ambient vapour and evaporation"):
     the face between a cell (``Jc``) and the surface carries
     ``F = T w (Phi(J_s) - Phi(Jc))`` into the cell (the half-cell Kirchhoff flux
     of the face's ``direction``, ``w`` :func:`face_mobility`), and the surface lets
     in ``F = S(mu(J_s))`` (:func:`surface_exchange` of ``law``, ``K``, ``target``).
-    ``mu``: the laterally constrained law at lateral stretch ``a``.
+    ``mu``: the laterally constrained law at lateral stretch ``a``; the material and the
+    mobility exponent are those of ``c`` (:class:`KernelConstants`).
 
     ``J_s`` lies in the bracket ``(lo, hi)`` (the mismatch ``g`` below changes
     sign there and increases with ``J_s``): safeguarded Newton on it.
     Returns ``(J_s, F, dF/dJc)``, the derivative implicit: ``g(J_s(Jc), Jc) = 0``.
     """
+    T, direction, a_r, a = face
+    chi, G, RT, omega, D, beta = c.chi, c.G, c.RT, c.omega, c.D, c.mobility_exponent
     phic, deffc = transport_potential(Jc, direction, a_r, a, chi, G, RT, omega, D)
     Js = guess
     if not (Js > lo and Js < hi):
@@ -253,38 +266,38 @@ def surface_state(Jc, lo, hi, T, law, K, target, direction, a_r, chi, G, RT, ome
 
 
 @numba.njit(cache=True)
-def robin_surface(Jc, Jext, T, K, chi, G, RT, omega, a, D, beta, guess):
+def robin_surface(Jc, Jext, T, K, a, c, guess):
     """Surface state of a wetted top face with a finite permeance (docs/theory.md,
     "Surface permeance"): :func:`surface_state` with the inflow
     ``K (mu_ext - mu(J_s))``, ``mu_ext = mu(Jext)`` (``Jext`` the drained
     surface value, ``mu(Jext) = 0`` for pure solvent once the wetting ramp is
-    over); ``J_s`` lies between ``Jc`` and ``Jext``. Returns ``(J_s, F, dF/dJc)``.
+    over); ``J_s`` lies between ``Jc`` and ``Jext``; ``T``: the half-cell transmissibility of the
+    axial face, ``a``: the lateral stretch on it. Returns ``(J_s, F, dF/dJc)``.
     """
     if Jext == Jc:
         return Jc, 0.0, 0.0
-    mu_ext = lateral_chemical_potential(Jext, chi, G, RT, omega, a)
-    return surface_state(Jc, min(Jc, Jext), max(Jc, Jext), T, ROBIN, K, mu_ext, AXIAL, a, chi, G, RT, omega, a, D,
-                         beta, guess)
+    mu_ext = lateral_chemical_potential(Jext, c.chi, c.G, c.RT, c.omega, a)
+    return surface_state(Jc, min(Jc, Jext), max(Jc, Jext), SurfaceFace(T, AXIAL, a, a), ROBIN, K, mu_ext, c, guess)
 
 
 @numba.njit(cache=True)
-def vapour_surface(Jc, Jwet, T, K, activity, direction, a_r, chi, G, RT, omega, a, D, beta, guess):
-    """Surface state of a dry free face in a gas of solvent ``activity`` (docs/theory.md,
+def vapour_surface(Jc, Jwet, face, K, activity, c, guess):
+    """Surface state of a dry free ``face`` (:class:`SurfaceFace`) in a gas of solvent ``activity`` (docs/theory.md,
     "Ambient vapour and evaporation"): :func:`surface_state` with the inflow
     ``K (a - exp(mu(J_s)/RT))`` (``K = J0 k_v`` times the face's current area,
     in the kernels' ``h dJ/dt`` units). The mismatch at ``J_s = Jc`` tells the
     way: uptake (the gas richer than the cell) puts ``J_s`` between ``Jc`` and
     ``Jwet`` (``mu(Jwet) = 0``, the most a gas of ``a <= 1`` reaches), drying
     between the dry state and ``Jc``. Returns ``(J_s, F, dF/dJc)``."""
-    mu_c = lateral_chemical_potential(Jc, chi, G, RT, omega, a)
-    uptake = vapour_flux(mu_c, RT, activity, K)
+    mu_c = lateral_chemical_potential(Jc, c.chi, c.G, c.RT, c.omega, face.a)
+    uptake = vapour_flux(mu_c, c.RT, activity, K)
     if uptake == 0.0:
         return Jc, 0.0, 0.0
     if uptake > 0.0:
         lo, hi = Jc, max(Jwet, Jc)
     else:
         lo, hi = J_FLOOR, Jc
-    return surface_state(Jc, lo, hi, T, VAPOUR, K, activity, direction, a_r, chi, G, RT, omega, a, D, beta, guess)
+    return surface_state(Jc, lo, hi, face, VAPOUR, K, activity, c, guess)
 def kernel_cache_directory(kernel: Path) -> Path | None:
     """Where numba keeps the compiled functions of ``kernel`` (its locators' order): beside it
     (``__pycache__``) if that can be written, else in numba's user-wide cache; in ``NUMBA_CACHE_DIR``

@@ -95,7 +95,7 @@ from hierarchy.results import RunOptions, RunResult
 
 from . import fv1d
 from .compiled_law import (
-    AXIAL, C_CHI, C_D, C_G, C_L0, C_OMEGA, C_RT, permeance_coefficient,
+    AXIAL, C_CHI, C_D, C_G, C_L0, C_OMEGA, C_RT, SurfaceFace, permeance_coefficient,
     robin_surface, vapour_surface,
 )
 from . import fv1d_kernels as layout  # history column layout shared with fv1d (output plumbing only)
@@ -150,7 +150,7 @@ class TwinColumn:
         self.beta = float(problem.mobility_exponent)
         self.K = permeance_coefficient(float(problem.J0), float(problem.surface_permeance), RT)
         self.J0, self.J_s = float(problem.J0), float(problem.J_wet)
-        options = problem.kernel_constants()  # the gas's terms as fv1d's kernels read them
+        self.constants = options = problem.kernel_constants()  # the gas's terms as fv1d's kernels read them
         self.K_v, self.activity, self.evaporation = options.vapour, options.activity, options.evaporation
         self.grid = grid = fv1d.problem_mesh(problem)
         self.mesh = mesh = fipy.Grid1D(dx=grid.widths)
@@ -196,7 +196,7 @@ class TwinColumn:
     def refresh_surface(self):
         if not (self.robin or self.vapour):
             return
-        chi, G, RT, omega, l0, D = self.law
+        l0 = self.law[4]
         widths = self.grid.widths
         implicit = np.zeros(widths.size)
         explicit = np.zeros(widths.size)
@@ -204,11 +204,11 @@ class TwinColumn:
         transmissibility = l0 ** 2 / (0.5 * widths[0])
         F = None
         if self.wet and self.robin:
-            self.surface_state[0], F, dF = robin_surface(top, self.J_s, transmissibility, self.K, chi, G, RT, omega, l0,
-                                                         D, self.beta, self.surface_state[0])
+            self.surface_state[0], F, dF = robin_surface(top, self.J_s, transmissibility, self.K, l0, self.constants,
+                                                         self.surface_state[0])
         elif not self.wet and self.vapour:
-            self.surface_state[1], F, dF = vapour_surface(top, self.J_s, transmissibility, self.K_v, self.activity,
-                                                          AXIAL, l0, chi, G, RT, omega, l0, D, self.beta,
+            self.surface_state[1], F, dF = vapour_surface(top, self.J_s, SurfaceFace(transmissibility, AXIAL, l0, l0),
+                                                          self.K_v, self.activity, self.constants,
                                                           self.surface_state[1])
         if F is not None:
             implicit[0] = dF / widths[0]

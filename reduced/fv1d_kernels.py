@@ -40,13 +40,14 @@ Discretisation (see docs/parts/fv1d.md):
 from __future__ import annotations
 
 from collections import namedtuple
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
 from . import trbdf2
 from .compiled_law import (
-    AXIAL, face_mobility, invalidate_stale_cache, lateral_effective_diffusivity, lateral_kirchhoff_potential,
+    AXIAL, SurfaceFace, face_mobility, invalidate_stale_cache, lateral_effective_diffusivity, lateral_kirchhoff_potential,
     mobility_factor, robin_surface, vapour_surface,
 )
 from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
@@ -96,6 +97,27 @@ output time, the counters (``CNT_*``) and the final state (``ST_*``: t, q, inflo
 the uptake from the vapour, the evaporated volume)."""
 
 
+class Wetting(NamedTuple):
+    """The wet top's ramp (:func:`boundary_value`): since when it is wet, the top cell's value
+    then, the wet surface value and the ramp time (s)."""
+    wet_since: float
+    J_start: float
+    J_wet: float
+    ramp: float
+
+
+class StageWork(NamedTuple):
+    """The work arrays of a step (:func:`trbdf2_step`): the TR-BDF2 stage ``Jg``, the local
+    error estimate ``est``, the (N_WORK, n) rows ``w`` (``W_*``), the stage right-hand side
+    ``B``, the rate at the start ``fn``, and the counters (``CNT_*``)."""
+    Jg: np.ndarray
+    est: np.ndarray
+    w: np.ndarray
+    B: np.ndarray
+    fn: np.ndarray
+    counters: np.ndarray
+
+
 @numba.njit(cache=True)
 def evaluate(J, c, phi, deff, fm, dfm):
     """Kirchhoff potential and its derivative D_eff per cell (Hong law), and the
@@ -132,8 +154,8 @@ def top_inflow(J, phi, deff, fm, dfm, c, h0, wet, Jb, phi_b, surface):
         Kv, activity = c.vapour, c.activity
         if Kv == 0.0:
             return 0.0, 0.0
-        Js, top, dtop = vapour_surface(J[0], Jb, l0sq / (0.5 * h0), Kv, activity, AXIAL, c.l0, c.chi, c.G,
-                                       c.RT, c.omega, c.l0, c.D, beta, surface[1])
+        Js, top, dtop = vapour_surface(J[0], Jb, SurfaceFace(l0sq / (0.5 * h0), AXIAL, c.l0, c.l0), Kv, activity, c,
+                                       surface[1])
         surface[1] = Js
         return top, dtop
     if K == np.inf:
@@ -141,8 +163,7 @@ def top_inflow(J, phi, deff, fm, dfm, c, h0, wet, Jb, phi_b, surface):
         top = l0sq * w * (phi_b - phi[0]) / (0.5 * h0)
         dtop = l0sq * (dwc * (phi_b - phi[0]) - w * deff[0]) / (0.5 * h0)
         return top, dtop
-    Js, top, dtop = robin_surface(J[0], Jb, l0sq / (0.5 * h0), K, c.chi, c.G, c.RT, c.omega, c.l0,
-                                  c.D, beta, surface[0])
+    Js, top, dtop = robin_surface(J[0], Jb, l0sq / (0.5 * h0), K, c.l0, c, surface[0])
     surface[0] = Js
     return top, dtop
 
@@ -240,11 +261,12 @@ def boundary_value(t, wet_since, J_start, J_wet, ramp):
 
 
 @numba.njit(cache=True)
-def _surface_state(t, c, wet, wet_since, J_start, J_wet, ramp):
-    """``(J_b, Phi_b)`` at ``t`` while wet; dry, ``(J_wet, 0)``: the bracket of the top in vapour."""
+def _surface_state(t, c, wet, wetting):
+    """``(J_b, Phi_b)`` at ``t`` while wet (``wetting`` a :class:`Wetting`); dry, ``(J_wet, 0)``:
+    the bracket of the top in vapour."""
     if not wet:
-        return J_wet, 0.0
-    Jb = boundary_value(t, wet_since, J_start, J_wet, ramp)
+        return wetting.J_wet, 0.0
+    Jb = boundary_value(t, wetting.wet_since, wetting.J_start, wetting.J_wet, wetting.ramp)
     return Jb, lateral_kirchhoff_potential(Jb, c.chi, c.G, c.RT, c.omega, c.l0, c.D)
 
 
@@ -260,48 +282,48 @@ def _rates(top, wet, c):
 
 @numba.njit(cache=True, inline="always")
 def _stage_rate(args, J, t, R):
-    h, dist, c, wet, wet_since, J_start, J_wet, ramp, w, counters = args
+    h, dist, c, wet, wetting, w, counters = args
     evaluate(J, c, w[W_PHI], w[W_DEFF], w[W_FM], w[W_DFM])
-    Jb, phi_b = _surface_state(t, c, wet, wet_since, J_start, J_wet, ramp)
+    Jb, phi_b = _surface_state(t, c, wet, wetting)
     top, _ = top_inflow(J, w[W_PHI], w[W_DEFF], w[W_FM], w[W_DFM], c, h[0], wet, Jb, phi_b, w[W_SURFACE])
     return _rates(residual(w[W_PHI], w[W_FM], dist, c.l0 * c.l0, top, R), wet, c)
 
 
 @numba.njit(cache=True, inline="always")
 def _stage_solve(args, J, B, k, t_stage):
-    h, dist, c, wet, wet_since, J_start, J_wet, ramp, w, counters = args
-    Jb, phi_b = _surface_state(t_stage, c, wet, wet_since, J_start, J_wet, ramp)
+    h, dist, c, wet, wetting, w, counters = args
+    Jb, phi_b = _surface_state(t_stage, c, wet, wetting)
     ok, top = newton_stage(J, B, k, h, dist, c, wet, Jb, phi_b, w, counters)
     return ok, _rates(top, wet, c)
 
 
 @numba.njit(cache=True, inline="always")  # into run_column: a level-1 step is short (~15 us)
-def trbdf2_step(Jn, t, dt, h, dist, c, wet, wet_since, J_start, J_wet, ramp, J0,
-                Jg, J1, est, w, B, fn, counters):
-    """One TR-BDF2 step from ``(t, Jn)``. Writes ``Jg`` (stage), ``J1`` (end),
-    ``est`` (local error estimate per cell).
+def trbdf2_step(Jn, t, dt, h, dist, c, wet, wetting, work, J1):
+    """One TR-BDF2 step from ``(t, Jn)`` (``wetting`` a :class:`Wetting`, ``work`` a
+    :class:`StageWork`). Writes ``work.Jg`` (stage), ``J1`` (end), ``work.est`` (local
+    error estimate per cell).
 
     Returns ``(converged, F_n, F_g, F_1)``: the boundary rates (reduced.trbdf2.NO_RATES)
     at the three stage points, which :func:`reduced.trbdf2.stage_combine` integrates
     like ``J`` itself. The stages are those of :func:`reduced.trbdf2.step`.
     """
-    return trbdf2.step(_stage_rate, _stage_solve, (h, dist, c, wet, wet_since, J_start, J_wet, ramp, w, counters),
-                       Jn, t, dt, h, Jg, J1, est, B, fn, w[W_RATE])
+    w = work.w
+    return trbdf2.step(_stage_rate, _stage_solve, (h, dist, c, wet, wetting, w, work.counters),
+                       Jn, t, dt, h, work.Jg, J1, work.est, work.B, work.fn, w[W_RATE])
 
 
 @numba.njit(cache=True)
-def surface_value(t, J, h0, c, wet, wet_since, J_start, J_wet, ramp, guess):
+def surface_value(t, J, h0, c, wet, wetting, guess):
     """``J`` of the top face: the top cell while dry; while wet the surface value
     (:func:`boundary_value`), or with a finite permeance the Robin surface state
     solved with the top cell (:func:`reduced.compiled_law.robin_surface`)."""
     if not wet:
         return J[0]
-    Jb = boundary_value(t, wet_since, J_start, J_wet, ramp)
-    beta, K = c.mobility_exponent, c.permeance
+    Jb = boundary_value(t, wetting.wet_since, wetting.J_start, wetting.J_wet, wetting.ramp)
+    K = c.permeance
     if K == np.inf:
         return Jb
-    Js, _, _ = robin_surface(J[0], Jb, c.l0 * c.l0 / (0.5 * h0), K, c.chi, c.G, c.RT, c.omega,
-                             c.l0, c.D, beta, guess)
+    Js, _, _ = robin_surface(J[0], Jb, c.l0 * c.l0 / (0.5 * h0), K, c.l0, c, guess)
     return Js
 
 
@@ -334,9 +356,8 @@ def _record(hist, counters, t, v, q, wet, inflow, exchange, J, flag, js):
 
 @numba.njit(cache=True)
 def _record_at(hist, counters, t, q, wet, inflow, exchange, J, h, J0, c, wetting, w, flag):
-    """A row of the current state; ``wetting = (wet_since, J_start, J_wet, ramp)``."""
-    wet_since, J_start, J_wet, ramp = wetting
-    js = surface_value(t, J, h[0], c, wet, wet_since, J_start, J_wet, ramp, w[W_SURFACE, 0])
+    """A row of the current state; ``wetting`` a :class:`Wetting`."""
+    js = surface_value(t, J, h[0], c, wet, wetting, w[W_SURFACE, 0])
     return _record(hist, counters, t, _content(J, h, J0), q, wet, inflow, exchange, J, flag, js)
 
 
@@ -352,16 +373,14 @@ def _content(J, h, J0):
 # the callbacks of reduced.trbdf2.advance; ``args`` as built in run_column. Inlined
 # (numba IR) like advance itself: a level-1 step takes ~15 us, and calls that
 # unpack ``args`` are a few per cent of it
-_ADVANCE_ARGS = "J h dist c wet_since J_start J_wet ramp J0 Jg J1 Jtry est w B fn hist counters exchange".split()
-_A_J, _A_H, _A_J0, _A_J1, _A_JTRY, _A_HIST, _A_COUNTERS, _A_EXCHANGE = (
-    _ADVANCE_ARGS.index(name) for name in ("J", "h", "J0", "J1", "Jtry", "hist", "counters", "exchange"))
+_ADVANCE_ARGS = "J h dist c wetting J0 work J1 Jtry hist counters exchange".split()
+_A_J1, _A_JTRY = (_ADVANCE_ARGS.index(name) for name in ("J1", "Jtry"))
 
 
 @numba.njit(cache=True, inline="always")
 def _step_into(args, wet, t, dt, Jout):
-    J, h, dist, c, wet_since, J_start, J_wet, ramp, J0, Jg, J1, Jtry, est, w, B, fn, hist, counters, exchange = args
-    return trbdf2_step(J, t, dt, h, dist, c, wet, wet_since, J_start, J_wet, ramp, J0, Jg, Jout, est, w, B, fn,
-                       counters)
+    J, h, dist, c, wetting, J0, work, J1, Jtry, hist, counters, exchange = args
+    return trbdf2_step(J, t, dt, h, dist, c, wet, wetting, work, Jout)
 
 
 @numba.njit(cache=True, inline="always")
@@ -386,9 +405,8 @@ def _rejected(args):
 
 @numba.njit(cache=True, inline="always")
 def _record_step(args, t, q, wet, inflow, flag):
-    J, h, dist, c, wet_since, J_start, J_wet, ramp, J0, Jg, J1, Jtry, est, w, B, fn, hist, counters, exchange = args
-    return _record_at(hist, counters, t, q, wet, inflow, exchange, J, h, J0, c, (wet_since, J_start, J_wet, ramp),
-                      w, flag)
+    J, h, dist, c, wetting, J0, work, J1, Jtry, hist, counters, exchange = args
+    return _record_at(hist, counters, t, q, wet, inflow, exchange, J, h, J0, c, wetting, work.w, flag)
 
 
 @numba.njit(cache=True)
@@ -418,6 +436,7 @@ J, h, dist, c, J0, J_wet, events, control, buffers):
     n = J.size
     w = np.zeros((N_WORK, n))
     Jg, J1, Jtry, est, B, fn = trbdf2.stage_arrays(n)
+    work = StageWork(Jg, est, w, B, fn, counters)
     qtol = 1e-10 * droplet_height
     # the puddle's only level is the emptying (the column is wet over its whole top)
     levels = np.zeros(1)
@@ -433,7 +452,7 @@ J, h, dist, c, J0, J_wet, events, control, buffers):
     wet = (mode == CONTINUOUS or mode == BATH) and not contact_pending
     wet_since = 0.0
     J_start = J[0]
-    wetting = (wet_since, J_start, J_wet, ramp)  # the top's ramp, for the recorded surface value
+    wetting = Wetting(wet_since, J_start, J_wet, ramp)  # the top's ramp
     dt = dt_first if fixed_dt <= 0.0 else fixed_dt
     ka = 0
     ko = 0
@@ -449,7 +468,7 @@ J, h, dist, c, J0, J_wet, events, control, buffers):
         if contact_pending and t >= 0.0:
             contact_pending = False
             wet, wet_since, J_start, dt = _wetting(t, J, dt, fixed_dt, dt_first)
-            wetting = (wet_since, J_start, J_wet, ramp)
+            wetting = Wetting(wet_since, J_start, J_wet, ramp)
             if not _record_at(hist, counters, t, q, wet, inflow, exchange, J, h, J0, c, wetting, w, FLAG_CONTACT_START):
                 return FAIL_ROWS
         while ka < n_arr and arrivals[ka] <= t:
@@ -459,7 +478,7 @@ J, h, dist, c, J0, J_wet, events, control, buffers):
                 q += droplet_height
                 if not wet:
                     wet, wet_since, J_start, dt = _wetting(t, J, dt, fixed_dt, dt_first)
-                    wetting = (wet_since, J_start, J_wet, ramp)
+                    wetting = Wetting(wet_since, J_start, J_wet, ramp)
             if not _record_at(hist, counters, t, q, wet, inflow, exchange, J, h, J0, c, wetting, w, FLAG_ARRIVAL):
                 return FAIL_ROWS
             ka += 1
@@ -488,8 +507,7 @@ J, h, dist, c, J0, J_wet, events, control, buffers):
         if contact_pending and 0.0 < t_next:
             t_next = 0.0
         # ---- steps up to the next event ------------------------------------
-        args = (J, h, dist, c, wet_since, J_start, J_wet, ramp, J0, Jg, J1, Jtry, est, w, B, fn, hist, counters,
-                exchange)
+        args = (J, h, dist, c, wetting, J0, work, J1, Jtry, hist, counters, exchange)
         status, march = trbdf2.advance(_attempt, _trial, _failed, _rejected, _record_step, args, arrays,
                                        trbdf2.March(t, dt, q, wet, inflow, last_err), t_next, puddle, control)
         t, dt, q, wet, inflow, last_err = march

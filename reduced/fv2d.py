@@ -67,7 +67,7 @@ from .compiled_law import (
 )
 from . import fv2d_kernels as kernels
 from .fv1d import droplet_top_cell
-from .fv2d_grid import Grid, build_grid
+from .fv2d_grid import Grid, GridSpacing, build_grid
 from .trbdf2 import failure_message
 
 MODEL = "fv2d"
@@ -263,10 +263,9 @@ class Solution:
 def make_grid(problem: AxisymmetricProblem) -> Grid:
     return build_grid(
         problem.radius, problem.thickness, problem.footprint, float(problem.constants[C_L0]), problem.wet_parts(),
-        resolution=problem.resolution, base_axial=problem.base_axial, axial_ratio=problem.axial_ratio,
-        base_inner=problem.base_inner, base_outer=problem.base_outer, radial_ratio=problem.radial_ratio,
-        side=problem.side, bottom=problem.bottom, top_cell=problem.top_cell,
-        axial_widths=problem.axial_widths, exposed=problem.exposed,
+        spacing=GridSpacing(problem.resolution, problem.base_axial, problem.axial_ratio, problem.base_inner,
+                            problem.base_outer, problem.radial_ratio, problem.top_cell, problem.axial_widths),
+        side=problem.side, bottom=problem.bottom, exposed=problem.exposed,
     )
 
 

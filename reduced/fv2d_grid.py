@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -144,23 +145,39 @@ class Grid:
         return int(self.V.size)
 
 
+class GridSpacing(NamedTuple):
+    """How fine :func:`build_grid` makes the grid: the refinement factor ``resolution``
+    (:func:`nested_count`), the axial cells at resolution 1 and their growth ratio
+    (:func:`axial_faces`), the radial cells inside and outside the footprint at resolution 1
+    and their ratio (:func:`radial_faces`), the thickest top cell at resolution 1 (None: no
+    limit), and the axial cell widths in the order of ``Z`` (None: graded), which replace the
+    axial grading when given."""
+    resolution: float = 1.0
+    base_axial: int = 20
+    axial_ratio: float = 1.2
+    base_inner: int = 16
+    base_outer: int = 16
+    radial_ratio: float = 1.15
+    top_cell: float | None = None
+    axial_widths: np.ndarray | None = None
+
+
 def build_grid(radius: float, thickness: float, footprint: float, l0: float, wet_parts: str, *,
-               resolution: float = 1.0, base_axial: int = 20, axial_ratio: float = 1.2,
-               base_inner: int = 16, base_outer: int = 16, radial_ratio: float = 1.15,
-               side: str = "free", bottom: str = "roller", top_cell: float | None = None,
-               axial_widths: np.ndarray | None = None, exposed: bool = False) -> Grid:
-    """Grid, face lists and the closure's influence matrix. ``wet_parts``:
+               spacing: GridSpacing = GridSpacing(), side: str = "free", bottom: str = "roller",
+               exposed: bool = False) -> Grid:
+    """Grid, face lists and the closure's influence matrix, as fine as ``spacing``. ``wet_parts``:
     ``"footprint"`` (top faces with ``r <= a``), ``"top+side"`` (bath with a
     free side), ``"top"`` (bath with a roller side); ``side`` (free | roller)
     and ``bottom`` (roller | bonded) are the mechanical supports. ``exposed``:
     the boundary lists every free face (the whole top, the side if free), the
     ones ``wet_parts`` names marked in ``boundary_contact``."""
-    rf = radial_faces(radius, footprint, resolution, base_inner, base_outer, radial_ratio)
-    if axial_widths is not None:
-        Zf = np.concatenate([[0.0], np.cumsum(np.asarray(axial_widths, dtype=np.float64))])
+    rf = radial_faces(radius, footprint, spacing.resolution, spacing.base_inner, spacing.base_outer,
+                      spacing.radial_ratio)
+    if spacing.axial_widths is not None:
+        Zf = np.concatenate([[0.0], np.cumsum(np.asarray(spacing.axial_widths, dtype=np.float64))])
         Zf[-1] = thickness
     else:
-        Zf = axial_faces(thickness, resolution, base_axial, axial_ratio, top_cell)
+        Zf = axial_faces(thickness, spacing.resolution, spacing.base_axial, spacing.axial_ratio, spacing.top_cell)
     nr, nz = rf.size - 1, Zf.size - 1
     rc = 0.5 * (rf[:-1] + rf[1:])
     Zc = 0.5 * (Zf[:-1] + Zf[1:])

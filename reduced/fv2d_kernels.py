@@ -60,7 +60,7 @@ from .fv2d_law import (
 from hierarchy import crease
 from . import trbdf2
 from .compiled_law import (  # noqa: F401 (AXIAL re-exported: the faces' directions)
-    AXIAL, RADIAL, face_mobility, invalidate_stale_cache, robin_surface, vapour_surface,
+    AXIAL, RADIAL, SurfaceFace, face_mobility, invalidate_stale_cache, robin_surface, vapour_surface,
 )
 from .trbdf2 import (  # noqa: F401  (re-exported: the layout of history, counters and status)
     BATH, CNT_EMPTIED, CNT_LINESEARCH, CNT_NEWTON, CNT_NEWTON_FAIL, CNT_REJECTED, CNT_ROOT, CNT_ROWS, CNT_STEPS,
@@ -585,7 +585,7 @@ def boundary_flux(Jk, Jb, b, boundary, fc, c):
     scale = a / c.l0
     K = c.face_permeance[b] * scale * scale
     T = boundary.transmissibility[b]
-    _, F, dF = robin_surface(Jk, Jb, T, K, c.chi, c.G, c.RT, c.omega, a, c.D, beta, 0.0)
+    _, F, dF = robin_surface(Jk, Jb, T, K, a, c, 0.0)
     return F / T, dF / T, mk, mb
 
 
@@ -714,9 +714,8 @@ def face_vapour(Jk, b, boundary, fc, c, ex):
     """The dry face ``b`` in vapour: ``(F, dF/dJk)``, its whole area's uptake
     (reduced.compiled_law.vapour_surface with ``K = J0 k_v`` times its current area)."""
     K = c.vapour * ex.area[b] * ex.stretch[b]
-    Js, F, dF = vapour_surface(Jk, ex.jwet[b], boundary.transmissibility[b], K, c.activity, boundary.direction[b],
-                               fc.boundary_a_r[b], c.chi, c.G, c.RT, c.omega, fc.boundary_a[b], c.D,
-                               c.mobility_exponent, ex.vapour_state[b])
+    face = SurfaceFace(boundary.transmissibility[b], boundary.direction[b], fc.boundary_a_r[b], fc.boundary_a[b])
+    Js, F, dF = vapour_surface(Jk, ex.jwet[b], face, K, c.activity, c, ex.vapour_state[b])
     ex.vapour_state[b] = Js
     return F, dF
 
@@ -1242,7 +1241,7 @@ def surface_crease(J, probe, wet, t, wet_since):
     drained value, or the Robin surface state) and the reference radii of the innermost
     and outermost cells at or above the threshold (NaN when none)."""
     kmap, rc, top_face, c, boundary, a_r, a_t, Jwet, Jstart, ramp, active, fraction = probe
-    beta, drained = c.mobility_exponent, c.permeance == np.inf
+    drained = c.permeance == np.inf
     s = ramp_fraction(t, wet_since, ramp)
     best, r_in, r_out = 0.0, math.nan, math.nan
     for i in range(kmap.shape[0]):
@@ -1257,7 +1256,7 @@ def surface_crease(J, probe, wet, t, wet_since):
                 a = math.sqrt(a_r[k] * a_t[k])
                 scale = a / c.l0
                 Jk, _, _ = robin_surface(J[k], Jb, boundary.transmissibility[b], c.face_permeance[b] * scale * scale,
-                                         c.chi, c.G, c.RT, c.omega, a, c.D, beta, 0.0)
+                                         a, c, 0.0)
         ratio = closure_ratio(Jk, a_r[k], a_t[k])
         best = max(best, ratio)
         if ratio >= CREASE_RATIO:

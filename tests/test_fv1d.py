@@ -64,8 +64,9 @@ def test_compiled_step_matches_numpy_reference(material, J_wet):
     Jg, J1, est = np.empty(n), np.empty(n), np.empty(n)
     w, B, fn = np.zeros((12, n)), np.empty(n), np.empty(n)
     counters = np.zeros(kernels.N_COUNTERS, dtype=np.int64)
-    ok, *_ = kernels.trbdf2_step(J, 0.0, dt, mesh.widths, mesh.distances, c, True, 0.0, J[0], J_wet, 0.0, J0,
-                                 Jg, J1, est, w, B, fn, counters)
+    ok, *_ = kernels.trbdf2_step(J, 0.0, dt, mesh.widths, mesh.distances, c, True,
+                                 kernels.Wetting(0.0, J[0], J_wet, 0.0), kernels.StageWork(Jg, est, w, B, fn, counters),
+                                 J1)
     assert ok
     J_ref, est_ref = reference.trbdf2_step(J, dt, mesh.widths, c, True, J_wet)
     # both converge Newton to 1e-10..1e-12 in J, quadratically: agreement far below

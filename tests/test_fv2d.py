@@ -22,7 +22,7 @@ from hierarchy.errors import InputError, SolverError
 from hierarchy.sorption import sorptivity
 from reduced import fv2d, fv2d_kernels as kernels, fv2d_reference as reference
 from reduced.compiled_law import C_D, model_constants
-from reduced.fv2d_grid import build_grid
+from reduced.fv2d_grid import GridSpacing, build_grid
 from reduced.fv2d_law import radial_kirchhoff_potential, radial_mobility
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -89,7 +89,7 @@ def closure_both(grid, J, side_code, J0, l0, single=True):
 
 def test_closure_limits_and_numpy_reference(material):
     J0, l0 = material.reference_swelling, material.reference_stretch
-    grid = build_grid(12.5e-3, 1e-3, 5e-3, l0, "footprint", base_axial=10, base_inner=12, base_outer=12)
+    grid = build_grid(12.5e-3, 1e-3, 5e-3, l0, "footprint", spacing=GridSpacing(base_axial=10, base_inner=12, base_outer=12))
     n = grid.cells
     # uniform swelling, free side: free isotropic swelling (a = J^(1/3), lam = J^(1/3)); the
     # influence matrix reproduces u = eps r exactly (a linear field is in the Q2 space), so only
@@ -101,7 +101,7 @@ def test_closure_limits_and_numpy_reference(material):
     np.testing.assert_allclose(cl.a_theta, free, rtol=1e-10)
     np.testing.assert_allclose(J / cl.area, free, rtol=1e-10)
     # r-independent field, roller side: laterally constrained, a = l0 (the level-1 kinematics)
-    roller = build_grid(12.5e-3, 1e-3, 12.5e-3, l0, "footprint", base_axial=10, base_inner=12, side="roller")
+    roller = build_grid(12.5e-3, 1e-3, 12.5e-3, l0, "footprint", spacing=GridSpacing(base_axial=10, base_inner=12), side="roller")
     Jc = np.empty(roller.cells)
     Jc[roller.kmap] = np.linspace(3.8, 1.003, roller.shape[1])[None, :]
     cl, wall, ref = closure_both(roller, Jc, kernels.SIDE_ROLLER, J0, l0)
@@ -113,7 +113,7 @@ def test_closure_limits_and_numpy_reference(material):
     # so compare on r < a/2 and at the wall (linear closure: 1e-6 and 3e-9). The large-strain
     # correction of the closure changes the linear answer by O(eps) relative: measured 1.2e-3 at
     # eps = 3.3e-3, asserted 3e-3
-    thin = build_grid(12.5e-3, 0.1e-3, 5e-3, l0, "footprint", base_axial=6, base_inner=12, base_outer=12)
+    thin = build_grid(12.5e-3, 0.1e-3, 5e-3, l0, "footprint", spacing=GridSpacing(base_axial=6, base_inner=12, base_outer=12))
     Jd = np.full(thin.cells, J0)
     inside = thin.rc < 5e-3
     Jd[thin.kmap[inside, :]] = 1.01 * J0  # small strain: the large-strain correction is O(eps^2)
@@ -144,10 +144,10 @@ def test_closure_limits_and_numpy_reference(material):
 def test_influence_matrix_scales_with_the_sample():
     """Strains are dimensionless: lengths x 2 give displacements x 2 (the cache key is
     the non-dimensional grid, so this also checks the key)."""
-    small = build_grid(3e-3, 2e-3, 1.5e-3, 1.001, "footprint", base_axial=6, base_inner=5, base_outer=5)
-    large = build_grid(6e-3, 4e-3, 3e-3, 1.001, "footprint", base_axial=6, base_inner=5, base_outer=5)
+    small = build_grid(3e-3, 2e-3, 1.5e-3, 1.001, "footprint", spacing=GridSpacing(base_axial=6, base_inner=5, base_outer=5))
+    large = build_grid(6e-3, 4e-3, 3e-3, 1.001, "footprint", spacing=GridSpacing(base_axial=6, base_inner=5, base_outer=5))
     np.testing.assert_allclose(large.W, 2.0 * small.W, rtol=1e-12, atol=1e-12 * np.abs(large.W).max())
-    bonded = build_grid(3e-3, 2e-3, 1.5e-3, 1.001, "footprint", base_axial=6, base_inner=5, base_outer=5,
+    bonded = build_grid(3e-3, 2e-3, 1.5e-3, 1.001, "footprint", spacing=GridSpacing(base_axial=6, base_inner=5, base_outer=5),
                         bottom="bonded")
     assert np.abs(bonded.W - small.W).max() > 0.01 * np.abs(small.W).max()  # the support is in the key
 
@@ -161,7 +161,7 @@ def test_thin_skin_on_a_wide_thick_sample_is_nearly_constrained_and_relaxes_at_a
     the edge relaxation of a film on a substrate, over a length of the order of
     the film thickness (Freund & Suresh, Thin film materials, ch. 2)."""
     J0, l0 = material.reference_swelling, material.reference_stretch
-    grid = build_grid(25e-3, 12.5e-3, 25e-3, l0, "footprint", base_axial=20, base_inner=16, base_outer=8)
+    grid = build_grid(25e-3, 12.5e-3, 25e-3, l0, "footprint", spacing=GridSpacing(base_axial=20, base_inner=16, base_outer=8))
     J = np.full(grid.cells, J0)
     J[grid.kmap[:, 0]] = 3.8
     cl, wall, ref = closure_both(grid, J, kernels.SIDE_FREE, J0, l0)
@@ -177,7 +177,7 @@ def test_thin_skin_on_a_wide_thick_sample_is_nearly_constrained_and_relaxes_at_a
 def test_compiled_operator_matches_numpy_reference_and_finite_differences(material):
     J0, l0 = material.reference_swelling, material.reference_stretch
     c = model_constants(material.constants(), 0.0, math.inf)  # the Hong law, drained (read by name and index)
-    grid = build_grid(3e-3, 1e-3, 1.5e-3, l0, "top+side", base_axial=4, base_inner=3, base_outer=3)
+    grid = build_grid(3e-3, 1e-3, 1.5e-3, l0, "top+side", spacing=GridSpacing(base_axial=4, base_inner=3, base_outer=3))
     n = grid.cells
     rng = np.random.default_rng(7)
     J = 1.003 + 2.0 * rng.random(n)
