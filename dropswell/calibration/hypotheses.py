@@ -20,7 +20,7 @@ from pathlib import Path
 from hierarchy.case import read_case
 from hierarchy.errors import InputError
 
-from .observations import RUN_MODELS, Observation
+from .observations import RUN_MODELS, Observation, table_array
 
 _KEYS = {"name", "title", "vary", "set", "cases", "reading"}
 
@@ -46,12 +46,7 @@ def _strings(index, name, key, value):
 
 
 def parse_hypotheses(raw: dict) -> list[Hypothesis]:
-    items = raw.get("hypothesis")
-    if not isinstance(items, list) or not items:
-        raise InputError("hypothesis", items, "at least one [[hypothesis]] table")
-    unknown = sorted(set(raw) - {"hypothesis", "description"})
-    if unknown:
-        raise InputError(unknown[0], raw[unknown[0]], "only [[hypothesis]] tables (and a description)")
+    items = table_array(raw, "hypothesis")
     out = []
     for index, item in enumerate(items):
         if not isinstance(item, dict):

@@ -325,13 +325,19 @@ def _parse_radius(name: str, raw, quantity: str, case):
     return None
 
 
-def parse_observations(raw: dict, base_dir: Path | str = ".") -> list[Observation]:
-    items = raw.get("observation")
+def table_array(raw: dict, key: str) -> list:
+    """The ``[[key]]`` tables of a parsed file: at least one, and nothing else beside a description."""
+    items = raw.get(key)
     if not isinstance(items, list) or not items:
-        raise InputError("observation", items, "at least one [[observation]] table")
-    unknown = sorted(set(raw) - {"observation", "description"})
+        raise InputError(key, items, f"at least one [[{key}]] table")
+    unknown = sorted(set(raw) - {key, "description"})
     if unknown:
-        raise InputError(unknown[0], raw[unknown[0]], "only [[observation]] tables (and a description)")
+        raise InputError(unknown[0], raw[unknown[0]], f"only [[{key}]] tables (and a description)")
+    return items
+
+
+def parse_observations(raw: dict, base_dir: Path | str = ".") -> list[Observation]:
+    items = table_array(raw, "observation")
     observations = [_parse_one(k, item, Path(base_dir)) for k, item in enumerate(items)]
     names = [o.name for o in observations]
     for name in names:
