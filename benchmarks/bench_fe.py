@@ -53,13 +53,16 @@ import numpy as np
 t0 = time.perf_counter()
 c0 = time.process_time()
 import fullfe
-from hierarchy.case import read_case
+import hierarchy.case
 from hierarchy.errors import SolverError
 t_import = time.perf_counter() - t0
+# the names of checkouts before the one-name-each renames (load_case, fullfe.simulate) too
+read_case = getattr(hierarchy.case, "read_case", None) or hierarchy.case.load_case
+solve = getattr(fullfe, "solve", None) or fullfe.simulate
 case = read_case(sys.argv[1], overrides=sys.argv[2:])
 start, cpu = time.perf_counter(), time.process_time()
 try:
-    res = fullfe.solve(case)
+    res = solve(case)
     ok, error = True, None
 except SolverError as exc:
     res, ok, error = exc.state, False, str(exc)
