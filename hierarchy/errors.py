@@ -14,10 +14,13 @@ class InputError(ValueError):
         self.field = field
         self.value = value
         self.expected = expected
-        shown = value if isinstance(value, str) else repr(value)
+        # one line whatever the input holds: text with a newline, tab or other control character
+        # (an override "\n", a TOML key with one) is shown as its repr
+        shown = value if isinstance(value, str) and value.isprintable() else repr(value)
         if len(shown) > 80:
             shown = shown[:77] + "..."
-        super().__init__(f"{field}: got {shown}; expected {expected}")
+        name = field if not isinstance(field, str) or field.isprintable() else repr(field)
+        super().__init__(f"{name}: got {shown}; expected {expected}")
 
 
 class SolverError(RuntimeError):

@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from dropswell.cli import main
@@ -616,7 +616,7 @@ def _check_sweep_arguments(arguments, folder, model, capsys, monkeypatch):
         elif key == "--out":
             args += [key, str(folder / value) if value else ""]
         else:
-            args += [key, value.format(standin=model)]
+            args += [key, value.replace("{standin}", model)]  # not str.format: generated text may hold braces
     if "--workers" not in arguments:
         args += ["--workers", "1"]  # (a pool of processes per example is not what is tested)
     code, out, err = run_cli(args, capsys)
@@ -629,6 +629,7 @@ def _check_sweep_arguments(arguments, folder, model, capsys, monkeypatch):
 
 @examples(60)
 @given(arguments=sweep_arguments)
+@example(arguments={"--workers": "{"})  # the harness's own substitution once failed on a brace
 def test_random_sweep_arguments(arguments, sweep_standin, capsys, monkeypatch):
     _check_sweep_arguments(arguments, *sweep_standin, capsys, monkeypatch)
 
@@ -671,6 +672,8 @@ LOAD_CASE_ARGUMENTS = dict(
 
 @examples(100)
 @given(**LOAD_CASE_ARGUMENTS)
+@example(source="seed-disc", overrides="\n", material=None, changes={})  # its message was two lines
+@example(source="seed-disc", overrides=["train.count=1", "a\tb"], material=None, changes={})
 def test_random_load_case_calls_return_a_case_or_raise_input_error(source, overrides, material, changes):
     _check_load_case(source, overrides, material, changes)
 
