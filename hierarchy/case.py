@@ -832,9 +832,9 @@ def _build_run(run_t: dict, own_run: dict, base_train: dict, train: Train) -> Ru
             duration = train.end_time + max(0.0, duration - base_end)
             check_hard_limit("run.duration", duration)
             if "output_times" not in own_run and isinstance(times_raw, list):
-                kept = [t for t in times_raw if parse_quantity(t, "time", "run.output_times") <= duration * (1.0 + 1e-12)]
-                dropped = tuple(sorted(parse_quantity(t, "time", "run.output_times") for t in times_raw if t not in kept))
-                times_raw = kept
+                parsed = [(t, parse_quantity(t, "time", "run.output_times")) for t in times_raw]
+                times_raw = [t for t, value in parsed if value <= duration * (1.0 + 1e-12)]
+                dropped = tuple(sorted(value for t, value in parsed if t not in times_raw))
     return Run(duration=duration, output_times=tuple(_times(times_raw, duration)), dropped_output_times=dropped)
 
 

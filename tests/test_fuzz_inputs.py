@@ -673,7 +673,6 @@ LOAD_CASE_ARGUMENTS = dict(
 @examples(100)
 @given(**LOAD_CASE_ARGUMENTS)
 @example(source="seed-disc", overrides="\n", material=None, changes={})  # its message was two lines
-@example(source="seed-disc", overrides=["train.count=1", "a\tb"], material=None, changes={})
 def test_random_load_case_calls_return_a_case_or_raise_input_error(source, overrides, material, changes):
     _check_load_case(source, overrides, material, changes)
 

@@ -83,17 +83,21 @@ def fit_status(x, bounds, half_widths, converged: bool, *, bound_tolerance, max_
     return next((s for s in STATUSES[:-1] if findings[s]), "ok"), findings
 
 
+def _bounds(parameters) -> tuple[np.ndarray, np.ndarray]:
+    """The lower and upper bounds (internal units) of ``parameters``."""
+    return np.array([p.bounds[0] for p in parameters]), np.array([p.bounds[1] for p in parameters])
+
+
 def _steps(forward: Forward, x):
-    lo = np.array([p.bounds[0] for p in forward.parameters])
-    hi = np.array([p.bounds[1] for p in forward.parameters])
+    """The difference step of each parameter at ``x`` (internal units)."""
     stated = getattr(forward, "steps", None)
     if stated is not None:
-        return np.asarray(stated, float) * np.ones(x.size), lo, hi
+        return np.asarray(stated, float) * np.ones(x.size)
     scale = np.array([1.0 if p.log else max(abs(p.to_value(v)), 0.05 * (p.upper - p.lower))
                       for p, v in zip(forward.parameters, x)])
     h = STEP * scale
     # step inwards at an upper bound
-    return np.where(x + h > hi, -h, h), lo, hi
+    return np.where(x + h > _bounds(forward.parameters)[1], -h, h)
 
 
 class Problem:
@@ -124,7 +128,7 @@ class Problem:
 
     def jacobian(self, x, mask=None):
         x = np.asarray(x, float)
-        h, _, _ = _steps(self.forward, x)
+        h = _steps(self.forward, x)
         columns = [i for i in range(x.size) if mask is None or mask[i]]
         shifted = []
         for i in columns:
@@ -151,8 +155,7 @@ def minimise(problem: Problem, x0, free, fixed_jacobian=None, max_nfev=None):
     from scipy.optimize import least_squares
 
     x0 = np.asarray(x0, float)
-    lo = np.array([p.bounds[0] for p in problem.forward.parameters])
-    hi = np.array([p.bounds[1] for p in problem.forward.parameters])
+    lo, hi = _bounds(problem.forward.parameters)
     free = np.asarray(free, bool)
     if not free.any():
         return x0, problem.residual(x0), 1
@@ -362,8 +365,7 @@ def profile_likelihood(problem: Problem, x_best, r_best, jac, cov, sd):
     Jacobian until the predicted decrease is below SUBFIT_TOL. All sides advance together, so
     each round is one batch of forward runs. Returns {index: (grid, delta chi^2, [lo, hi],
     extrapolated)} with None for a side open to its bound."""
-    lo = np.array([p.bounds[0] for p in problem.forward.parameters])
-    hi = np.array([p.bounds[1] for p in problem.forward.parameters])
+    lo, hi = _bounds(problem.forward.parameters)
     chi2_best = float(r_best @ r_best)
     sides = []
     for i in range(x_best.size):
@@ -613,7 +615,7 @@ def predict_held_out(fitted: dict, held: Forward) -> list[dict]:
     the linear interval where the re-runs confirm it, else the hull of the prediction and the
     re-runs; the normalised error uses the interval reported."""
     x, cov = fitted["_x"], fitted["_cov"]
-    h, _, _ = _steps(held, x)
+    h = _steps(held, x)
     shifted = []
     for i in range(x.size):
         y = x.copy()
