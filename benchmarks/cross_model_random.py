@@ -8,6 +8,10 @@ error), and the relative differences of fv2d from fe at the end. A crash (any ex
 bad input or a reported solver failure) is a row too; nothing is asserted here.
 
     python benchmarks/cross_model_random.py --seed 1 --cases 10 --fe-resolution 0.5 > rows.jsonl
+    python benchmarks/cross_model_random.py --fe-from rows.jsonl > new.jsonl   # fv2d again, fe as stored
+
+The rows of seeds 1-3 (fe model 9 at resolution 0.5) are docs/data/cross-model-random.jsonl, which
+reduced.fv2d.VALIDITY quotes.
 """
 
 from __future__ import annotations
@@ -71,13 +75,20 @@ def main() -> int:
     parser.add_argument("--cases", type=int, default=10)
     parser.add_argument("--fe-resolution", type=float, default=0.5)
     parser.add_argument("--fv2d-resolution", type=float, default=1.0)
+    parser.add_argument("--fe-from", default=None, metavar="ROWS.jsonl",
+                        help="the cases and fe values of stored rows; only fv2d is run")
     args = parser.parse_args()
-    rng = np.random.default_rng(args.seed)
-    for i in range(args.cases):
-        overrides = draw_case(rng)
-        row = {"seed": args.seed, "i": i, "overrides": overrides,
+    if args.fe_from:
+        with open(args.fe_from) as stored:
+            jobs = [json.loads(line) for line in stored if line.strip()]
+    else:
+        rng = np.random.default_rng(args.seed)
+        jobs = [{"seed": args.seed, "i": i, "overrides": draw_case(rng)} for i in range(args.cases)]
+    for job in jobs:
+        overrides = job["overrides"]
+        row = {"seed": job["seed"], "i": job["i"], "overrides": overrides,
                "fv2d": run_level("fv2d", overrides, args.fv2d_resolution),
-               "fe": run_level("fe", overrides, args.fe_resolution)}
+               "fe": job["fe"] if "fe" in job else run_level("fe", overrides, args.fe_resolution)}
         a, b = row["fv2d"], row["fe"]
         if a.get("ok") and b.get("ok"):
             row.update({f"d_{k}": a[k] / b[k] - 1.0 for k in ("absorbed", "max_u", "center_u")})

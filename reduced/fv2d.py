@@ -88,6 +88,12 @@ MAX_STEPS = 200_000
 # of the reference thickness that holds one droplet at the surface swelling
 # (level 1 uses 20; 10 keeps the 2-D Newton systems small, see docs/parts/fv2d.md)
 TOP_CELLS_PER_DROPLET_LAYER = 10.0
+# and at most 1/TOP_CELLS_PER_WET_SKIN of the wet skin sqrt(D_s t), D_s the effective diffusivity at the
+# surface swelling (the Hong law's is ~360x below the dry layer's) and t the shorter of the period and the
+# run: a large droplet on a small footprint (5 uL on 1.1 mm) has a thick droplet layer but a skin as thin
+# as the presets', and with one top cell across it fv2d was 2.9 % from its resolution 2 (docs/parts/fv2d.md,
+# "Grid"). The presets have 3.0-3.8 top cells across it, so the rule changes none of them.
+TOP_CELLS_PER_WET_SKIN = 2.5
 MAX_HISTORY_ROWS = 4000  # time-series rows kept in the RunResult (events always kept)
 
 # layout of the pickled run state (checkpoints): a checkpoint of another layout is not resumed
@@ -101,8 +107,11 @@ VALIDITY = (
     "laterally constrained column (equals level 1 step for step, the field to 1e-8) and for the final uniform "
     "state (J_n, free isotropic shape). Against level 3 over whole runs (docs/parts/cross-model-table.md: 7 case "
     "presets x 2 materials x continuous and puddle contact, fe at resolution 0.5): the same shape class in all 28, "
-    "absorbed volume within 2.2%, max displacement within 5.6%. Not modelled: stress-assisted diffusion, "
-    "shear of the top profile (a mushroom's rim does not curl down), the creased state (the crease criterion of the "
+    "absorbed volume within 2.2%, max displacement within 5.6%. On 30 random variants of seed-disc "
+    "(docs/data/cross-model-random.jsonl: radius 2-15 mm, thickness 0.3-5 mm, either bottom and side, 1-3 droplets "
+    "of 2-20 uL, G and chi drawn too; fe at resolution 0.5): the same shape class in 29, absorbed volume within "
+    "2.8%, max displacement within 8.0% (fv2d lower, beyond 1% in no case higher). Not modelled: stress-assisted "
+    "diffusion, shear of the top profile (a mushroom's rim does not curl down), the creased state (the crease criterion of the "
     "top predicts where and when the compressed skin creases; the model follows the smooth state after it)."
 )
 
@@ -560,6 +569,14 @@ def field_snapshot(problem: AxisymmetricProblem, grid: Grid, J: np.ndarray, t: f
 # ---------------------------------------------------------------------------
 # Case -> AxisymmetricProblem -> RunResult
 # ---------------------------------------------------------------------------
+def wet_skin_depth(material, J_wet: float, time: float) -> float:
+    """``sqrt(D_s t)``: the reference depth the wet surface's swelling reaches in ``time`` at the
+    effective diffusivity of the wet state (with its mobility factor). Scales like a length when
+    lengths double and times quadruple, so the invariances stay exact."""
+    D_s = float(material.lateral_effective_diffusivity(J_wet) * material.mobility_factor(J_wet))
+    return math.sqrt(D_s * time)
+
+
 def problem_from_case(case: Case) -> AxisymmetricProblem:
     from hierarchy.equilibrium import equilibrium_swelling  # noqa: PLC0415
     from hierarchy.sorption import check_positive_diffusivity  # noqa: PLC0415
@@ -572,7 +589,8 @@ def problem_from_case(case: Case) -> AxisymmetricProblem:
     top_cell = None
     if train.contact != "bath":
         droplet_height = train.droplet_volume / train.footprint_area
-        top_cell = droplet_top_cell(droplet_height, J0, J_lat, TOP_CELLS_PER_DROPLET_LAYER)
+        top_cell = min(droplet_top_cell(droplet_height, J0, J_lat, TOP_CELLS_PER_DROPLET_LAYER),
+                       wet_skin_depth(m, J_lat, min(train.period, case.run.duration)) / TOP_CELLS_PER_WET_SKIN)
     return AxisymmetricProblem(
         constants=m.constants(), J0=J0, radius=s.radius, thickness=s.thickness,
         footprint=min(train.footprint_radius, s.radius), side=s.side, bottom=s.bottom, mode=train.contact,

@@ -544,6 +544,24 @@ def test_the_validity_statement_quotes_the_cross_model_table():
     assert f"max displacement within {max_u:.1f}%" in fv2d.VALIDITY
 
 
+def test_the_validity_statement_quotes_the_random_cases():
+    """The random-case numbers of fv2d.VALIDITY are the largest differences of the stored rows of
+    ``benchmarks/cross_model_random.py`` (seeds 1-3) it cites, and their sign statement holds."""
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "data" / "cross-model-random.jsonl"
+    rows = [json.loads(line) for line in path.read_text().splitlines()]
+    assert all(row["fv2d"].get("ok") and row["fe"].get("ok") for row in rows)
+    absorbed = 100 * max(abs(row["d_absorbed"]) for row in rows)
+    max_u = 100 * max(abs(row["d_max_u"]) for row in rows)
+    assert f"On {len(rows)} random variants" in fv2d.VALIDITY
+    assert f"same shape class in {sum(row['same_shape'] for row in rows)}," in fv2d.VALIDITY
+    assert f"absorbed volume within {absorbed:.1f}%" in fv2d.VALIDITY
+    assert f"max displacement within {max_u:.1f}%" in fv2d.VALIDITY
+    assert max(max(row["d_absorbed"], row["d_max_u"]) for row in rows) < 0.01  # "beyond 1% in no case higher"
+
+
 # a laterally constrained 1 mm column with its whole top wet: the closure's fixed point sees
 # a layer-uniform field whose round-off across the radius (~1e-11 in J) is above its tolerance. Before the
 # fixed point fell back to a preconditioner that contracts every part of the field

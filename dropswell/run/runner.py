@@ -60,7 +60,7 @@ MODEL_TITLES = {
 }
 DEFAULT_MODEL = "fv2d"  # the most accurate model that finishes a preset within seconds
 # bump a model's number when its results change, so sweeps and checkpoints recompute (CHANGELOG.md)
-MODEL_VERSIONS = {"fv1d": 5, "fv2d": 9, "fe": 9, "fipy1d": 4}
+MODEL_VERSIONS = {"fv1d": 5, "fv2d": 10, "fe": 9, "fipy1d": 4}
 CHECKPOINT = "checkpoint.pkl"
 # checkpoints are written from this many seconds into a run on: a shorter run
 # loses less than that when interrupted, and a level-2 checkpoint (17 MB on
