@@ -107,10 +107,10 @@ VALIDITY = (
     "laterally constrained column (equals level 1 step for step, the field to 1e-8) and for the final uniform "
     "state (J_n, free isotropic shape). Against level 3 over whole runs (docs/parts/cross-model-table.md: 7 case "
     "presets x 2 materials x continuous and puddle contact, fe at resolution 0.5): the same shape class in all 28, "
-    "absorbed volume within 2.2%, max displacement within 5.6%. On 30 random variants of seed-disc "
+    "absorbed volume within 2.2%, max displacement within 5.6%. On 60 random variants of seed-disc "
     "(docs/data/cross-model-random.jsonl: radius 2-15 mm, thickness 0.3-5 mm, either bottom and side, 1-3 droplets "
-    "of 2-20 uL, G and chi drawn too; fe at resolution 0.5): the same shape class in 29, absorbed volume within "
-    "2.8%, max displacement within 8.0% (fv2d lower, beyond 1% in no case higher). Not modelled: stress-assisted "
+    "of 2-20 uL, G and chi drawn too; fe at resolution 0.5): the same shape class in 58, absorbed volume within "
+    "3.7%, max displacement within 8.0% (fv2d higher by over 0.1% in 7, by at most 2.3%). Not modelled: stress-assisted "
     "diffusion, shear of the top profile (a mushroom's rim does not curl down), the creased state (the crease criterion of the "
     "top predicts where and when the compressed skin creases; the model follows the smooth state after it)."
 )

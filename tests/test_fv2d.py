@@ -546,7 +546,7 @@ def test_the_validity_statement_quotes_the_cross_model_table():
 
 def test_the_validity_statement_quotes_the_random_cases():
     """The random-case numbers of fv2d.VALIDITY are the largest differences of the stored rows of
-    ``benchmarks/cross_model_random.py`` (seeds 1-3) it cites, and their sign statement holds."""
+    ``benchmarks/cross_model_random.py`` (seeds 1-6) it cites, and its sign statement holds."""
     import json
     from pathlib import Path
 
@@ -559,7 +559,8 @@ def test_the_validity_statement_quotes_the_random_cases():
     assert f"same shape class in {sum(row['same_shape'] for row in rows)}," in fv2d.VALIDITY
     assert f"absorbed volume within {absorbed:.1f}%" in fv2d.VALIDITY
     assert f"max displacement within {max_u:.1f}%" in fv2d.VALIDITY
-    assert max(max(row["d_absorbed"], row["d_max_u"]) for row in rows) < 0.01  # "beyond 1% in no case higher"
+    higher = [max(row["d_absorbed"], row["d_max_u"]) for row in rows]
+    assert f"fv2d higher by over 0.1% in {sum(h > 1e-3 for h in higher)}, by at most {100 * max(higher):.1f}%" in fv2d.VALIDITY
 
 
 # a laterally constrained 1 mm column with its whole top wet: the closure's fixed point sees
