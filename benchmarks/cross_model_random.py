@@ -10,8 +10,8 @@ bad input or a reported solver failure) is a row too; nothing is asserted here.
     python benchmarks/cross_model_random.py --seed 1 --cases 10 --fe-resolution 0.5 > rows.jsonl
     python benchmarks/cross_model_random.py --fe-from rows.jsonl > new.jsonl   # fv2d again, fe as stored
 
-The rows of seeds 1-3 (fe model 9 at resolution 0.5) are docs/data/cross-model-random.jsonl, which
-reduced.fv2d.VALIDITY quotes.
+The rows of seeds 1-6 (fe model 9 at resolution 0.5) are docs/data/cross-model-random.jsonl, those of
+seeds 7 and 8 with ``--forms`` docs/data/cross-model-random-forms.jsonl; reduced.fv2d.VALIDITY quotes both.
 """
 
 from __future__ import annotations
@@ -30,8 +30,11 @@ from hierarchy.errors import InputError, SolverError
 MATERIALS = ("pdms33-hexane", "pdms33-hexane-calibrated")
 
 
-def draw_case(rng: np.random.Generator) -> list[str]:
-    """``--set`` overrides of seed-disc: log-uniform sizes and times, the usual ranges."""
+def draw_case(rng: np.random.Generator, forms: bool = False) -> list[str]:
+    """``--set`` overrides of seed-disc: log-uniform sizes and times, the usual ranges; with ``forms``
+    also (each in 40 % of the cases, drawn after the rest so that a seed's cases without them stay
+    the same) the exponential mobility (beta 0.5-6), a surface permeance (1e-7-1e-4 m/s) and an
+    ambient vapour (activity 0-0.9, k_v 1e-7-1e-5 m/s, 0-600 s of exposure before the train)."""
     def log_uniform(lo: float, hi: float) -> float:
         return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
 
@@ -48,6 +51,16 @@ def draw_case(rng: np.random.Generator) -> list[str]:
         overrides.append(f"material.shear_modulus={log_uniform(2e4, 1e6)!r}")
     if rng.random() < 0.4:
         overrides.append(f"material.chi={float(rng.uniform(0.35, 0.75))!r}")
+    if forms:
+        if rng.random() < 0.4:
+            overrides += ["material.mobility_law=exponential",
+                          f"material.mobility_exponent={float(rng.uniform(0.5, 6.0))!r}"]
+        if rng.random() < 0.4:
+            overrides.append(f"material.surface_permeance={log_uniform(1e-7, 1e-4)!r}")
+        if rng.random() < 0.4:
+            overrides += [f"environment.vapour_activity={float(rng.uniform(0.0, 0.9))!r}",
+                          f"environment.vapour_transfer_coefficient={log_uniform(1e-7, 1e-5)!r}",
+                          f"environment.exposure_before_train={float(rng.uniform(0.0, 600.0))!r}"]
     return overrides
 
 
@@ -75,6 +88,8 @@ def main() -> int:
     parser.add_argument("--cases", type=int, default=10)
     parser.add_argument("--fe-resolution", type=float, default=0.5)
     parser.add_argument("--fv2d-resolution", type=float, default=1.0)
+    parser.add_argument("--forms", action="store_true",
+                        help="draw the model forms and the ambient vapour too (see draw_case)")
     parser.add_argument("--fe-from", default=None, metavar="ROWS.jsonl",
                         help="the cases and fe values of stored rows; only fv2d is run")
     args = parser.parse_args()
@@ -83,7 +98,7 @@ def main() -> int:
             jobs = [json.loads(line) for line in stored if line.strip()]
     else:
         rng = np.random.default_rng(args.seed)
-        jobs = [{"seed": args.seed, "i": i, "overrides": draw_case(rng)} for i in range(args.cases)]
+        jobs = [{"seed": args.seed, "i": i, "overrides": draw_case(rng, args.forms)} for i in range(args.cases)]
     for job in jobs:
         overrides = job["overrides"]
         row = {"seed": job["seed"], "i": job["i"], "overrides": overrides,

@@ -110,7 +110,10 @@ VALIDITY = (
     "absorbed volume within 2.2%, max displacement within 5.6%. On 60 random variants of seed-disc "
     "(docs/data/cross-model-random.jsonl: radius 2-15 mm, thickness 0.3-5 mm, either bottom and side, 1-3 droplets "
     "of 2-20 uL, G and chi drawn too; fe at resolution 0.5): the same shape class in 58, absorbed volume within "
-    "3.7%, max displacement within 8.0% (fv2d higher by over 0.1% in 7, by at most 2.3%). Not modelled: stress-assisted "
+    "3.7%, max displacement within 8.0% (fv2d higher by over 0.1% in 7, by at most 2.3%); on 20 more with an "
+    "exponential mobility, a surface permeance or an ambient vapour drawn too (docs/data/cross-model-random-forms.jsonl): "
+    "the same shape class in 18, absorbed volume within 2.1%, max displacement within 14.2% (fe's raised rim under a "
+    "puddle with beta = 2.7, -8.9% with the Hong law). Not modelled: stress-assisted "
     "diffusion, shear of the top profile (a mushroom's rim does not curl down), the creased state (the crease criterion of the "
     "top predicts where and when the compressed skin creases; the model follows the smooth state after it)."
 )

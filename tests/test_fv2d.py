@@ -561,6 +561,15 @@ def test_the_validity_statement_quotes_the_random_cases():
     assert f"max displacement within {max_u:.1f}%" in fv2d.VALIDITY
     higher = [max(row["d_absorbed"], row["d_max_u"]) for row in rows]
     assert f"fv2d higher by over 0.1% in {sum(h > 1e-3 for h in higher)}, by at most {100 * max(higher):.1f}%" in fv2d.VALIDITY
+    # the 20 cases with the model forms and the vapour drawn too (--forms, seeds 7 and 8)
+    forms = [json.loads(line) for line in path.with_name("cross-model-random-forms.jsonl").read_text().splitlines()]
+    assert all(row["fv2d"].get("ok") and row["fe"].get("ok") for row in forms)
+    absorbed = 100 * max(abs(row["d_absorbed"]) for row in forms)
+    max_u = 100 * max(abs(row["d_max_u"]) for row in forms)
+    assert (f"on {len(forms)} more with an exponential mobility, a surface permeance or an ambient vapour"
+            in " ".join(fv2d.VALIDITY.split()))
+    assert (f"the same shape class in {sum(row['same_shape'] for row in forms)}, absorbed volume within {absorbed:.1f}%, "
+            f"max displacement within {max_u:.1f}%") in fv2d.VALIDITY
 
 
 # a laterally constrained 1 mm column with its whole top wet: the closure's fixed point sees
