@@ -92,7 +92,7 @@ TOP_CELLS_PER_DROPLET_LAYER = 10.0
 # surface swelling (the Hong law's is ~360x below the dry layer's) and t the shorter of the period and the
 # run: a large droplet on a small footprint (5 uL on 1.1 mm) has a thick droplet layer but a skin as thin
 # as the presets', and with one top cell across it fv2d was 2.9 % from its resolution 2 (docs/parts/fv2d.md,
-# "Grid"). The presets have 3.0-3.8 top cells across it, so the rule changes none of them.
+# "The top cell and the wet skin"). The presets have 3.0-3.8 top cells across it, so the rule changes none of them.
 TOP_CELLS_PER_WET_SKIN = 2.5
 MAX_HISTORY_ROWS = 4000  # time-series rows kept in the RunResult (events always kept)
 

@@ -544,6 +544,38 @@ def test_the_validity_statement_quotes_the_cross_model_table():
     assert f"max displacement within {max_u:.1f}%" in fv2d.VALIDITY
 
 
+def test_the_top_cell_resolves_the_wet_skin_and_leaves_the_presets_alone():
+    """The wet-skin rule binds for a large droplet on a small footprint (the random case that was 2.9 %
+    from its resolution 2: a 47 um top cell across a 17 um skin), gives no preset another top cell,
+    and scales like a length (lengths x2, times x4)."""
+    from hierarchy.equilibrium import equilibrium_swelling
+    from reduced.fv1d import droplet_top_cell
+
+    def layer_rule(case):
+        J_lat = equilibrium_swelling(case.material, "lateral")
+        return droplet_top_cell(case.train.droplet_volume / case.train.footprint_area,
+                                case.material.reference_swelling, J_lat, fv2d.TOP_CELLS_PER_DROPLET_LAYER)
+
+    for name in ("seed-disc", "seed-cylinder", "case-ii", "case-iv", "case-vi", "phadnis-film"):
+        for preset in ("pdms33-hexane", "pdms33-hexane-calibrated"):
+            case = read_case(name, [f"material.preset={preset}"])
+            assert fv2d.problem_from_case(case).top_cell == layer_rule(case), (name, preset)
+    small = ["sample.radius=2.16e-3", "sample.thickness=3.75e-3", "sample.side=roller", "train.count=2",
+             "train.droplet_volume=4.85e-9", "train.period=17.6", "train.footprint_radius=1.08e-3",
+             "train.contact=continuous", "run.duration=52.8", "run.output_times=[]"]
+    case = read_case("seed-disc", small)
+    J_lat = equilibrium_swelling(case.material, "lateral")
+    top = fv2d.problem_from_case(case).top_cell
+    assert layer_rule(case) > 40e-6  # the droplet layer's rule alone: 47 um
+    assert top == pytest.approx(fv2d.wet_skin_depth(case.material, J_lat, 17.6) / fv2d.TOP_CELLS_PER_WET_SKIN)
+    assert 6e-6 < top < 8e-6  # sqrt(1.66e-11 m^2/s x 17.6 s) / 2.5 = 6.8 um
+    scaled = read_case("seed-disc", ["sample.radius=4.32e-3", "sample.thickness=7.5e-3", "sample.side=roller",
+                                     "train.count=2", "train.droplet_volume=3.88e-8", "train.period=70.4",
+                                     "train.footprint_radius=2.16e-3", "train.contact=continuous",
+                                     "run.duration=211.2", "run.output_times=[]"])
+    assert fv2d.problem_from_case(scaled).top_cell == pytest.approx(2 * top, rel=1e-12)
+
+
 def test_the_validity_statement_quotes_the_random_cases():
     """The random-case numbers of fv2d.VALIDITY are the largest differences of the stored rows of
     ``benchmarks/cross_model_random.py`` (seeds 1-6) it cites, and its sign statement holds."""
