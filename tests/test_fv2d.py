@@ -560,44 +560,46 @@ def test_the_top_cell_resolves_the_wet_skin_and_leaves_the_presets_alone():
         for preset in ("pdms33-hexane", "pdms33-hexane-calibrated"):
             case = read_case(name, [f"material.preset={preset}"])
             assert fv2d.problem_from_case(case).top_cell == layer_rule(case), (name, preset)
-    small = ["sample.radius=2.16e-3", "sample.thickness=3.75e-3", "sample.side=roller", "train.count=2",
-             "train.droplet_volume=4.85e-9", "train.period=17.6", "train.footprint_radius=1.08e-3",
-             "train.contact=continuous", "run.duration=52.8", "run.output_times=[]"]
-    case = read_case("seed-disc", small)
+    def small(L: float = 1.0) -> list[str]:  # lengths x L, volumes x L^3, times x L^2
+        return [f"sample.radius={2.16e-3 * L}", f"sample.thickness={3.75e-3 * L}", "sample.side=roller",
+                "train.count=2", f"train.droplet_volume={4.85e-9 * L ** 3}", f"train.period={17.6 * L ** 2}",
+                f"train.footprint_radius={1.08e-3 * L}", "train.contact=continuous",
+                f"run.duration={52.8 * L ** 2}", "run.output_times=[]"]
+
+    case = read_case("seed-disc", small())
     J_lat = equilibrium_swelling(case.material, "lateral")
     top = fv2d.problem_from_case(case).top_cell
     assert layer_rule(case) > 40e-6  # the droplet layer's rule alone: 47 um
     assert top == pytest.approx(fv2d.wet_skin_depth(case.material, J_lat, 17.6) / fv2d.TOP_CELLS_PER_WET_SKIN)
     assert 6e-6 < top < 8e-6  # sqrt(1.66e-11 m^2/s x 17.6 s) / 2.5 = 6.8 um
-    scaled = read_case("seed-disc", ["sample.radius=4.32e-3", "sample.thickness=7.5e-3", "sample.side=roller",
-                                     "train.count=2", "train.droplet_volume=3.88e-8", "train.period=70.4",
-                                     "train.footprint_radius=2.16e-3", "train.contact=continuous",
-                                     "run.duration=211.2", "run.output_times=[]"])
-    assert fv2d.problem_from_case(scaled).top_cell == pytest.approx(2 * top, rel=1e-12)
+    assert fv2d.problem_from_case(read_case("seed-disc", small(2.0))).top_cell == pytest.approx(2 * top, rel=1e-12)
+
+
+def _random_rows(name: str) -> tuple[list[dict], float, float]:
+    """The stored rows of ``benchmarks/cross_model_random.py`` in docs/data/``name`` (every run of both
+    levels ended in a result) and their largest |difference| of absorbed volume and max displacement, %."""
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "data" / name
+    rows = [json.loads(line) for line in path.read_text().splitlines()]
+    assert all(row["fv2d"].get("ok") and row["fe"].get("ok") for row in rows)
+    return (rows, 100 * max(abs(row["d_absorbed"]) for row in rows),
+            100 * max(abs(row["d_max_u"]) for row in rows))
 
 
 def test_the_validity_statement_quotes_the_random_cases():
     """The random-case numbers of fv2d.VALIDITY are the largest differences of the stored rows of
-    ``benchmarks/cross_model_random.py`` (seeds 1-6) it cites, and its sign statement holds."""
-    import json
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "docs" / "data" / "cross-model-random.jsonl"
-    rows = [json.loads(line) for line in path.read_text().splitlines()]
-    assert all(row["fv2d"].get("ok") and row["fe"].get("ok") for row in rows)
-    absorbed = 100 * max(abs(row["d_absorbed"]) for row in rows)
-    max_u = 100 * max(abs(row["d_max_u"]) for row in rows)
+    ``benchmarks/cross_model_random.py`` (seeds 1-6, and 7-8 with ``--forms``) it cites, and its sign
+    statement holds."""
+    rows, absorbed, max_u = _random_rows("cross-model-random.jsonl")
     assert f"On {len(rows)} random variants" in fv2d.VALIDITY
     assert f"same shape class in {sum(row['same_shape'] for row in rows)}," in fv2d.VALIDITY
     assert f"absorbed volume within {absorbed:.1f}%" in fv2d.VALIDITY
     assert f"max displacement within {max_u:.1f}%" in fv2d.VALIDITY
     higher = [max(row["d_absorbed"], row["d_max_u"]) for row in rows]
     assert f"fv2d higher by over 0.1% in {sum(h > 1e-3 for h in higher)}, by at most {100 * max(higher):.1f}%" in fv2d.VALIDITY
-    # the 20 cases with the model forms and the vapour drawn too (--forms, seeds 7 and 8)
-    forms = [json.loads(line) for line in path.with_name("cross-model-random-forms.jsonl").read_text().splitlines()]
-    assert all(row["fv2d"].get("ok") and row["fe"].get("ok") for row in forms)
-    absorbed = 100 * max(abs(row["d_absorbed"]) for row in forms)
-    max_u = 100 * max(abs(row["d_max_u"]) for row in forms)
+    forms, absorbed, max_u = _random_rows("cross-model-random-forms.jsonl")
     assert (f"on {len(forms)} more with an exponential mobility, a surface permeance or an ambient vapour"
             in " ".join(fv2d.VALIDITY.split()))
     assert (f"the same shape class in {sum(row['same_shape'] for row in forms)}, absorbed volume within {absorbed:.1f}%, "
